@@ -1,0 +1,334 @@
+"""Binned-SAH BVH: the ``Bvh`` container, its statistics and invariant checks.
+
+The build itself runs as one sequential Warp kernel (``kernels/build.py``):
+no per-triangle Python loop.  Nodes are laid out
+depth-first: an interior node's left child is the next node, its right child
+is stored explicitly; a leaf stores a contiguous range of ``prim_idx``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: Depth limit of the traversal stack in the kernels; trees must be shallower.
+STACK_SIZE = 64
+
+
+@dataclass(frozen=True)
+class BuildConfig:
+    """Parameters of the binned SAH builder.
+
+    Attributes
+    ----------
+    leaf_size:
+        Largest leaf the SAH may choose to keep; bigger nodes are always split.
+    bins:
+        Centroid bins per axis (16-32 is the usual range).
+    traversal_cost, intersection_cost:
+        SAH constants: cost of one box test and of one triangle test.
+    """
+
+    leaf_size: int = 4
+    bins: int = 16
+    traversal_cost: float = 1.0
+    intersection_cost: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.leaf_size, (int, np.integer)) or not 1 <= self.leaf_size <= 64:
+            raise ValueError(f"leaf_size must be an int in 1..64, got {self.leaf_size!r}")
+        if not isinstance(self.bins, (int, np.integer)) or not 2 <= self.bins <= 256:
+            raise ValueError(f"bins must be an int in 2..256, got {self.bins!r}")
+        if not (self.traversal_cost > 0 and self.intersection_cost > 0):
+            raise ValueError("SAH costs must be positive")
+
+
+@dataclass
+class Bvh:
+    """A flattened BVH over a triangle mesh.
+
+    Attributes
+    ----------
+    node_lo, node_hi:
+        (N, 3) float32 node boxes; node 0 is the root.
+    node_first:
+        (N,) int32: right child index for interior nodes (the left child is
+        the next node), first position in ``prim_idx`` for leaves.
+    node_count:
+        (N,) int32: triangles in a leaf, 0 for interior nodes.
+    prim_idx:
+        (P,) int32 original triangle id of each leaf slot.  Zero-area
+        triangles are left out: they can never be hit.
+    vertices, faces:
+        The mesh the tree was built over, (V, 3) float32 and (F, 3) int32.
+    build_seconds:
+        Wall time of :func:`build_bvh`.
+    """
+
+    node_lo: np.ndarray
+    node_hi: np.ndarray
+    node_first: np.ndarray
+    node_count: np.ndarray
+    prim_idx: np.ndarray
+    vertices: np.ndarray
+    faces: np.ndarray
+    config: BuildConfig
+    build_seconds: float = 0.0
+    _device_cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    # ----------------------------------------------------------------- stats
+    @property
+    def node_count_total(self) -> int:
+        """Number of nodes (interior + leaves)."""
+        return int(len(self.node_count))
+
+    @property
+    def triangle_count(self) -> int:
+        """Triangles of the mesh, including zero-area ones."""
+        return int(len(self.faces))
+
+    @property
+    def leaf_mask(self) -> np.ndarray:
+        """(N,) bool, True for leaves."""
+        return self.node_count > 0 if len(self.node_count) > 1 else np.ones(1, bool)
+
+    def depths(self) -> np.ndarray:
+        """(N,) int32 depth of every node (root = 0)."""
+        depth = np.zeros(self.node_count_total, np.int32)
+        interior = np.flatnonzero(~self.leaf_mask)
+        # Parents precede children in depth-first order, so one pass suffices.
+        for i in interior:  # interior count only; fine for stats
+            depth[i + 1] = depth[i] + 1
+            depth[self.node_first[i]] = depth[i] + 1
+        return depth
+
+    @property
+    def depth(self) -> int:
+        """Longest root-to-leaf path in edges."""
+        return int(_depths_vectorised(self).max())
+
+    def leaf_size_histogram(self) -> dict[int, int]:
+        """Map leaf size -> number of leaves of that size."""
+        sizes = self.node_count[self.leaf_mask]
+        values, counts = np.unique(sizes, return_counts=True)
+        return {int(v): int(c) for v, c in zip(values, counts)}
+
+    def sah_cost(self) -> float:
+        """SAH cost of the tree: sum over nodes of area/root area times node cost."""
+        cfg = self.config
+        area = _half_area(self.node_lo.astype(np.float64), self.node_hi.astype(np.float64))
+        root = area[0] if area[0] > 0 else 1.0
+        leaf = self.leaf_mask
+        cost = np.where(leaf, self.node_count * cfg.intersection_cost, cfg.traversal_cost)
+        if len(self.node_count) == 1:
+            cost = np.array([self.node_count[0] * cfg.intersection_cost])
+        return float(np.sum(area / root * cost))
+
+    def stats(self) -> dict[str, object]:
+        """Summary numbers: nodes, leaves, depth, SAH cost, leaf histogram."""
+        return {
+            "triangles": self.triangle_count,
+            "indexed_triangles": int(len(self.prim_idx)),
+            "nodes": self.node_count_total,
+            "leaves": int(self.leaf_mask.sum()),
+            "depth": self.depth,
+            "sah_cost": self.sah_cost(),
+            "leaf_sizes": self.leaf_size_histogram(),
+            "build_seconds": self.build_seconds,
+        }
+
+    # -------------------------------------------------------------- validate
+    def validate(self) -> None:
+        """Check the tree's invariants; raise ``AssertionError`` naming the first broken one.
+
+        Every non-degenerate triangle lies in exactly one leaf and inside that
+        leaf's box, every child box lies inside its parent's, and the depth
+        fits the kernels' traversal stack.
+        """
+        n = self.node_count_total
+        lo, hi = self.node_lo, self.node_hi
+        count, first = self.node_count, self.node_first
+        leaf = self.leaf_mask
+        if n == 1:
+            leaf = np.ones(1, bool)
+        interior = np.flatnonzero(~leaf)
+        # Children: left = i + 1, right = first[i]; both in range and after i.
+        right = first[interior]
+        assert np.all((right > interior + 1) & (right < n)), "right child index out of range"
+        for child in (interior + 1, right):
+            assert np.all(lo[child] >= lo[interior]) and np.all(hi[child] <= hi[interior]), \
+                "child box outside its parent's box"
+        # Each node except the root is the child of exactly one interior node.
+        parents = np.zeros(n, np.int64)
+        np.add.at(parents, interior + 1, 1)
+        np.add.at(parents, right, 1)
+        assert parents[0] == 0 and np.all(parents[1:] == 1), "tree is not a tree"
+        # Leaves partition prim_idx.
+        lf = np.flatnonzero(leaf)
+        covered = np.zeros(len(self.prim_idx), np.int64)
+        starts, sizes = first[lf], count[lf]
+        assert np.all(starts >= 0) and np.all(starts + sizes <= len(self.prim_idx)), "leaf range out of bounds"
+        slots = _ranges(starts, sizes)
+        np.add.at(covered, slots, 1)
+        assert np.all(covered == 1), "a leaf slot is covered zero or several times"
+        ids = self.prim_idx
+        assert len(np.unique(ids)) == len(ids), "a triangle appears in two leaves"
+        expected = np.flatnonzero(_triangle_areas(self.vertices, self.faces) > 0)
+        assert np.array_equal(np.sort(ids), expected), "indexed triangles differ from the non-degenerate ones"
+        # Triangles inside their leaf's box.
+        owner = np.repeat(lf, sizes)
+        tri = self.vertices[self.faces[ids[slots]]]  # (P, 3, 3)
+        assert np.all(tri.min(axis=1) >= lo[owner]) and np.all(tri.max(axis=1) <= hi[owner]), \
+            "triangle outside its leaf's box"
+        assert self.depth < STACK_SIZE, f"depth {self.depth} exceeds the traversal stack ({STACK_SIZE})"
+
+
+def _depths_vectorised(bvh: Bvh) -> np.ndarray:
+    n = bvh.node_count_total
+    depth = np.zeros(n, np.int32)
+    if n == 1:
+        return depth
+    interior = np.flatnonzero(bvh.node_count == 0)
+    parent = np.full(n, -1, np.int64)
+    parent[interior + 1] = interior
+    parent[bvh.node_first[interior]] = interior
+    # Pointer jumping: log(depth) rounds of vectorised work.
+    anc = parent.copy()
+    hops = (anc >= 0).astype(np.int32)
+    while np.any(anc >= 0):
+        has = anc >= 0
+        nxt = np.where(has, parent[np.maximum(anc, 0)], -1)
+        hops = hops + (nxt >= 0)
+        anc = nxt
+    return hops
+
+
+def _ranges(starts: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """Concatenate ``arange(s, s + n)`` for each (s, n), vectorised."""
+    sizes = np.asarray(sizes, np.int64)
+    total = int(sizes.sum())
+    if total == 0:
+        return np.zeros(0, np.int64)
+    offsets = np.repeat(np.cumsum(sizes) - sizes, sizes)
+    return np.repeat(np.asarray(starts, np.int64), sizes) + (np.arange(total) - offsets)
+
+
+def _half_area(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    d = np.maximum(hi - lo, 0.0)
+    return d[..., 0] * d[..., 1] + d[..., 1] * d[..., 2] + d[..., 2] * d[..., 0]
+
+
+def _triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    v = vertices.astype(np.float64)
+    a, b, c = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
+    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+
+
+def check_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Validate and convert a mesh to (float32 (V, 3), int32 (F, 3)); raise ``ValueError`` naming the argument."""
+    vertices = np.asarray(vertices)
+    faces = np.asarray(faces)
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise ValueError(f"vertices must have shape (V, 3), got {vertices.shape}")
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise ValueError(f"faces must have shape (F, 3), got {faces.shape}")
+    if not np.issubdtype(faces.dtype, np.integer):
+        raise ValueError(f"faces must be integers, got dtype {faces.dtype}")
+    if len(faces) == 0:
+        raise ValueError("faces is empty: a BVH needs at least one triangle")
+    if not np.all(np.isfinite(vertices)):
+        raise ValueError("vertices contain NaN or infinite values")
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        raise ValueError(f"faces index vertices out of range 0..{len(vertices) - 1}")
+    return np.ascontiguousarray(vertices, np.float32), np.ascontiguousarray(faces, np.int32)
+
+
+def build_bvh(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    leaf_size: int = 4,
+    bins: int = 16,
+    config: BuildConfig | None = None,
+) -> Bvh:
+    """Build a binned-SAH BVH over a triangle mesh.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float array
+    faces : (F, 3) int array
+        Triangle vertex indices; ids in every result are row numbers here.
+    leaf_size, bins :
+        Shorthand for ``BuildConfig(leaf_size, bins)``; ignored if ``config`` is given.
+
+    Returns
+    -------
+    Bvh
+        Zero-area triangles are not indexed (they can never be hit) but keep
+        their ids.
+    """
+    start = time.perf_counter()
+    cfg = config or BuildConfig(leaf_size=leaf_size, bins=bins)
+    vertices, faces = check_mesh(vertices, faces)
+    tri = vertices[faces]  # (F, 3, 3)
+    keep = np.flatnonzero(_triangle_areas(vertices, faces) > 0).astype(np.int32)
+    tlo = np.ascontiguousarray(tri.min(axis=1)[keep])
+    thi = np.ascontiguousarray(tri.max(axis=1)[keep])
+    if len(keep) == 0:  # every triangle has zero area: one empty leaf
+        z = np.zeros((1, 3), np.float32)
+        bvh = Bvh(z, z.copy(), np.zeros(1, np.int32), np.zeros(1, np.int32), keep, vertices, faces, cfg)
+    else:
+        nodes, order = _build_sequential(tlo, thi, cfg)
+        bvh = Bvh(
+            nodes["node_lo"], nodes["node_hi"], nodes["node_first"], nodes["node_count"],
+            keep[order].astype(np.int32), vertices, faces, cfg,
+        )
+    bvh.build_seconds = time.perf_counter() - start
+    return bvh
+
+
+def _build_sequential(tlo: np.ndarray, thi: np.ndarray, cfg: BuildConfig):
+    """Run the one-thread Warp builder; return node arrays and the triangle permutation."""
+    import warp as wp
+
+    from .kernels.build import build_kernel
+
+    m = len(tlo)
+    cap = max(2 * m - 1, 1)
+    dev = "cpu"
+    order = wp.array(np.arange(m, dtype=np.int32), dtype=wp.int32, device=dev)
+    out = dict(
+        node_lo=wp.zeros(cap, dtype=wp.vec3, device=dev),
+        node_hi=wp.zeros(cap, dtype=wp.vec3, device=dev),
+        node_first=wp.zeros(cap, dtype=wp.int32, device=dev),
+        node_count=wp.zeros(cap, dtype=wp.int32, device=dev),
+    )
+    total = wp.zeros(1, dtype=wp.int32, device=dev)
+    wp.launch(
+        build_kernel,
+        dim=1,
+        inputs=[
+            wp.array(tlo, dtype=wp.vec3, device=dev),
+            wp.array(thi, dtype=wp.vec3, device=dev),
+            cfg.bins,
+            cfg.leaf_size,
+            float(cfg.traversal_cost),
+            float(cfg.intersection_cost),
+            order,
+            wp.zeros(cfg.bins, dtype=wp.vec3, device=dev),
+            wp.zeros(cfg.bins, dtype=wp.vec3, device=dev),
+            wp.zeros(cfg.bins, dtype=wp.int32, device=dev),
+            wp.zeros(cfg.bins, dtype=float, device=dev),
+            wp.zeros((2 * STACK_SIZE + 4, 4), dtype=wp.int32, device=dev),
+            out["node_lo"],
+            out["node_hi"],
+            out["node_first"],
+            out["node_count"],
+            total,
+        ],
+        device=dev,
+    )
+    n = int(total.numpy()[0])
+    arrays = {k: v.numpy()[:n].copy() for k, v in out.items()}
+    return arrays, order.numpy().copy()

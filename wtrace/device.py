@@ -1,0 +1,38 @@
+"""Upload of a ``Bvh`` to a Warp device, cached per device."""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from .bvh import Bvh
+from .kernels.types import BvhArrays
+
+wp.config.enable_backward = False
+wp.config.quiet = True
+
+
+def bvh_arrays(bvh: Bvh, device: str = "cpu") -> BvhArrays:
+    """Return the Warp struct of ``bvh``'s arrays on ``device`` (uploaded once)."""
+    cached = bvh._device_cache.get(device)
+    if cached is not None:
+        return cached
+    tri = bvh.vertices[bvh.faces[bvh.prim_idx]]  # (P, 3, 3) in leaf order
+    s = BvhArrays()
+    s.node_lo = wp.array(bvh.node_lo, dtype=wp.vec3, device=device)
+    s.node_hi = wp.array(bvh.node_hi, dtype=wp.vec3, device=device)
+    s.node_first = wp.array(bvh.node_first, dtype=wp.int32, device=device)
+    s.node_count = wp.array(bvh.node_count, dtype=wp.int32, device=device)
+    s.tri_a = wp.array(np.ascontiguousarray(tri[:, 0]), dtype=wp.vec3, device=device)
+    s.tri_b = wp.array(np.ascontiguousarray(tri[:, 1]), dtype=wp.vec3, device=device)
+    s.tri_c = wp.array(np.ascontiguousarray(tri[:, 2]), dtype=wp.vec3, device=device)
+    s.prim_id = wp.array(bvh.prim_idx, dtype=wp.int32, device=device)
+    bvh._device_cache[device] = s
+    return s
+
+
+def slot_of_triangle(bvh: Bvh) -> np.ndarray:
+    """(F,) int32 leaf slot of every original triangle id, -1 where not indexed."""
+    slots = np.full(bvh.triangle_count, -1, np.int32)
+    slots[bvh.prim_idx] = np.arange(len(bvh.prim_idx), dtype=np.int32)
+    return slots

@@ -1,0 +1,1 @@
+"""Warp kernels: BVH build, ray/box and ray/triangle tests, traversal."""

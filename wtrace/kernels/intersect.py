@@ -1,0 +1,118 @@
+"""Ray set-up, slab test and watertight ray/triangle test (Woop, Benthin, Wald 2013)."""
+
+import warp as wp
+
+from .types import T_FAR, Ray
+
+wp.config.enable_backward = False
+
+#: Conservative slab exit scaling, 1 + 2 * gamma(3) (Ize 2013), so rounding never culls a box holding a hit.
+SLAB_EPS = wp.constant(1.0000003576)
+
+
+@wp.func
+def safe_inverse(d: float) -> float:
+    # Zero components get a huge finite inverse: (lo - o) * inf could be NaN.
+    if wp.abs(d) < 1.0e-30:
+        if d < 0.0:
+            return -1.0e30
+        return 1.0e30
+    return 1.0 / d
+
+
+@wp.func
+def make_ray(org: wp.vec3, dir: wp.vec3) -> Ray:
+    r = Ray()
+    r.org = org
+    r.dir = dir
+    ok = int(1)
+    for k in range(3):
+        if not (wp.isfinite(org[k]) and wp.isfinite(dir[k])):
+            ok = 0
+    if ok == 1 and wp.length_sq(dir) == 0.0:
+        ok = 0
+    r.valid = ok
+    if ok == 0:
+        r.org = wp.vec3(0.0)
+        r.dir = wp.vec3(0.0, 0.0, 1.0)
+    d = r.dir
+    r.inv_dir = wp.vec3(safe_inverse(d[0]), safe_inverse(d[1]), safe_inverse(d[2]))
+    # Watertight set-up: kz is the dominant axis; swap kx, ky to keep winding.
+    kz = int(0)
+    if wp.abs(d[1]) > wp.abs(d[kz]):
+        kz = 1
+    if wp.abs(d[2]) > wp.abs(d[kz]):
+        kz = 2
+    kx = (kz + 1) % 3
+    ky = (kx + 1) % 3
+    if d[kz] < 0.0:
+        tmp = kx
+        kx = ky
+        ky = tmp
+    r.kx = kx
+    r.ky = ky
+    r.kz = kz
+    r.shear = wp.vec3(d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz])
+    return r
+
+
+@wp.func
+def slab_entry(ray: Ray, lo: wp.vec3, hi: wp.vec3, t_min: float, t_max: float) -> float:
+    """Entry distance of the ray into box [lo, hi] within [t_min, t_max], or T_FAR if it misses."""
+    t0 = wp.cw_mul(lo - ray.org, ray.inv_dir)
+    t1 = wp.cw_mul(hi - ray.org, ray.inv_dir)
+    near = wp.min(t0, t1)
+    far = wp.max(t0, t1)
+    t_near = wp.max(wp.max(near[0], near[1]), wp.max(near[2], t_min))
+    t_far = wp.min(wp.min(far[0], far[1]), far[2]) * SLAB_EPS
+    t_far = wp.min(t_far, t_max)
+    if t_near <= t_far:
+        return t_near
+    return T_FAR
+
+
+@wp.func
+def triangle_hit(ray: Ray, a: wp.vec3, b: wp.vec3, c: wp.vec3, t_min: float, t_max: float) -> wp.vec3:
+    """Watertight test: (t, u, v) of a hit with t_min < t <= t_max, else t = T_FAR.
+
+    u, v weight vertices b and c (hit = (1 - u - v) a + u b + v c).  A
+    zero-area or edge-on triangle has det = 0 and is never hit.
+    """
+    A = a - ray.org
+    B = b - ray.org
+    C = c - ray.org
+    kx = ray.kx
+    ky = ray.ky
+    kz = ray.kz
+    sx = ray.shear[0]
+    sy = ray.shear[1]
+    sz = ray.shear[2]
+    ax = A[kx] - sx * A[kz]
+    ay = A[ky] - sy * A[kz]
+    bx = B[kx] - sx * B[kz]
+    by = B[ky] - sy * B[kz]
+    cx = C[kx] - sx * C[kz]
+    cy = C[ky] - sy * C[kz]
+    U = cx * by - cy * bx
+    V = ax * cy - ay * cx
+    W = bx * ay - by * ax
+    if U == 0.0 or V == 0.0 or W == 0.0:
+        # Fall back to double precision on edges so shared edges are watertight.
+        U = float(wp.float64(cx) * wp.float64(by) - wp.float64(cy) * wp.float64(bx))
+        V = float(wp.float64(ax) * wp.float64(cy) - wp.float64(ay) * wp.float64(cx))
+        W = float(wp.float64(bx) * wp.float64(ay) - wp.float64(by) * wp.float64(ax))
+    miss = wp.vec3(T_FAR, 0.0, 0.0)
+    if (U < 0.0 or V < 0.0 or W < 0.0) and (U > 0.0 or V > 0.0 or W > 0.0):
+        return miss
+    det = U + V + W
+    if det == 0.0:
+        return miss
+    az = sz * A[kz]
+    bz = sz * B[kz]
+    cz = sz * C[kz]
+    T = U * az + V * bz + W * cz
+    inv_det = 1.0 / det
+    t = T * inv_det
+    if not (t > t_min and t <= t_max):
+        return miss
+    return wp.vec3(t, V * inv_det, W * inv_det)

@@ -1,0 +1,147 @@
+"""BVH traversal: closest-hit and any-hit, near child first, with per-ray counters.
+
+One readable loop serves every variant; the switches are plain arguments:
+``pet`` bounds box tests by the current closest hit (otherwise by the ray's
+``t_max``: the naive "find every intersected triangle, keep the closest"),
+``any_hit`` stops at the first blocker, and ``seed_slot`` is a triangle
+tested before traversal starts (-1 for none).
+
+Ties in t are broken by the lower leaf slot, so the closest hit is the
+minimum of (t, slot) over all hits: the same triangle whatever order the
+tree is walked in, seeded or not, culled or not.
+"""
+
+import warp as wp
+
+from .intersect import make_ray, slab_entry, triangle_hit
+from .types import MISS, T_FAR, BvhArrays, DistStack, Hit, NodeStack, Ray
+
+wp.config.enable_backward = False
+
+
+@wp.func
+def empty_hit(t_max: float) -> Hit:
+    h = Hit()
+    h.t = t_max
+    h.u = 0.0
+    h.v = 0.0
+    h.slot = MISS
+    h.nodes = 0
+    h.leaves = 0
+    h.tests = 0
+    return h
+
+
+@wp.func
+def test_triangle(bvh: BvhArrays, ray: Ray, slot: int, t_min: float, h: Hit) -> Hit:
+    """Test one leaf slot and keep it if it is closer (ties: lower slot)."""
+    h.tests += 1
+    r = triangle_hit(ray, bvh.tri_a[slot], bvh.tri_b[slot], bvh.tri_c[slot], t_min, h.t)
+    if r[0] < h.t or (r[0] == h.t and r[0] < T_FAR and (h.slot < 0 or slot < h.slot)):
+        h.t = r[0]
+        h.u = r[1]
+        h.v = r[2]
+        h.slot = slot
+    return h
+
+
+@wp.func
+def traverse(
+    bvh: BvhArrays, ray: Ray, t_min: float, t_max: float, seed_slot: int, pet: int, any_hit: int
+) -> Hit:
+    """Walk the tree from the root; see the module docstring for the switches."""
+    h = empty_hit(t_max)
+    if ray.valid == 0 or bvh.tri_a.shape[0] == 0:
+        return h
+    if seed_slot >= 0:
+        h = test_triangle(bvh, ray, seed_slot, t_min, h)
+        if any_hit != 0 and h.slot >= 0:
+            return h
+    # The box bound: the current hit with PET, the ray's own t_max without.
+    bound = t_max
+    if pet != 0:
+        bound = h.t
+    if slab_entry(ray, bvh.node_lo[0], bvh.node_hi[0], t_min, bound) >= T_FAR:
+        return h
+    node_stack = NodeStack()
+    dist_stack = DistStack()
+    sp = int(0)
+    node = int(0)
+    while node >= 0:
+        count = bvh.node_count[node]
+        first = bvh.node_first[node]
+        if count > 0:
+            # Leaf: test its triangles.
+            h.leaves += 1
+            for i in range(first, first + count):
+                h = test_triangle(bvh, ray, i, t_min, h)
+            if any_hit != 0 and h.slot >= 0:
+                return h
+            if pet != 0:
+                bound = h.t
+            node = -1
+        else:
+            # Interior: test both children, go to the nearer, push the farther.
+            h.nodes += 1
+            left = node + 1
+            right = first
+            t_left = slab_entry(ray, bvh.node_lo[left], bvh.node_hi[left], t_min, bound)
+            t_right = slab_entry(ray, bvh.node_lo[right], bvh.node_hi[right], t_min, bound)
+            if t_left < T_FAR and t_right < T_FAR:
+                if t_right < t_left:
+                    node_stack[sp] = left
+                    dist_stack[sp] = t_left
+                    node = right
+                else:
+                    node_stack[sp] = right
+                    dist_stack[sp] = t_right
+                    node = left
+                sp += 1
+            elif t_left < T_FAR:
+                node = left
+            elif t_right < T_FAR:
+                node = right
+            else:
+                node = -1
+        # Pop; with PET, drop entries whose box starts beyond the current hit.
+        while node < 0 and sp > 0:
+            sp -= 1
+            if dist_stack[sp] <= bound:
+                node = node_stack[sp]
+    return h
+
+
+@wp.kernel
+def trace_kernel(
+    # In:
+    bvh: BvhArrays,
+    origins: wp.array(dtype=wp.vec3),
+    directions: wp.array(dtype=wp.vec3),
+    t_min: wp.array(dtype=float),
+    t_max: wp.array(dtype=float),
+    pet: int,
+    any_hit: int,
+    # Out:
+    t_out: wp.array(dtype=float),
+    prim_out: wp.array(dtype=wp.int32),
+    u_out: wp.array(dtype=float),
+    v_out: wp.array(dtype=float),
+    nodes_out: wp.array(dtype=wp.int32),
+    leaves_out: wp.array(dtype=wp.int32),
+    tests_out: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    ray = make_ray(origins[i], directions[i])
+    h = traverse(bvh, ray, t_min[i], t_max[i], -1, pet, any_hit)
+    prim = int(MISS)
+    t = float(T_FAR)
+    if h.slot >= 0:
+        prim = bvh.prim_id[h.slot]
+        t = h.t
+    t_out[i] = t
+    prim_out[i] = prim
+    u_out[i] = h.u
+    v_out[i] = h.v
+    nodes_out[i] = h.nodes
+    leaves_out[i] = h.leaves
+    tests_out[i] = h.tests

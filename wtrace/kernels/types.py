@@ -1,0 +1,57 @@
+"""Structs and constants shared by all wtrace kernels."""
+
+import warp as wp
+
+wp.config.enable_backward = False
+
+#: Entries of the per-ray traversal stack; BVH depth must stay below it.
+STACK_SIZE = wp.constant(64)
+#: "No hit" distance.
+T_FAR = wp.constant(3.0e38)
+#: Triangle id of a miss.
+MISS = wp.constant(-1)
+
+#: Local traversal stacks (node index, entry distance), pushed and popped inline.
+NodeStack = wp.types.vector(length=64, dtype=wp.int32)
+DistStack = wp.types.vector(length=64, dtype=wp.float32)
+
+
+@wp.struct
+class BvhArrays:
+    """Device arrays of one BVH: nodes depth-first, triangles in leaf order."""
+
+    node_lo: wp.array(dtype=wp.vec3)
+    node_hi: wp.array(dtype=wp.vec3)
+    node_first: wp.array(dtype=wp.int32)  # right child (interior) or first slot (leaf)
+    node_count: wp.array(dtype=wp.int32)  # 0 for interior nodes
+    tri_a: wp.array(dtype=wp.vec3)  # vertices per leaf slot
+    tri_b: wp.array(dtype=wp.vec3)
+    tri_c: wp.array(dtype=wp.vec3)
+    prim_id: wp.array(dtype=wp.int32)  # original triangle id per leaf slot
+
+
+@wp.struct
+class Ray:
+    """A ray with what the slab and watertight tests precompute."""
+
+    org: wp.vec3
+    dir: wp.vec3
+    inv_dir: wp.vec3
+    shear: wp.vec3  # Sx, Sy, Sz of the watertight test
+    kx: int
+    ky: int
+    kz: int
+    valid: int  # 0 for non-finite or zero directions: such a ray misses
+
+
+@wp.struct
+class Hit:
+    """Closest (or any) hit and the work it took."""
+
+    t: float
+    u: float
+    v: float
+    slot: int  # leaf slot of the hit triangle, -1 on miss
+    nodes: int  # interior nodes visited
+    leaves: int  # leaves visited
+    tests: int  # ray/triangle tests

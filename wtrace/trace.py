@@ -1,0 +1,129 @@
+"""``trace``: closest-hit or any-hit queries of a batch of rays against a ``Bvh``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from .bvh import Bvh
+from .device import bvh_arrays
+from .kernels.traverse import trace_kernel
+
+
+@dataclass
+class Hits:
+    """Per-ray results of :func:`trace`; all arrays have shape (N,).
+
+    Attributes
+    ----------
+    t : float32, hit distance in units of the direction's length; ``inf`` on a miss.
+    triangle : int32, original triangle id; -1 on a miss.
+    u, v : float32, barycentric weights of the triangle's 2nd and 3rd vertices.
+    nodes, leaves, tests : int32, interior nodes visited, leaves visited, ray/triangle tests.
+    """
+
+    t: np.ndarray
+    triangle: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    nodes: np.ndarray
+    leaves: np.ndarray
+    tests: np.ndarray
+
+    @property
+    def hit(self) -> np.ndarray:
+        """(N,) bool, True where the ray hit a triangle."""
+        return self.triangle >= 0
+
+    @property
+    def steps(self) -> np.ndarray:
+        """(N,) int32 traversal steps: interior nodes + leaves + triangle tests."""
+        return self.nodes + self.leaves + self.tests
+
+
+def as_rays(origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Check and convert ray arrays to contiguous float32 (N, 3); ``ValueError`` names the bad argument."""
+    out = []
+    for name, a in (("origins", origins), ("directions", directions)):
+        a = np.asarray(a)
+        if a.ndim != 2 or a.shape[1] != 3:
+            raise ValueError(f"{name} must have shape (N, 3), got {a.shape}")
+        if not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
+            raise ValueError(f"{name} must be a float array, got dtype {a.dtype}")
+        out.append(np.ascontiguousarray(a, np.float32))
+    if out[0].shape != out[1].shape:
+        raise ValueError(f"origins {out[0].shape} and directions {out[1].shape} differ in shape")
+    return out[0], out[1]
+
+
+def _interval(value, n: int, name: str, default: float) -> np.ndarray:
+    if value is None:
+        return np.full(n, default, np.float32)
+    a = np.asarray(value, dtype=np.float64)
+    if a.ndim == 0:
+        a = np.full(n, float(a))
+    if a.shape != (n,):
+        raise ValueError(f"{name} must be a scalar or have shape ({n},), got {a.shape}")
+    if np.any(np.isnan(a)):
+        raise ValueError(f"{name} contains NaN")
+    return np.minimum(a, 3.0e38).astype(np.float32)
+
+
+def trace(
+    bvh: Bvh,
+    origins: np.ndarray,
+    directions: np.ndarray,
+    tmax: float | np.ndarray | None = None,
+    any_hit: bool = False,
+    *,
+    tmin: float | np.ndarray | None = None,
+    pet: bool = True,
+    device: str = "cpu",
+) -> Hits:
+    """Trace rays against ``bvh``.
+
+    Parameters
+    ----------
+    bvh : Bvh
+    origins, directions : (N, 3) float arrays
+        Directions need not be unit length; ``t`` is in their units.  A ray
+        with a non-finite component or a zero direction misses.
+    tmax, tmin : float or (N,) array, optional
+        Hits count for ``tmin < t <= tmax`` (defaults 0 and infinity).
+    any_hit : bool
+        Stop at the first triangle found in the interval (occlusion query);
+        ``t``/``triangle`` are then that triangle's, not necessarily the closest.
+    pet : bool
+        Cull boxes beyond the current closest hit (results are identical).
+    device : str
+        Warp device; the kernels run unchanged on "cuda" where one exists.
+    """
+    if not isinstance(bvh, Bvh):
+        raise ValueError(f"bvh must be a wtrace.Bvh, got {type(bvh).__name__}")
+    o, d = as_rays(origins, directions)
+    n = len(o)
+    t0 = _interval(tmin, n, "tmin", 0.0)
+    t1 = _interval(tmax, n, "tmax", 3.0e38)
+    arrays = bvh_arrays(bvh, device)
+    outs = [wp.empty(n, dtype=dt, device=device) for dt in (float, wp.int32, float, float, wp.int32, wp.int32, wp.int32)]
+    if n:
+        wp.launch(
+            trace_kernel,
+            dim=n,
+            inputs=[
+                arrays,
+                wp.array(o, dtype=wp.vec3, device=device),
+                wp.array(d, dtype=wp.vec3, device=device),
+                wp.array(t0, dtype=float, device=device),
+                wp.array(t1, dtype=float, device=device),
+                int(pet),
+                int(any_hit),
+            ],
+            outputs=outs,
+            device=device,
+        )
+    t, tri, u, v, nodes, leaves, tests = (a.numpy() for a in outs)
+    t = np.where(tri >= 0, t, np.inf).astype(np.float32)
+    return Hits(t=t, triangle=tri, u=u, v=v, nodes=nodes, leaves=leaves, tests=tests)
