@@ -36,3 +36,14 @@ def slot_of_triangle(bvh: Bvh) -> np.ndarray:
     slots = np.full(bvh.triangle_count, -1, np.int32)
     slots[bvh.prim_idx] = np.arange(len(bvh.prim_idx), dtype=np.int32)
     return slots
+
+
+def scene_bvh(scene) -> Bvh:
+    """The BVH of a ``Scene``, built on first use and kept on the scene."""
+    from .bvh import build_bvh
+
+    bvh = getattr(scene, "_bvh", None)
+    if bvh is None:
+        bvh = build_bvh(scene.vertices, scene.faces)
+        object.__setattr__(scene, "_bvh", bvh)
+    return bvh

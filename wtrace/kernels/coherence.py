@@ -1,0 +1,58 @@
+"""The coherence strand kernel: each thread traces a run of consecutive rays.
+
+Thread ``s`` owns rays ``[s * strand, (s + 1) * strand)`` of the traversal
+order and keeps the previous ray's closest triangle in a register: it is the
+coherence test (same triangle as the ray before?) and, with ``seed``, the
+first triangle tested for the next ray.
+"""
+
+import warp as wp
+
+from .intersect import make_ray
+from .traverse import traverse
+from .types import MISS, BvhArrays
+
+wp.config.enable_backward = False
+
+
+@wp.kernel
+def coherence_kernel(
+    # In:
+    bvh: BvhArrays,
+    origins: wp.array(dtype=wp.vec3),  # rays in traversal order
+    directions: wp.array(dtype=wp.vec3),
+    strand: int,
+    pet: int,
+    seed: int,
+    strand_offset: int,  # first strand of this launch (slices run from Python threads)
+    # Out (indexed by position in the traversal order):
+    prim_out: wp.array(dtype=wp.int32),
+    same_out: wp.array(dtype=wp.int32),
+    nodes_out: wp.array(dtype=wp.int32),
+    leaves_out: wp.array(dtype=wp.int32),
+    tests_out: wp.array(dtype=wp.int32),
+):
+    s = wp.tid() + strand_offset
+    n = origins.shape[0]
+    begin = s * strand
+    end = wp.min(begin + strand, n)
+    prev_slot = int(MISS)
+    prev_prim = int(MISS)
+    for k in range(begin, end):
+        seed_slot = int(MISS)
+        if seed != 0:
+            seed_slot = prev_slot
+        h = traverse(bvh, make_ray(origins[k], directions[k]), 0.0, 3.0e38, seed_slot, pet, 0)
+        prim = int(MISS)
+        if h.slot >= 0:
+            prim = bvh.prim_id[h.slot]
+        same = int(0)
+        if k > begin and prim == prev_prim:
+            same = 1
+        prim_out[k] = prim
+        same_out[k] = same
+        nodes_out[k] = h.nodes
+        leaves_out[k] = h.leaves
+        tests_out[k] = h.tests
+        prev_slot = h.slot
+        prev_prim = prim

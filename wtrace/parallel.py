@@ -1,0 +1,46 @@
+"""Run a strand kernel on several cores.
+
+Warp runs a CPU launch on one thread, in thread-id order.  Independent
+slices of strands launched from Python threads run concurrently (Warp
+releases the GIL) and give bit-identical results.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import warp as wp
+
+
+def resolve_threads(threads: int | None) -> int:
+    """``None`` means every core; otherwise an int >= 1."""
+    if threads is None:
+        return max(1, os.cpu_count() or 1)
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ValueError(f"threads must be a positive int or None, got {threads!r}")
+    return threads
+
+
+def launch_strands(kernel, n_strands: int, inputs: list, outputs: list, threads: int, device: str = "cpu") -> None:
+    """Launch ``kernel`` over ``n_strands`` strands split into ``threads`` slices.
+
+    ``inputs`` must end where the kernel expects ``strand_offset``: the offset
+    of each slice is appended to ``inputs``.
+    """
+    if n_strands <= 0:
+        return
+    slices = min(threads, n_strands) if str(device).startswith("cpu") else 1
+    bounds = [n_strands * i // slices for i in range(slices + 1)]
+
+    def run(i: int) -> None:
+        lo, hi = bounds[i], bounds[i + 1]
+        if hi > lo:
+            wp.launch(kernel, dim=hi - lo, inputs=inputs + [lo], outputs=outputs, device=device)
+
+    if slices == 1:
+        run(0)
+        return
+    wp.load_module(kernel.module, device=device)  # compile before threads start
+    with ThreadPoolExecutor(max_workers=slices) as pool:
+        list(pool.map(run, range(slices)))

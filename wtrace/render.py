@@ -1,0 +1,265 @@
+"""``render``: Whitted ray tracing of a scene with the PET / seed / OCC / SET switches."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import warp as wp
+
+from .device import bvh_arrays, scene_bvh
+from .kernels import render as rk
+from .orders import pixel_order
+from .parallel import launch_strands, resolve_threads
+
+#: Switch names accepted in ``optimizations``.
+OPTIMIZATIONS = ("pet", "seed", "occ", "set")
+_KINDS = {"diffuse": 0, "mirror": 1, "glass": 2}
+
+
+def parse_optimizations(optimizations: str | set | list | tuple) -> frozenset[str]:
+    """``"all"``, ``"none"`` or a comma list such as ``"pet,occ"`` -> set of switch names."""
+    if isinstance(optimizations, str):
+        text = optimizations.strip().lower()
+        if text == "all":
+            return frozenset(OPTIMIZATIONS)
+        if text in ("none", ""):
+            return frozenset()
+        names = [p.strip() for p in text.replace("+", ",").split(",") if p.strip()]
+    else:
+        names = [str(p).strip().lower() for p in optimizations]
+    unknown = sorted(set(names) - set(OPTIMIZATIONS))
+    if unknown:
+        raise ValueError(f"unknown optimization(s) {unknown}; valid: all, none, or a combination of {', '.join(OPTIMIZATIONS)}")
+    return frozenset(names)
+
+
+def format_optimizations(opts: frozenset[str]) -> str:
+    """Canonical name: "none", "all", or e.g. "pet+seed"."""
+    if not opts:
+        return "none"
+    if opts == frozenset(OPTIMIZATIONS):
+        return "all"
+    return "+".join(o for o in OPTIMIZATIONS if o in opts)
+
+
+@dataclass
+class RenderResult:
+    """A rendered image and the work each ray kind took, per pixel.
+
+    Attributes
+    ----------
+    image : (H, W, 3) float32 linear radiance.
+    triangle : (H, W) int32 primary hit triangle, -1 on a miss.
+    primary, shadow, secondary : (H, W, 3) int32 nodes, leaves, triangle tests per ray kind.
+    shadow_rays, secondary_rays : (H, W) int32 rays of that kind per pixel.
+    occ_hits : (H, W) int32 shadow rays answered by the occlusion cache.
+    seconds : wall time of the render kernel.
+    """
+
+    scene: str
+    order: str
+    optimizations: str
+    width: int
+    height: int
+    image: np.ndarray
+    triangle: np.ndarray
+    primary: np.ndarray
+    shadow: np.ndarray
+    secondary: np.ndarray
+    shadow_rays: np.ndarray
+    secondary_rays: np.ndarray
+    occ_hits: np.ndarray
+    seconds: float
+    threads: int = 1
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def primary_steps(self) -> np.ndarray:
+        """(H, W) int32 nodes + leaves + tests of the primary ray."""
+        return self.primary.sum(axis=2)
+
+    @property
+    def shadow_steps(self) -> np.ndarray:
+        return self.shadow.sum(axis=2)
+
+    @property
+    def secondary_steps(self) -> np.ndarray:
+        return self.secondary.sum(axis=2)
+
+    @property
+    def total_steps(self) -> np.ndarray:
+        return self.primary_steps + self.shadow_steps + self.secondary_steps
+
+
+def _stats(r: RenderResult) -> dict:
+    pixels = r.width * r.height
+    rays = {"primary": pixels, "shadow": int(r.shadow_rays.sum()), "secondary": int(r.secondary_rays.sum())}
+    out: dict = {"seconds": r.seconds, "threads": r.threads}
+    for kind, counters in (("primary", r.primary), ("shadow", r.shadow), ("secondary", r.secondary)):
+        totals = counters.reshape(-1, 3).sum(axis=0)
+        out[f"{kind}_rays"] = rays[kind]
+        for name, value in zip(("nodes", "leaves", "tests"), totals):
+            out[f"{kind}_{name}"] = int(value)
+        out[f"{kind}_steps"] = int(totals.sum())
+    out["rays"] = sum(rays.values())
+    out["occ_hits"] = int(r.occ_hits.sum())
+    out["occ_hit_rate"] = out["occ_hits"] / rays["shadow"] if rays["shadow"] else 0.0
+    out["mrays_per_s"] = out["rays"] / r.seconds / 1e6 if r.seconds > 0 else float("nan")
+    return out
+
+
+def _scene_structs(scene, bvh, device: str):
+    mats = rk.Materials()
+    mats.kind = wp.array(np.array([_KINDS[m.kind] for m in scene.materials], np.int32), dtype=wp.int32, device=device)
+    mats.color = wp.array(np.array([m.color for m in scene.materials], np.float32), dtype=wp.vec3, device=device)
+    mats.params = wp.array(
+        np.array([[m.specular, m.shininess, m.reflectivity, m.ior] for m in scene.materials], np.float32),
+        dtype=wp.vec4,
+        device=device,
+    )
+    mats.slot_material = wp.array(np.asarray(scene.material_ids, np.int32)[bvh.prim_idx], dtype=wp.int32, device=device)
+    lights = rk.Lights()
+    pos = np.array([l.position for l in scene.lights], np.float32).reshape(-1, 3)
+    inten = np.array([l.intensity for l in scene.lights], np.float32).reshape(-1, 3)
+    lights.position = wp.array(pos, dtype=wp.vec3, device=device)
+    lights.intensity = wp.array(inten, dtype=wp.vec3, device=device)
+    return mats, lights
+
+
+def render(
+    scene,
+    width: int = 256,
+    height: int = 256,
+    order: str = "hilbert",
+    optimizations: str = "all",
+    max_depth: int = 4,
+    strand: int | None = None,
+    threads: int | None = None,
+    *,
+    camera=None,
+    tile: int = 8,
+    background: tuple[float, float, float] = (0.05, 0.06, 0.08),
+    ambient: float = 0.08,
+    device: str = "cpu",
+) -> RenderResult:
+    """Render ``scene`` with Whitted ray tracing.
+
+    Parameters
+    ----------
+    scene : Scene or str
+    width, height : int
+        Image size, 1..16384.
+    order : str
+        Pixel traversal order (:data:`wtrace.ORDERS`); strands follow it.
+    optimizations : str
+        "all", "none" or a combination of "pet", "seed", "occ", "set".  No
+        combination changes a pixel, only the traversal counters and time.
+    max_depth : int
+        Bounces of reflection/refraction, 0..8.
+    strand : int, optional
+        Pixels per Warp thread; default splits the image into one strand per
+        thread.  Seed and occluder state is carried along each strand.
+    threads : int or None
+        CPU threads (None: all cores).
+    """
+    from .scene import load_scene
+
+    if isinstance(scene, (str, bytes)) or hasattr(scene, "__fspath__"):
+        scene = load_scene(scene)
+    opts = parse_optimizations(optimizations)
+    if isinstance(max_depth, bool) or not isinstance(max_depth, (int, np.integer)) or not 0 <= max_depth <= 8:
+        raise ValueError(f"max_depth must be an int in 0..8, got {max_depth!r}")
+    if len(scene.lights) > 8:
+        raise ValueError(f"at most 8 lights are supported, scene has {len(scene.lights)}")
+    threads = resolve_threads(threads)
+    xy = pixel_order(order, width, height, tile=tile)
+    n = width * height
+    if strand is None:
+        strand = -(-n // threads)
+    if isinstance(strand, bool) or not isinstance(strand, (int, np.integer)) or strand < 1:
+        raise ValueError(f"strand must be a positive int or None, got {strand!r}")
+    strand = min(int(strand), n)
+    cam = camera if camera is not None else scene.camera
+    origins, directions = cam.rays(width, height)
+    flat = (xy[:, 1].astype(np.int64) * width + xy[:, 0]).astype(np.int32)
+    bvh = scene_bvh(scene)
+    mats, lights = _scene_structs(scene, bvh, device)
+    lo, hi = scene.bounds
+    sw = rk.Switches()
+    sw.pet = int("pet" in opts)
+    sw.seed = int("seed" in opts)
+    sw.occ = int("occ" in opts)
+    sw.set = int("set" in opts)
+    sw.max_depth = int(max_depth)
+    sw.eps = float(1e-4 * max(np.linalg.norm(np.asarray(hi, np.float64) - lo), 1e-6))
+    sw.ambient = float(ambient)
+    sw.background = wp.vec3(*background)
+
+    outs = [
+        wp.zeros(n, dtype=wp.vec3, device=device),
+        wp.zeros(n, dtype=wp.int32, device=device),
+        wp.zeros(n, dtype=wp.vec3i, device=device),
+        wp.zeros(n, dtype=wp.vec4i, device=device),
+        wp.zeros(n, dtype=wp.vec4i, device=device),
+        wp.zeros(n, dtype=wp.int32, device=device),
+    ]
+    inputs = [
+        bvh_arrays(bvh, device),
+        mats,
+        lights,
+        sw,
+        wp.array(origins[flat], dtype=wp.vec3, device=device),
+        wp.array(directions[flat], dtype=wp.vec3, device=device),
+        wp.array(flat, dtype=wp.int32, device=device),
+        strand,
+    ]
+    wp.load_module(rk.render_kernel.module, device=device)
+    start = time.perf_counter()
+    launch_strands(rk.render_kernel, -(-n // strand), inputs, outs, threads, device)
+    wp.synchronize_device(device)
+    seconds = time.perf_counter() - start
+    image, tri, prim, shadow, secondary, occ = (a.numpy() for a in outs)
+    shape = (height, width)
+    result = RenderResult(
+        scene=scene.name,
+        order=order,
+        optimizations=format_optimizations(opts),
+        width=width,
+        height=height,
+        image=image.reshape(*shape, 3),
+        triangle=tri.reshape(shape),
+        primary=prim.reshape(*shape, 3),
+        shadow=shadow[:, :3].reshape(*shape, 3),
+        secondary=secondary[:, :3].reshape(*shape, 3),
+        shadow_rays=shadow[:, 3].reshape(shape),
+        secondary_rays=secondary[:, 3].reshape(shape),
+        occ_hits=occ.reshape(shape),
+        seconds=seconds,
+        threads=threads,
+    )
+    result.stats = _stats(result)
+    return result
+
+
+def optics(d: np.ndarray, n: np.ndarray, eta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The kernels' reflection and refraction for (M, 3) unit ``d``, ``n`` (n against d), (M,) ``eta``.
+
+    Returns reflected (M, 3), refracted (M, 3) and a (M,) bool that is True
+    on total internal reflection.  Used by tests against hand-computed optics.
+    """
+    d = np.ascontiguousarray(d, np.float32).reshape(-1, 3)
+    n = np.ascontiguousarray(n, np.float32).reshape(-1, 3)
+    eta = np.ascontiguousarray(eta, np.float32).reshape(-1)
+    refl = wp.zeros(len(d), dtype=wp.vec3, device="cpu")
+    refr = wp.zeros(len(d), dtype=wp.vec4, device="cpu")
+    wp.launch(
+        rk.optics_kernel,
+        dim=len(d),
+        inputs=[wp.array(d, dtype=wp.vec3), wp.array(n, dtype=wp.vec3), wp.array(eta, dtype=float)],
+        outputs=[refl, refr],
+        device="cpu",
+    )
+    r = refr.numpy()
+    return refl.numpy(), r[:, :3], r[:, 3] == 0.0
