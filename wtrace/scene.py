@@ -13,12 +13,16 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the tomli backport
+    import tomli as tomllib  # type: ignore[no-redef]
 
 from .camera import Camera
 
@@ -109,6 +113,10 @@ class Scene:
         Number of triangles read from the mesh file.
     path : Path or None
         The descriptor (or bare mesh) the scene was loaded from.
+    description : str
+        The descriptor's one-line description.
+    default_material : int
+        Index of the descriptor's ``default_material``.
     """
 
     name: str
@@ -122,7 +130,6 @@ class Scene:
     path: Path | None = None
     description: str = ""
     default_material: int = 0
-    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def triangle_count(self) -> int:
@@ -174,7 +181,8 @@ def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     -------
     vertices : ndarray, shape (V, 3), float32
     faces : ndarray, shape (F, 3), int32
-        Degenerate (zero-area) and duplicate faces are kept.
+        In file order; degenerate (zero-area) and duplicate faces are kept.
+        (Polygons with more than 3 vertices are triangulated by trimesh.)
 
     Raises
     ------
@@ -303,9 +311,6 @@ def icosphere(subdivisions: int = 2) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ---------------------------------------------------------------- descriptor
-_MESH_SUFFIXES = {".ply", ".obj", ".stl", ".off", ".glb", ".gltf", ".dae", ".3mf"}
-
-
 def load_scene(name_or_path: str | Path) -> Scene:
     """Load a bundled scene, a ``.toml`` descriptor or a bare mesh file.
 

@@ -1,0 +1,384 @@
+"""Reference ray tracers and comparison helpers for the wtrace tests.
+
+Nothing here uses wtrace's own tracer: ``brute_force`` is a float64
+Möller–Trumbore test of every ray against every triangle (numpy), and
+``embree_closest`` / ``embree_occluded`` wrap Intel Embree through embreex.
+
+``assert_hits_match`` compares our hits with a reference under the tie rule:
+ids must agree, except where our (different) triangle is, in float64, hit at
+the same distance as the reference's within a relative tolerance (two
+triangles tie: a shared edge or vertex, coplanar overlapping triangles).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+SCENE_DIR = REPO / "scenes"
+SCENE_NAMES = ("bunny", "conference", "sibenik", "office", "sponza")
+
+
+# --------------------------------------------------------------------- meshes
+def load_ply(name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (V, 3) float32 and faces (F, 3) int32 of ``scenes/<name>.ply`` in file order."""
+    import trimesh
+
+    m = trimesh.load(SCENE_DIR / f"{name}.ply", process=False, validate=False, maintain_order=True)
+    return (
+        np.ascontiguousarray(np.asarray(m.vertices), np.float32),
+        np.ascontiguousarray(np.asarray(m.faces), np.int32),
+    )
+
+
+def pinhole_rays(lo, hi, width: int, height: int, fov: float = 50.0):
+    """Camera-like rays: a pinhole outside the bounds [lo, hi] looking at their centre."""
+    lo = np.asarray(lo, np.float64)
+    hi = np.asarray(hi, np.float64)
+    centre = 0.5 * (lo + hi)
+    size = float(np.linalg.norm(hi - lo)) or 1.0
+    eye = centre + size * np.array([0.35, 0.25, 0.9])
+    fwd = centre - eye
+    fwd /= np.linalg.norm(fwd)
+    right = np.cross(fwd, [0.0, 1.0, 0.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, fwd)
+    th = np.tan(np.radians(fov) / 2)
+    ys, xs = np.divmod(np.arange(width * height), width)
+    u = ((xs + 0.5) / width * 2 - 1) * th * width / height
+    v = (1 - (ys + 0.5) / height * 2) * th
+    d = fwd + u[:, None] * right + v[:, None] * up
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o = np.broadcast_to(eye, d.shape)
+    return np.ascontiguousarray(o, np.float32), np.ascontiguousarray(d, np.float32)
+
+
+def scene_with_camera(name: str, width: int, height: int):
+    """(vertices, faces, origins, directions) of a bundled scene and its camera's rays.
+
+    Uses ``wtrace.load_scene`` when it exists and loads the scene; otherwise
+    the bare PLY and a pinhole framing its bounds.
+    """
+    try:
+        from wtrace import load_scene
+
+        sc = load_scene(name)
+        o, d = sc.camera.rays(width, height)
+        return sc.vertices, sc.faces, np.asarray(o, np.float32), np.asarray(d, np.float32)
+    except Exception:  # loader absent or broken: fall back to the raw mesh
+        v, f = load_ply(name)
+        used = v[f.reshape(-1)]
+        o, d = pinhole_rays(used.min(0), used.max(0), width, height)
+        return v, f, o, d
+
+
+def triangle_areas(vertices, faces) -> np.ndarray:
+    v = np.asarray(vertices, np.float64)
+    a, b, c = (v[faces[:, k]] for k in range(3))
+    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+
+
+def random_rays(vertices, faces, n: int, rng: np.random.Generator):
+    """A mix of rays: from inside the bounds in random directions, and from
+    outside aimed at random surface points, vertices and edge midpoints."""
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces)
+    used = v[f.reshape(-1)]
+    lo, hi = used.min(0), used.max(0)
+    ext = np.maximum(hi - lo, 1e-6 * max(float(np.max(hi - lo)), 1.0))
+    size = float(np.linalg.norm(ext))
+    n1 = n // 2
+    n2 = n - n1
+    # 1) origins inside (slightly enlarged) bounds, isotropic directions.
+    o1 = lo - 0.05 * ext + rng.random((n1, 3)) * 1.1 * ext
+    d1 = rng.normal(size=(n1, 3))
+    # 2) origins on a sphere around the mesh aimed at surface points.
+    tri = rng.integers(0, len(f), n2)
+    a, b, c = (v[f[tri, k]] for k in range(3))
+    kind = rng.integers(0, 3, n2)
+    r1, r2 = rng.random(n2), rng.random(n2)
+    s = np.sqrt(r1)
+    bary = np.stack([1 - s, s * (1 - r2), s * r2], 1)  # uniform interior point
+    bary[kind == 1] = [0.5, 0.5, 0.0]  # edge midpoint
+    bary[kind == 2] = [1.0, 0.0, 0.0]  # vertex
+    target = bary[:, :1] * a + bary[:, 1:2] * b + bary[:, 2:] * c
+    dirs = rng.normal(size=(n2, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    o2 = 0.5 * (lo + hi) + dirs * size
+    d2 = target - o2
+    o = np.concatenate([o1, o2]).astype(np.float32)
+    d = np.concatenate([d1, d2]).astype(np.float32)
+    return o, d
+
+
+# ---------------------------------------------------------------- brute force
+def _mt(o, d, a, e1, e2):
+    """Möller–Trumbore for rays (R,3) x triangles (T,3) in float64: t, u, v (R, T), nan where parallel."""
+    p = np.cross(d[:, None, :], e2[None, :, :])  # (R, T, 3)
+    det = np.einsum("rtk,tk->rt", p, e1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / det
+        s = o[:, None, :] - a[None, :, :]
+        u = np.einsum("rtk,rtk->rt", s, p) * inv
+        q = np.cross(s, e1[None, :, :])
+        v = np.einsum("rk,rtk->rt", d, q) * inv
+        t = np.einsum("rtk,tk->rt", q, e2) * inv
+    t = np.where(det == 0, np.nan, t)
+    return t, u, v
+
+
+def brute_force(vertices, faces, origins, dirs, tmin=0.0, tmax=np.inf, chunk=None):
+    """Closest hit of every ray in float64: (t (R,), id (R,)), inf / -1 on miss.
+
+    Hits count for ``tmin < t <= tmax`` with barycentrics in [0, 1]
+    (edges inclusive); zero-area triangles are never hit; ties in ``t`` go
+    to the lower triangle id.
+    """
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    o = np.asarray(origins, np.float64)
+    d = np.asarray(dirs, np.float64)
+    r = len(o)
+    tmin = np.broadcast_to(np.asarray(tmin, np.float64), (r,))
+    tmax = np.broadcast_to(np.asarray(tmax, np.float64), (r,))
+    keep = np.flatnonzero(triangle_areas(v, f) > 0)
+    a, b, c = v[f[keep, 0]], v[f[keep, 1]], v[f[keep, 2]]
+    e1, e2 = b - a, c - a
+    best_t = np.full(r, np.inf)
+    best_id = np.full(r, -1, np.int64)
+    if chunk is None:
+        chunk = max(1, 2_000_000 // max(len(keep), 1))
+    for s in range(0, r, chunk):
+        sl = slice(s, s + chunk)
+        t, uu, vv = _mt(o[sl], d[sl], a, e1, e2)
+        ok = (uu >= 0) & (vv >= 0) & (uu + vv <= 1) & (t > tmin[sl, None]) & (t <= tmax[sl, None])
+        t = np.where(ok, t, np.inf)
+        j = np.argmin(t, axis=1)  # first minimum: lowest id among exact ties
+        tt = t[np.arange(len(j)), j]
+        best_t[sl] = tt
+        best_id[sl] = np.where(np.isfinite(tt), keep[j], -1)
+    return best_t, best_id
+
+
+def brute_force_occluded(vertices, faces, origins, dirs, tmin=0.0, tmax=np.inf) -> np.ndarray:
+    """(R,) bool: some triangle is hit with ``tmin < t <= tmax`` (float64)."""
+    t, _ = brute_force(vertices, faces, origins, dirs, tmin, tmax)
+    return np.isfinite(t)
+
+
+def ray_triangle_t(vertices, faces, origins, dirs, ids, bary_tol=0.0):
+    """Float64 hit distance of each ray with its own triangle ``ids[i]``.
+
+    Returns (t, inside): ``t`` is the distance to the triangle's plane (nan if
+    parallel or ``id < 0``), ``inside`` whether the hit point's barycentrics
+    are >= ``-bary_tol``.
+    """
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    ids = np.asarray(ids, np.int64)
+    good = ids >= 0
+    idx = np.where(good, ids, 0)
+    a, b, c = v[f[idx, 0]], v[f[idx, 1]], v[f[idx, 2]]
+    o = np.asarray(origins, np.float64)
+    d = np.asarray(dirs, np.float64)
+    e1, e2 = b - a, c - a
+    p = np.cross(d, e2)
+    det = np.einsum("ik,ik->i", p, e1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / det
+        s = o - a
+        u = np.einsum("ik,ik->i", s, p) * inv
+        q = np.cross(s, e1)
+        w = np.einsum("ik,ik->i", d, q) * inv
+        t = np.einsum("ik,ik->i", q, e2) * inv
+    t = np.where(good & (det != 0), t, np.nan)
+    inside = (u >= -bary_tol) & (w >= -bary_tol) & (1 - u - w >= -bary_tol) & np.isfinite(t)
+    return t, inside
+
+
+# --------------------------------------------------------------------- embree
+def _embree_scene(vertices, faces):
+    from embreex import rtcore_scene as rtcs
+    from embreex.mesh_construction import TriangleMesh
+
+    s = rtcs.EmbreeScene(robust=True)
+    v = np.asarray(vertices, np.float32)
+    TriangleMesh(s, np.ascontiguousarray(v[np.asarray(faces)], np.float32))
+    return s
+
+
+class Embree:
+    """An Embree scene over one mesh (built once, queried many times)."""
+
+    def __init__(self, vertices, faces):
+        self.vertices = np.asarray(vertices, np.float32)
+        self.faces = np.asarray(faces)
+        self.scene = _embree_scene(self.vertices, self.faces)
+
+    def closest(self, o, d):
+        """(t, id, u, v): inf / -1 on a miss (Embree's closest hit, tnear = 0)."""
+        o = np.ascontiguousarray(o, np.float32)
+        d = np.ascontiguousarray(d, np.float32)
+        r = self.scene.run(o, d, output=True)
+        ids = np.asarray(r["primID"], np.int64)
+        t = np.where(ids >= 0, np.asarray(r["tfar"], np.float64), np.inf)
+        return t, ids, np.asarray(r["u"]), np.asarray(r["v"])
+
+    def occluded(self, o, d, tmax) -> np.ndarray:
+        """(R,) bool: Embree finds a hit with 0 <= t <= tmax."""
+        o = np.ascontiguousarray(o, np.float32)
+        d = np.ascontiguousarray(d, np.float32)
+        tmax = np.broadcast_to(np.asarray(tmax, np.float64), (len(o),))
+        dists = np.ascontiguousarray(np.minimum(tmax, 1e37), np.float32)  # embreex writes into it
+        return np.asarray(self.scene.run(o, d, dists=dists.copy(), query="OCCLUDED")) >= 0
+
+
+def embree_closest(vertices, faces, o, d):
+    """(t, id) of Embree's closest hit; inf / -1 on a miss."""
+    t, ids, _, _ = Embree(vertices, faces).closest(o, d)
+    return t, ids
+
+
+def embree_occluded(vertices, faces, o, d, tmax) -> np.ndarray:
+    """(R,) bool occlusion by Embree within ``tmax``."""
+    return Embree(vertices, faces).occluded(o, d, tmax)
+
+
+# ----------------------------------------------------------------- comparison
+def _pos_scale(origins, dirs, t) -> np.ndarray:
+    """World-space magnitude a float32 hit point is precise relative to: |o|_inf + t |d|."""
+    o = np.asarray(origins, np.float64).reshape(-1, 3)
+    tt = np.where(np.isfinite(t), t, 0.0)
+    return np.abs(o).max(1) + np.abs(tt) * _norms(dirs)
+
+
+def _perpendiculars(d):
+    d = np.asarray(d, np.float64)
+    n = d / _norms(d)[:, None]
+    helper = np.where((np.abs(n[:, 0]) < 0.9)[:, None], [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    e1 = np.cross(n, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(n, e1)
+    return e1, e2
+
+
+def perturbed_outcomes(vertices, faces, origins, dirs, offsets, tmin=0.0, tmax=np.inf):
+    """Float64 closest-hit t of each ray shifted sideways by ``offsets[i]`` in 8 directions: (R, 8)."""
+    o = np.asarray(origins, np.float64).reshape(-1, 3)
+    d = np.asarray(dirs, np.float64).reshape(-1, 3)
+    e1, e2 = _perpendiculars(d)
+    s = np.sqrt(0.5)
+    shifts = [e1, -e1, e2, -e2, s * (e1 + e2), s * (e1 - e2), s * (e2 - e1), -s * (e1 + e2)]
+    po = np.concatenate([o + np.asarray(offsets)[:, None] * e for e in shifts])
+    pd = np.concatenate([d] * 8)
+    rt = np.broadcast_to(np.asarray(tmin, np.float64), (len(o),))
+    rT = np.broadcast_to(np.asarray(tmax, np.float64), (len(o),))
+    t, _ = brute_force(vertices, faces, po, pd, np.tile(rt, 8), np.tile(rT, 8))
+    return t.reshape(8, len(o)).T
+
+
+def assert_hits_match(
+    ours_t,
+    ours_id,
+    ref_t,
+    ref_id,
+    vertices,
+    faces,
+    origins,
+    dirs,
+    *,
+    tmin=0.0,
+    tmax=np.inf,
+    t_rtol: float = 1e-5,
+    tie_rtol: float = 1e-6,
+    bary_tol: float = 1e-6,
+    shift_rtol: float = 2e-6,
+    max_ambiguous_frac: float = 1e-3,
+    what: str = "",
+) -> dict:
+    """Fail unless our closest hits match a reference's.
+
+    * Where ids agree, the hit points agree: ``|t - t_ref| |d| <= t_rtol *
+      (|o|_inf + t_ref |d|)`` (float32 positions are only as precise as the
+      magnitude of the coordinates involved).
+    * Where ids differ it must be a tie: our triangle, intersected with the
+      ray in float64 (barycentrics >= -``bary_tol``), lies within
+      ``tie_rtol`` (relative) of the reference triangle's float64 distance.
+    * Misses agree.  The only exception to these rules (hit vs miss, or a
+      different non-tied triangle) is an *ambiguous* ray: shifting it
+      sideways by ``shift_rtol * (|o|_inf + t |d|)`` (a few float32 ulps)
+      reproduces our outcome in float64, i.e. the ray grazes a silhouette
+      edge or vertex.  At most ``max_ambiguous_frac`` of the rays may be
+      ambiguous; a ray through a hole in a closed surface never is.
+
+    Returns counts: rays, hits, ties (accepted id differences), ambiguous.
+    """
+    ours_t = np.asarray(ours_t, np.float64)
+    ours_id = np.asarray(ours_id, np.int64)
+    ref_t = np.asarray(ref_t, np.float64)
+    ref_id = np.asarray(ref_id, np.int64)
+    origins = np.asarray(origins).reshape(-1, 3)
+    dirs = np.asarray(dirs).reshape(-1, 3)
+    n = len(ours_id)
+    tmin = np.broadcast_to(np.asarray(tmin, np.float64), (n,))
+    tmax = np.broadcast_to(np.asarray(tmax, np.float64), (n,))
+    tag = f"{what}: " if what else ""
+    miss_o, miss_r = ours_id < 0, ref_id < 0
+    assert np.all(np.isinf(ours_t[miss_o])), f"{tag}a miss has finite t"
+    assert np.all(np.isfinite(ours_t[~miss_o])), f"{tag}a hit has non-finite t"
+    dn = _norms(dirs)
+    pos = _pos_scale(origins, dirs, np.where(miss_r, ours_t, ref_t))
+
+    # Same triangle: hit points agree.
+    same = (ours_id == ref_id) & ~miss_o
+    terr = np.abs(ours_t - ref_t) * dn / pos
+    bad = np.flatnonzero(same & ~(terr <= t_rtol))
+    if len(bad):
+        i = bad[:5]
+        raise AssertionError(
+            f"{tag}{len(bad)} rays hit the same triangle at different t; first {i.tolist()}: "
+            f"ours {ours_t[i].tolist()} ref {ref_t[i].tolist()} (error / scale {terr[i].tolist()})"
+        )
+
+    # Different triangles, both hit: a tie?
+    diff = np.flatnonzero((ours_id != ref_id) & ~miss_o & ~miss_r)
+    tie = np.zeros(len(diff), bool)
+    if len(diff):
+        o, d = origins[diff], dirs[diff]
+        t_ours, inside = ray_triangle_t(vertices, faces, o, d, ours_id[diff], bary_tol)
+        t_ref, _ = ray_triangle_t(vertices, faces, o, d, ref_id[diff])
+        sc = pos[diff] / dn[diff]
+        tie = inside & (np.abs(t_ours - t_ref) <= tie_rtol * sc)
+        tie &= np.abs(ours_t[diff] - t_ours) <= t_rtol * sc  # and our t is our triangle's
+    ties = diff[tie]
+
+    # Everything else must be ambiguous.
+    rest = np.union1d(diff[~tie], np.flatnonzero(miss_o != miss_r))
+    ambiguous = np.zeros(len(rest), bool)
+    if len(rest):
+        pt = perturbed_outcomes(
+            vertices, faces, origins[rest], dirs[rest], shift_rtol * pos[rest], tmin[rest], tmax[rest]
+        )
+        ot = ours_t[rest][:, None]
+        tol = (t_rtol * pos[rest] / dn[rest])[:, None]
+        reach = np.where(np.isinf(ot), np.isinf(pt), np.abs(pt - ot) <= tol)
+        ambiguous = reach.any(axis=1)
+        nb = rest[~ambiguous]
+        if len(nb):
+            k = nb[:5]
+            raise AssertionError(
+                f"{tag}{len(nb)} rays disagree with the reference and are not ties or grazing rays; "
+                f"first rays {k.tolist()}: ours id {ours_id[k].tolist()} t {ours_t[k].tolist()}, "
+                f"ref id {ref_id[k].tolist()} t {ref_t[k].tolist()}; origins {origins[k].tolist()} "
+                f"dirs {dirs[k].tolist()}"
+            )
+        assert len(rest) <= max(3, max_ambiguous_frac * n), (
+            f"{tag}{len(rest)} of {n} rays are ambiguous (grazing), more than expected"
+        )
+    return {"rays": n, "hits": int((~miss_o).sum()), "ties": int(len(ties)), "ambiguous": int(len(rest))}
+
+
+def _norms(d) -> np.ndarray:
+    return np.maximum(np.linalg.norm(np.asarray(d, np.float64).reshape(-1, 3), axis=1), 1e-300)

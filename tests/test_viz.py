@@ -1,0 +1,275 @@
+"""Tests for wtrace.gl and wtrace.viz (headless, off-screen; ~10 s)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import wtrace.gl as gl
+from wtrace import viz
+
+IMAGES = Path(__file__).resolve().parent / "images"
+
+_spec = importlib.util.spec_from_file_location("wtrace_make_reference", IMAGES / "make_reference.py")
+ref = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(ref)
+
+VIRIDIS = np.frombuffer(bytes.fromhex(viz._EMBEDDED_CMAPS_HEX["viridis"]), np.uint8).reshape(-1, 3)
+BLUE = np.array(viz.COHERENT_RGB, np.uint8)
+BLACK = np.zeros(3, np.uint8)
+
+
+# --------------------------------------------------------------------------- #
+# gl: probe and headless configuration
+# --------------------------------------------------------------------------- #
+@pytest.fixture
+def fresh_probe(monkeypatch):
+    """Run the probe from scratch; restore the real cached outcome afterwards."""
+    saved = gl._probe_result
+    gl._reset_probe_cache()
+    yield
+    gl._probe_result = saved
+
+
+def test_probe_rendering_passes(fresh_probe) -> None:
+    gl.probe_rendering()
+    assert gl.rendering_available()
+
+
+@pytest.mark.parametrize(
+    "code,signame",
+    [
+        ("import os; os.abort()", "SIGABRT"),
+        ("import ctypes; ctypes.string_at(0)", "SIGSEGV"),
+        ("import sys; sys.exit(3)", "exit status 3"),
+        ("print('no ok marker')", "did not report success"),
+    ],
+)
+def test_probe_failure_raises_not_crashes(fresh_probe, monkeypatch, code: str, signame: str) -> None:
+    monkeypatch.setattr(gl, "_probe_command", lambda: [sys.executable, "-c", code])
+    with pytest.raises(gl.RenderingUnavailable) as exc:
+        gl.probe_rendering()
+    msg = str(exc.value)
+    assert signame in msg
+    assert "libegl1 libgl1-mesa-dri" in msg
+    assert isinstance(exc.value, RuntimeError)
+    # The failure is cached: no re-probe even if the command would now work.
+    monkeypatch.setattr(gl, "_probe_command", lambda: [sys.executable, "-c", "print('PROBE_OK')"])
+    with pytest.raises(gl.RenderingUnavailable):
+        gl.probe_rendering()
+    assert not gl.rendering_available()
+    gl.probe_rendering(force=True)  # force re-probes
+
+
+def test_probe_names_missing_libraries(fresh_probe, monkeypatch) -> None:
+    monkeypatch.setattr(gl, "_probe_command", lambda: [sys.executable, "-c", "import os; os.abort()"])
+    monkeypatch.setattr(gl.ctypes.util, "find_library", lambda name: None)
+    with pytest.raises(gl.RenderingUnavailable, match=r"libEGL\.so, libGL\.so"):
+        gl.probe_rendering()
+
+
+def test_probe_timeout(fresh_probe, monkeypatch) -> None:
+    monkeypatch.setattr(gl, "_probe_command", lambda: [sys.executable, "-c", "import time; time.sleep(30)"])
+    with pytest.raises(gl.RenderingUnavailable, match="did not finish"):
+        gl.probe_rendering(timeout=0.5)
+
+
+def test_viz_raises_when_rendering_unavailable(monkeypatch) -> None:
+    def broken(timeout: float = 60) -> None:
+        raise gl.RenderingUnavailable("no GL here")
+
+    monkeypatch.setattr(gl, "probe_rendering", broken)
+    with pytest.raises(gl.RenderingUnavailable, match="no GL here"):
+        viz.coherence_plot(ref.synthetic_coherence())
+
+
+def test_configure_headless(monkeypatch) -> None:
+    for var in ("DISPLAY", "WAYLAND_DISPLAY", "VTK_DEFAULT_OPENGL_WINDOW", "PYVISTA_OFF_SCREEN"):
+        monkeypatch.delenv(var, raising=False)
+    if sys.platform in ("darwin", "win32"):
+        pytest.skip("always has a display")
+    assert not gl.has_display()
+    assert gl.configure_headless()
+    import os
+
+    assert os.environ["VTK_DEFAULT_OPENGL_WINDOW"] == "vtkEGLRenderWindow"
+    assert os.environ["PYVISTA_OFF_SCREEN"] == "true"
+    monkeypatch.delenv("VTK_DEFAULT_OPENGL_WINDOW")
+    monkeypatch.setenv("DISPLAY", ":0")
+    assert gl.has_display()
+    assert not gl.configure_headless()
+    assert "VTK_DEFAULT_OPENGL_WINDOW" not in os.environ
+
+
+# --------------------------------------------------------------------------- #
+# viz: array helpers (no rendering)
+# --------------------------------------------------------------------------- #
+def test_to_rgb_uint8() -> None:
+    img = np.array([[[0.0, 0.5, 1.0], [2.0, -1.0, np.nan]]], np.float32)
+    out = viz.to_rgb_uint8(img)
+    assert out.dtype == np.uint8 and out.shape == (1, 2, 3)
+    assert out.tolist() == [[[0, round(255 * 0.5 ** (1 / 2.2)), 255], [255, 0, 0]]]
+
+
+def test_image_data_layout() -> None:
+    v = np.arange(6).reshape(2, 3)  # row 0 = top
+    grid = viz.image_data(v)
+    assert tuple(grid.dimensions) == (4, 3, 1)
+    assert grid.n_cells == 6
+    # VTK cell 0 is bottom-left = map row 1 (bottom), column 0.
+    assert grid.cell_data["values"].tolist() == [3, 4, 5, 0, 1, 2]
+
+
+def test_steps_array_kinds() -> None:
+    coh, ren = ref.synthetic_coherence(), ref.synthetic_render()
+    np.testing.assert_array_equal(viz.steps_array(coh, "primary"), coh.steps)
+    np.testing.assert_array_equal(
+        viz.steps_array(ren, "total"), ren.primary_steps + ren.shadow_steps + ren.secondary_steps
+    )
+    with pytest.raises(ValueError, match="shadow_steps"):
+        viz.steps_array(coh, "shadow")
+    with pytest.raises(ValueError, match="valid kinds"):
+        viz.steps_array(coh, "tertiary")
+
+
+# --------------------------------------------------------------------------- #
+# viz: rendered PNGs
+# --------------------------------------------------------------------------- #
+@pytest.fixture(scope="module")
+def rendering() -> None:
+    try:
+        gl.probe_rendering()
+    except gl.RenderingUnavailable as exc:  # test_probe_rendering_passes fails loudly
+        pytest.skip(str(exc))
+
+
+def _render(fn, path: Path, *args, **kwargs) -> np.ndarray:
+    plotter = fn(*args, screenshot=path, **kwargs)
+    try:
+        assert path.is_file()
+        return viz.read_png(path)[..., :3]
+    finally:
+        plotter.close()
+
+
+def test_coherence_pixel_exact(rendering, tmp_path: Path) -> None:
+    coh = ref.synthetic_coherence()
+    png = _render(viz.coherence_plot, tmp_path / "c.png", coh, scale=1, title=False)
+    assert png.shape == (ref.H, ref.W, 3)
+    np.testing.assert_array_equal(png, viz.coherence_rgb(coh.same))
+    w, h = ref.W, ref.H
+    assert (png[0, w - 1] == BLUE).all()  # top row of the map at the top of the PNG
+    assert (png[1, w - 1] == BLACK).all()
+    assert (png[h - 1, 0] == BLUE).all()
+    assert (png[h - 1, w - 2] == BLACK).all()
+    assert (png[h - 1, w - 1] == BLUE).all()
+
+
+def test_coherence_scaled_with_title(rendering, tmp_path: Path) -> None:
+    coh = ref.synthetic_coherence()
+    s = 3
+    png = _render(viz.coherence_plot, tmp_path / "c.png", coh, scale=s)
+    assert png.shape == (ref.H * s + viz.TITLE_PX, ref.W * s, 3)
+    expected = np.kron(viz.coherence_rgb(coh.same), np.ones((s, s, 1), np.uint8))
+    np.testing.assert_array_equal(png[viz.TITLE_PX :], expected)
+    assert png[: viz.TITLE_PX].max() > 100  # some title text was drawn
+
+
+def test_coherence_default_title_text() -> None:
+    coh = ref.synthetic_coherence()
+    n = ref.W * ref.H
+    assert viz._coherence_title(coh) == f"synthetic · hilbert · {coh.count}/{n} ({100 * coh.count / n:.1f}%)"
+
+
+def test_image_plot_pixels(rendering, tmp_path: Path) -> None:
+    ren = ref.synthetic_render()
+    png = _render(viz.image_plot, tmp_path / "i.png", ren, scale=1, title=False)
+    np.testing.assert_array_equal(png, viz.to_rgb_uint8(ren.image))
+    assert (png[0, 0] == 255).all()
+
+
+def test_steps_heatmap_colours(rendering, tmp_path: Path) -> None:
+    coh = ref.synthetic_coherence()
+    png = _render(viz.steps_heatmap, tmp_path / "s.png", coh, "primary", scale=1, title=False)
+    assert png.shape == (ref.H, ref.W + viz.BAR_PX, 3)
+    # default clim (0, max): min -> first, max -> last viridis entry
+    assert np.abs(png[0, 0].astype(int) - VIRIDIS[0]).max() <= 1
+    assert np.abs(png[ref.H - 1, ref.W - 1].astype(int) - VIRIDIS[-1]).max() <= 1
+    assert png[:, ref.W + 10 :].max() > 0  # scalar bar drawn in the right margin
+
+
+def test_steps_heatmap_diff_symmetric(rendering, tmp_path: Path) -> None:
+    a = ref.synthetic_coherence()
+    b = ref.synthetic_coherence()
+    b.steps = np.ascontiguousarray(a.steps[:, ::-1])  # a - b antisymmetric in x
+    png = _render(viz.steps_heatmap, tmp_path / "d.png", a, minus=b, scale=1, title=False)
+    left, right = png[ref.H // 2, 0].astype(int), png[ref.H // 2, ref.W - 1].astype(int)
+    assert left[2] > left[0]  # negative: blue side of RdBu_r
+    assert right[0] > right[2]  # positive: red side
+    # symmetric clim: equal magnitude -> mirrored colour intensity
+    assert abs(int(left[2]) - int(right[0])) <= 8
+
+
+def test_comparison_grid_shared_clim(rendering, tmp_path: Path) -> None:
+    a = ref.synthetic_coherence(scale=2)  # max = 2 * max(b)
+    b = ref.synthetic_coherence(order="morton")
+    plotter = viz.comparison_grid([a, b], kind="primary", scale=1, screenshot=tmp_path / "g.png")
+    assert plotter.shape == (1, 3)
+    plotter.close()
+    png = viz.read_png(tmp_path / "g.png")[..., :3]
+    t = viz.TITLE_PX
+    br_a = png[t + ref.H - 1, ref.W - 1].astype(int)
+    br_b = png[t + ref.H - 1, 2 * ref.W - 1].astype(int)
+    assert np.abs(br_a - VIRIDIS[-1]).max() <= 1
+    assert np.abs(br_b - VIRIDIS[127]).max() <= 8  # half the shared max
+
+
+def test_comparison_grid_coherence(rendering, tmp_path: Path) -> None:
+    results = [ref.synthetic_coherence(o) for o in ("scanline", "hilbert", "morton")]
+    plotter = viz.comparison_grid(results, titles=["a", "b", "c"], scale=1, screenshot=tmp_path / "g.png")
+    assert plotter.shape == (1, 3)
+    plotter.close()
+    png = viz.read_png(tmp_path / "g.png")[..., :3]
+    expected = viz.coherence_rgb(results[0].same)
+    for i in range(3):
+        np.testing.assert_array_equal(png[viz.TITLE_PX :, i * ref.W : (i + 1) * ref.W], expected)
+
+
+def test_order_plot_path_colours(rendering, tmp_path: Path) -> None:
+    s = 32
+    png = _render(viz.order_plot, tmp_path / "o.png", "hilbert", 4, 4, scale=s, title=False)
+    assert png.shape == (4 * s, 4 * s + viz.BAR_PX, 3)
+    # Path starts at pixel (0, 0) heading to (1, 0) and ends at (3, 0) coming
+    # from (2, 0) (Wikipedia d2xy); sample just inside the first / last segment.
+    first = png[s // 2, s // 2 + 3].astype(int)
+    last = png[s // 2, 3 * s + s // 2 - 3].astype(int)
+    assert np.abs(first - VIRIDIS[0]).max() <= 10
+    assert np.abs(last - VIRIDIS[-1]).max() <= 10
+    # between the segments (0,2)-(0,3) and (1,3)-(1,2): background
+    assert (png[2 * s + s // 2, s] == 0).all()
+    assert png[2 * s + s // 2, s // 2].max() > 0  # on segment (0,2)-(0,3)
+
+
+@pytest.mark.parametrize("name", ref.CASE_NAMES)
+def test_matches_reference_image(rendering, tmp_path: Path, name: str) -> None:
+    reference = IMAGES / f"{name}.png"
+    assert reference.is_file(), f"missing {reference}; run tests/images/make_reference.py"
+    out = tmp_path / f"{name}.png"
+    ref.render_case(name, out)
+    a, b = viz.read_png(out)[..., :3], viz.read_png(reference)[..., :3]
+    assert a.shape == b.shape
+    mean_abs, frac = ref.image_difference(a, b)
+    assert mean_abs < ref.MEAN_ABS_MAX and frac < ref.BAD_PIXEL_FRAC_MAX, (
+        f"{name}: mean |diff| {mean_abs:.3f}/255 (max {ref.MEAN_ABS_MAX}), "
+        f"{100 * frac:.2f}% pixels off by >{ref.BAD_PIXEL_DIFF} (max {100 * ref.BAD_PIXEL_FRAC_MAX}%); see {out}"
+    )
+
+
+def test_reference_threshold_detects_flip() -> None:
+    b = viz.read_png(IMAGES / "coherence_32x24.png")[..., :3]
+    assert ref.within_threshold(b, b)
+    assert not ref.within_threshold(b[::-1], b)

@@ -1,0 +1,7 @@
+"""``python -m wtrace``."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())
