@@ -32,7 +32,7 @@ class BuildConfig:
     """
 
     leaf_size: int = 4
-    bins: int = 16
+    bins: int = 32
     traversal_cost: float = 1.0
     intersection_cost: float = 1.0
 
@@ -249,7 +249,7 @@ def build_bvh(
     vertices: np.ndarray,
     faces: np.ndarray,
     leaf_size: int = 4,
-    bins: int = 16,
+    bins: int = 32,
     config: BuildConfig | None = None,
 ) -> Bvh:
     """Build a binned-SAH BVH over a triangle mesh.

@@ -1,0 +1,39 @@
+# Two commands on a fresh machine:  `make demo` (install + main job on the bundled scenes)
+# and `make test` (install + test suite).  Both create the virtual environment .venv.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+OUT    ?= out
+
+.PHONY: install system-deps demo test bench clean
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e '.[test]'
+	touch $@
+
+install: $(VENV)/.installed
+
+# Headless OpenGL for pyvista (EGL + Mesa); installed with apt when we are root and it is missing.
+system-deps:
+	@if ! ldconfig -p 2>/dev/null | grep -q 'libEGL.so.1'; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libegl1 libgl1-mesa-dri >/dev/null; \
+	  else echo "note: libEGL not found; install libegl1 libgl1-mesa-dri for PNG maps and viz tests"; fi; \
+	fi
+
+demo: install system-deps
+	$(BIN)/wtrace info bunny
+	$(BIN)/wtrace coherence bunny --order hilbert --out $(OUT)/bunny
+	$(BIN)/wtrace render bunny --size 256 256 --out $(OUT)/bunny/render.png
+	$(BIN)/wtrace table1 --out $(OUT)/table1
+
+test: install system-deps
+	$(BIN)/python -m pytest -q
+
+bench: install system-deps
+	$(BIN)/wtrace bench --out $(OUT)/bench
+
+clean:
+	rm -rf $(VENV) $(OUT) .pytest_cache *.egg-info
