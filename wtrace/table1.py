@@ -47,6 +47,7 @@ class Row:
     hilbert_hits: int
     maps: dict[str, CoherenceResult] = field(default_factory=dict, repr=False)
     poses: list[tuple[float, float]] = field(default_factory=list)  # (coherence %, gain %) per pose
+    rejected_poses: int = 0  # candidates dropped by degenerate_view
 
     @property
     def coherence(self) -> float:
@@ -83,6 +84,7 @@ class Row:
             g = np.array([p[1] for p in self.poses])
             d.update(
                 poses=len(self.poses),
+                rejected_poses=self.rejected_poses,
                 pose_coherence_min=round(float(coh.min()), 2),
                 pose_coherence_median=round(float(np.median(coh)), 2),
                 pose_coherence_max=round(float(coh.max()), 2),
@@ -116,6 +118,14 @@ def jittered_poses(camera: Camera, n: int, seed: int = 0, yaw_deg: float = 25.0,
     return poses
 
 
+def degenerate_view(triangle: np.ndarray, share: float = 0.5) -> bool:
+    """True when one triangle fills ``share`` of the image (eye against a wall) or nothing is hit."""
+    ids = triangle[triangle >= 0]
+    if len(ids) == 0:
+        return True
+    return np.bincount(ids).max() >= share * triangle.size
+
+
 def _rotate(v: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
     """Rodrigues rotation of ``v`` about unit ``axis``."""
     return v * np.cos(angle) + np.cross(axis, v) * np.sin(angle) + axis * np.dot(axis, v) * (1 - np.cos(angle))
@@ -129,7 +139,11 @@ def table1(
     threads: int | None = 1,
     progress: bool = True,
 ) -> list[Row]:
-    """Scanline and Hilbert coherence per scene (and over ``poses`` jittered cameras)."""
+    """Scanline and Hilbert coherence per scene (and over ``poses`` jittered cameras).
+
+    Candidate poses where one triangle fills half the image (the eye ended up
+    against a wall) are redrawn, at most five candidates per requested pose.
+    """
     from tqdm.auto import tqdm
 
     from .scene import load_scene
@@ -137,7 +151,7 @@ def table1(
     scenes = list(scenes or THESIS)
     total = len(scenes) * (1 + poses)
     rows = []
-    with tqdm(total=total, desc="table1", unit="pose", disable=not progress) as bar:
+    with tqdm(total=total, desc="table1", unit="view", disable=not progress) as bar:
         for name in scenes:
             bar.set_postfix_str(name)
             scene = load_scene(name)
@@ -153,10 +167,16 @@ def table1(
                 hilbert_hits=maps["hilbert"].hit_count,
                 maps=maps,
             )
-            for cam in jittered_poses(scene.camera, poses, seed=seed):
-                s = coherence_map(scene, size, size, "scanline", camera=cam, threads=threads).count
+            # Up to 5 candidates per pose: a jitter can put the eye inside a wall.
+            for cam in jittered_poses(scene.camera, 5 * poses, seed=seed):
+                if len(row.poses) == poses:
+                    break
+                scan = coherence_map(scene, size, size, "scanline", camera=cam, threads=threads)
+                if degenerate_view(scan.triangle):
+                    row.rejected_poses += 1
+                    continue
                 h = coherence_map(scene, size, size, "hilbert", camera=cam, threads=threads).count
-                row.poses.append((100.0 * h / (size * size), gain(s, h)))
+                row.poses.append((100.0 * h / (size * size), gain(scan.count, h)))
                 bar.update(1)
             rows.append(row)
     return rows
@@ -180,14 +200,14 @@ def markdown(rows: list[Row]) -> str:
             "",
             "Camera sensitivity (jittered poses around each default camera):",
             "",
-            "| scene | poses | coherence min / median / max | Hilbert gain min / median / max | poses with gain > 0 |",
+            "| scene | poses (rejected) | coherence min / median / max | Hilbert gain min / median / max | poses with gain > 0 |",
             "|---|---:|---|---|---:|",
         ]
         for r in rows:
             d = r.as_dict()
             if r.poses:
                 lines.append(
-                    f"| {r.scene} | {d['poses']} | {d['pose_coherence_min']:.1f} / {d['pose_coherence_median']:.1f} / "
+                    f"| {r.scene} | {d['poses']} ({r.rejected_poses}) | {d['pose_coherence_min']:.1f} / {d['pose_coherence_median']:.1f} / "
                     f"{d['pose_coherence_max']:.1f}% | {d['pose_gain_min']:+.1f} / {d['pose_gain_median']:+.1f} / "
                     f"{d['pose_gain_max']:+.1f}% | {d['pose_gain_positive']} |"
                 )

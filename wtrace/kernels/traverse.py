@@ -6,9 +6,9 @@ One readable loop serves every variant; the switches are plain arguments:
 ``any_hit`` stops at the first blocker, and ``seed_slot`` is a triangle
 tested before traversal starts (-1 for none).
 
-Ties in t are broken by the lower leaf slot, so the closest hit is the
-minimum of (t, slot) over all hits: the same triangle whatever order the
-tree is walked in, seeded or not, culled or not.
+Ties in t are broken by the lower triangle id, so the closest hit is the
+minimum of (t, id) over all hits: the same triangle whatever tree was built
+and whatever order it is walked in, seeded or not, culled or not.
 """
 
 import warp as wp
@@ -34,10 +34,13 @@ def empty_hit(t_max: float) -> Hit:
 
 @wp.func
 def test_triangle(bvh: BvhArrays, ray: Ray, slot: int, t_min: float, h: Hit) -> Hit:
-    """Test one leaf slot and keep it if it is closer (ties: lower slot)."""
+    """Test one leaf slot and keep it if it is closer (ties: lower original triangle id)."""
     h.tests += 1
     r = triangle_hit(ray, bvh.tri_a[slot], bvh.tri_b[slot], bvh.tri_c[slot], t_min, h.t)
-    if r[0] < h.t or (r[0] == h.t and r[0] < T_FAR and (h.slot < 0 or slot < h.slot)):
+    closer = r[0] < h.t
+    if r[0] == h.t and r[0] < T_FAR:
+        closer = h.slot < 0 or bvh.prim_id[slot] < bvh.prim_id[h.slot]
+    if closer:
         h.t = r[0]
         h.u = r[1]
         h.v = r[2]
