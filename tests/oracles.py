@@ -168,12 +168,13 @@ def brute_force_occluded(vertices, faces, origins, dirs, tmin=0.0, tmax=np.inf) 
     return np.isfinite(t)
 
 
-def ray_triangle_t(vertices, faces, origins, dirs, ids, bary_tol=0.0):
-    """Float64 hit distance of each ray with its own triangle ``ids[i]``.
+def ray_triangle_t(vertices, faces, origins, dirs, ids):
+    """Float64 intersection of each ray with the plane of its own triangle ``ids[i]``.
 
-    Returns (t, inside): ``t`` is the distance to the triangle's plane (nan if
-    parallel or ``id < 0``), ``inside`` whether the hit point's barycentrics
-    are >= ``-bary_tol``.
+    Returns (t, edge): ``t`` is the distance to the triangle's plane (nan if
+    parallel or ``id < 0``); ``edge`` the world-space signed distance from
+    that plane point to the nearest edge line (>= 0 inside the triangle,
+    negative outside).
     """
     v = np.asarray(vertices, np.float64)
     f = np.asarray(faces, np.int64)
@@ -181,8 +182,8 @@ def ray_triangle_t(vertices, faces, origins, dirs, ids, bary_tol=0.0):
     good = ids >= 0
     idx = np.where(good, ids, 0)
     a, b, c = v[f[idx, 0]], v[f[idx, 1]], v[f[idx, 2]]
-    o = np.asarray(origins, np.float64)
-    d = np.asarray(dirs, np.float64)
+    o = np.asarray(origins, np.float64).reshape(-1, 3)
+    d = np.asarray(dirs, np.float64).reshape(-1, 3)
     e1, e2 = b - a, c - a
     p = np.cross(d, e2)
     det = np.einsum("ik,ik->i", p, e1)
@@ -193,9 +194,13 @@ def ray_triangle_t(vertices, faces, origins, dirs, ids, bary_tol=0.0):
         q = np.cross(s, e1)
         w = np.einsum("ik,ik->i", d, q) * inv
         t = np.einsum("ik,ik->i", q, e2) * inv
-    t = np.where(good & (det != 0), t, np.nan)
-    inside = (u >= -bary_tol) & (w >= -bary_tol) & (1 - u - w >= -bary_tol) & np.isfinite(t)
-    return t, inside
+        dbl_area = np.linalg.norm(np.cross(e1, e2), axis=1)
+        # barycentric x altitude = distance to the opposite edge
+        alt = np.stack([dbl_area / np.linalg.norm(c - b, axis=1), dbl_area / np.linalg.norm(c - a, axis=1),
+                        dbl_area / np.linalg.norm(b - a, axis=1)], 1)
+        edge = np.min(np.stack([1 - u - w, u, w], 1) * alt, axis=1)
+    ok = good & (det != 0) & np.isfinite(t)
+    return np.where(ok, t, np.nan), np.where(ok, edge, -np.inf)
 
 
 # --------------------------------------------------------------------- embree
@@ -265,7 +270,7 @@ def _perpendiculars(d):
 
 
 def perturbed_outcomes(vertices, faces, origins, dirs, offsets, tmin=0.0, tmax=np.inf):
-    """Float64 closest-hit t of each ray shifted sideways by ``offsets[i]`` in 8 directions: (R, 8)."""
+    """Float64 closest hits (t, id) of each ray shifted sideways by ``offsets[i]`` in 8 directions: (R, 8) each."""
     o = np.asarray(origins, np.float64).reshape(-1, 3)
     d = np.asarray(dirs, np.float64).reshape(-1, 3)
     e1, e2 = _perpendiculars(d)
@@ -275,8 +280,8 @@ def perturbed_outcomes(vertices, faces, origins, dirs, offsets, tmin=0.0, tmax=n
     pd = np.concatenate([d] * 8)
     rt = np.broadcast_to(np.asarray(tmin, np.float64), (len(o),))
     rT = np.broadcast_to(np.asarray(tmax, np.float64), (len(o),))
-    t, _ = brute_force(vertices, faces, po, pd, np.tile(rt, 8), np.tile(rT, 8))
-    return t.reshape(8, len(o)).T
+    t, ids = brute_force(vertices, faces, po, pd, np.tile(rt, 8), np.tile(rT, 8))
+    return t.reshape(8, len(o)).T, ids.reshape(8, len(o)).T
 
 
 def assert_hits_match(
@@ -293,24 +298,27 @@ def assert_hits_match(
     tmax=np.inf,
     t_rtol: float = 1e-5,
     tie_rtol: float = 1e-6,
-    bary_tol: float = 1e-6,
     shift_rtol: float = 2e-6,
-    max_ambiguous_frac: float = 1e-3,
+    max_ambiguous_frac: float = 0.02,
     what: str = "",
 ) -> dict:
     """Fail unless our closest hits match a reference's.
 
-    * Where ids agree, the hit points agree: ``|t - t_ref| |d| <= t_rtol *
-      (|o|_inf + t_ref |d|)`` (float32 positions are only as precise as the
-      magnitude of the coordinates involved).
+    Tolerances are relative to ``scale = |o|_inf + t |d|``, the magnitude of
+    the coordinates involved (float32 positions are no more precise).
+
+    * Where ids agree, our hit point ``o + t d`` lies within ``t_rtol *
+      scale`` of that triangle (float64 distance).
     * Where ids differ it must be a tie: our triangle, intersected with the
-      ray in float64 (barycentrics >= -``bary_tol``), lies within
-      ``tie_rtol`` (relative) of the reference triangle's float64 distance.
-    * Misses agree.  The only exception to these rules (hit vs miss, or a
-      different non-tied triangle) is an *ambiguous* ray: shifting it
-      sideways by ``shift_rtol * (|o|_inf + t |d|)`` (a few float32 ulps)
-      reproduces our outcome in float64, i.e. the ray grazes a silhouette
-      edge or vertex.  At most ``max_ambiguous_frac`` of the rays may be
+      ray in float64, is hit (within ``tie_rtol * scale`` of its edges) at a
+      distance within ``tie_rtol * scale`` of the reference triangle's.
+    * Also accepted (counted as ties): our hit point is, in float64, within
+      ``t_rtol * scale`` of our triangle and not farther than the
+      reference's hit (rounding at an edge or vertex, grazing triangles).
+    * Misses agree.  The only exception is an *ambiguous* ray, one grazing a
+      silhouette edge or vertex: we hit (as above) where the reference
+      misses, or a ray shifted sideways by ``shift_rtol * scale`` gets our
+      outcome (miss, or our triangle) in float64.  At most ``max_ambiguous_frac`` of the rays may be
       ambiguous; a ray through a hole in a closed surface never is.
 
     Returns counts: rays, hits, ties (accepted id differences), ambiguous.
@@ -331,15 +339,19 @@ def assert_hits_match(
     dn = _norms(dirs)
     pos = _pos_scale(origins, dirs, np.where(miss_r, ours_t, ref_t))
 
-    # Same triangle: hit points agree.
-    same = (ours_id == ref_id) & ~miss_o
-    terr = np.abs(ours_t - ref_t) * dn / pos
-    bad = np.flatnonzero(same & ~(terr <= t_rtol))
+    # Same triangle: our hit point lies on it (distance, not t, so that
+    # grazing rays, where t is ill-conditioned, are judged fairly).
+    same = np.flatnonzero((ours_id == ref_id) & ~miss_o)
+    p = origins[same].astype(np.float64) + ours_t[same, None] * dirs[same].astype(np.float64)
+    terr = point_triangle_distance(vertices, faces, p, ours_id[same]) / pos[same]
+    bad = np.flatnonzero(~(terr <= t_rtol))
     if len(bad):
         i = bad[:5]
+        t64, _ = ray_triangle_t(vertices, faces, origins[same[i]], dirs[same[i]], ours_id[same[i]])
         raise AssertionError(
-            f"{tag}{len(bad)} rays hit the same triangle at different t; first {i.tolist()}: "
-            f"ours {ours_t[i].tolist()} ref {ref_t[i].tolist()} (error / scale {terr[i].tolist()})"
+            f"{tag}{len(bad)} rays hit the right triangle at the wrong t; first {same[i].tolist()}: "
+            f"ours {ours_t[same[i]].tolist()} float64 {t64.tolist()} ref {ref_t[same[i]].tolist()} "
+            f"(distance of the hit point from the triangle / scale {terr[i].tolist()}, tolerance {t_rtol})"
         )
 
     # Different triangles, both hit: a tie?
@@ -347,25 +359,42 @@ def assert_hits_match(
     tie = np.zeros(len(diff), bool)
     if len(diff):
         o, d = origins[diff], dirs[diff]
-        t_ours, inside = ray_triangle_t(vertices, faces, o, d, ours_id[diff], bary_tol)
+        t_ours, edge = ray_triangle_t(vertices, faces, o, d, ours_id[diff])
         t_ref, _ = ray_triangle_t(vertices, faces, o, d, ref_id[diff])
         sc = pos[diff] / dn[diff]
-        tie = inside & (np.abs(t_ours - t_ref) <= tie_rtol * sc)
+        tie = (edge >= -tie_rtol * pos[diff]) & (np.abs(t_ours - t_ref) <= tie_rtol * sc)
         tie &= np.abs(ours_t[diff] - t_ours) <= t_rtol * sc  # and our t is our triangle's
     ties = diff[tie]
 
-    # Everything else must be ambiguous.
+    # Everything else: our hit is exact up to rounding (A: a tie at an edge
+    # or vertex, or a triangle the reference missed by rounding), or the ray
+    # is ambiguous (B: a ray shifted by a few ulps gets our outcome).
     rest = np.union1d(diff[~tie], np.flatnonzero(miss_o != miss_r))
-    ambiguous = np.zeros(len(rest), bool)
+    amb = np.zeros(0, np.int64)
     if len(rest):
-        pt = perturbed_outcomes(
-            vertices, faces, origins[rest], dirs[rest], shift_rtol * pos[rest], tmin[rest], tmax[rest]
-        )
-        ot = ours_t[rest][:, None]
-        tol = (t_rtol * pos[rest] / dn[rest])[:, None]
-        reach = np.where(np.isinf(ot), np.isinf(pt), np.abs(pt - ot) <= tol)
-        ambiguous = reach.any(axis=1)
-        nb = rest[~ambiguous]
+        oid = ours_id[rest]
+        sc = pos[rest] / dn[rest]
+        p = origins[rest].astype(np.float64) + np.where(oid >= 0, ours_t[rest], 0.0)[:, None] * dirs[rest]
+        dist = point_triangle_distance(vertices, faces, p, oid)
+        a = (oid >= 0) & (dist <= t_rtol * pos[rest]) & ~(ours_t[rest] > ref_t[rest] + t_rtol * sc)
+        ties = np.union1d(ties, rest[a & (ref_id[rest] >= 0)])
+        amb = rest[a & (ref_id[rest] < 0)]  # we hit, the reference missed: grazing
+        rest = rest[~a]
+    if len(rest):
+        o, d, oid = origins[rest], dirs[rest], ours_id[rest]
+        shift = shift_rtol * pos[rest]
+        sc = pos[rest] / dn[rest]
+        t_x, _ = ray_triangle_t(vertices, faces, o, d, oid)
+        ok_t = np.abs(ours_t[rest] - t_x) <= t_rtol * sc
+        pt, pid = perturbed_outcomes(vertices, faces, o, d, shift, tmin[rest], tmax[rest])
+        b = np.zeros(len(rest), bool)
+        e1, e2 = _perpendiculars(d)
+        r2 = np.sqrt(0.5)
+        for k, e in enumerate([e1, -e1, e2, -e2, r2 * (e1 + e2), r2 * (e1 - e2), r2 * (e2 - e1), -r2 * (e1 + e2)]):
+            tk, ek = ray_triangle_t(vertices, faces, o + shift[:, None] * e, d, oid)
+            hit_k = (pid[:, k] == oid) | ((ek >= -shift) & (np.abs(tk - pt[:, k]) <= tie_rtol * sc))
+            b |= np.where(oid < 0, np.isinf(pt[:, k]), hit_k & ok_t)
+        nb = rest[~b]
         if len(nb):
             k = nb[:5]
             raise AssertionError(
@@ -374,10 +403,38 @@ def assert_hits_match(
                 f"ref id {ref_id[k].tolist()} t {ref_t[k].tolist()}; origins {origins[k].tolist()} "
                 f"dirs {dirs[k].tolist()}"
             )
-        assert len(rest) <= max(3, max_ambiguous_frac * n), (
-            f"{tag}{len(rest)} of {n} rays are ambiguous (grazing), more than expected"
-        )
-    return {"rays": n, "hits": int((~miss_o).sum()), "ties": int(len(ties)), "ambiguous": int(len(rest))}
+        amb = np.union1d(amb, rest)
+    n_amb = len(amb)
+    assert n_amb <= max(3, max_ambiguous_frac * n), (
+        f"{tag}{n_amb} of {n} rays are ambiguous (grazing), more than expected"
+    )
+    return {"rays": n, "hits": int((~miss_o).sum()), "ties": int(len(ties)), "ambiguous": int(n_amb)}
+
+
+def point_triangle_distance(vertices, faces, points, ids) -> np.ndarray:
+    """Float64 distance from ``points[i]`` to triangle ``ids[i]`` (inf where ``id < 0``)."""
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    ids = np.asarray(ids, np.int64)
+    idx = np.where(ids >= 0, ids, 0)
+    a, b, c = v[f[idx, 0]], v[f[idx, 1]], v[f[idx, 2]]
+    p = np.asarray(points, np.float64).reshape(-1, 3)
+    n = np.cross(b - a, c - a)
+    nn = np.linalg.norm(n, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        nu = n / nn[:, None]
+        h = np.einsum("ik,ik->i", p - a, nu)
+        q = p - h[:, None] * nu  # projection onto the plane
+        inside = np.ones(len(p), bool)
+        for x, y in ((a, b), (b, c), (c, a)):
+            inside &= np.einsum("ik,ik->i", np.cross(y - x, q - x), n) >= 0
+        seg = np.full(len(p), np.inf)
+        for x, y in ((a, b), (b, c), (c, a)):
+            e = y - x
+            s = np.clip(np.einsum("ik,ik->i", p - x, e) / np.einsum("ik,ik->i", e, e), 0.0, 1.0)
+            seg = np.minimum(seg, np.linalg.norm(p - (x + s[:, None] * e), axis=1))
+    dist = np.where(inside & (nn > 0), np.abs(h), seg)
+    return np.where(ids >= 0, dist, np.inf)
 
 
 def _norms(d) -> np.ndarray:

@@ -48,6 +48,25 @@ def test_triangle(bvh: BvhArrays, ray: Ray, slot: int, t_min: float, h: Hit) -> 
     return h
 
 
+#: Relative slack of a culling bound: far above float32 rounding of t and box entries.
+CULL_REL = wp.constant(1.00001)
+
+
+@wp.func
+def rounding_slack(ray: Ray, root_lo: wp.vec3, root_hi: wp.vec3) -> float:
+    """Absolute slack in t for rounding of coordinates as large as the scene's or the origin's."""
+    scale = wp.max(wp.max(wp.abs(root_lo[0]), wp.abs(root_lo[1])), wp.abs(root_lo[2]))
+    scale = wp.max(scale, wp.max(wp.max(wp.abs(root_hi[0]), wp.abs(root_hi[1])), wp.abs(root_hi[2])))
+    scale = wp.max(scale, wp.max(wp.max(wp.abs(ray.org[0]), wp.abs(ray.org[1])), wp.abs(ray.org[2])))
+    return 1.0e-6 * scale / wp.length(ray.dir)
+
+
+@wp.func
+def widen(t: float, t_eps: float) -> float:
+    """A box whose entry lies beyond this cannot hold a hit at distance <= t."""
+    return wp.min(t * CULL_REL + t_eps, T_FAR)
+
+
 @wp.func
 def traverse(
     bvh: BvhArrays, ray: Ray, t_min: float, t_max: float, seed_slot: int, pet: int, any_hit: int
@@ -60,10 +79,12 @@ def traverse(
         h = test_triangle(bvh, ray, seed_slot, t_min, h)
         if any_hit != 0 and h.slot >= 0:
             return h
-    # The box bound: the current hit with PET, the ray's own t_max without.
-    bound = t_max
+    # The box bound: the current hit with PET, the ray's own t_max without,
+    # widened by rounding slack so no box holding a tied hit is culled.
+    t_eps = rounding_slack(ray, bvh.node_lo[0], bvh.node_hi[0])
+    bound = widen(t_max, t_eps)
     if pet != 0:
-        bound = h.t
+        bound = widen(h.t, t_eps)
     if slab_entry(ray, bvh.node_lo[0], bvh.node_hi[0], t_min, bound) >= T_FAR:
         return h
     node_stack = NodeStack()
@@ -81,7 +102,7 @@ def traverse(
             if any_hit != 0 and h.slot >= 0:
                 return h
             if pet != 0:
-                bound = h.t
+                bound = widen(h.t, t_eps)
             node = -1
         else:
             # Interior: test both children, go to the nearer, push the farther.
