@@ -14,14 +14,15 @@ import oracles as O
 
 INF = np.inf
 
-#: wtrace bug (reported, not fixed here): slab_entry() culls a box when its computed
-#: entry distance exceeds the bound (tmax, or the current hit's t with PET), but the
-#: watertight test's t of a triangle lying on that box's face can be a few ulps (on
-#: slivers ~1e-5 relative) smaller than the computed box entry.  So tmax = t_hit loses
-#: the hit, and PET culls tied or 1-ulp-closer triangles (pet=True != pet=False).
-SLAB_BUG = pytest.mark.xfail(
-    reason="wtrace bug: slab_entry near distance is not conservative w.r.t. triangle t (see module comment)",
-    strict=False,
+#: Known limitation (reported): the watertight (Woop) test's t on long thin triangles
+#: can be ~2e-5 relative below the exact distance (Embree: ~1e-6), more than the
+#: traversal's culling slack (CULL_REL = 1e-5), so with tmax = that t the box entry
+#: (computed accurately) lies beyond tmax and the hit is lost.  Repro: conference
+#: triangle 4 alone, o = (-234.4669189453125, 454.1572265625, 749.8341674804688),
+#: d = (0.29246458411216736, 0.2196701467037201, -0.23085208237171173): t = 669.6286
+#: (exact 669.6418), trace(..., tmax=t) misses.
+SLIVER_T = pytest.mark.xfail(
+    reason="wtrace: Woop t error on slivers exceeds the culling slack (see comment above)", strict=False
 )
 
 
@@ -154,7 +155,6 @@ def test_any_hit_matches_brute_force_occlusion(small):
         assert np.all(h.triangle[np.isfinite(closest.t) & ((frac >= 1.5) | (tm is None))] >= 0)
 
 
-@SLAB_BUG
 def test_pet_is_bit_identical(small):
     name, v, f, bvh = small
     o, d = rays_mixed(v, f, 4000, seed=3)
@@ -176,7 +176,6 @@ def test_pet_matches_no_pet(small):
     np.testing.assert_array_equal(ah.hit, bh.hit)
 
 
-@SLAB_BUG
 def test_result_independent_of_tree_bitwise(small):
     """The closest hit is min (t, slot): t is bit-identical whatever the tree."""
     name, v, f, bvh = small
@@ -280,7 +279,6 @@ def test_any_hit_matches_embree(scene):
     assert a.tests.mean() <= closest.tests.mean()
 
 
-@SLAB_BUG
 def test_scene_pet_bit_identical(scene):
     name, v, f, o, d, bvh, emb = scene
     assert_same_hits(trace(bvh, o, d, pet=True), trace(bvh, o, d, pet=False))
@@ -296,7 +294,7 @@ def test_scene_pet_matches_no_pet(scene):
     assert np.all(b.tests >= a.tests)
 
 
-@SLAB_BUG
+@SLIVER_T
 def test_tmax_at_hit_distance_still_hits(scene):
     """Hits count for t <= tmax: tmax = the hit's own t keeps the hit."""
     name, v, f, o, d, bvh, emb = scene

@@ -4,6 +4,7 @@ import warp as _wp
 
 _wp.config.enable_backward = False  # never differentiated; compiles a third faster
 _wp.config.quiet = True
+_wp.config.log_level = getattr(_wp, "LOG_WARNING", 30)  # no start-up banner or per-module load lines
 
 from .bvh import Bvh, BuildConfig, build_bvh  # noqa: E402
 from .trace import Hits, trace  # noqa: E402

@@ -271,55 +271,73 @@ def build_bvh(
     start = time.perf_counter()
     cfg = config or BuildConfig(leaf_size=leaf_size, bins=bins)
     vertices, faces = check_mesh(vertices, faces)
-    tri = vertices[faces]  # (F, 3, 3)
-    keep = np.flatnonzero(_triangle_areas(vertices, faces) > 0).astype(np.int32)
-    tlo = np.ascontiguousarray(tri.min(axis=1)[keep])
-    thi = np.ascontiguousarray(tri.max(axis=1)[keep])
-    if len(keep) == 0:  # every triangle has zero area: one empty leaf
+    nodes, prim_idx = _build_sequential(vertices, faces, cfg)
+    if nodes is None:  # every triangle has zero area: one empty leaf
         z = np.zeros((1, 3), np.float32)
-        bvh = Bvh(z, z.copy(), np.zeros(1, np.int32), np.zeros(1, np.int32), keep, vertices, faces, cfg)
+        bvh = Bvh(z, z.copy(), np.zeros(1, np.int32), np.zeros(1, np.int32), prim_idx, vertices, faces, cfg)
     else:
-        nodes, order = _build_sequential(tlo, thi, cfg)
         bvh = Bvh(
             nodes["node_lo"], nodes["node_hi"], nodes["node_first"], nodes["node_count"],
-            keep[order].astype(np.int32), vertices, faces, cfg,
+            prim_idx, vertices, faces, cfg,
         )
     bvh.build_seconds = time.perf_counter() - start
     return bvh
 
 
-def _build_sequential(tlo: np.ndarray, thi: np.ndarray, cfg: BuildConfig):
-    """Run the one-thread Warp builder; return node arrays and the triangle permutation."""
+def _build_sequential(vertices: np.ndarray, faces: np.ndarray, cfg: BuildConfig):
+    """Run the prep and the one-thread builder kernels.
+
+    Returns node arrays (or None when every triangle has zero area) and the
+    original ids of the indexed triangles in leaf order.
+    """
     import warp as wp
 
-    from .kernels.build import build_kernel
+    from .kernels.build import build_kernel, triangle_boxes_kernel
 
-    m = len(tlo)
-    cap = max(2 * m - 1, 1)
     dev = "cpu"
-    order = wp.array(np.arange(m, dtype=np.int32), dtype=wp.int32, device=dev)
+    n_tri = len(faces)
+    lo = wp.empty(n_tri, dtype=wp.vec3, device=dev)
+    hi = wp.empty(n_tri, dtype=wp.vec3, device=dev)
+    nonzero = wp.empty(n_tri, dtype=wp.int32, device=dev)
+    wp.launch(
+        triangle_boxes_kernel,
+        dim=n_tri,
+        inputs=[wp.array(vertices, dtype=wp.vec3, device=dev), wp.array(faces, dtype=wp.vec3i, device=dev)],
+        outputs=[lo, hi, nonzero],
+        device=dev,
+    )
+    keep = np.flatnonzero(nonzero.numpy()).astype(np.int32)
+    m = len(keep)
+    if m == 0:
+        return None, keep
+    if m < n_tri:  # drop zero-area triangles
+        lo = wp.array(lo.numpy()[keep], dtype=wp.vec3, device=dev)
+        hi = wp.array(hi.numpy()[keep], dtype=wp.vec3, device=dev)
+    cap = 2 * m - 1
+    order = wp.array(keep, dtype=wp.int32, device=dev)
     out = dict(
-        node_lo=wp.zeros(cap, dtype=wp.vec3, device=dev),
-        node_hi=wp.zeros(cap, dtype=wp.vec3, device=dev),
-        node_first=wp.zeros(cap, dtype=wp.int32, device=dev),
-        node_count=wp.zeros(cap, dtype=wp.int32, device=dev),
+        node_lo=wp.empty(cap, dtype=wp.vec3, device=dev),
+        node_hi=wp.empty(cap, dtype=wp.vec3, device=dev),
+        node_first=wp.empty(cap, dtype=wp.int32, device=dev),
+        node_count=wp.empty(cap, dtype=wp.int32, device=dev),
     )
     total = wp.zeros(1, dtype=wp.int32, device=dev)
+    nb = cfg.bins
     wp.launch(
         build_kernel,
         dim=1,
         inputs=[
-            wp.array(tlo, dtype=wp.vec3, device=dev),
-            wp.array(thi, dtype=wp.vec3, device=dev),
-            cfg.bins,
+            nb,
             cfg.leaf_size,
             float(cfg.traversal_cost),
             float(cfg.intersection_cost),
             order,
-            wp.zeros(cfg.bins, dtype=wp.vec3, device=dev),
-            wp.zeros(cfg.bins, dtype=wp.vec3, device=dev),
-            wp.zeros(cfg.bins, dtype=wp.int32, device=dev),
-            wp.zeros(cfg.bins, dtype=float, device=dev),
+            lo,
+            hi,
+            wp.empty(3 * nb, dtype=wp.vec3, device=dev),
+            wp.empty(3 * nb, dtype=wp.vec3, device=dev),
+            wp.empty(3 * nb, dtype=wp.int32, device=dev),
+            wp.empty(nb, dtype=float, device=dev),
             wp.zeros((2 * STACK_SIZE + 4, 4), dtype=wp.int32, device=dev),
             out["node_lo"],
             out["node_hi"],

@@ -8,8 +8,6 @@ import warp as wp
 from .bvh import Bvh
 from .kernels.types import BvhArrays
 
-wp.config.enable_backward = False
-wp.config.quiet = True
 
 
 def bvh_arrays(bvh: Bvh, device: str = "cpu") -> BvhArrays:

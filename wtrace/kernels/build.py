@@ -1,10 +1,12 @@
-"""Binned-SAH BVH builder as one sequential Warp kernel.
+"""Binned-SAH BVH builder as one sequential Warp kernel, plus a parallel prep kernel.
 
 Warp runs a CPU launch on one thread; a one-thread launch gives compiled
 speed to an inherently sequential top-down build without C++ of our own.
 Nodes are emitted depth-first: popping the left child right after its
 parent makes it node ``parent + 1``; the right child's id is written back
-into its parent's ``node_first`` when it is popped.
+into its parent's ``node_first`` when it is popped.  Triangle boxes are
+partitioned in place together with their ids, so every pass over a node's
+triangles reads memory sequentially.
 """
 
 import warp as wp
@@ -13,7 +15,34 @@ wp.config.enable_backward = False
 
 #: Deepest node the builder creates; deeper nodes become leaves (stack safety).
 MAX_BUILD_DEPTH = wp.constant(60)
-MAX_BINS = wp.constant(256)
+
+
+@wp.kernel
+def triangle_boxes_kernel(
+    # In:
+    vertices: wp.array(dtype=wp.vec3),
+    faces: wp.array(dtype=wp.vec3i),
+    # Out:
+    lo_out: wp.array(dtype=wp.vec3),
+    hi_out: wp.array(dtype=wp.vec3),
+    nonzero_out: wp.array(dtype=wp.int32),  # 1 where the triangle has nonzero area
+):
+    i = wp.tid()
+    f = faces[i]
+    a = vertices[f[0]]
+    b = vertices[f[1]]
+    c = vertices[f[2]]
+    lo_out[i] = wp.min(wp.min(a, b), c)
+    hi_out[i] = wp.max(wp.max(a, b), c)
+    # Area test in double precision: float32 cross products of tiny triangles underflow.
+    ad = wp.vec3d(wp.float64(a[0]), wp.float64(a[1]), wp.float64(a[2]))
+    e1 = wp.vec3d(wp.float64(b[0]), wp.float64(b[1]), wp.float64(b[2])) - ad
+    e2 = wp.vec3d(wp.float64(c[0]), wp.float64(c[1]), wp.float64(c[2])) - ad
+    n = wp.cross(e1, e2)
+    nonzero = int(0)
+    if wp.dot(n, n) > wp.float64(0.0):
+        nonzero = 1
+    nonzero_out[i] = nonzero
 
 
 @wp.func
@@ -30,15 +59,15 @@ def bin_index(c: float, cmin: float, scale: float, bins: int) -> int:
 @wp.kernel
 def build_kernel(
     # In:
-    tri_lo: wp.array(dtype=wp.vec3),
-    tri_hi: wp.array(dtype=wp.vec3),
     bins: int,
     leaf_size: int,
     traversal_cost: float,
     intersection_cost: float,
-    # In/out: permutation of triangles, leaves end up contiguous.
+    # In/out, permuted together so leaves end up contiguous:
     order: wp.array(dtype=wp.int32),
-    # Scratch:
+    tri_lo: wp.array(dtype=wp.vec3),
+    tri_hi: wp.array(dtype=wp.vec3),
+    # Scratch (3 * bins entries: one row of bins per axis):
     bin_lo: wp.array(dtype=wp.vec3),
     bin_hi: wp.array(dtype=wp.vec3),
     bin_count: wp.array(dtype=wp.int32),
@@ -64,6 +93,7 @@ def build_kernel(
         count = stack[sp, 1]
         parent = stack[sp, 2]
         depth = stack[sp, 3]
+        end = start + count
         node = nodes
         nodes += 1
         if parent >= 0:
@@ -74,11 +104,10 @@ def build_kernel(
         hi = wp.vec3(-big)
         clo = wp.vec3(big)
         chi = wp.vec3(-big)
-        for i in range(start, start + count):
-            t = order[i]
-            lo = wp.min(lo, tri_lo[t])
-            hi = wp.max(hi, tri_hi[t])
-            cen = 0.5 * (tri_lo[t] + tri_hi[t])
+        for i in range(start, end):
+            lo = wp.min(lo, tri_lo[i])
+            hi = wp.max(hi, tri_hi[i])
+            cen = tri_lo[i] + tri_hi[i]  # twice the centroid: only its order matters
             clo = wp.min(clo, cen)
             chi = wp.max(chi, cen)
         node_lo[node] = lo
@@ -88,42 +117,49 @@ def build_kernel(
         if count <= 1 or depth >= MAX_BUILD_DEPTH:
             continue
 
-        # Bin centroids on each axis, then sweep for the cheapest split.
+        # Bin centroids on all three axes in one pass.
+        scale = wp.vec3(0.0)
+        for axis in range(3):
+            ext = chi[axis] - clo[axis]
+            if ext > 0.0:
+                scale[axis] = float(bins) / ext
+        for b in range(3 * bins):
+            bin_lo[b] = wp.vec3(big)
+            bin_hi[b] = wp.vec3(-big)
+            bin_count[b] = 0
+        for i in range(start, end):
+            blo = tri_lo[i]
+            bhi = tri_hi[i]
+            cen = blo + bhi
+            for axis in range(3):
+                b = axis * bins + bin_index(cen[axis], clo[axis], scale[axis], bins)
+                bin_lo[b] = wp.min(bin_lo[b], blo)
+                bin_hi[b] = wp.max(bin_hi[b], bhi)
+                bin_count[b] = bin_count[b] + 1
+
+        # Sweep each axis for the cheapest split.
         best_cost = float(big)
         best_axis = int(-1)
         best_split = int(0)
         for axis in range(3):
-            ext = chi[axis] - clo[axis]
-            if ext <= 0.0:
+            if scale[axis] <= 0.0:
                 continue
-            scale = float(bins) / ext
-            for b in range(bins):
-                bin_lo[b] = wp.vec3(big)
-                bin_hi[b] = wp.vec3(-big)
-                bin_count[b] = 0
-            for i in range(start, start + count):
-                t = order[i]
-                c = 0.5 * (tri_lo[t][axis] + tri_hi[t][axis])
-                b = bin_index(c, clo[axis], scale, bins)
-                bin_lo[b] = wp.min(bin_lo[b], tri_lo[t])
-                bin_hi[b] = wp.max(bin_hi[b], tri_hi[t])
-                bin_count[b] = bin_count[b] + 1
-            # Right-to-left sweep: area x count of everything right of split k.
+            row = axis * bins
             rlo = wp.vec3(big)
             rhi = wp.vec3(-big)
             rcount = int(0)
             for k in range(bins - 1, 0, -1):
-                rlo = wp.min(rlo, bin_lo[k])
-                rhi = wp.max(rhi, bin_hi[k])
-                rcount += bin_count[k]
+                rlo = wp.min(rlo, bin_lo[row + k])
+                rhi = wp.max(rhi, bin_hi[row + k])
+                rcount += bin_count[row + k]
                 right_area[k] = half_area(rlo, rhi) * float(rcount)
             llo = wp.vec3(big)
             lhi = wp.vec3(-big)
             lcount = int(0)
             for k in range(1, bins):
-                llo = wp.min(llo, bin_lo[k - 1])
-                lhi = wp.max(lhi, bin_hi[k - 1])
-                lcount += bin_count[k - 1]
+                llo = wp.min(llo, bin_lo[row + k - 1])
+                lhi = wp.max(lhi, bin_hi[row + k - 1])
+                lcount += bin_count[row + k - 1]
                 if lcount > 0 and lcount < count:
                     cost = half_area(llo, lhi) * float(lcount) + right_area[k]
                     if cost < best_cost:
@@ -131,34 +167,36 @@ def build_kernel(
                         best_axis = axis
                         best_split = k
 
+        # SAH leaf-cost termination up to leaf_size; larger nodes always split.
         area = half_area(lo, hi)
         split_cost = traversal_cost + intersection_cost * best_cost / wp.max(area, 1.0e-30)
         leaf_cost = intersection_cost * float(count)
-        if best_axis >= 0 and count <= leaf_size and leaf_cost <= split_cost:
-            continue
-        if best_axis < 0 and count <= leaf_size:
+        if count <= leaf_size and (best_axis < 0 or leaf_cost <= split_cost):
             continue
 
-        mid = start + count / 2  # median fallback: centroids all in one bin
+        mid = start + count / 2  # median fallback: all centroids in one bin
         if best_axis >= 0:
-            ext = chi[best_axis] - clo[best_axis]
-            scale = float(bins) / ext
             i = int(start)
-            j = int(start + count - 1)
+            j = int(end - 1)
             while i <= j:
-                t = order[i]
-                c = 0.5 * (tri_lo[t][best_axis] + tri_hi[t][best_axis])
-                if bin_index(c, clo[best_axis], scale, bins) < best_split:
+                if bin_index(tri_lo[i][best_axis] + tri_hi[i][best_axis], clo[best_axis], scale[best_axis], bins) < best_split:
                     i += 1
                 else:
+                    t = order[i]
                     order[i] = order[j]
                     order[j] = t
+                    tl = tri_lo[i]
+                    tri_lo[i] = tri_lo[j]
+                    tri_lo[j] = tl
+                    th = tri_hi[i]
+                    tri_hi[i] = tri_hi[j]
+                    tri_hi[j] = th
                     j -= 1
             mid = i
         node_count[node] = 0
         # Push right first so the left child is popped next (node + 1).
         stack[sp, 0] = mid
-        stack[sp, 1] = start + count - mid
+        stack[sp, 1] = end - mid
         stack[sp, 2] = node
         stack[sp, 3] = depth + 1
         stack[sp + 1, 0] = start
