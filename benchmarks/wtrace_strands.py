@@ -37,11 +37,12 @@ def shadow_strand_kernel(
     pet: int,
     occ: int,
     any_hit: int,
-    strand_offset: int,
+    strand_offset: int,  # this launch runs strands offset, offset + stride, ...
+    strand_stride: int,
     blocked_out: wp.array(dtype=wp.int32),
     counters_out: wp.array(dtype=wp.vec4i),  # nodes, leaves, tests, answered by OCC
 ):
-    s = wp.tid() + strand_offset
+    s = strand_offset + wp.tid() * strand_stride
     n = origins.shape[0]
     begin = s * strand
     end = wp.min(begin + strand, n)

@@ -23,20 +23,18 @@ def resolve_threads(threads: int | None) -> int:
 
 
 def launch_strands(kernel, n_strands: int, inputs: list, outputs: list, threads: int, device: str = "cpu") -> None:
-    """Launch ``kernel`` over ``n_strands`` strands split into ``threads`` slices.
+    """Launch ``kernel`` over ``n_strands`` strands dealt round-robin to ``threads`` launches.
 
-    ``inputs`` must end where the kernel expects ``strand_offset``: the offset
-    of each slice is appended to ``inputs``.
+    The kernel's last two inputs are ``strand_offset`` and ``strand_stride``
+    (appended here): launch ``j`` runs strands ``j, j + T, j + 2T, ...`` so
+    neighbouring, similarly costly strands land on different cores.
     """
     if n_strands <= 0:
         return
     slices = min(threads, n_strands) if str(device).startswith("cpu") else 1
-    bounds = [n_strands * i // slices for i in range(slices + 1)]
 
-    def run(i: int) -> None:
-        lo, hi = bounds[i], bounds[i + 1]
-        if hi > lo:
-            wp.launch(kernel, dim=hi - lo, inputs=inputs + [lo], outputs=outputs, device=device)
+    def run(j: int) -> None:
+        wp.launch(kernel, dim=-(-(n_strands - j) // slices), inputs=inputs + [j, slices], outputs=outputs, device=device)
 
     if slices == 1:
         run(0)

@@ -24,7 +24,8 @@ def coherence_kernel(
     strand: int,
     pet: int,
     seed: int,
-    strand_offset: int,  # first strand of this launch (slices run from Python threads)
+    strand_offset: int,  # this launch runs strands offset, offset + stride, ...
+    strand_stride: int,
     # Out (indexed by position in the traversal order):
     prim_out: wp.array(dtype=wp.int32),
     same_out: wp.array(dtype=wp.int32),
@@ -32,7 +33,7 @@ def coherence_kernel(
     leaves_out: wp.array(dtype=wp.int32),
     tests_out: wp.array(dtype=wp.int32),
 ):
-    s = wp.tid() + strand_offset
+    s = strand_offset + wp.tid() * strand_stride
     n = origins.shape[0]
     begin = s * strand
     end = wp.min(begin + strand, n)

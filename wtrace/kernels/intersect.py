@@ -27,7 +27,8 @@ def make_ray(org: wp.vec3, dir: wp.vec3) -> Ray:
     r.dir = dir
     ok = int(1)
     for k in range(3):
-        if not (wp.isfinite(org[k]) and wp.isfinite(dir[k])):
+        # x - x == 0 exactly when x is finite (cheaper than a call to isfinite).
+        if not (org[k] - org[k] == 0.0 and dir[k] - dir[k] == 0.0):
             ok = 0
     if ok == 1 and wp.length_sq(dir) == 0.0:
         ok = 0

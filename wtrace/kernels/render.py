@@ -111,7 +111,8 @@ def render_kernel(
     directions: wp.array(dtype=wp.vec3),
     pixel: wp.array(dtype=wp.int32),  # flat pixel index of each ray
     strand: int,
-    strand_offset: int,
+    strand_offset: int,  # this launch runs strands offset, offset + stride, ...
+    strand_stride: int,
     # Out (per pixel):
     image_out: wp.array(dtype=wp.vec3),
     prim_out: wp.array(dtype=wp.int32),
@@ -120,7 +121,7 @@ def render_kernel(
     secondary_out: wp.array(dtype=wp.vec4i),
     occ_out: wp.array(dtype=wp.int32),
 ):
-    s = wp.tid() + strand_offset
+    s = strand_offset + wp.tid() * strand_stride
     n_rays = origins.shape[0]
     begin = s * strand
     end = wp.min(begin + strand, n_rays)
