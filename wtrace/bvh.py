@@ -339,6 +339,7 @@ def _build_sequential(vertices: np.ndarray, faces: np.ndarray, cfg: BuildConfig)
             wp.empty(3 * nb, dtype=wp.int32, device=dev),
             wp.empty(nb, dtype=float, device=dev),
             wp.zeros((2 * STACK_SIZE + 4, 4), dtype=wp.int32, device=dev),
+            wp.zeros((2 * STACK_SIZE + 4, 4), dtype=wp.vec3, device=dev),
             out["node_lo"],
             out["node_hi"],
             out["node_first"],

@@ -56,6 +56,31 @@ def bin_index(c: float, cmin: float, scale: float, bins: int) -> int:
     return wp.clamp(int((c - cmin) * scale), 0, bins - 1)
 
 
+@wp.func
+def push(
+    stack: wp.array2d(dtype=wp.int32),
+    bounds: wp.array2d(dtype=wp.vec3),
+    sp: int,
+    start: int,
+    count: int,
+    parent: int,
+    depth: int,
+    lo: wp.vec3,
+    hi: wp.vec3,
+    clo: wp.vec3,
+    chi: wp.vec3,
+):
+    """Queue a node: its triangle range, parent (-1 for a left child), depth, box and centroid box."""
+    stack[sp, 0] = start
+    stack[sp, 1] = count
+    stack[sp, 2] = parent
+    stack[sp, 3] = depth
+    bounds[sp, 0] = lo
+    bounds[sp, 1] = hi
+    bounds[sp, 2] = clo
+    bounds[sp, 3] = chi
+
+
 @wp.kernel
 def build_kernel(
     # In:
@@ -73,6 +98,7 @@ def build_kernel(
     bin_count: wp.array(dtype=wp.int32),
     right_area: wp.array(dtype=float),
     stack: wp.array2d(dtype=wp.int32),
+    bounds: wp.array2d(dtype=wp.vec3),
     # Out:
     node_lo: wp.array(dtype=wp.vec3),
     node_hi: wp.array(dtype=wp.vec3),
@@ -81,11 +107,21 @@ def build_kernel(
     total_out: wp.array(dtype=wp.int32),
 ):
     big = 3.0e38
+    empty_lo = wp.vec3(big)
+    empty_hi = wp.vec3(-big)
+    # Root box and centroid box; children get theirs from the partition pass.
+    lo = empty_lo
+    hi = empty_hi
+    clo = empty_lo
+    chi = empty_hi
+    for i in range(order.shape[0]):
+        lo = wp.min(lo, tri_lo[i])
+        hi = wp.max(hi, tri_hi[i])
+        cen = tri_lo[i] + tri_hi[i]  # twice the centroid: only its order matters
+        clo = wp.min(clo, cen)
+        chi = wp.max(chi, cen)
+    push(stack, bounds, 0, 0, order.shape[0], -1, 0, lo, hi, clo, chi)
     sp = int(1)
-    stack[0, 0] = 0
-    stack[0, 1] = order.shape[0]
-    stack[0, 2] = -1
-    stack[0, 3] = 0
     nodes = int(0)
     while sp > 0:
         sp -= 1
@@ -93,23 +129,15 @@ def build_kernel(
         count = stack[sp, 1]
         parent = stack[sp, 2]
         depth = stack[sp, 3]
+        lo = bounds[sp, 0]
+        hi = bounds[sp, 1]
+        clo = bounds[sp, 2]
+        chi = bounds[sp, 3]
         end = start + count
         node = nodes
         nodes += 1
         if parent >= 0:
             node_first[parent] = node  # this is parent's right child
-
-        # Node box and centroid box.
-        lo = wp.vec3(big)
-        hi = wp.vec3(-big)
-        clo = wp.vec3(big)
-        chi = wp.vec3(-big)
-        for i in range(start, end):
-            lo = wp.min(lo, tri_lo[i])
-            hi = wp.max(hi, tri_hi[i])
-            cen = tri_lo[i] + tri_hi[i]  # twice the centroid: only its order matters
-            clo = wp.min(clo, cen)
-            chi = wp.max(chi, cen)
         node_lo[node] = lo
         node_hi[node] = hi
         node_first[node] = start
@@ -124,8 +152,8 @@ def build_kernel(
             if ext > 0.0:
                 scale[axis] = float(bins) / ext
         for b in range(3 * bins):
-            bin_lo[b] = wp.vec3(big)
-            bin_hi[b] = wp.vec3(-big)
+            bin_lo[b] = empty_lo
+            bin_hi[b] = empty_hi
             bin_count[b] = 0
         for i in range(start, end):
             blo = tri_lo[i]
@@ -145,16 +173,16 @@ def build_kernel(
             if scale[axis] <= 0.0:
                 continue
             row = axis * bins
-            rlo = wp.vec3(big)
-            rhi = wp.vec3(-big)
+            rlo = empty_lo
+            rhi = empty_hi
             rcount = int(0)
             for k in range(bins - 1, 0, -1):
                 rlo = wp.min(rlo, bin_lo[row + k])
                 rhi = wp.max(rhi, bin_hi[row + k])
                 rcount += bin_count[row + k]
                 right_area[k] = half_area(rlo, rhi) * float(rcount)
-            llo = wp.vec3(big)
-            lhi = wp.vec3(-big)
+            llo = empty_lo
+            lhi = empty_hi
             lcount = int(0)
             for k in range(1, bins):
                 llo = wp.min(llo, bin_lo[row + k - 1])
@@ -174,34 +202,49 @@ def build_kernel(
         if count <= leaf_size and (best_axis < 0 or leaf_cost <= split_cost):
             continue
 
-        mid = start + count / 2  # median fallback: all centroids in one bin
-        if best_axis >= 0:
-            i = int(start)
-            j = int(end - 1)
-            while i <= j:
-                if bin_index(tri_lo[i][best_axis] + tri_hi[i][best_axis], clo[best_axis], scale[best_axis], bins) < best_split:
-                    i += 1
-                else:
-                    t = order[i]
-                    order[i] = order[j]
-                    order[j] = t
-                    tl = tri_lo[i]
-                    tri_lo[i] = tri_lo[j]
-                    tri_lo[j] = tl
-                    th = tri_hi[i]
-                    tri_hi[i] = tri_hi[j]
-                    tri_hi[j] = th
-                    j -= 1
-            mid = i
+        # Partition in place, gathering both children's boxes and centroid boxes.
+        # Without a usable split (all centroids in one bin) cut at the median.
+        l_lo = empty_lo
+        l_hi = empty_hi
+        l_clo = empty_lo
+        l_chi = empty_hi
+        r_lo = empty_lo
+        r_hi = empty_hi
+        r_clo = empty_lo
+        r_chi = empty_hi
+        mid = start + count / 2
+        i = int(start)
+        j = int(end - 1)
+        while i <= j:
+            left = i < mid
+            if best_axis >= 0:
+                c = tri_lo[i][best_axis] + tri_hi[i][best_axis]
+                left = bin_index(c, clo[best_axis], scale[best_axis], bins) < best_split
+            if left:
+                l_lo = wp.min(l_lo, tri_lo[i])
+                l_hi = wp.max(l_hi, tri_hi[i])
+                l_clo = wp.min(l_clo, tri_lo[i] + tri_hi[i])
+                l_chi = wp.max(l_chi, tri_lo[i] + tri_hi[i])
+                i += 1
+            else:
+                t = order[i]
+                order[i] = order[j]
+                order[j] = t
+                tl = tri_lo[i]
+                tri_lo[i] = tri_lo[j]
+                tri_lo[j] = tl
+                th = tri_hi[i]
+                tri_hi[i] = tri_hi[j]
+                tri_hi[j] = th
+                r_lo = wp.min(r_lo, tl)
+                r_hi = wp.max(r_hi, th)
+                r_clo = wp.min(r_clo, tl + th)
+                r_chi = wp.max(r_chi, tl + th)
+                j -= 1
+        mid = i
         node_count[node] = 0
         # Push right first so the left child is popped next (node + 1).
-        stack[sp, 0] = mid
-        stack[sp, 1] = end - mid
-        stack[sp, 2] = node
-        stack[sp, 3] = depth + 1
-        stack[sp + 1, 0] = start
-        stack[sp + 1, 1] = mid - start
-        stack[sp + 1, 2] = -1
-        stack[sp + 1, 3] = depth + 1
+        push(stack, bounds, sp, mid, end - mid, node, depth + 1, r_lo, r_hi, r_clo, r_chi)
+        push(stack, bounds, sp + 1, start, mid - start, -1, depth + 1, l_lo, l_hi, l_clo, l_chi)
         sp += 2
     total_out[0] = nodes
