@@ -1,4 +1,8 @@
-"""wtrace: a Warp ray tracer for measuring and exploiting ray coherence."""
+"""wtrace: a Warp ray tracer for measuring and exploiting ray coherence.
+
+The top-level verbs: :func:`load_scene`, :func:`build_bvh`, :func:`trace`,
+:func:`pixel_order`, :func:`coherence_map`, :func:`render`.
+"""
 
 import warp as _wp
 
@@ -6,23 +10,35 @@ _wp.config.enable_backward = False  # never differentiated; compiles a third fas
 _wp.config.quiet = True
 _wp.config.log_level = getattr(_wp, "LOG_WARNING", 30)  # no start-up banner or per-module load lines
 
-from .bvh import Bvh, BuildConfig, build_bvh  # noqa: E402
+from .bvh import BuildConfig, Bvh, build_bvh  # noqa: E402
+from .camera import Camera  # noqa: E402
+from .coherence import CoherenceResult, coherence_map  # noqa: E402
+from .orders import ORDERS, pixel_order  # noqa: E402
+from .render import OPTIMIZATIONS, RenderResult, render  # noqa: E402
+from .scene import Light, Material, Scene, SceneError, list_scenes, load_scene  # noqa: E402
 from .trace import Hits, trace  # noqa: E402
 
 __version__ = "0.1.0"
 
-__all__ = ["Bvh", "BuildConfig", "Hits", "build_bvh", "trace", "__version__"]
-
-try:  # modules written alongside; exported when present
-    from .camera import Camera  # noqa: E402,F401
-    from .scene import Light, Material, Scene, SceneError, list_scenes, load_scene  # noqa: E402,F401
-
-    __all__ += ["Camera", "Light", "Material", "Scene", "SceneError", "list_scenes", "load_scene"]
-except ImportError:  # pragma: no cover
-    pass
-try:
-    from .orders import ORDERS, pixel_order  # noqa: E402,F401
-
-    __all__ += ["ORDERS", "pixel_order"]
-except ImportError:  # pragma: no cover
-    pass
+__all__ = [
+    "ORDERS",
+    "OPTIMIZATIONS",
+    "BuildConfig",
+    "Bvh",
+    "Camera",
+    "CoherenceResult",
+    "Hits",
+    "Light",
+    "Material",
+    "RenderResult",
+    "Scene",
+    "SceneError",
+    "build_bvh",
+    "coherence_map",
+    "list_scenes",
+    "load_scene",
+    "pixel_order",
+    "render",
+    "trace",
+    "__version__",
+]

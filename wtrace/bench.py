@@ -457,6 +457,8 @@ def write_report(rows: list[dict], out_dir, *, title: str = "wtrace benchmark sw
 # ---------------------------------------------------------------------- CLI
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``wtrace bench``."""
+    parser.add_argument("sweep_name", nargs="?", choices=SWEEPS, metavar="SWEEP",
+                        help=f"a predefined sweep of benchmarks/ ({', '.join(SWEEPS)}); same as --sweep")
     parser.add_argument("--scenes", nargs="+", default=None, help="scene names (default: all bundled)")
     parser.add_argument("--orders", nargs="+", default=None, help="traversal orders (default: scanline hilbert)")
     parser.add_argument("--opts", nargs="+", default=None,
@@ -499,8 +501,9 @@ def run(args) -> int:
     except ValueError as exc:
         print(f"wtrace bench: {exc}", file=sys.stderr)
         return 2
-    if args.sweep:
-        mod = _benchmarks_module(args.sweep)
+    sweep = args.sweep or getattr(args, "sweep_name", None)
+    if sweep:
+        mod = _benchmarks_module(sweep)
         overrides = {k: getattr(args, k) for k in ("scenes", "orders", "opts", "sizes", "threads", "repeat", "out")
                      if getattr(args, k, None) is not None}
         return int(mod.main_from(overrides, progress=not args.no_progress) or 0)

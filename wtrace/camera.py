@@ -19,10 +19,12 @@ from typing import Sequence
 
 import numpy as np
 
+from .orders import MAX_SIZE, check_image_size
+
 __all__ = ["Camera", "MAX_IMAGE_SIZE"]
 
 #: Largest accepted image width or height, in pixels.
-MAX_IMAGE_SIZE: int = 16384
+MAX_IMAGE_SIZE: int = MAX_SIZE
 
 Vec3 = tuple[float, float, float]
 
@@ -41,13 +43,8 @@ def _vec3(value: Sequence[float] | np.ndarray, name: str) -> Vec3:
 
 
 def _image_size(value: object, name: str) -> int:
-    """Validate an image dimension: an integer in ``1..MAX_IMAGE_SIZE``."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ValueError(f"{name} must be an int, got {type(value).__name__} {value!r}")
-    v = int(value)
-    if not 1 <= v <= MAX_IMAGE_SIZE:
-        raise ValueError(f"{name} must be in 1..{MAX_IMAGE_SIZE}, got {v}")
-    return v
+    """Validate an image dimension (the rule shared with the traversal orders)."""
+    return check_image_size(name, value)
 
 
 @dataclass(frozen=True)

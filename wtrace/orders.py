@@ -35,7 +35,8 @@ ORDERS: tuple[str, ...] = ("scanline", "serpentine", "hilbert", "morton", "tiled
 MAX_SIZE = 16384
 
 
-def _check_size(name: str, value: object) -> int:
+def check_image_size(name: str, value: object) -> int:
+    """Return ``value`` as an int image dimension in 1..MAX_SIZE, else ``ValueError`` naming it."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise ValueError(f"{name} must be an int in 1..{MAX_SIZE}, got {value!r}")
     value = int(value)
@@ -251,8 +252,8 @@ def pixel_order(kind: str, width: int, height: int, *, tile: int = 8) -> np.ndar
     ValueError
         Unknown ``kind``, or ``width`` / ``height`` / ``tile`` out of range.
     """
-    width = _check_size("width", width)
-    height = _check_size("height", height)
+    width = check_image_size("width", width)
+    height = check_image_size("height", height)
     if not isinstance(kind, str) or kind not in ORDERS:
         raise ValueError(f"unknown order {kind!r}; valid orders: {', '.join(ORDERS)}")
     if isinstance(tile, bool) or not isinstance(tile, numbers.Integral) or tile < 1:
@@ -282,5 +283,5 @@ def order_index(order: np.ndarray, width: int | None = None) -> np.ndarray:
     if width is None:
         width = int(order[:, 0].max()) + 1 if len(order) else 1
     else:
-        width = _check_size("width", width)
+        width = check_image_size("width", width)
     return (order[:, 1].astype(np.int64) * width + order[:, 0]).astype(np.int32)

@@ -571,7 +571,7 @@ class Viewer:
         ren = p.renderers[1]
         win_w, win_h = p.window_size
         x0, y0, x1, y1 = ren.GetViewport()
-        viz._fit_camera(ren, self.width, self.height, ((x1 - x0) * win_w, (y1 - y0) * win_h), margins)
+        viz.fit_camera(ren, self.width, self.height, ((x1 - x0) * win_w, (y1 - y0) * win_h), margins)
 
     def _draw_panel(self) -> None:
         from wtrace import viz
@@ -592,7 +592,7 @@ class Viewer:
                 lighting=False, show_scalar_bar=False, name="panel",
             )  # fmt: skip
             (vw, vh), margins = self.panel_layout()
-            p.add_scalar_bar(mapper=actor.mapper, **viz._bar_args(vw, vh, margins[1], margins[0], "steps"))
+            p.add_scalar_bar(mapper=actor.mapper, **viz.scalar_bar_args(vw, vh, margins[1], margins[0], "steps"))
             self._bar = True
         p.remove_actor("panel_title", render=False)
         size = int(min(_FONT + 1, max(5, self.panel_layout()[0][0] / (1.15 * len(self.panel_title())))))

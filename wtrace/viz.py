@@ -38,12 +38,14 @@ __all__ = [
     "STEP_KINDS",
     "coherence_plot",
     "coherence_rgb",
+    "fit_camera",
     "comparison_grid",
     "image_data",
     "image_plot",
     "lookup_table",
     "order_plot",
     "read_png",
+    "scalar_bar_args",
     "steps_array",
     "steps_heatmap",
     "to_rgb_uint8",
@@ -335,7 +337,7 @@ def _new_plotter(
     return p
 
 
-def _fit_camera(
+def fit_camera(
     renderer: Any,
     w: int,
     h: int,
@@ -394,7 +396,7 @@ def _map_layout(
     return (int(window_size[0]), int(window_size[1])), margins
 
 
-def _bar_args(view_w: float, view_h: float, margin_right: float, margin_top: float, title: str) -> dict:
+def scalar_bar_args(view_w: float, view_h: float, margin_right: float, margin_top: float, title: str) -> dict:
     """Vertical scalar bar inside the right margin of a viewport (scalar-bar
     positions are relative to the renderer's viewport)."""
     return dict(
@@ -486,7 +488,7 @@ def coherence_plot(
     p = _new_plotter(size, screenshot)
     p.add_mesh(image_data(rgb, "rgb"), scalars="rgb", rgb=True, lighting=False, show_scalar_bar=False)
     _add_title(p, text, size[0])
-    _fit_camera(p.renderer, w, h, size, margins)
+    fit_camera(p.renderer, w, h, size, margins)
     return _finish(p, screenshot)
 
 
@@ -548,10 +550,10 @@ def steps_heatmap(
         cmap=lookup_table(cmap, clim),
         clim=clim,
         lighting=False,
-        scalar_bar_args=_bar_args(size[0], size[1], margins[1], margins[0], "steps"),
+        scalar_bar_args=scalar_bar_args(size[0], size[1], margins[1], margins[0], "steps"),
     )
     _add_title(p, text, size[0])
-    _fit_camera(p.renderer, w, h, size, margins)
+    fit_camera(p.renderer, w, h, size, margins)
     return _finish(p, screenshot)
 
 
@@ -587,7 +589,7 @@ def image_plot(
     p = _new_plotter(size, screenshot)
     p.add_mesh(image_data(rgb, "rgb"), scalars="rgb", rgb=True, lighting=False, show_scalar_bar=False)
     _add_title(p, text, size[0])
-    _fit_camera(p.renderer, w, h, size, margins)
+    fit_camera(p.renderer, w, h, size, margins)
     return _finish(p, screenshot)
 
 
@@ -649,10 +651,10 @@ def order_plot(
         lighting=False,
         line_width=line_width if line_width is not None else max(1.0, s / 4),
         point_size=max(1.0, s / 2),
-        scalar_bar_args=_bar_args(size[0], size[1], margins[1], margins[0], "step"),
+        scalar_bar_args=scalar_bar_args(size[0], size[1], margins[1], margins[0], "step"),
     )
     _add_title(p, text, size[0])
-    _fit_camera(p.renderer, width, height, size, margins)
+    fit_camera(p.renderer, width, height, size, margins)
     return _finish(p, screenshot)
 
 
@@ -737,8 +739,8 @@ def comparison_grid(
         else:
             p.add_mesh(image_data(m, "rgb"), scalars="rgb", rgb=True, lighting=False, show_scalar_bar=False)
         _add_title(p, titles[i] if titles is not None else default_titles[i], cell_w)
-        _fit_camera(p.renderer, w, h, (cell_w, cell_h), (TITLE_PX, 0, 0, 0))
+        fit_camera(p.renderer, w, h, (cell_w, cell_h), (TITLE_PX, 0, 0, 0))
     if bar and actor is not None:
         p.subplot(0, n)
-        p.add_scalar_bar(mapper=actor.mapper, **_bar_args(BAR_PX, cell_h, BAR_PX, TITLE_PX, "steps"))
+        p.add_scalar_bar(mapper=actor.mapper, **scalar_bar_args(BAR_PX, cell_h, BAR_PX, TITLE_PX, "steps"))
     return _finish(p, screenshot)
