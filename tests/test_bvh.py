@@ -341,3 +341,29 @@ def test_build_is_deterministic():
 
 def test_exports():
     assert wtrace.build_bvh is build_bvh and wtrace.Bvh is Bvh
+
+
+@pytest.mark.parametrize("name", ["bunny", "sponza"])
+def test_parallel_build_gives_the_same_tree(ply_meshes, name, monkeypatch):
+    """Splitting the root and building both subtrees on two threads changes nothing."""
+    import wtrace.bvh
+
+    v, f = ply_meshes[name]
+    monkeypatch.setattr(wtrace.bvh, "PARALLEL_BUILD_MIN", 1000)
+    one = build_bvh(v, f, threads=1)
+    two = build_bvh(v, f, threads=2)
+    two.validate()
+    for field in ("node_lo", "node_hi", "node_first", "node_count", "prim_idx"):
+        np.testing.assert_array_equal(getattr(one, field), getattr(two, field), err_msg=field)
+
+
+def test_parallel_build_of_a_tiny_mesh(monkeypatch):
+    """A mesh whose root is a leaf takes the parallel path without pending subtrees."""
+    import wtrace.bvh
+
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    f = np.array([[0, 1, 2]], np.int32)
+    monkeypatch.setattr(wtrace.bvh, "PARALLEL_BUILD_MIN", 1)
+    b = build_bvh(v, f, threads=2)
+    b.validate()
+    assert b.node_count_total == 1 and b.node_count[0] == 1

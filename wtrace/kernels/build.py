@@ -4,7 +4,9 @@ Warp runs a CPU launch on one thread; a one-thread launch gives compiled
 speed to an inherently sequential top-down build without C++ of our own.
 Nodes are emitted depth-first: popping the left child right after its
 parent makes it node ``parent + 1``; the right child's id is written back
-into its parent's ``node_first`` when it is popped.  Triangle boxes are
+into its parent's ``node_first`` when it is popped.  The kernel can stop
+after the root's split, so that the two subtrees build concurrently from
+two Python threads (Warp releases the GIL) into the same depth-first order.  Triangle boxes are
 partitioned in place together with their ids, so every pass over a node's
 triangles reads memory sequentially.
 """
@@ -104,26 +106,17 @@ def build_kernel(
     node_hi: wp.array(dtype=wp.vec3),
     node_first: wp.array(dtype=wp.int32),
     node_count: wp.array(dtype=wp.int32),
-    total_out: wp.array(dtype=wp.int32),
+    total_out: wp.array(dtype=wp.int32),  # nodes written, stack entries left
+    # In: stop after this many nodes (1: split the root only, for parallel subtrees).
+    max_nodes: int,
 ):
+    # The job starts as stack[0] / bounds[0], filled in by the caller.
     big = 3.0e38
     empty_lo = wp.vec3(big)
     empty_hi = wp.vec3(-big)
-    # Root box and centroid box; children get theirs from the partition pass.
-    lo = empty_lo
-    hi = empty_hi
-    clo = empty_lo
-    chi = empty_hi
-    for i in range(order.shape[0]):
-        lo = wp.min(lo, tri_lo[i])
-        hi = wp.max(hi, tri_hi[i])
-        cen = tri_lo[i] + tri_hi[i]  # twice the centroid: only its order matters
-        clo = wp.min(clo, cen)
-        chi = wp.max(chi, cen)
-    push(stack, bounds, 0, 0, order.shape[0], -1, 0, lo, hi, clo, chi)
     sp = int(1)
     nodes = int(0)
-    while sp > 0:
+    while sp > 0 and nodes < max_nodes:
         sp -= 1
         start = stack[sp, 0]
         count = stack[sp, 1]
@@ -145,13 +138,15 @@ def build_kernel(
         if count <= 1 or depth >= MAX_BUILD_DEPTH:
             continue
 
-        # Bin centroids on all three axes in one pass.
+        # Bin centroids on all three axes in one pass; small nodes use fewer
+        # bins (clearing and sweeping 32 bins would cost more than their triangles).
+        nb = wp.clamp(count, 2, bins)
         scale = wp.vec3(0.0)
         for axis in range(3):
             ext = chi[axis] - clo[axis]
             if ext > 0.0:
-                scale[axis] = float(bins) / ext
-        for b in range(3 * bins):
+                scale[axis] = float(nb) / ext
+        for b in range(3 * nb):
             bin_lo[b] = empty_lo
             bin_hi[b] = empty_hi
             bin_count[b] = 0
@@ -160,7 +155,7 @@ def build_kernel(
             bhi = tri_hi[i]
             cen = blo + bhi
             for axis in range(3):
-                b = axis * bins + bin_index(cen[axis], clo[axis], scale[axis], bins)
+                b = axis * nb + bin_index(cen[axis], clo[axis], scale[axis], nb)
                 bin_lo[b] = wp.min(bin_lo[b], blo)
                 bin_hi[b] = wp.max(bin_hi[b], bhi)
                 bin_count[b] = bin_count[b] + 1
@@ -172,11 +167,11 @@ def build_kernel(
         for axis in range(3):
             if scale[axis] <= 0.0:
                 continue
-            row = axis * bins
+            row = axis * nb
             rlo = empty_lo
             rhi = empty_hi
             rcount = int(0)
-            for k in range(bins - 1, 0, -1):
+            for k in range(nb - 1, 0, -1):
                 rlo = wp.min(rlo, bin_lo[row + k])
                 rhi = wp.max(rhi, bin_hi[row + k])
                 rcount += bin_count[row + k]
@@ -184,7 +179,7 @@ def build_kernel(
             llo = empty_lo
             lhi = empty_hi
             lcount = int(0)
-            for k in range(1, bins):
+            for k in range(1, nb):
                 llo = wp.min(llo, bin_lo[row + k - 1])
                 lhi = wp.max(lhi, bin_hi[row + k - 1])
                 lcount += bin_count[row + k - 1]
@@ -219,7 +214,7 @@ def build_kernel(
             left = i < mid
             if best_axis >= 0:
                 c = tri_lo[i][best_axis] + tri_hi[i][best_axis]
-                left = bin_index(c, clo[best_axis], scale[best_axis], bins) < best_split
+                left = bin_index(c, clo[best_axis], scale[best_axis], nb) < best_split
             if left:
                 l_lo = wp.min(l_lo, tri_lo[i])
                 l_hi = wp.max(l_hi, tri_hi[i])
@@ -248,3 +243,4 @@ def build_kernel(
         push(stack, bounds, sp + 1, start, mid - start, -1, depth + 1, l_lo, l_hi, l_clo, l_chi)
         sp += 2
     total_out[0] = nodes
+    total_out[1] = sp
