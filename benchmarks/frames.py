@@ -104,7 +104,8 @@ def peers_for(scene, repeat: int = 3):
     v, f = scene.vertices, scene.faces
     peers_warp.warm_up()
     builds = {}
-    builds["wtrace_build_s"], _ = median_seconds(lambda: wtrace.build_bvh(v, f), repeat)
+    builds["wtrace_build_s"], _ = median_seconds(lambda: wtrace.build_bvh(v, f, threads=1), repeat)
+    builds["wtrace_build2_s"], _ = median_seconds(lambda: wtrace.build_bvh(v, f, threads=2), repeat)
     builds["warp_mesh_build_s"], warp = median_seconds(lambda: peers_warp.WarpMeshPeer(v, f), repeat)
     embree = None
     if peers_embree.available():

@@ -49,9 +49,11 @@ def big_build(name: str, min_triangles: int, repeat: int) -> dict:
     scene = subdivided_scene(name, min_triangles)
     v, f = scene.vertices, scene.faces
     peers_warp.warm_up()
-    wt, _ = median_seconds(lambda: wtrace.build_bvh(v, f), max(1, repeat - 1))
+    wt, _ = median_seconds(lambda: wtrace.build_bvh(v, f, threads=1), max(1, repeat - 1))
+    wt2, _ = median_seconds(lambda: wtrace.build_bvh(v, f, threads=2), max(1, repeat - 1))
     wm, _ = median_seconds(lambda: peers_warp.WarpMeshPeer(v, f), max(1, repeat - 1))
-    out = {"scene": scene.name, "triangles": len(f), "wtrace_build_s": wt, "warp_mesh_build_s": wm}
+    out = {"scene": scene.name, "triangles": len(f), "wtrace_build_s": wt, "wtrace_build2_s": wt2,
+           "warp_mesh_build_s": wm}
     if peers_embree.available():
         out["embree_build_s"], _ = median_seconds(lambda: peers_embree.EmbreePeer(v, f), max(1, repeat - 1))
     return out
@@ -98,24 +100,25 @@ def tables(rows: list[dict], big: dict | None) -> str:
     parts.append("")
     parts.append("### BVH build, seconds")
     parts.append("")
-    brows = [[r["scene"], r["triangles"], r["wtrace_build_s"], r["warp_mesh_build_s"], g(r, "embree_build_s"),
-              r["wtrace_build_s"] / r["warp_mesh_build_s"], r["wtrace_build_s"] / g(r, "embree_build_s")]
-             for r in rows]
+    def build_row(r: dict) -> list:
+        return [r["scene"], r["triangles"], r["wtrace_build_s"], g(r, "wtrace_build2_s"), r["warp_mesh_build_s"],
+                g(r, "embree_build_s"), r["wtrace_build_s"] / r["warp_mesh_build_s"],
+                g(r, "wtrace_build2_s") / r["warp_mesh_build_s"], r["wtrace_build_s"] / g(r, "embree_build_s")]
+
+    brows = [build_row(r) for r in rows] + ([build_row(big)] if big else [])
+    parts.append(markdown_table(["scene", "tris", "wtrace 1 thread", "wtrace 2 threads", "wp.Mesh sah",
+                                 "Embree commit", "wtrace 1t/wp", "wtrace 2t/wp", "wtrace 1t/Embree"], brows))
     if big:
-        brows.append([big["scene"], big["triangles"], big["wtrace_build_s"], big["warp_mesh_build_s"],
-                      g(big, "embree_build_s"), big["wtrace_build_s"] / big["warp_mesh_build_s"],
-                      big["wtrace_build_s"] / g(big, "embree_build_s")])
-    parts.append(markdown_table(["scene", "tris", "wtrace build_bvh", "wp.Mesh sah", "Embree commit",
-                                 "wtrace/wp", "wtrace/Embree"], brows))
-    if big:
-        ratio = big["wtrace_build_s"] / big["warp_mesh_build_s"]
-        verdict = "MET" if ratio <= 2.0 else f"SHORT by {ratio / 2.0:.2f}x"
-        parts.append("")
-        parts.append(f"1M build: {big['scene']} {big['triangles']} triangles: wtrace {big['wtrace_build_s']:.2f} s, "
-                     f"wp.Mesh sah {big['warp_mesh_build_s']:.2f} s: wtrace/wp = {ratio:.2f}x "
-                     f"(target <= 2x: {verdict}).")
+        for label, key in (("1 thread", "wtrace_build_s"), ("2 threads", "wtrace_build2_s")):
+            ratio = big[key] / big["warp_mesh_build_s"]
+            verdict = "MET" if ratio <= 2.0 else f"SHORT by {ratio / 2.0:.2f}x"
+            parts.append("")
+            parts.append(f"1M build, wtrace {label}: {big['scene']} {big['triangles']} triangles: wtrace {big[key]:.2f} s, "
+                         f"wp.Mesh sah {big['warp_mesh_build_s']:.2f} s: wtrace/wp = {ratio:.2f}x "
+                         f"(target <= 2x: {verdict}).")
     parts.append("")
-    parts.append("Embree's scene commit uses all cores (its own thread pool); every other figure is one thread.")
+    parts.append("Embree's scene commit uses all cores (its own thread pool); 'wtrace 2 threads' builds the root's two "
+                 "subtrees concurrently; every other figure is one thread.")
     return "\n".join(parts)
 
 

@@ -66,7 +66,7 @@ PEER_COLUMNS = [
     "wtrace_shadow_occ_hit_rate", "wtrace_trace_primary_mrays", "wtrace_trace_shadow_mrays",
     "warp_mesh_primary_mrays", "warp_mesh_shadow_mrays", "embree_primary_mrays", "embree_shadow_mrays",
     "warp_mesh_primary_agree", "warp_mesh_shadow_agree", "embree_primary_agree", "embree_shadow_agree",
-    "peer_shadow_rays", "wtrace_build_s", "warp_mesh_build_s", "embree_build_s",
+    "peer_shadow_rays", "wtrace_build_s", "wtrace_build2_s", "warp_mesh_build_s", "embree_build_s",
 ]
 
 SWEEPS = ("table1", "ablation", "peers", "scaling", "trace")
