@@ -449,6 +449,16 @@ def _resolve_title(title: str | bool | None, default: str) -> str:
 # --------------------------------------------------------------------------- #
 # Public plots
 # --------------------------------------------------------------------------- #
+def _rgb_plot(rgb, w: int, h: int, text: str, scale, window_size, screenshot) -> pv.Plotter:
+    """A pixel-exact RGB picture with an optional title strip (coherence maps, renders)."""
+    size, margins = _map_layout(w, h, title=bool(text), bar=False, scale=scale, window_size=window_size)
+    p = _new_plotter(size, screenshot)
+    p.add_mesh(image_data(rgb, "rgb"), scalars="rgb", rgb=True, lighting=False, show_scalar_bar=False)
+    _add_title(p, text, size[0])
+    fit_camera(p.renderer, w, h, size, margins)
+    return _finish(p, screenshot)
+
+
 def coherence_plot(
     result: Any,
     *,
@@ -484,12 +494,7 @@ def coherence_plot(
     rgb = coherence_rgb(result.same)
     w, h = _result_size(result, rgb)
     text = _resolve_title(title, _coherence_title(result))
-    size, margins = _map_layout(w, h, title=bool(text), bar=False, scale=scale, window_size=window_size)
-    p = _new_plotter(size, screenshot)
-    p.add_mesh(image_data(rgb, "rgb"), scalars="rgb", rgb=True, lighting=False, show_scalar_bar=False)
-    _add_title(p, text, size[0])
-    fit_camera(p.renderer, w, h, size, margins)
-    return _finish(p, screenshot)
+    return _rgb_plot(rgb, w, h, text, scale, window_size, screenshot)
 
 
 def steps_heatmap(
@@ -585,12 +590,7 @@ def image_plot(
     rgb = to_rgb_uint8(result.image, gamma=gamma)
     w, h = _result_size(result, rgb)
     text = _resolve_title(title, _label(result))
-    size, margins = _map_layout(w, h, title=bool(text), bar=False, scale=scale, window_size=window_size)
-    p = _new_plotter(size, screenshot)
-    p.add_mesh(image_data(rgb, "rgb"), scalars="rgb", rgb=True, lighting=False, show_scalar_bar=False)
-    _add_title(p, text, size[0])
-    fit_camera(p.renderer, w, h, size, margins)
-    return _finish(p, screenshot)
+    return _rgb_plot(rgb, w, h, text, scale, window_size, screenshot)
 
 
 def order_plot(
