@@ -4,8 +4,8 @@
   (``wtrace.coherence.trace_strands``, the coherence kernel).
 * :func:`shadow` -- occlusion of shadow rays toward one light, in traversal
   order, with OCC (re-test the last occluder first) and SET (any-hit
-  traversal).  The kernel below is the render kernel's shadow step on its
-  own, built from wtrace's own ``traverse`` / ``triangle_hit``.
+  traversal).  The kernel below runs the render kernel's shadow query
+  (``wtrace.kernels.strands.occluded``) on its own.
 
 Both return the answers and the (nodes, leaves, tests) counters, so their
 throughput compares directly with Warp's and Embree's on the very same rays.
@@ -18,9 +18,9 @@ import warp as wp
 
 from wtrace.coherence import trace_strands
 from wtrace.device import bvh_arrays
-from wtrace.kernels.intersect import make_ray, triangle_hit
-from wtrace.kernels.traverse import traverse
-from wtrace.kernels.types import MISS, T_FAR, BvhArrays
+from wtrace.kernels.intersect import make_ray
+from wtrace.kernels.strands import occluded, strand_range
+from wtrace.kernels.types import MISS, BvhArrays
 from wtrace.parallel import launch_strands
 
 wp.config.enable_backward = False
@@ -42,34 +42,13 @@ def shadow_strand_kernel(
     blocked_out: wp.array(dtype=wp.int32),
     counters_out: wp.array(dtype=wp.vec4i),  # nodes, leaves, tests, answered by OCC
 ):
-    s = strand_offset + wp.tid() * strand_stride
-    n = origins.shape[0]
-    begin = s * strand
-    end = wp.min(begin + strand, n)
+    rays = strand_range(wp.tid(), strand, strand_offset, strand_stride, origins.shape[0])
     occluder = int(MISS)
-    for k in range(begin, end):
-        ray = make_ray(origins[k], directions[k])
-        blocked = int(0)
-        tests = int(0)
-        cached = int(0)
-        if occ != 0 and occluder >= 0:
-            tests = 1
-            r = triangle_hit(ray, bvh.tri_a[occluder], bvh.tri_b[occluder], bvh.tri_c[occluder], 0.0, t_max[k])
-            if r[0] < T_FAR:
-                blocked = 1
-                cached = 1
-        nodes = int(0)
-        leaves = int(0)
-        if blocked == 0:
-            h = traverse(bvh, ray, 0.0, t_max[k], -1, pet, any_hit)
-            nodes = h.nodes
-            leaves = h.leaves
-            tests += h.tests
-            if h.slot >= 0:
-                blocked = 1
-            occluder = h.slot
-        blocked_out[k] = blocked
-        counters_out[k] = wp.vec4i(nodes, leaves, tests, cached)
+    for k in range(rays[0], rays[1]):
+        ans = occluded(bvh, make_ray(origins[k], directions[k]), t_max[k], occluder, pet, occ, any_hit)
+        occluder = ans.occluder
+        blocked_out[k] = ans.blocked
+        counters_out[k] = wp.vec4i(ans.nodes, ans.leaves, ans.tests, ans.cached)
 
 
 def primary(bvh, origins, directions, *, pet=True, seed=True, threads=1):

@@ -9,6 +9,7 @@ first triangle tested for the next ray.
 import warp as wp
 
 from .intersect import make_ray
+from .strands import strand_range
 from .traverse import traverse
 from .types import MISS, BvhArrays
 
@@ -33,13 +34,11 @@ def coherence_kernel(
     leaves_out: wp.array(dtype=wp.int32),
     tests_out: wp.array(dtype=wp.int32),
 ):
-    s = strand_offset + wp.tid() * strand_stride
-    n = origins.shape[0]
-    begin = s * strand
-    end = wp.min(begin + strand, n)
+    rays = strand_range(wp.tid(), strand, strand_offset, strand_stride, origins.shape[0])
+    begin = rays[0]
     prev_slot = int(MISS)
     prev_prim = int(MISS)
-    for k in range(begin, end):
+    for k in range(begin, rays[1]):
         seed_slot = int(MISS)
         if seed != 0:
             seed_slot = prev_slot

@@ -10,7 +10,8 @@ image bit for bit.
 
 import warp as wp
 
-from .intersect import make_ray, triangle_hit
+from .intersect import make_ray
+from .strands import occluded, strand_range
 from .traverse import traverse
 from .types import MISS, T_FAR, BvhArrays, Hit
 
@@ -121,10 +122,7 @@ def render_kernel(
     secondary_out: wp.array(dtype=wp.vec4i),
     occ_out: wp.array(dtype=wp.int32),
 ):
-    s = strand_offset + wp.tid() * strand_stride
-    n_rays = origins.shape[0]
-    begin = s * strand
-    end = wp.min(begin + strand, n_rays)
+    rays = strand_range(wp.tid(), strand, strand_offset, strand_stride, origins.shape[0])
     n_lights = wp.min(lights.position.shape[0], MAX_LIGHTS)
 
     prev_primary = int(MISS)
@@ -135,7 +133,7 @@ def render_kernel(
     for l in range(8):
         occluder[l] = MISS
 
-    for k in range(begin, end):
+    for k in range(rays[0], rays[1]):
         color = wp.vec3(0.0)
         prim_c = Counters()
         shad_c = Counters()
@@ -212,25 +210,14 @@ def render_kernel(
                     if wp.dot(ldir, n) <= 0.0:
                         continue  # light behind the surface: no shadow ray needed
                     t_max = dist * (1.0 - 1.0e-4)
-                    shadow = make_ray(above, ldir)
-                    blocked = int(0)
-                    cached = occluder[l]
-                    if sw.occ != 0 and cached >= 0:
-                        # OCC: does the last occluder of this light still block?
-                        shad_c.tests += 1
-                        r = triangle_hit(shadow, bvh.tri_a[cached], bvh.tri_b[cached], bvh.tri_c[cached], 0.0, t_max)
-                        if r[0] < T_FAR:
-                            blocked = 1
-                            occ_hits += 1
-                            shad_c.rays += 1
-                    if blocked == 0:
-                        # Full query: any-hit with SET, closest-hit without; its blocker feeds OCC.
-                        sh = traverse(bvh, shadow, 0.0, t_max, -1, sw.pet, sw.set)
-                        shad_c = count(shad_c, sh)
-                        if sh.slot >= 0:
-                            blocked = 1
-                        occluder[l] = sh.slot
-                    if blocked == 0:
+                    ans = occluded(bvh, make_ray(above, ldir), t_max, occluder[l], sw.pet, sw.occ, sw.set)
+                    occluder[l] = ans.occluder
+                    occ_hits += ans.cached
+                    shad_c.nodes += ans.nodes
+                    shad_c.leaves += ans.leaves
+                    shad_c.tests += ans.tests
+                    shad_c.rays += 1
+                    if ans.blocked == 0:
                         e = lights.intensity[l] / (dist * dist)
                         diffuse = wp.dot(n, ldir)
                         spec = wp.pow(wp.max(wp.dot(reflect(-ldir, n), -dir), 0.0), prm[1])

@@ -1,0 +1,59 @@
+"""Pieces shared by the strand kernels: a strand's ray range and the OCC / SET shadow query."""
+
+import warp as wp
+
+from .intersect import triangle_hit
+from .traverse import traverse
+from .types import MISS, T_FAR, BvhArrays, Ray
+
+wp.config.enable_backward = False
+
+
+@wp.func
+def strand_range(tid: int, strand: int, strand_offset: int, strand_stride: int, n_rays: int) -> wp.vec2i:
+    """[begin, end) of the rays owned by Warp thread ``tid`` (launch slices deal strands round-robin)."""
+    s = strand_offset + tid * strand_stride
+    begin = s * strand
+    return wp.vec2i(begin, wp.min(begin + strand, n_rays))
+
+
+@wp.struct
+class ShadowAnswer:
+    blocked: int
+    occluder: int  # the light's occluder for the next shadow ray (-1: last ray was unblocked)
+    cached: int  # 1 when the occluder cache answered without traversal
+    nodes: int
+    leaves: int
+    tests: int
+
+
+@wp.func
+def occluded(bvh: BvhArrays, ray: Ray, t_max: float, occluder: int, pet: int, occ: int, set: int) -> ShadowAnswer:
+    """Is anything in (0, t_max] along ``ray``?
+
+    OCC: first re-test the last occluder of this light (none when the last
+    shadow ray to it was unblocked).  Otherwise traverse: any-hit with SET,
+    closest-hit without; the blocker found becomes the light's occluder.
+    """
+    a = ShadowAnswer()
+    a.blocked = 0
+    a.occluder = occluder
+    a.cached = 0
+    a.nodes = 0
+    a.leaves = 0
+    a.tests = 0
+    if occ != 0 and occluder >= 0:
+        a.tests = 1
+        r = triangle_hit(ray, bvh.tri_a[occluder], bvh.tri_b[occluder], bvh.tri_c[occluder], 0.0, t_max)
+        if r[0] < T_FAR:
+            a.blocked = 1
+            a.cached = 1
+            return a
+    h = traverse(bvh, ray, 0.0, t_max, MISS, pet, set)
+    a.nodes = h.nodes
+    a.leaves = h.leaves
+    a.tests += h.tests
+    a.occluder = h.slot
+    if h.slot >= 0:
+        a.blocked = 1
+    return a
