@@ -16,9 +16,11 @@ from .parallel import launch_strands, resolve_threads
 #: Switch names accepted in ``optimizations``.
 OPTIMIZATIONS = ("pet", "seed", "occ", "set")
 _KINDS = {"diffuse": 0, "mirror": 1, "glass": 2}
-#: Default strands per thread: enough to balance two cores, few enough that
-#: the seed and occluder state rarely restarts (once per n / (8 * threads) pixels).
-STRANDS_PER_THREAD = 8
+#: Default strands per thread: enough to balance the cores (128 measured 1.95x on
+#: two, 8 only 1.83x), while the seed and occluder state restarts only once per
+#: strand, never more often than every MIN_STRAND pixels.
+STRANDS_PER_THREAD = 128
+MIN_STRAND = 256
 
 
 def parse_optimizations(optimizations: str | set | list | tuple) -> frozenset[str]:
@@ -163,8 +165,9 @@ def render(
         Bounces of reflection/refraction, 0..8.
     strand : int, optional
         Pixels per Warp thread; default splits the image into
-        ``STRANDS_PER_THREAD`` strands per CPU thread.  Seed and occluder
-        state is carried along each strand.
+        ``STRANDS_PER_THREAD`` strands per CPU thread, each at least
+        ``MIN_STRAND`` pixels.  Seed and occluder state is carried along
+        each strand.
     threads : int or None
         CPU threads (None: all cores).
     """
@@ -180,8 +183,8 @@ def render(
     threads = resolve_threads(threads)
     xy = pixel_order(order, width, height, tile=tile)
     n = width * height
-    if strand is None:  # a few strands per thread balance the cores
-        strand = -(-n // (STRANDS_PER_THREAD * threads))
+    if strand is None:  # many strands per thread balance the cores
+        strand = max(MIN_STRAND, -(-n // (STRANDS_PER_THREAD * threads)))
     if isinstance(strand, bool) or not isinstance(strand, (int, np.integer)) or strand < 1:
         raise ValueError(f"strand must be a positive int or None, got {strand!r}")
     strand = min(int(strand), n)
