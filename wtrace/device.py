@@ -6,7 +6,7 @@ import numpy as np
 import warp as wp
 
 from .bvh import Bvh
-from .kernels.types import BvhArrays
+from .kernels.types import BvhArrays, ChildBoxes
 
 
 
@@ -16,11 +16,17 @@ def bvh_arrays(bvh: Bvh, device: str = "cpu") -> BvhArrays:
     if cached is not None:
         return cached
     tri = bvh.vertices[bvh.faces[bvh.prim_idx]]  # (P, 3, 3) in leaf order
+    n = bvh.node_count_total
+    interior = np.flatnonzero(~bvh.leaf_mask)
+    boxes = np.zeros((n, 4, 3), np.float32)
+    for row, child in enumerate((interior + 1, bvh.node_first[interior])):
+        boxes[interior, 2 * row] = bvh.node_lo[child]
+        boxes[interior, 2 * row + 1] = bvh.node_hi[child]
     s = BvhArrays()
-    s.node_lo = wp.array(bvh.node_lo, dtype=wp.vec3, device=device)
-    s.node_hi = wp.array(bvh.node_hi, dtype=wp.vec3, device=device)
-    s.node_first = wp.array(bvh.node_first, dtype=wp.int32, device=device)
-    s.node_count = wp.array(bvh.node_count, dtype=wp.int32, device=device)
+    s.root_lo = wp.vec3(*bvh.node_lo[0].tolist())
+    s.root_hi = wp.vec3(*bvh.node_hi[0].tolist())
+    s.node_link = wp.array(np.stack([bvh.node_first, bvh.node_count], axis=1), dtype=wp.vec2i, device=device)
+    s.child_box = wp.array(boxes, dtype=ChildBoxes, device=device)
     s.tri_a = wp.array(np.ascontiguousarray(tri[:, 0]), dtype=wp.vec3, device=device)
     s.tri_b = wp.array(np.ascontiguousarray(tri[:, 1]), dtype=wp.vec3, device=device)
     s.tri_c = wp.array(np.ascontiguousarray(tri[:, 2]), dtype=wp.vec3, device=device)

@@ -58,18 +58,42 @@ def make_ray(org: wp.vec3, dir: wp.vec3) -> Ray:
 
 
 @wp.func
+def fmin(a: float, b: float) -> float:
+    # Plain select: slab operands are never NaN (finite rays, finite inverse).
+    return wp.where(a < b, a, b)
+
+
+@wp.func
+def fmax(a: float, b: float) -> float:
+    return wp.where(a > b, a, b)
+
+
+@wp.func
 def slab_entry(ray: Ray, lo: wp.vec3, hi: wp.vec3, t_min: float, t_max: float) -> float:
     """Entry distance of the ray into box [lo, hi] within [t_min, t_max], or T_FAR if it misses."""
-    t0 = wp.cw_mul(lo - ray.org, ray.inv_dir)
-    t1 = wp.cw_mul(hi - ray.org, ray.inv_dir)
-    near = wp.min(t0, t1)
-    far = wp.max(t0, t1)
-    t_near = wp.max(wp.max(near[0], near[1]), wp.max(near[2], t_min))
-    t_far = wp.min(wp.min(far[0], far[1]), far[2]) * SLAB_EPS
-    t_far = wp.min(t_far, t_max)
+    tx0 = (lo[0] - ray.org[0]) * ray.inv_dir[0]
+    tx1 = (hi[0] - ray.org[0]) * ray.inv_dir[0]
+    ty0 = (lo[1] - ray.org[1]) * ray.inv_dir[1]
+    ty1 = (hi[1] - ray.org[1]) * ray.inv_dir[1]
+    tz0 = (lo[2] - ray.org[2]) * ray.inv_dir[2]
+    tz1 = (hi[2] - ray.org[2]) * ray.inv_dir[2]
+    t_near = fmax(fmax(fmin(tx0, tx1), fmin(ty0, ty1)), fmax(fmin(tz0, tz1), t_min))
+    t_far = fmin(fmin(fmax(tx0, tx1), fmax(ty0, ty1)), fmax(tz0, tz1)) * SLAB_EPS
+    t_far = fmin(t_far, t_max)
     if t_near <= t_far:
         return t_near
     return T_FAR
+
+
+@wp.func
+def pick(v: wp.vec3, k: int) -> float:
+    # Component k by selects: dynamic indexing would spill v to memory.
+    return wp.where(k == 0, v[0], wp.where(k == 1, v[1], v[2]))
+
+
+@wp.func
+def permute(v: wp.vec3, kx: int, ky: int, kz: int) -> wp.vec3:
+    return wp.vec3(pick(v, kx), pick(v, ky), pick(v, kz))
 
 
 @wp.func
@@ -79,21 +103,18 @@ def triangle_hit(ray: Ray, a: wp.vec3, b: wp.vec3, c: wp.vec3, t_min: float, t_m
     u, v weight vertices b and c (hit = (1 - u - v) a + u b + v c).  A
     zero-area or edge-on triangle has det = 0 and is never hit.
     """
-    A = a - ray.org
-    B = b - ray.org
-    C = c - ray.org
-    kx = ray.kx
-    ky = ray.ky
-    kz = ray.kz
+    A = permute(a - ray.org, ray.kx, ray.ky, ray.kz)
+    B = permute(b - ray.org, ray.kx, ray.ky, ray.kz)
+    C = permute(c - ray.org, ray.kx, ray.ky, ray.kz)
     sx = ray.shear[0]
     sy = ray.shear[1]
     sz = ray.shear[2]
-    ax = A[kx] - sx * A[kz]
-    ay = A[ky] - sy * A[kz]
-    bx = B[kx] - sx * B[kz]
-    by = B[ky] - sy * B[kz]
-    cx = C[kx] - sx * C[kz]
-    cy = C[ky] - sy * C[kz]
+    ax = A[0] - sx * A[2]
+    ay = A[1] - sy * A[2]
+    bx = B[0] - sx * B[2]
+    by = B[1] - sy * B[2]
+    cx = C[0] - sx * C[2]
+    cy = C[1] - sy * C[2]
     U = cx * by - cy * bx
     V = ax * cy - ay * cx
     W = bx * ay - by * ax
@@ -108,9 +129,9 @@ def triangle_hit(ray: Ray, a: wp.vec3, b: wp.vec3, c: wp.vec3, t_min: float, t_m
     det = U + V + W
     if det == 0.0:
         return miss
-    az = sz * A[kz]
-    bz = sz * B[kz]
-    cz = sz * C[kz]
+    az = sz * A[2]
+    bz = sz * B[2]
+    cz = sz * C[2]
     T = U * az + V * bz + W * cz
     inv_det = 1.0 / det
     t = T * inv_det

@@ -81,19 +81,20 @@ def traverse(
             return h
     # The box bound: the current hit with PET, the ray's own t_max without,
     # widened by rounding slack so no box holding a tied hit is culled.
-    t_eps = rounding_slack(ray, bvh.node_lo[0], bvh.node_hi[0])
+    t_eps = rounding_slack(ray, bvh.root_lo, bvh.root_hi)
     bound = widen(t_max, t_eps)
     if pet != 0:
         bound = widen(h.t, t_eps)
-    if slab_entry(ray, bvh.node_lo[0], bvh.node_hi[0], t_min, bound) >= T_FAR:
+    if slab_entry(ray, bvh.root_lo, bvh.root_hi, t_min, bound) >= T_FAR:
         return h
     node_stack = NodeStack()
     dist_stack = DistStack()
     sp = int(0)
     node = int(0)
     while node >= 0:
-        count = bvh.node_count[node]
-        first = bvh.node_first[node]
+        link = bvh.node_link[node]
+        first = link[0]
+        count = link[1]
         if count > 0:
             # Leaf: test its triangles.
             h.leaves += 1
@@ -109,8 +110,9 @@ def traverse(
             h.nodes += 1
             left = node + 1
             right = first
-            t_left = slab_entry(ray, bvh.node_lo[left], bvh.node_hi[left], t_min, bound)
-            t_right = slab_entry(ray, bvh.node_lo[right], bvh.node_hi[right], t_min, bound)
+            boxes = bvh.child_box[node]
+            t_left = slab_entry(ray, boxes[0], boxes[1], t_min, bound)
+            t_right = slab_entry(ray, boxes[2], boxes[3], t_min, bound)
             if t_left < T_FAR and t_right < T_FAR:
                 if t_right < t_left:
                     node_stack[sp] = left

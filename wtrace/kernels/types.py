@@ -16,14 +16,19 @@ NodeStack = wp.types.vector(length=64, dtype=wp.int32)
 DistStack = wp.types.vector(length=64, dtype=wp.float32)
 
 
+#: Boxes of an interior node's two children, stored in the parent: rows are
+#: left lo, left hi, right lo, right hi, so one load serves both slab tests.
+ChildBoxes = wp.types.matrix(shape=(4, 3), dtype=wp.float32)
+
+
 @wp.struct
 class BvhArrays:
     """Device arrays of one BVH: nodes depth-first, triangles in leaf order."""
 
-    node_lo: wp.array(dtype=wp.vec3)
-    node_hi: wp.array(dtype=wp.vec3)
-    node_first: wp.array(dtype=wp.int32)  # right child (interior) or first slot (leaf)
-    node_count: wp.array(dtype=wp.int32)  # 0 for interior nodes
+    root_lo: wp.vec3
+    root_hi: wp.vec3
+    node_link: wp.array(dtype=wp.vec2i)  # (right child, 0) for interior nodes, (first slot, count) for leaves
+    child_box: wp.array(dtype=ChildBoxes)  # children's boxes of interior nodes (zeros for leaves)
     tri_a: wp.array(dtype=wp.vec3)  # vertices per leaf slot
     tri_b: wp.array(dtype=wp.vec3)
     tri_c: wp.array(dtype=wp.vec3)
