@@ -19,6 +19,17 @@ wp.config.enable_backward = False
 MAX_BUILD_DEPTH = wp.constant(60)
 
 
+@wp.func
+def vmin(a: wp.vec3, b: wp.vec3) -> wp.vec3:
+    # Plain selects: boxes are finite (inputs are validated), so no NaN rules are needed.
+    return wp.vec3(wp.where(a[0] < b[0], a[0], b[0]), wp.where(a[1] < b[1], a[1], b[1]), wp.where(a[2] < b[2], a[2], b[2]))
+
+
+@wp.func
+def vmax(a: wp.vec3, b: wp.vec3) -> wp.vec3:
+    return wp.vec3(wp.where(a[0] > b[0], a[0], b[0]), wp.where(a[1] > b[1], a[1], b[1]), wp.where(a[2] > b[2], a[2], b[2]))
+
+
 @wp.kernel
 def triangle_boxes_kernel(
     # In:
@@ -34,8 +45,8 @@ def triangle_boxes_kernel(
     a = vertices[f[0]]
     b = vertices[f[1]]
     c = vertices[f[2]]
-    lo_out[i] = wp.min(wp.min(a, b), c)
-    hi_out[i] = wp.max(wp.max(a, b), c)
+    lo_out[i] = vmin(vmin(a, b), c)
+    hi_out[i] = vmax(vmax(a, b), c)
     # Area test in double precision: float32 cross products of tiny triangles underflow.
     ad = wp.vec3d(wp.float64(a[0]), wp.float64(a[1]), wp.float64(a[2]))
     e1 = wp.vec3d(wp.float64(b[0]), wp.float64(b[1]), wp.float64(b[2])) - ad
@@ -156,8 +167,8 @@ def build_kernel(
             cen = blo + bhi
             for axis in range(3):
                 b = axis * nb + bin_index(cen[axis], clo[axis], scale[axis], nb)
-                bin_lo[b] = wp.min(bin_lo[b], blo)
-                bin_hi[b] = wp.max(bin_hi[b], bhi)
+                bin_lo[b] = vmin(bin_lo[b], blo)
+                bin_hi[b] = vmax(bin_hi[b], bhi)
                 bin_count[b] = bin_count[b] + 1
 
         # Sweep each axis for the cheapest split.
@@ -172,16 +183,16 @@ def build_kernel(
             rhi = empty_hi
             rcount = int(0)
             for k in range(nb - 1, 0, -1):
-                rlo = wp.min(rlo, bin_lo[row + k])
-                rhi = wp.max(rhi, bin_hi[row + k])
+                rlo = vmin(rlo, bin_lo[row + k])
+                rhi = vmax(rhi, bin_hi[row + k])
                 rcount += bin_count[row + k]
                 right_area[k] = half_area(rlo, rhi) * float(rcount)
             llo = empty_lo
             lhi = empty_hi
             lcount = int(0)
             for k in range(1, nb):
-                llo = wp.min(llo, bin_lo[row + k - 1])
-                lhi = wp.max(lhi, bin_hi[row + k - 1])
+                llo = vmin(llo, bin_lo[row + k - 1])
+                lhi = vmax(lhi, bin_hi[row + k - 1])
                 lcount += bin_count[row + k - 1]
                 if lcount > 0 and lcount < count:
                     cost = half_area(llo, lhi) * float(lcount) + right_area[k]
@@ -216,10 +227,10 @@ def build_kernel(
                 c = tri_lo[i][best_axis] + tri_hi[i][best_axis]
                 left = bin_index(c, clo[best_axis], scale[best_axis], nb) < best_split
             if left:
-                l_lo = wp.min(l_lo, tri_lo[i])
-                l_hi = wp.max(l_hi, tri_hi[i])
-                l_clo = wp.min(l_clo, tri_lo[i] + tri_hi[i])
-                l_chi = wp.max(l_chi, tri_lo[i] + tri_hi[i])
+                l_lo = vmin(l_lo, tri_lo[i])
+                l_hi = vmax(l_hi, tri_hi[i])
+                l_clo = vmin(l_clo, tri_lo[i] + tri_hi[i])
+                l_chi = vmax(l_chi, tri_lo[i] + tri_hi[i])
                 i += 1
             else:
                 t = order[i]
@@ -231,10 +242,10 @@ def build_kernel(
                 th = tri_hi[i]
                 tri_hi[i] = tri_hi[j]
                 tri_hi[j] = th
-                r_lo = wp.min(r_lo, tl)
-                r_hi = wp.max(r_hi, th)
-                r_clo = wp.min(r_clo, tl + th)
-                r_chi = wp.max(r_chi, tl + th)
+                r_lo = vmin(r_lo, tl)
+                r_hi = vmax(r_hi, th)
+                r_clo = vmin(r_clo, tl + th)
+                r_chi = vmax(r_chi, tl + th)
                 j -= 1
         mid = i
         node_count[node] = 0
