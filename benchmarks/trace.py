@@ -22,7 +22,6 @@ import csv
 import sys
 from pathlib import Path
 
-import numpy as np
 
 import wtrace
 from wtrace.bench import machine_info, markdown_table

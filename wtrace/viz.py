@@ -18,7 +18,6 @@ names are resolved by pyvista (which then needs matplotlib or colorcet).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
