@@ -10,11 +10,10 @@ traversal work.
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
-from wtrace.bench import markdown_table, run_sweep, write_csv, write_report
+from wtrace.bench import markdown_table, run_sweep
 
-from .common import merged, parse
+from .common import merged, parse, write_outputs
 
 OPTS = ["none", "pet", "pet+seed", "occ", "set", "occ+set", "all"]
 DEFAULTS = dict(scenes=["conference", "sponza"], orders=["scanline", "hilbert", "morton"], opts=OPTS,
@@ -39,13 +38,9 @@ def main_from(overrides: dict, progress: bool = True) -> int:
     rows = run_sweep(cfg["scenes"], cfg["orders"], cfg["opts"], cfg["sizes"], cfg["threads"], cfg["repeat"], None,
                      progress)
     t = table(rows)
-    out = Path(cfg["out"])
-    out.mkdir(parents=True, exist_ok=True)
-    write_csv(rows, out / "results.csv")
-    write_report(rows, out, title="Ablation of PET / seed / OCC / SET",
-                 sections=["## Ablation", "", t], plots=cfg.get("plots", False))
+    path = write_outputs(rows, cfg, "Ablation of PET / seed / OCC / SET", ["## Ablation", "", t])
     print(t)
-    print(f"\nwrote {out / 'report.md'} and {out / 'results.csv'}")
+    print(f"\nwrote {path} and {path.with_name('results.csv')}")
     return 0
 
 

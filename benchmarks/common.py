@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from wtrace.bench import add_arguments
+from wtrace.bench import add_arguments, write_csv, write_report
 
 
 def parse(argv, defaults: dict, description: str = "") -> tuple[dict, bool]:
@@ -29,3 +30,11 @@ def merged(defaults: dict, overrides: dict) -> dict:
     cfg = dict(defaults)
     cfg.update({k: v for k, v in overrides.items() if v is not None})
     return cfg
+
+
+def write_outputs(rows: list[dict], cfg: dict, title: str, sections: list[str] | None = None) -> Path:
+    """Write ``results.csv`` and ``report.md`` into ``cfg["out"]``; return the report's path."""
+    out = Path(cfg["out"])
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(rows, out / "results.csv")
+    return write_report(rows, out, title=title, sections=sections, plots=cfg.get("plots", False))

@@ -127,21 +127,18 @@ def measure_peers(frame: Frame, repeat: int = 3) -> dict:
     out: dict = dict(builds)
     wt_blocked = wtrace.trace(bvh, so, sd, st, any_hit=True).hit
 
-    secs, (t, face) = median_seconds(lambda: warp.closest(o, d), repeat)
-    out["warp_mesh_primary_mrays"] = mrays(len(o), secs)
-    out["warp_mesh_primary_agree"] = float(np.mean(face == frame.triangle))
-    out["warp_mesh_primary_hit_agree"] = float(np.mean((face >= 0) == (frame.triangle >= 0)))
-    secs, blocked = median_seconds(lambda: warp.anyhit(so, sd, st), repeat)
-    out["warp_mesh_shadow_mrays"] = mrays(len(so), secs)
-    out["warp_mesh_shadow_agree"] = float(np.mean(blocked == wt_blocked)) if len(so) else 1.0
+    def measure(prefix: str, closest, occluded) -> None:
+        secs, (_t, face) = median_seconds(lambda: closest(o, d), repeat)
+        out[f"{prefix}_primary_mrays"] = mrays(len(o), secs)
+        out[f"{prefix}_primary_agree"] = float(np.mean(face == frame.triangle))
+        out[f"{prefix}_primary_hit_agree"] = float(np.mean((face >= 0) == (frame.triangle >= 0)))
+        secs, blocked = median_seconds(lambda: occluded(so, sd, st), repeat)
+        out[f"{prefix}_shadow_mrays"] = mrays(len(so), secs)
+        out[f"{prefix}_shadow_agree"] = float(np.mean(blocked == wt_blocked)) if len(so) else 1.0
+
+    measure("warp_mesh", warp.closest, warp.anyhit)
     if embree is not None:
-        secs, (t, face) = median_seconds(lambda: embree.closest(o, d), repeat)
-        out["embree_primary_mrays"] = mrays(len(o), secs)
-        out["embree_primary_agree"] = float(np.mean(face == frame.triangle))
-        out["embree_primary_hit_agree"] = float(np.mean((face >= 0) == (frame.triangle >= 0)))
-        secs, blocked = median_seconds(lambda: embree.occluded(so, sd, st), repeat)
-        out["embree_shadow_mrays"] = mrays(len(so), secs)
-        out["embree_shadow_agree"] = float(np.mean(blocked == wt_blocked)) if len(so) else 1.0
+        measure("embree", embree.closest, embree.occluded)
     out["shadow_blocked_fraction"] = float(np.mean(wt_blocked)) if len(so) else 0.0
     return out
 

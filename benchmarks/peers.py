@@ -12,11 +12,10 @@ Embree; the report states each ratio and the targets (primary PET+seed >=
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
-from wtrace.bench import run_sweep, target_lines, write_csv, write_report
+from wtrace.bench import run_sweep, target_lines
 
-from .common import merged, parse
+from .common import merged, parse, write_outputs
 
 DEFAULTS = dict(scenes=["bunny", "conference", "office", "sibenik", "sponza"], orders=["hilbert"],
                 opts=["none", "pet+seed", "all"], sizes=[256], threads=[1], repeat=3, out="bench-out/peers")
@@ -26,16 +25,13 @@ def main_from(overrides: dict, progress: bool = True) -> int:
     cfg = merged(DEFAULTS, overrides)
     rows = run_sweep(cfg["scenes"], cfg["orders"], cfg["opts"], cfg["sizes"], cfg["threads"], cfg["repeat"], None,
                      progress, peers=True)
-    out = Path(cfg["out"])
-    out.mkdir(parents=True, exist_ok=True)
-    write_csv(rows, out / "results.csv")
-    path = write_report(rows, out, title="wtrace vs wp.Mesh and Embree on the same frames", plots=cfg.get("plots", False))
+    path = write_outputs(rows, cfg, "wtrace vs wp.Mesh and Embree on the same frames")
     text = path.read_text()
     start = text.find("## Peers")
     print(text[start:] if start >= 0 else text)
     if not target_lines(rows):
         print("(no target could be evaluated: need rows with pet+seed / occ+set)")
-    print(f"\nwrote {path} and {out / 'results.csv'}")
+    print(f"\nwrote {path} and {path.with_name('results.csv')}")
     return 0
 
 

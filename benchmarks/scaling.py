@@ -12,11 +12,10 @@ Time and steps per ray of each kind vs the varied quantity.
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
-from wtrace.bench import markdown_table, run_sweep, target_lines, write_csv, write_report
+from wtrace.bench import markdown_table, run_sweep, target_lines
 
-from .common import merged, parse
+from .common import merged, parse, write_outputs
 from .meshes import subdivided_scene
 
 DEFAULTS = dict(scenes=["sponza"], orders=["hilbert"], opts=["all"], sizes=[128, 256, 512, 1024, 2048],
@@ -46,14 +45,10 @@ def main_from(overrides: dict, progress: bool = True) -> int:
         "## Triangle count (bunny subdivided)", "", _table(tri, "size", "size"), "",
         "## Threads", "", _table(thr, "size", "size"),
     ]
-    out = Path(cfg["out"])
-    out.mkdir(parents=True, exist_ok=True)
-    write_csv(rows, out / "results.csv")
-    write_report(rows, out, title="Scaling: resolution, triangles, threads", sections=sections,
-                 plots=cfg.get("plots", False))
+    path = write_outputs(rows, cfg, "Scaling: resolution, triangles, threads", sections)
     print("\n".join(sections))
     print("\n".join(target_lines(thr)))
-    print(f"\nwrote {out / 'report.md'} and {out / 'results.csv'}")
+    print(f"\nwrote {path} and {path.with_name('results.csv')}")
     return 0
 
 

@@ -11,11 +11,10 @@ frames is written alongside as results.csv.
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
-from wtrace.bench import markdown_table, run_sweep, write_csv, write_report
+from wtrace.bench import markdown_table, run_sweep
 
-from .common import merged, parse
+from .common import merged, parse, write_outputs
 
 #: Coherent pixels of 256x256 reported in the thesis: scene -> (scanline, hilbert).
 THESIS = {
@@ -68,14 +67,10 @@ def main_from(overrides: dict, progress: bool = True) -> int:
     orders = list(dict.fromkeys(["scanline", "hilbert"] + list(cfg["orders"])))
     rows = run_sweep(cfg["scenes"], orders, cfg["opts"], cfg["sizes"], cfg["threads"], cfg["repeat"], None, progress)
     t = table(rows)
-    out = Path(cfg["out"])
-    out.mkdir(parents=True, exist_ok=True)
-    write_csv(rows, out / "results.csv")
-    write_report(rows, out, title="Table 1: primary-ray coherence, scanline vs Hilbert",
-                 sections=["## Table 1 (coherent pixels; thesis figures are for 256x256)", "", t],
-                 plots=cfg.get("plots", False))
+    path = write_outputs(rows, cfg, "Table 1: primary-ray coherence, scanline vs Hilbert",
+                         ["## Table 1 (coherent pixels; thesis figures are for 256x256)", "", t])
     print(t)
-    print(f"\nwrote {out / 'report.md'} and {out / 'results.csv'}")
+    print(f"\nwrote {path} and {path.with_name('results.csv')}")
     return 0
 
 
