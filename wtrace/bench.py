@@ -135,14 +135,6 @@ def machine_info() -> dict:
     return info
 
 
-def _load(scene):
-    from .scene import load_scene
-
-    if isinstance(scene, (str, bytes)) or hasattr(scene, "__fspath__"):
-        return load_scene(scene)
-    return scene
-
-
 # -------------------------------------------------------------------- sweep
 def run_sweep(
     scenes,
@@ -179,8 +171,9 @@ def run_sweep(
     from .coherence import coherence_map
     from .device import scene_bvh
     from .render import format_optimizations, parse_optimizations, render
+    from .scene import as_scene
 
-    scenes = [_load(s) for s in scenes]
+    scenes = [as_scene(s) for s in scenes]
     opt_sets = [parse_optimizations(o) for o in opts]
     repeat = max(1, int(repeat))
     combos = [

@@ -10,8 +10,9 @@ import warp as wp
 
 from .device import bvh_arrays, scene_bvh
 from .kernels.coherence import coherence_kernel
-from .orders import pixel_order
-from .parallel import launch_strands, resolve_threads
+from .orders import order_index, pixel_order
+from .parallel import check_strand, launch_strands, resolve_threads
+from .scene import as_scene
 
 
 @dataclass
@@ -126,24 +127,18 @@ def coherence_map(
         Test the previous ray's triangle first / cull boxes beyond the hit.
         Neither changes any result, only the counters.
     """
-    from .scene import load_scene
-
-    if isinstance(scene, (str, bytes)) or hasattr(scene, "__fspath__"):
-        scene = load_scene(scene)
+    scene = as_scene(scene)
     xy = pixel_order(order, width, height, tile=tile)
     n = width * height
-    if strand is None:
-        strand = n
-    if isinstance(strand, bool) or not isinstance(strand, (int, np.integer)) or strand < 1:
-        raise ValueError(f"strand must be a positive int or None, got {strand!r}")
+    strand = check_strand(n if strand is None else strand, n)
     threads = resolve_threads(threads)
     cam = camera if camera is not None else scene.camera
     origins, directions = cam.rays(width, height)
-    flat = xy[:, 1].astype(np.int64) * width + xy[:, 0]
+    flat = order_index(xy, width)
     bvh = scene_bvh(scene)
     start = time.perf_counter()
     tri, same, nodes, leaves, tests = trace_strands(
-        bvh, origins[flat], directions[flat], min(int(strand), n), pet=pet, seed=seed, threads=threads, device=device
+        bvh, origins[flat], directions[flat], strand, pet=pet, seed=seed, threads=threads, device=device
     )
     seconds = time.perf_counter() - start
 
@@ -157,7 +152,7 @@ def coherence_map(
         order=order,
         width=width,
         height=height,
-        strand=min(int(strand), n),
+        strand=strand,
         same=to_image(same, np.int32).astype(bool),
         triangle=to_image(tri, np.int32),
         nodes=to_image(nodes, np.int32),

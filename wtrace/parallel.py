@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 from concurrent.futures import ThreadPoolExecutor
 
+import numpy as np
 import warp as wp
 
 
@@ -20,6 +21,13 @@ def resolve_threads(threads: int | None) -> int:
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
         raise ValueError(f"threads must be a positive int or None, got {threads!r}")
     return threads
+
+
+def check_strand(strand, n_rays: int) -> int:
+    """A strand length as an int in 1..n_rays; ``ValueError`` unless a positive int."""
+    if isinstance(strand, bool) or not isinstance(strand, (int, np.integer)) or strand < 1:
+        raise ValueError(f"strand must be a positive int or None, got {strand!r}")
+    return min(int(strand), n_rays)
 
 
 def launch_strands(kernel, n_strands: int, inputs: list, outputs: list, threads: int, device: str = "cpu") -> None:

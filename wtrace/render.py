@@ -10,8 +10,9 @@ import warp as wp
 
 from .device import bvh_arrays, scene_bvh
 from .kernels import render as rk
-from .orders import pixel_order
-from .parallel import launch_strands, resolve_threads
+from .orders import order_index, pixel_order
+from .parallel import check_strand, launch_strands, resolve_threads
+from .scene import as_scene
 
 #: Switch names accepted in ``optimizations``.
 OPTIMIZATIONS = ("pet", "seed", "occ", "set")
@@ -171,10 +172,7 @@ def render(
     threads : int or None
         CPU threads (None: all cores).
     """
-    from .scene import load_scene
-
-    if isinstance(scene, (str, bytes)) or hasattr(scene, "__fspath__"):
-        scene = load_scene(scene)
+    scene = as_scene(scene)
     opts = parse_optimizations(optimizations)
     if isinstance(max_depth, bool) or not isinstance(max_depth, (int, np.integer)) or not 0 <= max_depth <= 8:
         raise ValueError(f"max_depth must be an int in 0..8, got {max_depth!r}")
@@ -185,12 +183,10 @@ def render(
     n = width * height
     if strand is None:  # many strands per thread balance the cores
         strand = max(MIN_STRAND, -(-n // (STRANDS_PER_THREAD * threads)))
-    if isinstance(strand, bool) or not isinstance(strand, (int, np.integer)) or strand < 1:
-        raise ValueError(f"strand must be a positive int or None, got {strand!r}")
-    strand = min(int(strand), n)
+    strand = check_strand(strand, n)
     cam = camera if camera is not None else scene.camera
     origins, directions = cam.rays(width, height)
-    flat = (xy[:, 1].astype(np.int64) * width + xy[:, 0]).astype(np.int32)
+    flat = order_index(xy, width)
     bvh = scene_bvh(scene)
     mats, lights = _scene_structs(scene, bvh, device)
     lo, hi = scene.bounds

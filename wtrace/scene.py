@@ -311,6 +311,13 @@ def icosphere(subdivisions: int = 2) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ---------------------------------------------------------------- descriptor
+def as_scene(scene: Scene | str | Path) -> Scene:
+    """``scene`` itself if it is a loaded :class:`Scene`, else :func:`load_scene` of it."""
+    if isinstance(scene, Scene):
+        return scene
+    return load_scene(scene)
+
+
 def load_scene(name_or_path: str | Path) -> Scene:
     """Load a bundled scene, a ``.toml`` descriptor or a bare mesh file.
 

@@ -219,11 +219,9 @@ class Viewer:
         threads: int | None = None,
     ) -> None:
         from wtrace.render import parse_optimizations
-        from wtrace.scene import load_scene
+        from wtrace.scene import as_scene
 
-        if isinstance(scene, (str, bytes)) or hasattr(scene, "__fspath__"):
-            scene = load_scene(scene)
-        self.scene = scene
+        self.scene = as_scene(scene)
         self.width = int(width)
         self.height = int(width if height is None else height)
         if order not in ORDERS:
