@@ -30,6 +30,15 @@ def icosphere(subdivisions: int = 3):
     return np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.int32)
 
 
+def _depths_by_walk(bvh: Bvh) -> np.ndarray:
+    """Node depths by one pass in depth-first order (parents precede children)."""
+    depth = np.zeros(bvh.node_count_total, np.int32)
+    if bvh.node_count_total > 1:
+        for i in np.flatnonzero(bvh.node_count == 0):
+            depth[i + 1] = depth[bvh.node_first[i]] = depth[i] + 1
+    return depth
+
+
 def check_stats(bvh: Bvh):
     st = bvh.stats()
     assert st["triangles"] == len(bvh.faces)
@@ -40,7 +49,8 @@ def check_stats(bvh: Bvh):
     assert sum(st["leaf_sizes"].values()) == st["leaves"]
     assert sum(k * c for k, c in st["leaf_sizes"].items()) == st["indexed_triangles"]
     assert st["depth"] == bvh.depth >= 0
-    assert st["depth"] == int(bvh.depths().max())
+    assert st["depth"] == int(_depths_by_walk(bvh).max())
+    np.testing.assert_array_equal(bvh.depths(), _depths_by_walk(bvh))
     assert np.isfinite(st["sah_cost"]) and st["sah_cost"] > 0 or st["indexed_triangles"] == 0
     assert st["build_seconds"] >= 0
     assert bvh.node_lo.dtype == np.float32 and bvh.node_first.dtype == np.int32

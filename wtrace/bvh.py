@@ -99,18 +99,25 @@ class Bvh:
 
     def depths(self) -> np.ndarray:
         """(N,) int32 depth of every node (root = 0)."""
-        depth = np.zeros(self.node_count_total, np.int32)
-        interior = np.flatnonzero(~self.leaf_mask)
-        # Parents precede children in depth-first order, so one pass suffices.
-        for i in interior:  # interior count only; fine for stats
-            depth[i + 1] = depth[i] + 1
-            depth[self.node_first[i]] = depth[i] + 1
+        n = self.node_count_total
+        if n == 1:
+            return np.zeros(1, np.int32)
+        interior = np.flatnonzero(self.node_count == 0)
+        parent = np.full(n, -1, np.int64)
+        parent[interior + 1] = interior
+        parent[self.node_first[interior]] = interior
+        # Climb one level per round, all nodes at once: depth rounds of vectorised work.
+        anc = parent.copy()
+        depth = (anc >= 0).astype(np.int32)
+        while np.any(anc >= 0):
+            anc = np.where(anc >= 0, parent[np.maximum(anc, 0)], -1)
+            depth += anc >= 0
         return depth
 
     @property
     def depth(self) -> int:
         """Longest root-to-leaf path in edges."""
-        return int(_depths_vectorised(self).max())
+        return int(self.depths().max())
 
     def leaf_size_histogram(self) -> dict[int, int]:
         """Map leaf size -> number of leaves of that size."""
@@ -186,26 +193,6 @@ class Bvh:
         assert np.all(tri.min(axis=1) >= lo[owner]) and np.all(tri.max(axis=1) <= hi[owner]), \
             "triangle outside its leaf's box"
         assert self.depth < STACK_SIZE, f"depth {self.depth} exceeds the traversal stack ({STACK_SIZE})"
-
-
-def _depths_vectorised(bvh: Bvh) -> np.ndarray:
-    n = bvh.node_count_total
-    depth = np.zeros(n, np.int32)
-    if n == 1:
-        return depth
-    interior = np.flatnonzero(bvh.node_count == 0)
-    parent = np.full(n, -1, np.int64)
-    parent[interior + 1] = interior
-    parent[bvh.node_first[interior]] = interior
-    # Pointer jumping: log(depth) rounds of vectorised work.
-    anc = parent.copy()
-    hops = (anc >= 0).astype(np.int32)
-    while np.any(anc >= 0):
-        has = anc >= 0
-        nxt = np.where(has, parent[np.maximum(anc, 0)], -1)
-        hops = hops + (nxt >= 0)
-        anc = nxt
-    return hops
 
 
 def _ranges(starts: np.ndarray, sizes: np.ndarray) -> np.ndarray:
