@@ -61,7 +61,7 @@ def cmd_table1(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from .png import tone_map, write_png
+    from .png import to_rgb_uint8, write_png
     from .render import render
 
     w, h = args.size
@@ -77,7 +77,7 @@ def cmd_render(args) -> int:
         per = s[f"{kind}_steps"] / n if n else 0.0
         print(f"| {kind} | {n:,} | {s[f'{kind}_nodes']:,} | {s[f'{kind}_leaves']:,} | {s[f'{kind}_tests']:,} | {per:.1f} |")
     if args.out:
-        print(f"wrote {write_png(args.out, tone_map(r.image))}")
+        print(f"wrote {write_png(args.out, to_rgb_uint8(r.image))}")
     return 0
 
 

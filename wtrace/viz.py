@@ -31,6 +31,7 @@ gl.configure_headless()
 import pyvista as pv  # noqa: E402  (must follow configure_headless)
 
 from wtrace.orders import pixel_order  # noqa: E402
+from wtrace.png import to_rgb_uint8  # noqa: E402
 
 __all__ = [
     "COHERENT_RGB",
@@ -143,35 +144,6 @@ _EMBEDDED_CMAPS_HEX: dict[str, str] = {
 # --------------------------------------------------------------------------- #
 # Array helpers
 # --------------------------------------------------------------------------- #
-def to_rgb_uint8(image: np.ndarray, gamma: float = 2.2) -> np.ndarray:
-    """Tone-map a linear image to 8-bit sRGB-ish RGB.
-
-    Parameters
-    ----------
-    image : ndarray, shape (H, W, 3) or (H, W, 4) or (H, W)
-        Linear radiance (any float dtype).  ``uint8`` input is returned
-        unchanged (alpha dropped, grey expanded to RGB).
-    gamma : float
-        Display gamma; values are clipped to ``[0, 1]`` and raised to
-        ``1 / gamma``.  Non-finite values become 0.
-
-    Returns
-    -------
-    ndarray of uint8, shape (H, W, 3)
-    """
-    a = np.asarray(image)
-    if a.ndim == 2:
-        a = np.repeat(a[:, :, None], 3, axis=2)
-    if a.ndim != 3 or a.shape[2] not in (3, 4):
-        raise ValueError(f"image must have shape (H, W, 3|4) or (H, W), got {a.shape}")
-    a = a[:, :, :3]
-    if a.dtype == np.uint8:
-        return np.ascontiguousarray(a)
-    f = np.nan_to_num(a.astype(np.float64), nan=0.0, posinf=1.0, neginf=0.0)
-    f = np.clip(f, 0.0, 1.0) ** (1.0 / gamma)
-    return np.round(f * 255.0).astype(np.uint8)
-
-
 def coherence_rgb(same: np.ndarray) -> np.ndarray:
     """Coherence map colours: :data:`COHERENT_RGB` where True, black elsewhere.
 
