@@ -29,7 +29,7 @@ def coherence() -> Path:
 
 def heatmap() -> Path:
     from wtrace import viz
-    from wtrace.render import render
+    from wtrace.renderer import render
 
     out = DOCS / "heatmap_sponza_primary.png"
     results = [render("sponza", 256, 256, "hilbert", opt) for opt in ("none", "all")]

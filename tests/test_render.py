@@ -17,7 +17,8 @@ import pytest
 import wtrace
 from wtrace.camera import Camera
 from wtrace.device import scene_bvh
-from wtrace.render import OPTIMIZATIONS, format_optimizations, optics, parse_optimizations, render
+from wtrace.optimizations import OPTIMIZATIONS, THESIS, Optimizations
+from wtrace.renderer import optics, render
 from wtrace.scene import Light, Material, Scene, load_scene
 
 from oracles import SCENE_NAMES, Embree
@@ -27,8 +28,8 @@ AMBIENT = 0.08  # render()'s default ambient
 
 ALL_SUBSETS = [
     ",".join(c) if c else "none"
-    for k in range(len(OPTIMIZATIONS) + 1)
-    for c in itertools.combinations(OPTIMIZATIONS, k)
+    for k in range(len(THESIS) + 1)
+    for c in itertools.combinations(THESIS, k)
 ]
 KEY_COMBOS = ["pet", "seed", "occ", "set", "occ,set", "all"]
 
@@ -57,7 +58,7 @@ def assert_same_image(a, b, what: str) -> None:
 
 def assert_occ_consistent(r) -> None:
     assert (r.occ_hits >= 0).all() and (r.occ_hits <= r.shadow_rays).all()
-    if "occ" not in parse_optimizations(r.optimizations):
+    if "occ" not in Optimizations.parse(r.optimizations):
         assert r.occ_hits.sum() == 0, f"{r.optimizations}: OCC hits without occ"
 
 
@@ -65,22 +66,29 @@ def assert_occ_consistent(r) -> None:
 # parse / format
 # --------------------------------------------------------------------------- #
 def test_parse_and_format_optimizations() -> None:
-    assert parse_optimizations("all") == frozenset(OPTIMIZATIONS)
-    assert parse_optimizations(" ALL ") == frozenset(OPTIMIZATIONS)
-    assert parse_optimizations("none") == frozenset()
-    assert parse_optimizations("") == frozenset()
-    assert parse_optimizations("pet,occ") == {"pet", "occ"}
-    assert parse_optimizations("pet+occ") == {"pet", "occ"}
-    assert parse_optimizations(" Set , seed ") == {"set", "seed"}
-    assert parse_optimizations(["occ", "set"]) == {"occ", "set"}
-    assert parse_optimizations(set()) == frozenset()
-    assert len({parse_optimizations(s) for s in ALL_SUBSETS}) == 16
-    for s in ALL_SUBSETS:
-        opts = parse_optimizations(s)
-        assert parse_optimizations(format_optimizations(opts)) == opts
-    assert format_optimizations(frozenset()) == "none"
-    assert format_optimizations(frozenset(OPTIMIZATIONS)) == "all"
-    assert format_optimizations(frozenset({"set", "pet"})) == "pet+set"
+    parse = Optimizations.parse
+    assert parse("all").names == frozenset(OPTIMIZATIONS)
+    assert parse(" ALL ") == Optimizations.all()
+    assert parse("none") == Optimizations()
+    assert parse("thesis").names == frozenset(THESIS)
+    assert parse("pet,occ").names == {"pet", "occ"}
+    assert parse("pet+occ").names == {"pet", "occ"}
+    assert parse(" Set , seed ").names == {"set", "seed"}
+    assert parse(["occ", "set"]).names == {"occ", "set"}
+    assert parse(set()) == Optimizations()
+    assert len({parse(s) for s in ALL_SUBSETS}) == 16
+    for s in ALL_SUBSETS + ["all", "packet", "wide,pet"]:
+        opts = parse(s)
+        assert parse(str(opts)) == opts
+    assert str(Optimizations()) == "none"
+    assert str(Optimizations.all()) == "all"
+    assert str(parse("set,pet")) == "pet+set"
+    for bad in ("", "+", ",,", "pet,", "bogus"):
+        with pytest.raises(ValueError):
+            parse(bad)
+    for bad in (None, 3, ["pet", 1]):
+        with pytest.raises(TypeError, match="optimizations"):
+            parse(bad)
 
 
 # --------------------------------------------------------------------------- #
@@ -96,9 +104,9 @@ def test_all_16_switch_subsets_bit_identical(threads: int, strand) -> None:
         r = rendered(name, 24, opt, threads, strand)
         assert_same_image(r, ref, f"{name} {opt} threads={threads} strand={strand}")
         assert_occ_consistent(r)
-        assert r.optimizations == format_optimizations(parse_optimizations(opt))
+        assert r.optimizations == str(Optimizations.parse(opt))
         total[opt] = int(r.total_steps.sum())
-        if "occ" in parse_optimizations(opt):
+        if "occ" in Optimizations.parse(opt):
             assert r.occ_hits.sum() > 0, f"{opt}: OCC never hit on {name}"
     assert total["pet,seed,occ,set"] <= total["none"]
     # PET alone never costs more than the naive find-all traversal.

@@ -14,9 +14,10 @@ from .bvh import BuildConfig, Bvh, build_bvh  # noqa: E402
 from .camera import Camera  # noqa: E402
 from .coherence import CoherenceResult, coherence_map  # noqa: E402
 from .orders import ORDERS, pixel_order  # noqa: E402
-from .render import OPTIMIZATIONS, RenderResult, render  # noqa: E402
+from .optimizations import OPTIMIZATIONS, Optimizations  # noqa: E402
+from .renderer import RenderResult, render  # noqa: E402
 from .scene import Light, Material, Scene, SceneError, list_scenes, load_scene  # noqa: E402
-from .trace import Hits, trace  # noqa: E402
+from .tracing import Hits, trace  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -30,6 +31,7 @@ __all__ = [
     "Hits",
     "Light",
     "Material",
+    "Optimizations",
     "RenderResult",
     "Scene",
     "SceneError",

@@ -170,11 +170,12 @@ def run_sweep(
 
     from .coherence import coherence_map
     from .device import scene_bvh
-    from .render import format_optimizations, parse_optimizations, render
+    from .optimizations import Optimizations
+    from .renderer import render
     from .scene import as_scene
 
     scenes = [as_scene(s) for s in scenes]
-    opt_sets = [parse_optimizations(o) for o in opts]
+    opt_sets = [Optimizations.parse(o) for o in opts]
     repeat = max(1, int(repeat))
     combos = [
         (sc, order, o, int(size), int(th))
@@ -188,7 +189,7 @@ def run_sweep(
     peer_figs: dict = {}
     bar = tqdm(combos, desc="bench", unit="run", disable=not progress, dynamic_ncols=True)
     for sc, order, o, size, th in bar:
-        name = format_optimizations(o)
+        name = str(o)
         bar.set_postfix_str(f"{sc.name} {order} {name} {size}px t{th}")
         bvh = scene_bvh(sc)
         if (id(sc), th) not in warmed:  # compile, BVH build and upload: not timed
@@ -468,14 +469,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _validate(args) -> None:
     from .orders import ORDERS
-    from .render import parse_optimizations
+    from .optimizations import Optimizations
     from .scene import list_scenes
 
     for o in args.orders or []:
         if o not in ORDERS:
             raise ValueError(f"unknown order {o!r}; valid: {', '.join(ORDERS)}")
     for o in args.opts or []:
-        parse_optimizations(o)
+        Optimizations.parse(o)
     for name, vals in (("sizes", args.sizes), ("threads", args.threads)):
         if vals and any(v < 1 for v in vals):
             raise ValueError(f"--{name} must be positive")

@@ -62,7 +62,7 @@ def cmd_table1(args) -> int:
 
 def cmd_render(args) -> int:
     from .png import to_rgb_uint8, write_png
-    from .render import render
+    from .renderer import render
 
     w, h = args.size
     r = render(args.scene, w, h, order=args.order, optimizations=args.opt, max_depth=args.max_depth,

@@ -190,11 +190,11 @@ class Viewer:
     order : str
         Traversal order, one of :data:`wtrace.orders.ORDERS`.
     optimizations : str or set
-        As :func:`wtrace.render.render` accepts ("all", "none", "pet,occ", ...).
+        As :func:`wtrace.renderer.render` accepts ("all", "none", "pet,occ", ...).
     panel : str
         Initial 2D panel, one of :data:`PANELS`.
     max_depth, threads : int
-        Passed to :func:`wtrace.render.render`.
+        Passed to :func:`wtrace.renderer.render`.
 
     Attributes
     ----------
@@ -218,7 +218,7 @@ class Viewer:
         max_depth: int = 4,
         threads: int | None = None,
     ) -> None:
-        from wtrace.render import parse_optimizations
+        from wtrace.optimizations import Optimizations
         from wtrace.scene import as_scene
 
         self.scene = as_scene(scene)
@@ -229,7 +229,7 @@ class Viewer:
         if panel not in PANELS:
             raise ValueError(f"unknown panel {panel!r}; valid panels: {', '.join(PANELS)}")
         self.order = order
-        self.optimizations: frozenset[str] = parse_optimizations(optimizations)
+        self.optimizations: frozenset[str] = Optimizations.parse(optimizations).names
         self.panel = panel
         self.max_depth = int(max_depth)
         self.threads = threads
@@ -249,9 +249,9 @@ class Viewer:
     @property
     def opt_name(self) -> str:
         """Canonical name of the current switches ("all", "none", "pet+occ", ...)."""
-        from wtrace.render import format_optimizations
+        from wtrace.optimizations import Optimizations
 
-        return format_optimizations(self.optimizations)
+        return str(Optimizations.parse(self.optimizations))
 
     def status(self) -> str:
         """One-line summary: scene, size, order, switches, coherence count."""
@@ -266,7 +266,7 @@ class Viewer:
     def retrace(self) -> None:
         """Recompute the coherence map and the render for the current order and switches."""
         from wtrace.coherence import coherence_map
-        from wtrace.render import render
+        from wtrace.renderer import render
 
         w, h = self.size
         self.coherence = coherence_map(
@@ -300,7 +300,7 @@ class Viewer:
             If ``(x, y)`` lies outside the image.
         """
         from wtrace.device import scene_bvh
-        from wtrace.trace import trace
+        from wtrace.tracing import trace
 
         w, h = self.size
         origin, direction = self.scene.camera.pixel_ray(x, y, w, h)
@@ -343,7 +343,7 @@ class Viewer:
 
     def toggle(self, opt: str) -> bool:
         """Flip one switch (``pet``, ``seed``, ``occ`` or ``set``) and re-trace; returns its new state."""
-        from wtrace.render import OPTIMIZATIONS
+        from wtrace.optimizations import OPTIMIZATIONS
 
         if opt not in OPTIMIZATIONS:
             raise ValueError(f"unknown optimization {opt!r}; valid: {', '.join(OPTIMIZATIONS)}")
@@ -548,7 +548,7 @@ class Viewer:
     def _unoccluded(self, start: np.ndarray, end: np.ndarray) -> np.ndarray:
         """``end``, or the point 80% of the way to the first surface between ``start`` and ``end``."""
         from wtrace.device import scene_bvh
-        from wtrace.trace import trace
+        from wtrace.tracing import trace
 
         offset = end - start
         dist = float(np.linalg.norm(offset))

@@ -12,42 +12,15 @@ from .device import bvh_arrays, scene_bvh
 from .kernels import render as rk
 from .orders import order_index, pixel_order
 from .parallel import check_strand, launch_strands, resolve_threads
+from .optimizations import Optimizations, OptimizationsLike
 from .scene import as_scene
 
-#: Switch names accepted in ``optimizations``.
-OPTIMIZATIONS = ("pet", "seed", "occ", "set")
 _KINDS = {"diffuse": 0, "mirror": 1, "glass": 2}
 #: Default strands per thread: enough to balance the cores (128 measured 1.95x on
 #: two, 8 only 1.83x), while the seed and occluder state restarts only once per
 #: strand, never more often than every MIN_STRAND pixels.
 STRANDS_PER_THREAD = 128
 MIN_STRAND = 256
-
-
-def parse_optimizations(optimizations: str | set | list | tuple) -> frozenset[str]:
-    """``"all"``, ``"none"`` or a comma list such as ``"pet,occ"`` -> set of switch names."""
-    if isinstance(optimizations, str):
-        text = optimizations.strip().lower()
-        if text == "all":
-            return frozenset(OPTIMIZATIONS)
-        if text in ("none", ""):
-            return frozenset()
-        names = [p.strip() for p in text.replace("+", ",").split(",") if p.strip()]
-    else:
-        names = [str(p).strip().lower() for p in optimizations]
-    unknown = sorted(set(names) - set(OPTIMIZATIONS))
-    if unknown:
-        raise ValueError(f"unknown optimization(s) {unknown}; valid: all, none, or a combination of {', '.join(OPTIMIZATIONS)}")
-    return frozenset(names)
-
-
-def format_optimizations(opts: frozenset[str]) -> str:
-    """Canonical name: "none", "all", or e.g. "pet+seed"."""
-    if not opts:
-        return "none"
-    if opts == frozenset(OPTIMIZATIONS):
-        return "all"
-    return "+".join(o for o in OPTIMIZATIONS if o in opts)
 
 
 @dataclass
@@ -139,7 +112,7 @@ def render(
     width: int = 256,
     height: int = 256,
     order: str = "hilbert",
-    optimizations: str = "all",
+    optimizations: OptimizationsLike = "all",
     max_depth: int = 4,
     strand: int | None = None,
     threads: int | None = None,
@@ -173,7 +146,7 @@ def render(
         CPU threads (None: all cores).
     """
     scene = as_scene(scene)
-    opts = parse_optimizations(optimizations)
+    opts = Optimizations.parse(optimizations)
     if isinstance(max_depth, bool) or not isinstance(max_depth, (int, np.integer)) or not 0 <= max_depth <= 8:
         raise ValueError(f"max_depth must be an int in 0..8, got {max_depth!r}")
     if len(scene.lights) > 8:
@@ -191,10 +164,10 @@ def render(
     mats, lights = _scene_structs(scene, bvh, device)
     lo, hi = scene.bounds
     sw = rk.Switches()
-    sw.pet = int("pet" in opts)
-    sw.seed = int("seed" in opts)
-    sw.occ = int("occ" in opts)
-    sw.set = int("set" in opts)
+    sw.pet = int(opts.pet)
+    sw.seed = int(opts.seed)
+    sw.occ = int(opts.occ)
+    sw.set = int(opts.set)
     sw.max_depth = int(max_depth)
     sw.eps = float(1e-4 * max(np.linalg.norm(np.asarray(hi, np.float64) - lo), 1e-6))
     sw.ambient = float(ambient)
@@ -228,7 +201,7 @@ def render(
     result = RenderResult(
         scene=scene.name,
         order=order,
-        optimizations=format_optimizations(opts),
+        optimizations=str(opts),
         width=width,
         height=height,
         image=image.reshape(*shape, 3),
