@@ -51,3 +51,16 @@ def scene_bvh(scene) -> Bvh:
         bvh = build_bvh(scene.vertices, scene.faces)
         object.__setattr__(scene, "_bvh", bvh)
     return bvh
+
+
+def node_boxes(bvh: Bvh, device: str = "cpu") -> tuple[wp.array, wp.array]:
+    """Every node's own box (packets re-test a popped node against it), uploaded once."""
+    key = (device, "node_boxes")
+    cached = bvh._device_cache.get(key)
+    if cached is None:
+        cached = (
+            wp.array(np.ascontiguousarray(bvh.node_lo, np.float32), dtype=wp.vec3, device=device),
+            wp.array(np.ascontiguousarray(bvh.node_hi, np.float32), dtype=wp.vec3, device=device),
+        )
+        bvh._device_cache[key] = cached
+    return cached

@@ -50,3 +50,33 @@ def launch_strands(kernel, n_strands: int, inputs: list, outputs: list, threads:
     wp.load_module(kernel.module, device=device)  # compile before threads start
     with ThreadPoolExecutor(max_workers=slices) as pool:
         list(pool.map(run, range(slices)))
+
+
+def launch_chunked(kernel, n_jobs: int, scratch, inputs: list, outputs: list, threads: int,
+                   chunk: int = 512, device: str = "cpu") -> None:
+    """Launch ``kernel`` over ``n_jobs`` jobs dealt round-robin to ``threads``, ``chunk`` jobs per launch.
+
+    ``scratch(dim)`` returns the per-launch scratch arrays (inserted between
+    ``inputs`` and ``outputs``); each thread reuses its own, so memory stays
+    bounded whatever the image size.  The kernel's inputs end with
+    ``first_job, job_stride`` (appended here): launch ``m`` of thread ``j``
+    runs jobs ``j + T * (m * chunk + tid)``.
+    """
+    if n_jobs <= 0:
+        return
+    slices = min(threads, n_jobs) if str(device).startswith("cpu") else 1
+
+    def run(j: int) -> None:
+        mine = -(-(n_jobs - j) // slices)
+        dim = min(chunk, mine)
+        work = scratch(dim)
+        for start in range(0, mine, chunk):
+            wp.launch(kernel, dim=min(chunk, mine - start), inputs=inputs + [j + start * slices, slices] + work,
+                      outputs=outputs, device=device)
+
+    wp.load_module(kernel.module, device=device)  # compile before threads start
+    if slices == 1:
+        run(0)
+        return
+    with ThreadPoolExecutor(max_workers=slices) as pool:
+        list(pool.map(run, range(slices)))

@@ -10,6 +10,7 @@ import warp as wp
 from .bvh import Bvh
 from .device import bvh_arrays
 from .kernels.traverse import trace_kernel
+from .limits import STACK_SIZE, T_FAR
 
 
 @dataclass
@@ -43,6 +44,18 @@ class Hits:
         return self.nodes + self.leaves + self.tests
 
 
+def check_bvh(bvh) -> Bvh:
+    """``bvh`` if it is a ``Bvh`` the kernels can walk; ``TypeError``/``ValueError`` otherwise."""
+    if not isinstance(bvh, Bvh):
+        raise TypeError(f"bvh must be a wtrace.Bvh, got {type(bvh).__name__}")
+    depth = bvh._device_cache.get("depth")
+    if depth is None:
+        depth = bvh._device_cache["depth"] = bvh.depth
+    if depth >= STACK_SIZE:
+        raise ValueError(f"bvh is {depth} levels deep; the traversal stack holds {STACK_SIZE} (build it again with build_bvh)")
+    return bvh
+
+
 def as_rays(origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Check and convert ray arrays to contiguous float32 (N, 3); ``ValueError`` names the bad argument."""
     out = []
@@ -68,7 +81,7 @@ def _interval(value, n: int, name: str, default: float) -> np.ndarray:
         raise ValueError(f"{name} must be a scalar or have shape ({n},), got {a.shape}")
     if np.any(np.isnan(a)):
         raise ValueError(f"{name} contains NaN")
-    return np.minimum(a, 3.0e38).astype(np.float32)
+    return np.minimum(a, T_FAR).astype(np.float32)
 
 
 def trace(
@@ -100,12 +113,11 @@ def trace(
     device : str
         Warp device; the kernels run unchanged on "cuda" where one exists.
     """
-    if not isinstance(bvh, Bvh):
-        raise ValueError(f"bvh must be a wtrace.Bvh, got {type(bvh).__name__}")
+    check_bvh(bvh)
     o, d = as_rays(origins, directions)
     n = len(o)
     t0 = _interval(tmin, n, "tmin", 0.0)
-    t1 = _interval(tmax, n, "tmax", 3.0e38)
+    t1 = _interval(tmax, n, "tmax", T_FAR)
     arrays = bvh_arrays(bvh, device)
     outs = [wp.empty(n, dtype=dt, device=device) for dt in (float, wp.int32, float, float, wp.int32, wp.int32, wp.int32)]
     if n:

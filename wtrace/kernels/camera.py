@@ -1,0 +1,46 @@
+"""Primary rays generated inside a kernel, bit for bit as ``Camera.rays`` computes them in numpy.
+
+The numpy camera works in float64 and rounds the unit direction to float32 at
+the end; this function repeats those operations in the same order, so a
+packet thread can make its own rays instead of loading them.
+"""
+
+import warp as wp
+
+wp.config.enable_backward = False
+
+
+@wp.struct
+class PinholeCamera:
+    """A ``Camera`` and an image size, as the kernels need them."""
+
+    eye: wp.vec3  # float32 origin of every ray
+    right: wp.vec3d
+    up: wp.vec3d
+    forward: wp.vec3d
+    scale_x: wp.float64  # tan(fov / 2) * width / height
+    scale_y: wp.float64  # tan(fov / 2)
+    width: int
+    height: int
+
+
+@wp.func
+def camera_direction(cam: PinholeCamera, x: int, y: int) -> wp.vec3:
+    """Unit float32 direction through the centre of pixel (x, y) (y = 0 is the top row)."""
+    half = wp.float64(0.5)
+    two = wp.float64(2.0)
+    one = wp.float64(1.0)
+    u = ((wp.float64(x) + half) / wp.float64(cam.width) * two - one) * cam.scale_x
+    v = (one - (wp.float64(y) + half) / wp.float64(cam.height) * two) * cam.scale_y
+    dx = cam.forward[0] + u * cam.right[0] + v * cam.up[0]
+    dy = cam.forward[1] + u * cam.right[1] + v * cam.up[1]
+    dz = cam.forward[2] + u * cam.right[2] + v * cam.up[2]
+    n = wp.sqrt(dx * dx + dy * dy + dz * dz)
+    return wp.vec3(wp.float32(dx / n), wp.float32(dy / n), wp.float32(dz / n))
+
+
+@wp.kernel
+def camera_rays_kernel(cam: PinholeCamera, directions_out: wp.array(dtype=wp.vec3)):
+    """Directions of every pixel, row-major (tests compare it with ``Camera.rays``)."""
+    i = wp.tid()
+    directions_out[i] = camera_direction(cam, i % cam.width, i // cam.width)
