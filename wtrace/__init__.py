@@ -1,7 +1,8 @@
 """wtrace: a Warp ray tracer for measuring and exploiting ray coherence.
 
 The top-level verbs: :func:`load_scene`, :func:`build_bvh`, :func:`trace`,
-:func:`pixel_order`, :func:`coherence_map`, :func:`render`.
+:func:`pixel_order`, :func:`coherence_map`, :func:`render`, and the
+tile-packet tracers :func:`trace_camera` and :func:`trace_shadows`.
 """
 
 import warp as _wp
@@ -18,6 +19,7 @@ from .optimizations import OPTIMIZATIONS, Optimizations  # noqa: E402
 from .renderer import RenderResult, render  # noqa: E402
 from .scene import Light, Material, Scene, SceneError, list_scenes, load_scene  # noqa: E402
 from .tracing import Hits, trace  # noqa: E402
+from .packets import Shadows, trace_camera, trace_shadows  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -35,6 +37,7 @@ __all__ = [
     "RenderResult",
     "Scene",
     "SceneError",
+    "Shadows",
     "build_bvh",
     "coherence_map",
     "list_scenes",
@@ -42,5 +45,7 @@ __all__ = [
     "pixel_order",
     "render",
     "trace",
+    "trace_camera",
+    "trace_shadows",
     "__version__",
 ]
