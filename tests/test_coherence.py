@@ -32,8 +32,12 @@ def embree(name: str) -> Embree:
 
 
 @functools.lru_cache(maxsize=None)
+def opts(seed: bool, pet: bool) -> str:
+    return ",".join(n for n, on in (("seed", seed), ("pet", pet)) if on) or "none"
+
+
 def cmap(name: str, size: int, order: str = "scanline", strand=None, seed=True, pet=True, threads=1):
-    return coherence_map(scene(name), size, size, order, strand, threads=threads, seed=seed, pet=pet)
+    return coherence_map(scene(name), size, size, order, strand, threads=threads, optimizations=opts(seed, pet))
 
 
 def expected_same(tri: np.ndarray, order_xy: np.ndarray, strand: int) -> np.ndarray:
@@ -280,7 +284,7 @@ def test_shared_edge_ties_follow_trace(seed: bool, pet: bool) -> None:
     sc = _quad_scene()
     o, d = sc.camera.rays(12, 12)
     ref = wtrace.trace(scene_bvh(sc), o, d).triangle.reshape(12, 12)
-    r = coherence_map(sc, 12, 12, "scanline", seed=seed, pet=pet)
+    r = coherence_map(sc, 12, 12, "scanline", optimizations=opts(seed, pet))
     np.testing.assert_array_equal(r.triangle, ref)
 
 
@@ -288,5 +292,5 @@ def test_shared_edge_ties_seed_and_pet() -> None:
     sc = _quad_scene()
     o, d = sc.camera.rays(12, 12)
     ref = wtrace.trace(scene_bvh(sc), o, d).triangle.reshape(12, 12)
-    r = coherence_map(sc, 12, 12, "scanline", seed=True, pet=True)
+    r = coherence_map(sc, 12, 12, "scanline", optimizations="pet,seed")
     np.testing.assert_array_equal(r.triangle, ref)

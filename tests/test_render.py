@@ -235,7 +235,7 @@ def test_shadow_rays_match_embree_occluded(name: str) -> None:
     assert len(o) > 100
     bvh = scene_bvh(sc)
     any_hit = wtrace.trace(bvh, o, d, tmax=tmax, any_hit=True)
-    closest = wtrace.trace(bvh, o, d, tmax=tmax, pet=False)
+    closest = wtrace.trace(bvh, o, d, tmax=tmax, optimizations="none")
     ours = any_hit.hit
     # Any-hit and closest-hit agree on "blocked?", and an any-hit blocker lies in (0, tmax].
     np.testing.assert_array_equal(ours, closest.hit)

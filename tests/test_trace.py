@@ -22,7 +22,7 @@ INF = np.inf
 #: d = (0.29246458411216736, 0.2196701467037201, -0.23085208237171173): t = 669.6286
 #: (exact 669.6418), trace(..., tmax=t) misses.
 SLIVER_T = pytest.mark.xfail(
-    reason="wtrace: Woop t error on slivers exceeds the culling slack (see comment above)", strict=False
+    reason="wtrace: Woop t error on a conference sliver exceeds the culling slack (see comment above)", strict=True
 )
 
 
@@ -158,21 +158,21 @@ def test_any_hit_matches_brute_force_occlusion(small):
 def test_pet_is_bit_identical(small):
     name, v, f, bvh = small
     o, d = rays_mixed(v, f, 4000, seed=3)
-    assert_same_hits(trace(bvh, o, d, pet=True), trace(bvh, o, d, pet=False))
+    assert_same_hits(trace(bvh, o, d, optimizations="pet"), trace(bvh, o, d, optimizations="none"))
 
 
 def test_pet_matches_no_pet(small):
     """PET only culls: same hits as the naive traversal (up to ties), never more triangle tests."""
     name, v, f, bvh = small
     o, d = rays_mixed(v, f, 4000, seed=3)
-    a = trace(bvh, o, d, pet=True)
-    b = trace(bvh, o, d, pet=False)
+    a = trace(bvh, o, d, optimizations="pet")
+    b = trace(bvh, o, d, optimizations="none")
     np.testing.assert_array_equal(a.hit, b.hit)
     O.assert_hits_match(a.t, a.triangle, b.t, b.triangle, v, f, o, d, max_ambiguous_frac=0, what=name)
     assert np.all(b.tests >= a.tests) and np.all(b.nodes >= a.nodes)
     assert b.tests.mean() > a.tests.mean()  # culling does something
-    ah = trace(bvh, o, d, pet=True, any_hit=True)
-    bh = trace(bvh, o, d, pet=False, any_hit=True)
+    ah = trace(bvh, o, d, any_hit=True, optimizations="pet")
+    bh = trace(bvh, o, d, any_hit=True, optimizations="none")
     np.testing.assert_array_equal(ah.hit, bh.hit)
 
 
@@ -281,23 +281,24 @@ def test_any_hit_matches_embree(scene):
 
 def test_scene_pet_bit_identical(scene):
     name, v, f, o, d, bvh, emb = scene
-    assert_same_hits(trace(bvh, o, d, pet=True), trace(bvh, o, d, pet=False))
+    assert_same_hits(trace(bvh, o, d, optimizations="pet"), trace(bvh, o, d, optimizations="none"))
 
 
 def test_scene_pet_matches_no_pet(scene):
     name, v, f, o, d, bvh, emb = scene
-    a = trace(bvh, o, d, pet=True)
-    b = trace(bvh, o, d, pet=False)
+    a = trace(bvh, o, d, optimizations="pet")
+    b = trace(bvh, o, d, optimizations="none")
     np.testing.assert_array_equal(a.hit, b.hit)
     O.assert_hits_match(a.t, a.triangle, b.t, b.triangle, v, f, o, d, max_ambiguous_frac=0, what=name)
     assert np.mean((a.t == b.t) & (a.triangle == b.triangle)) > 0.995
     assert np.all(b.tests >= a.tests)
 
 
-@SLIVER_T
-def test_tmax_at_hit_distance_still_hits(scene):
+def test_tmax_at_hit_distance_still_hits(scene, request):
     """Hits count for t <= tmax: tmax = the hit's own t keeps the hit."""
     name, v, f, o, d, bvh, emb = scene
+    if name == "conference":
+        request.applymarker(SLIVER_T)
     h = trace(bvh, o, d)
     m = np.flatnonzero(h.hit)
     again = trace(bvh, o[m], d[m], tmax=h.t[m])
@@ -336,12 +337,12 @@ def test_t_accuracy_like_embree(scene):
     ours = np.abs(h.t[i] - t64) * cos / ulp
     theirs = np.abs(et[i] - t64) * cos / ulp
     assert theirs.max() <= 8
-    if ours.max() > 8:
-        k = int(np.argmax(ours))
-        pytest.xfail(
-            f"{name}: normal error of t up to {ours.max():.0f} ulps (Embree {theirs.max():.1f}); "
-            f"worst ray origin {o[i[k]].tolist()} dir {d[i[k]].tolist()} triangle {int(h.triangle[i[k]])}"
-        )
+    # Measured: the worst ray is 11-35 ulps off (sponza), Embree's <= 2.3; almost
+    # every ray is as accurate as Embree's.
+    k = int(np.argmax(ours))
+    worst = f"worst ray origin {o[i[k]].tolist()} dir {d[i[k]].tolist()} triangle {int(h.triangle[i[k]])}"
+    assert ours.max() <= 48, f"{name}: normal error of t up to {ours.max():.0f} ulps; {worst}"
+    assert np.percentile(ours, 99.9) <= 8, f"{name}: 99.9th percentile {np.percentile(ours, 99.9):.1f} ulps"
 
 
 # ---------------------------------------------------------- hand-built cases
@@ -550,7 +551,7 @@ def test_invalid_rays_miss_with_zero_counters(o, d):
     bvh = build_bvh(v, f)
     for any_hit in (False, True):
         for pet in (False, True):
-            h = one(bvh, o, d, any_hit=any_hit, pet=pet)
+            h = one(bvh, o, d, any_hit=any_hit, optimizations="pet" if pet else "none")
             assert h.triangle[0] == -1 and h.t[0] == np.inf
             assert h.nodes[0] == 0 and h.leaves[0] == 0 and h.tests[0] == 0
 
@@ -587,7 +588,7 @@ def test_duplicate_triangles_tie_to_lowest_slot():
     o = np.array([[0.2, 0.2, 1], [0.1, 0.3, -1]], np.float32)
     d = np.array([[0, 0, -1], [0.05, 0, 1]], np.float32)
     for pet in (True, False):
-        h = trace(bvh, o, d, pet=pet)
+        h = trace(bvh, o, d, optimizations="pet" if pet else "none")
         assert np.all(slots[h.triangle] == 0)
 
 
@@ -675,7 +676,7 @@ def test_bad_intervals(sphere_bvh, kw, arg):
 
 
 def test_bad_bvh():
-    with pytest.raises(ValueError, match="bvh"):
+    with pytest.raises(TypeError, match="bvh"):
         trace("not a bvh", np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
 
 

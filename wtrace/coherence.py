@@ -12,6 +12,7 @@ from .device import bvh_arrays, scene_bvh
 from .kernels.coherence import coherence_kernel
 from .orders import order_index, pixel_order
 from .parallel import check_strand, launch_strands, resolve_threads
+from .optimizations import Optimizations, OptimizationsLike
 from .scene import as_scene
 
 
@@ -101,8 +102,7 @@ def coherence_map(
     *,
     camera=None,
     threads: int | None = 1,
-    seed: bool = True,
-    pet: bool = True,
+    optimizations: OptimizationsLike = "pet,seed",
     tile: int = 8,
     device: str = "cpu",
 ) -> CoherenceResult:
@@ -123,11 +123,20 @@ def coherence_map(
         Overrides the scene's camera (camera-pose studies).
     threads : int or None
         CPU threads to split strands over (None: all cores).
-    seed, pet : bool
-        Test the previous ray's triangle first / cull boxes beyond the hit.
-        Neither changes any result, only the counters.
+    optimizations : str or Optimizations
+        Of the switches, ``pet`` (cull boxes beyond the hit) and ``seed``
+        (test the previous ray's triangle first) apply: this is the
+        thesis's strand instrument.  Neither changes any result, only the
+        counters.
+    tile : int
+        Tile size of the ``tiled`` order.
+
+    Returns
+    -------
+    CoherenceResult
     """
     scene = as_scene(scene)
+    opts = Optimizations.parse(optimizations)
     xy = pixel_order(order, width, height, tile=tile)
     n = width * height
     strand = check_strand(n if strand is None else strand, n)
@@ -138,7 +147,7 @@ def coherence_map(
     bvh = scene_bvh(scene)
     start = time.perf_counter()
     tri, same, nodes, leaves, tests = trace_strands(
-        bvh, origins[flat], directions[flat], strand, pet=pet, seed=seed, threads=threads, device=device
+        bvh, origins[flat], directions[flat], strand, pet=opts.pet, seed=opts.seed, threads=threads, device=device
     )
     seconds = time.perf_counter() - start
 

@@ -6,7 +6,8 @@ import numpy as np
 import warp as wp
 
 from .bvh import Bvh
-from .kernels.types import BvhArrays, ChildBoxes
+from .kernels.types import BvhArrays, ChildBoxes, Switches
+from .kernels.wide import WideArrays
 
 
 
@@ -64,3 +65,50 @@ def node_boxes(bvh: Bvh, device: str = "cpu") -> tuple[wp.array, wp.array]:
         )
         bvh._device_cache[key] = cached
     return cached
+
+
+def wide_arrays(bvh: Bvh, device: str = "cpu") -> WideArrays:
+    """The 4-wide tree collapsed from ``bvh``, on ``device`` (built and uploaded once)."""
+    key = (device, "wide")
+    cached = bvh._device_cache.get(key)
+    if cached is None:
+        from .kernels.wide import WideBoxes
+        from .wide import collapse
+
+        w = collapse(bvh)
+        cached = WideArrays()
+        cached.root = int(w.root)
+        cached.boxes = wp.array(w.boxes, dtype=WideBoxes, device=device)
+        cached.child = wp.array(w.child, dtype=wp.vec4i, device=device)
+        cached.leaf = wp.array(w.leaf, dtype=wp.vec2i, device=device)
+        bvh._device_cache[key] = cached
+    return cached
+
+
+_NO_WIDE: dict = {}
+
+
+def no_wide(device: str = "cpu") -> WideArrays:
+    """An empty wide tree: the argument of kernels compiled without the wide traversal."""
+    if device not in _NO_WIDE:
+        from .kernels.wide import WideBoxes
+
+        w = WideArrays()
+        w.root = -1
+        w.boxes = wp.empty(0, dtype=WideBoxes, device=device)
+        w.child = wp.empty(0, dtype=wp.vec4i, device=device)
+        w.leaf = wp.empty(0, dtype=wp.vec2i, device=device)
+        _NO_WIDE[device] = w
+    return _NO_WIDE[device]
+
+
+def switches(opts) -> Switches:
+    """The kernels' struct of an ``Optimizations``."""
+    sw = Switches()
+    sw.pet = int(opts.pet)
+    sw.seed = int(opts.seed)
+    sw.occ = int(opts.occ)
+    sw.set = int(opts.set)
+    sw.packet = int(opts.packet)
+    sw.wide = int(opts.wide)
+    return sw

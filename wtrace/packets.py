@@ -96,9 +96,10 @@ def run_packets(bvh: Bvh, width: int, height: int, tile: int, *, camera: Camera 
     cam = pinhole(camera, width, height) if camera is not None else PinholeCamera()
     empty3 = wp.empty(0, dtype=wp.vec3, device=device)
     if camera is None:
-        origins = wp.array(origins, dtype=wp.vec3, device=device)
-        directions = wp.array(directions, dtype=wp.vec3, device=device)
-        t_max = wp.array(t_max, dtype=float, device=device)
+        if not isinstance(origins, wp.array):
+            origins = wp.array(origins, dtype=wp.vec3, device=device)
+            directions = wp.array(directions, dtype=wp.vec3, device=device)
+            t_max = wp.array(t_max, dtype=float, device=device)
     else:
         origins, directions, t_max = empty3, empty3, wp.empty(0, dtype=float, device=device)
     lo, hi = node_boxes(bvh, device)

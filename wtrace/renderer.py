@@ -8,18 +8,21 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
-from .device import bvh_arrays, scene_bvh
+from .camera import Camera
+from .device import bvh_arrays, no_wide, scene_bvh, switches, wide_arrays
 from .kernels import render as rk
-from .orders import order_index, pixel_order
+from .limits import MATERIAL_KINDS, MAX_DEPTH, MAX_LIGHTS
+from .orders import check_image_size, order_index, pixel_order
+from .packets import check_tile, run_packets
 from .parallel import check_strand, launch_strands, resolve_threads
 from .optimizations import Optimizations, OptimizationsLike
 from .scene import as_scene
 
-_KINDS = {"diffuse": 0, "mirror": 1, "glass": 2}
-#: Default strands per thread: enough to balance the cores (128 measured 1.95x on
-#: two, 8 only 1.83x), while the seed and occluder state restarts only once per
-#: strand, never more often than every MIN_STRAND pixels.
-STRANDS_PER_THREAD = 128
+#: Default number of strands: enough to balance two cores (128 per thread measured
+#: 1.95x on two, 8 only 1.83x), fixed so that counters do not depend on the thread
+#: count; the seed and occluder state restarts once per strand, never more often
+#: than every MIN_STRAND pixels.
+STRANDS = 256
 MIN_STRAND = 256
 
 
@@ -91,7 +94,7 @@ def _stats(r: RenderResult) -> dict:
 
 def _scene_structs(scene, bvh, device: str):
     mats = rk.Materials()
-    mats.kind = wp.array(np.array([_KINDS[m.kind] for m in scene.materials], np.int32), dtype=wp.int32, device=device)
+    mats.kind = wp.array(np.array([MATERIAL_KINDS.index(m.kind) for m in scene.materials], np.int32), dtype=wp.int32, device=device)
     mats.color = wp.array(np.array([m.color for m in scene.materials], np.float32), dtype=wp.vec3, device=device)
     mats.params = wp.array(
         np.array([[m.specular, m.shininess, m.reflectivity, m.ior] for m in scene.materials], np.float32),
@@ -117,8 +120,9 @@ def render(
     strand: int | None = None,
     threads: int | None = None,
     *,
-    camera=None,
+    camera: Camera | None = None,
     tile: int = 8,
+    packet_tile: int = 8,
     background: tuple[float, float, float] = (0.05, 0.06, 0.08),
     ambient: float = 0.08,
     device: str = "cpu",
@@ -132,47 +136,70 @@ def render(
         Image size, 1..16384.
     order : str
         Pixel traversal order (:data:`wtrace.ORDERS`); strands follow it.
-    optimizations : str
-        "all", "none" or a combination of "pet", "seed", "occ", "set".  No
-        combination changes a pixel, only the traversal counters and time.
+    optimizations : str or Optimizations
+        "all", "none", "thesis" (pet, seed, occ, set) or a combination such
+        as "pet,occ".  No combination changes a pixel, only the traversal
+        counters and time.  With ``packet`` the primary rays and their
+        shadow rays are traced as ``packet_tile`` packets (any-hit, with
+        ``occ`` at tile level) before the strands shade; ``wide`` sends
+        secondary rays through the 4-wide BVH.
     max_depth : int
         Bounces of reflection/refraction, 0..8.
     strand : int, optional
-        Pixels per Warp thread; default splits the image into
-        ``STRANDS_PER_THREAD`` strands per CPU thread, each at least
-        ``MIN_STRAND`` pixels.  Seed and occluder state is carried along
-        each strand.
+        Pixels per Warp thread; default ``STRANDS`` strands of at least
+        ``MIN_STRAND`` pixels, whatever the thread count (so the counters
+        never depend on it).  Seed and occluder state is carried along each
+        strand.
     threads : int or None
         CPU threads (None: all cores).
+    camera : Camera, optional
+        Overrides the scene's camera.
+    tile : int
+        Tile side of the ``tiled`` order.
+    packet_tile : int
+        Packet side, one of 4, 8, 16.
+    background, ambient :
+        Colour of rays that miss, and the ambient term.
+
+    Returns
+    -------
+    RenderResult
     """
     scene = as_scene(scene)
     opts = Optimizations.parse(optimizations)
-    if isinstance(max_depth, bool) or not isinstance(max_depth, (int, np.integer)) or not 0 <= max_depth <= 8:
-        raise ValueError(f"max_depth must be an int in 0..8, got {max_depth!r}")
-    if len(scene.lights) > 8:
-        raise ValueError(f"at most 8 lights are supported, scene has {len(scene.lights)}")
+    if isinstance(max_depth, bool) or not isinstance(max_depth, (int, np.integer)) or not 0 <= max_depth <= MAX_DEPTH:
+        raise ValueError(f"max_depth must be an int in 0..{MAX_DEPTH}, got {max_depth!r}")
+    if len(scene.lights) > MAX_LIGHTS:
+        raise ValueError(f"at most {MAX_LIGHTS} lights are supported, scene has {len(scene.lights)}")
     threads = resolve_threads(threads)
+    packet_tile = check_tile(packet_tile)
+    width = check_image_size("width", width)
+    height = check_image_size("height", height)
     xy = pixel_order(order, width, height, tile=tile)
     n = width * height
-    if strand is None:  # many strands per thread balance the cores
-        strand = max(MIN_STRAND, -(-n // (STRANDS_PER_THREAD * threads)))
+    if strand is None:
+        strand = max(MIN_STRAND, -(-n // STRANDS))
     strand = check_strand(strand, n)
     cam = camera if camera is not None else scene.camera
+    if not isinstance(cam, Camera):
+        raise TypeError(f"camera must be a wtrace.Camera, got {type(cam).__name__}")
     origins, directions = cam.rays(width, height)
     flat = order_index(xy, width)
     bvh = scene_bvh(scene)
     mats, lights = _scene_structs(scene, bvh, device)
+    shading = rk.Shading()
     lo, hi = scene.bounds
-    sw = rk.Switches()
-    sw.pet = int(opts.pet)
-    sw.seed = int(opts.seed)
-    sw.occ = int(opts.occ)
-    sw.set = int(opts.set)
-    sw.max_depth = int(max_depth)
-    sw.eps = float(1e-4 * max(np.linalg.norm(np.asarray(hi, np.float64) - lo), 1e-6))
-    sw.ambient = float(ambient)
-    sw.background = wp.vec3(*background)
+    shading.max_depth = int(max_depth)
+    shading.eps = float(1e-4 * max(np.linalg.norm(np.asarray(hi, np.float64) - lo), 1e-6))
+    shading.ambient = float(ambient)
+    shading.background = wp.vec3(*[float(c) for c in background])
+    kernel = rk.render_kernel(opts.packet)
+    wp.load_module(kernel.module, device=device)
+    wide = wide_arrays(bvh, device) if opts.wide else no_wide(device)  # collapsed once per BVH, not timed
 
+    start = time.perf_counter()
+    passes = _packet_passes(scene, bvh, cam, width, height, packet_tile, opts, mats, shading, directions,
+                            threads, device) if opts.packet else _no_packet_passes(device)
     outs = [
         wp.zeros(n, dtype=wp.vec3, device=device),
         wp.zeros(n, dtype=wp.int32, device=device),
@@ -183,17 +210,18 @@ def render(
     ]
     inputs = [
         bvh_arrays(bvh, device),
+        wide,
         mats,
         lights,
-        sw,
+        switches(opts),
+        shading,
         wp.array(origins[flat], dtype=wp.vec3, device=device),
         wp.array(directions[flat], dtype=wp.vec3, device=device),
         wp.array(flat, dtype=wp.int32, device=device),
+        *passes,
         strand,
     ]
-    wp.load_module(rk.render_kernel.module, device=device)
-    start = time.perf_counter()
-    launch_strands(rk.render_kernel, -(-n // strand), inputs, outs, threads, device)
+    launch_strands(kernel, -(-n // strand), inputs, outs, threads, device)
     wp.synchronize_device(device)
     seconds = time.perf_counter() - start
     image, tri, prim, shadow, secondary, occ = (a.numpy() for a in outs)
@@ -217,6 +245,50 @@ def render(
     )
     result.stats = _stats(result)
     return result
+
+
+def _no_packet_passes(device: str) -> list:
+    """Empty packet inputs for the strand-only kernel."""
+    return [
+        wp.empty(0, dtype=wp.int32, device=device),
+        wp.empty(0, dtype=wp.vec2, device=device),
+        wp.empty(0, dtype=wp.vec3i, device=device),
+        wp.empty((0, 0), dtype=wp.int32, device=device),
+        wp.empty((0, 0), dtype=wp.vec3i, device=device),
+    ]
+
+
+def _packet_passes(scene, bvh, cam, width, height, tile, opts, mats, shading, directions, threads, device) -> list:
+    """Primary rays, then each light's shadow rays from their hits, as tile packets (inputs of the packet kernel)."""
+    n = width * height
+    _, slot, u, v, work, _, _ = run_packets(bvh, width, height, tile, camera=cam, pet=True, threads=threads, device=device)
+    w_slot = wp.array(slot, dtype=wp.int32, device=device)
+    w_u = wp.array(u, dtype=float, device=device)
+    w_v = wp.array(v, dtype=float, device=device)
+    w_dir = wp.array(directions, dtype=wp.vec3, device=device)
+    n_lights = len(scene.lights)
+    blocked = np.zeros((max(n_lights, 1), n), np.int32)
+    s_work = np.zeros((max(n_lights, 1), n, 3), np.int32)
+    for l, light in enumerate(scene.lights):
+        org = wp.empty(n, dtype=wp.vec3, device=device)
+        dirs = wp.empty(n, dtype=wp.vec3, device=device)
+        t_max = wp.empty(n, dtype=float, device=device)
+        lp = np.asarray(light.position, np.float32)
+        wp.launch(rk.primary_shadow_rays_kernel, dim=n, device=device,
+                  inputs=[bvh_arrays(bvh, device), mats, shading, wp.vec3(*lp.tolist()), w_dir, w_slot, w_u, w_v],
+                  outputs=[org, dirs, t_max])
+        _, s_slot, _, _, sw, cached, _ = run_packets(bvh, width, height, tile, origins=org, directions=dirs,
+                                                     t_max=t_max, light=lp, any_hit=True, occ=opts.occ,
+                                                     threads=threads, device=device)
+        blocked[l] = np.where(s_slot >= 0, np.where(cached != 0, 2, 1), 0)
+        s_work[l] = sw
+    return [
+        w_slot,
+        wp.array(np.stack([u, v], axis=1), dtype=wp.vec2, device=device),
+        wp.array(work, dtype=wp.vec3i, device=device),
+        wp.array(blocked, dtype=wp.int32, device=device),
+        wp.array(s_work, dtype=wp.vec3i, device=device),
+    ]
 
 
 def optics(d: np.ndarray, n: np.ndarray, eta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

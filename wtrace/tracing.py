@@ -8,9 +8,10 @@ import numpy as np
 import warp as wp
 
 from .bvh import Bvh
-from .device import bvh_arrays
-from .kernels.traverse import trace_kernel
+from .device import bvh_arrays, no_wide, wide_arrays
+from .kernels.batch import trace_kernel
 from .limits import STACK_SIZE, T_FAR
+from .optimizations import Optimizations, OptimizationsLike
 
 
 @dataclass
@@ -92,7 +93,7 @@ def trace(
     any_hit: bool = False,
     *,
     tmin: float | np.ndarray | None = None,
-    pet: bool = True,
+    optimizations: OptimizationsLike = "pet",
     device: str = "cpu",
 ) -> Hits:
     """Trace rays against ``bvh``.
@@ -108,12 +109,22 @@ def trace(
     any_hit : bool
         Stop at the first triangle found in the interval (occlusion query);
         ``t``/``triangle`` are then that triangle's, not necessarily the closest.
-    pet : bool
-        Cull boxes beyond the current closest hit (results are identical).
+    optimizations : str or Optimizations
+        Of the switches, ``pet`` (cull boxes beyond the current closest hit)
+        and ``wide`` (walk the 4-wide tree) apply; results are identical,
+        only the counters change.
     device : str
         Warp device; the kernels run unchanged on "cuda" where one exists.
+
+    Returns
+    -------
+    Hits
+        Per ray, in input order.
     """
     check_bvh(bvh)
+    opts = Optimizations.parse(optimizations)
+    if not isinstance(any_hit, (bool, np.bool_)):
+        raise TypeError(f"any_hit must be a bool, got {any_hit!r}")
     o, d = as_rays(origins, directions)
     n = len(o)
     t0 = _interval(tmin, n, "tmin", 0.0)
@@ -121,16 +132,18 @@ def trace(
     arrays = bvh_arrays(bvh, device)
     outs = [wp.empty(n, dtype=dt, device=device) for dt in (float, wp.int32, float, float, wp.int32, wp.int32, wp.int32)]
     if n:
+        wide = wide_arrays(bvh, device) if opts.wide else no_wide(device)
         wp.launch(
-            trace_kernel,
+            trace_kernel(opts.wide),
             dim=n,
             inputs=[
                 arrays,
+                wide,
                 wp.array(o, dtype=wp.vec3, device=device),
                 wp.array(d, dtype=wp.vec3, device=device),
                 wp.array(t0, dtype=float, device=device),
                 wp.array(t1, dtype=float, device=device),
-                int(pet),
+                int(opts.pet),
                 int(any_hit),
             ],
             outputs=outs,

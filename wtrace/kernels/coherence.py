@@ -11,7 +11,7 @@ import warp as wp
 from .intersect import make_ray
 from .strands import strand_range
 from .traverse import traverse
-from .types import MISS, BvhArrays
+from .types import MISS, T_FAR, BvhArrays
 
 wp.config.enable_backward = False
 
@@ -42,7 +42,7 @@ def coherence_kernel(
         seed_slot = int(MISS)
         if seed != 0:
             seed_slot = prev_slot
-        h = traverse(bvh, make_ray(origins[k], directions[k]), 0.0, 3.0e38, seed_slot, pet, 0)
+        h = traverse(bvh, make_ray(origins[k], directions[k]), 0.0, T_FAR, seed_slot, pet, 0)
         prim = int(MISS)
         if h.slot >= 0:
             prim = bvh.prim_id[h.slot]

@@ -1,35 +1,44 @@
-"""The Whitted strand kernel: primary, shadow and secondary rays with PET, seed, OCC, SET.
+"""The Whitted strand kernel: primary, shadow and secondary rays with PET, seed, OCC, SET and packets.
 
 Each thread renders a run of consecutive pixels of the traversal order and
 carries, from one pixel to the next: the previous primary ray's triangle,
 the previous secondary ray's triangle at each depth (seeds), and the last
-occluder found for each light (OCC).  The switches only change how much
-work a query takes, never its answer, so every combination renders the same
-image bit for bit.
+occluder found for each light (OCC).  With packets the primary rays and
+their shadow rays were traced beforehand, a tile at a time
+(``kernels/packets.py``); the kernel reads those answers instead of tracing
+them.  The switches only change how much work a query takes, never its
+answer, and shading is the same code either way, so every combination
+renders the same image bit for bit.
 """
+
+import functools
 
 import warp as wp
 
+from .. import limits
 from .intersect import make_ray
 from .strands import occluded, strand_range
 from .traverse import traverse
-from .types import MISS, T_FAR, BvhArrays, Hit
+from .types import MISS, T_FAR, BvhArrays, Hit, Switches
+from .wide import traverse_wide, WideArrays
 
 wp.config.enable_backward = False
 
-MAX_LIGHTS = wp.constant(8)
-MAX_DEPTH = wp.constant(8)
+MAX_LIGHTS = wp.constant(limits.MAX_LIGHTS)
+MAX_DEPTH = wp.constant(limits.MAX_DEPTH)
 #: Pending rays of one pixel's ray tree (depth-first: at most MAX_DEPTH + 2).
-RAY_STACK = wp.constant(16)
+RAY_STACK = limits.MAX_DEPTH + 2
 
-KIND_DIFFUSE = wp.constant(0)
-KIND_MIRROR = wp.constant(1)
-KIND_GLASS = wp.constant(2)
+KIND_DIFFUSE = wp.constant(limits.MATERIAL_KINDS.index("diffuse"))
+KIND_MIRROR = wp.constant(limits.MATERIAL_KINDS.index("mirror"))
+KIND_GLASS = wp.constant(limits.MATERIAL_KINDS.index("glass"))
+#: Shadow rays stop this fraction short of the light.
+SHADOW_SHORTEN = wp.constant(1.0e-4)
 
-SlotPerLight = wp.types.vector(length=8, dtype=wp.int32)
-SlotPerDepth = wp.types.vector(length=9, dtype=wp.int32)
-Vec3Stack = wp.types.matrix(shape=(16, 3), dtype=wp.float32)
-IntStack = wp.types.vector(length=16, dtype=wp.int32)
+SlotPerLight = wp.types.vector(length=limits.MAX_LIGHTS, dtype=wp.int32)
+SlotPerDepth = wp.types.vector(length=limits.MAX_DEPTH + 1, dtype=wp.int32)
+Vec3Stack = wp.types.matrix(shape=(RAY_STACK, 3), dtype=wp.float32)
+IntStack = wp.types.vector(length=RAY_STACK, dtype=wp.int32)
 
 
 @wp.struct
@@ -49,11 +58,9 @@ class Lights:
 
 
 @wp.struct
-class Switches:
-    pet: int
-    seed: int
-    occ: int
-    set: int
+class Shading:
+    """Shading parameters (the optimization switches are a struct of their own)."""
+
     max_depth: int
     eps: float  # surface offset of secondary and shadow ray origins
     ambient: float
@@ -85,6 +92,81 @@ def schlick(cos_theta: float, ior: float) -> float:
 
 
 @wp.struct
+class Surface:
+    """A hit point, its normal facing the incoming ray, and its material."""
+
+    p: wp.vec3
+    n: wp.vec3
+    entering: bool
+    kind: int
+    base: wp.vec3
+    prm: wp.vec4
+    local: float  # weight of the local (Phong) term
+
+
+@wp.func
+def surface_at(bvh: BvhArrays, mats: Materials, slot: int, u: float, v: float, dir: wp.vec3) -> Surface:
+    a = bvh.tri_a[slot]
+    b = bvh.tri_b[slot]
+    c = bvh.tri_c[slot]
+    s = Surface()
+    s.p = (1.0 - u - v) * a + u * b + v * c
+    ng = wp.normalize(wp.cross(b - a, c - a))
+    s.entering = wp.dot(dir, ng) < 0.0
+    s.n = ng
+    if not s.entering:
+        s.n = -ng
+    m = mats.slot_material[slot]
+    s.kind = mats.kind[m]
+    s.base = mats.color[m]
+    s.prm = mats.params[m]
+    s.local = 1.0
+    if s.kind == KIND_MIRROR:
+        s.local = 1.0 - s.prm[2]
+    elif s.kind == KIND_GLASS:
+        s.local = 0.0
+    return s
+
+
+@wp.struct
+class ShadowRay:
+    """The shadow ray from a lifted surface point to a light (``ok`` 0: none is sent)."""
+
+    org: wp.vec3
+    dir: wp.vec3
+    dist: float
+    t_max: float
+    ok: int
+
+
+@wp.func
+def shadow_ray(above: wp.vec3, n: wp.vec3, light: wp.vec3, eps: float) -> ShadowRay:
+    """The one shadow-ray rule: from ``above`` toward the light, none when the light is behind or on the surface."""
+    r = ShadowRay()
+    r.org = above
+    to_light = light - above
+    r.dist = wp.length(to_light)
+    r.ok = 0
+    if r.dist <= eps:
+        return r
+    r.dir = to_light / r.dist
+    if wp.dot(r.dir, n) <= 0.0:
+        return r  # light behind the surface: no shadow ray needed
+    r.t_max = r.dist * (1.0 - SHADOW_SHORTEN)
+    r.ok = 1
+    return r
+
+
+@wp.func
+def phong(s: Surface, ray: ShadowRay, intensity: wp.vec3, view: wp.vec3) -> wp.vec3:
+    """Lambert + Phong light from one unshadowed light."""
+    e = intensity / (ray.dist * ray.dist)
+    diffuse = wp.dot(s.n, ray.dir)
+    spec = wp.pow(wp.max(wp.dot(reflect(-ray.dir, s.n), -view), 0.0), s.prm[1])
+    return wp.cw_mul(s.base, e) * diffuse + e * (s.prm[0] * spec)
+
+
+@wp.struct
 class Counters:
     nodes: int
     leaves: int
@@ -93,177 +175,230 @@ class Counters:
 
 
 @wp.func
-def count(c: Counters, h: Hit) -> Counters:
-    c.nodes += h.nodes
-    c.leaves += h.leaves
-    c.tests += h.tests
+def count(c: Counters, nodes: int, leaves: int, tests: int) -> Counters:
+    c.nodes += nodes
+    c.leaves += leaves
+    c.tests += tests
     c.rays += 1
     return c
 
 
+@wp.func
+def trace_single(bvh: BvhArrays, wide: WideArrays, sw: Switches, org: wp.vec3, dir: wp.vec3, seed_slot: int) -> Hit:
+    """Closest hit of one ray: the binary tree, or the 4-wide one for incoherent rays when ``sw.wide``."""
+    ray = make_ray(org, dir)
+    if sw.wide != 0:
+        return traverse_wide(bvh, wide, ray, 0.0, T_FAR, seed_slot, sw.pet, 0)
+    return traverse(bvh, ray, 0.0, T_FAR, seed_slot, sw.pet, 0)
+
+
 @wp.kernel
-def render_kernel(
-    # In:
+def primary_shadow_rays_kernel(
+    # In (per pixel, row-major):
     bvh: BvhArrays,
     mats: Materials,
-    lights: Lights,
-    sw: Switches,
-    origins: wp.array(dtype=wp.vec3),  # primary rays in traversal order
+    shading: Shading,
+    light: wp.vec3,
     directions: wp.array(dtype=wp.vec3),
-    pixel: wp.array(dtype=wp.int32),  # flat pixel index of each ray
-    strand: int,
-    strand_offset: int,  # this launch runs strands offset, offset + stride, ...
-    strand_stride: int,
-    # Out (per pixel):
-    image_out: wp.array(dtype=wp.vec3),
-    prim_out: wp.array(dtype=wp.int32),
-    primary_out: wp.array(dtype=wp.vec3i),  # nodes, leaves, tests
-    shadow_out: wp.array(dtype=wp.vec4i),  # nodes, leaves, tests, rays
-    secondary_out: wp.array(dtype=wp.vec4i),
-    occ_out: wp.array(dtype=wp.int32),
+    slot: wp.array(dtype=wp.int32),
+    u: wp.array(dtype=float),
+    v: wp.array(dtype=float),
+    # Out: a NaN origin where no shadow ray is sent
+    org_out: wp.array(dtype=wp.vec3),
+    dir_out: wp.array(dtype=wp.vec3),
+    t_max_out: wp.array(dtype=float),
 ):
-    rays = strand_range(wp.tid(), strand, strand_offset, strand_stride, origins.shape[0])
-    n_lights = wp.min(lights.position.shape[0], MAX_LIGHTS)
+    """The shadow rays of the primary hits toward one light, for the packet shadow pass."""
+    i = wp.tid()
+    nan = wp.vec3(wp.nan)
+    org_out[i] = nan
+    dir_out[i] = nan
+    t_max_out[i] = 0.0
+    s = slot[i]
+    if s < 0:
+        return
+    surf = surface_at(bvh, mats, s, u[i], v[i], directions[i])
+    if surf.local <= 0.0:
+        return
+    r = shadow_ray(surf.p + shading.eps * surf.n, surf.n, light, shading.eps)
+    if r.ok != 0:
+        org_out[i] = r.org
+        dir_out[i] = r.dir
+        t_max_out[i] = r.t_max
 
-    prev_primary = int(MISS)
-    prev_secondary = SlotPerDepth()
-    occluder = SlotPerLight()
-    for d in range(9):
-        prev_secondary[d] = MISS
-    for l in range(8):
-        occluder[l] = MISS
 
-    for k in range(rays[0], rays[1]):
-        color = wp.vec3(0.0)
-        prim_c = Counters()
-        shad_c = Counters()
-        sec_c = Counters()
-        occ_hits = int(0)
-        first_prim = int(MISS)
+@functools.lru_cache(maxsize=None)
+def render_kernel(packet: bool):
+    """The render kernel; with ``packet`` it reads the primary hits and their shadow answers."""
 
-        # Depth-first ray tree of this pixel.
-        st_org = Vec3Stack()
-        st_dir = Vec3Stack()
-        st_w = Vec3Stack()
-        st_depth = IntStack()
-        st_org[0] = origins[k]
-        st_dir[0] = directions[k]
-        st_w[0] = wp.vec3(1.0)
-        st_depth[0] = 0
-        sp = int(1)
-        while sp > 0:
-            sp -= 1
-            org = st_org[sp]
-            dir = st_dir[sp]
-            weight = st_w[sp]
-            depth = st_depth[sp]
-            ray = make_ray(org, dir)
+    def kernel(
+        # In:
+        bvh: BvhArrays,
+        wide: WideArrays,
+        mats: Materials,
+        lights: Lights,
+        sw: Switches,
+        shading: Shading,
+        origins: wp.array(dtype=wp.vec3),  # primary rays in traversal order
+        directions: wp.array(dtype=wp.vec3),
+        pixel: wp.array(dtype=wp.int32),  # flat pixel index of each ray
+        # In (packet variant, per pixel): primary hits and work, primary shadow answers and work per light
+        p_slot: wp.array(dtype=wp.int32),
+        p_uv: wp.array(dtype=wp.vec2),
+        p_work: wp.array(dtype=wp.vec3i),
+        s_blocked: wp.array2d(dtype=wp.int32),  # (light, pixel): 1 blocked, 2 blocked and answered by OCC
+        s_work: wp.array2d(dtype=wp.vec3i),
+        strand: int,
+        strand_offset: int,  # this launch runs strands offset, offset + stride, ...
+        strand_stride: int,
+        # Out (per pixel):
+        image_out: wp.array(dtype=wp.vec3),
+        prim_out: wp.array(dtype=wp.int32),
+        primary_out: wp.array(dtype=wp.vec3i),  # nodes, leaves, tests
+        shadow_out: wp.array(dtype=wp.vec4i),  # nodes, leaves, tests, rays
+        secondary_out: wp.array(dtype=wp.vec4i),
+        occ_out: wp.array(dtype=wp.int32),
+    ):
+        rays = strand_range(wp.tid(), strand, strand_offset, strand_stride, origins.shape[0])
+        n_lights = wp.min(lights.position.shape[0], MAX_LIGHTS)
 
-            seed_slot = int(MISS)
-            if sw.seed != 0:
-                if depth == 0:
-                    seed_slot = prev_primary
+        prev_primary = int(MISS)
+        prev_secondary = SlotPerDepth()
+        occluder = SlotPerLight()
+        for d in range(MAX_DEPTH + 1):
+            prev_secondary[d] = MISS
+        for l in range(MAX_LIGHTS):
+            occluder[l] = MISS
+
+        for k in range(rays[0], rays[1]):
+            px = pixel[k]
+            color = wp.vec3(0.0)
+            prim_c = Counters()
+            shad_c = Counters()
+            sec_c = Counters()
+            occ_hits = int(0)
+            first_prim = int(MISS)
+
+            # Depth-first ray tree of this pixel.
+            st_org = Vec3Stack()
+            st_dir = Vec3Stack()
+            st_w = Vec3Stack()
+            st_depth = IntStack()
+            st_org[0] = origins[k]
+            st_dir[0] = directions[k]
+            st_w[0] = wp.vec3(1.0)
+            st_depth[0] = 0
+            sp = int(1)
+            while sp > 0:
+                sp -= 1
+                org = st_org[sp]
+                dir = st_dir[sp]
+                weight = st_w[sp]
+                depth = st_depth[sp]
+
+                h = Hit()
+                if wp.static(packet) and depth == 0:
+                    h.slot = p_slot[px]
+                    uv = p_uv[px]
+                    h.u = uv[0]
+                    h.v = uv[1]
+                    w = p_work[px]
+                    h.nodes = w[0]
+                    h.leaves = w[1]
+                    h.tests = w[2]
                 else:
-                    seed_slot = prev_secondary[depth]
-            h = traverse(bvh, ray, 0.0, T_FAR, seed_slot, sw.pet, 0)
-            if depth == 0:
-                prim_c = count(prim_c, h)
-                prev_primary = h.slot
-                if h.slot >= 0:
-                    first_prim = bvh.prim_id[h.slot]
-            else:
-                sec_c = count(sec_c, h)
-                prev_secondary[depth] = h.slot
-            if h.slot < 0:
-                color += wp.cw_mul(weight, sw.background)
-                continue
+                    seed_slot = int(MISS)
+                    if sw.seed != 0:
+                        if depth == 0:
+                            seed_slot = prev_primary
+                        else:
+                            seed_slot = prev_secondary[depth]
+                    if depth == 0:
+                        h = traverse(bvh, make_ray(org, dir), 0.0, T_FAR, seed_slot, sw.pet, 0)
+                    else:
+                        h = trace_single(bvh, wide, sw, org, dir, seed_slot)
+                if depth == 0:
+                    prim_c = count(prim_c, h.nodes, h.leaves, h.tests)
+                    prev_primary = h.slot
+                    if h.slot >= 0:
+                        first_prim = bvh.prim_id[h.slot]
+                else:
+                    sec_c = count(sec_c, h.nodes, h.leaves, h.tests)
+                    prev_secondary[depth] = h.slot
+                if h.slot < 0:
+                    color += wp.cw_mul(weight, shading.background)
+                    continue
 
-            a = bvh.tri_a[h.slot]
-            b = bvh.tri_b[h.slot]
-            c = bvh.tri_c[h.slot]
-            p = (1.0 - h.u - h.v) * a + h.u * b + h.v * c
-            ng = wp.normalize(wp.cross(b - a, c - a))
-            entering = wp.dot(dir, ng) < 0.0
-            n = ng
-            if not entering:
-                n = -ng
-            m = mats.slot_material[h.slot]
-            kind = mats.kind[m]
-            base = mats.color[m]
-            prm = mats.params[m]
-            local = float(1.0)  # weight of the local (Phong) term
-            if kind == KIND_MIRROR:
-                local = 1.0 - prm[2]
-            elif kind == KIND_GLASS:
-                local = 0.0
+                s = surface_at(bvh, mats, h.slot, h.u, h.v, dir)
 
-            # Local shading: ambient + Lambert + Phong from each unshadowed light.
-            above = p + sw.eps * n
-            if local > 0.0:
-                lit = sw.ambient * base
-                for l in range(n_lights):
-                    to_light = lights.position[l] - above
-                    dist = wp.length(to_light)
-                    if dist <= sw.eps:
-                        continue
-                    ldir = to_light / dist
-                    if wp.dot(ldir, n) <= 0.0:
-                        continue  # light behind the surface: no shadow ray needed
-                    t_max = dist * (1.0 - 1.0e-4)
-                    ans = occluded(bvh, make_ray(above, ldir), t_max, occluder[l], sw.pet, sw.occ, sw.set)
-                    occluder[l] = ans.occluder
-                    occ_hits += ans.cached
-                    shad_c.nodes += ans.nodes
-                    shad_c.leaves += ans.leaves
-                    shad_c.tests += ans.tests
-                    shad_c.rays += 1
-                    if ans.blocked == 0:
-                        e = lights.intensity[l] / (dist * dist)
-                        diffuse = wp.dot(n, ldir)
-                        spec = wp.pow(wp.max(wp.dot(reflect(-ldir, n), -dir), 0.0), prm[1])
-                        lit += wp.cw_mul(base, e) * diffuse + e * (prm[0] * spec)
-                color += wp.cw_mul(weight, lit) * local
+                # Local shading: ambient + Lambert + Phong from each unshadowed light.
+                above = s.p + shading.eps * s.n
+                if s.local > 0.0:
+                    lit = shading.ambient * s.base
+                    for l in range(n_lights):
+                        r = shadow_ray(above, s.n, lights.position[l], shading.eps)
+                        if r.ok == 0:
+                            continue
+                        blocked = int(0)
+                        if wp.static(packet) and depth == 0:
+                            code = s_blocked[l, px]
+                            blocked = wp.where(code != 0, 1, 0)
+                            occ_hits += wp.where(code == 2, 1, 0)
+                            sw_work = s_work[l, px]
+                            shad_c = count(shad_c, sw_work[0], sw_work[1], sw_work[2])
+                        else:
+                            ans = occluded(bvh, make_ray(r.org, r.dir), r.t_max, occluder[l], sw)
+                            occluder[l] = ans.occluder
+                            occ_hits += ans.cached
+                            blocked = ans.blocked
+                            shad_c = count(shad_c, ans.nodes, ans.leaves, ans.tests)
+                        if blocked == 0:
+                            lit += phong(s, r, lights.intensity[l], dir)
+                    color += wp.cw_mul(weight, lit) * s.local
 
-            # Secondary rays.
-            if depth + 1 > sw.max_depth:
-                continue
-            if kind == KIND_MIRROR:
-                st_org[sp] = above
-                st_dir[sp] = wp.normalize(reflect(dir, n))
-                st_w[sp] = weight * prm[2]
-                st_depth[sp] = depth + 1
-                sp += 1
-            elif kind == KIND_GLASS:
-                ior = prm[3]
-                eta = 1.0 / ior
-                if not entering:
-                    eta = ior
-                tr = refract(dir, n, eta)
-                refl = float(1.0)
-                if tr[3] > 0.0:
-                    # Schlick uses the angle on the optically thinner side.
-                    cos_f = -wp.dot(n, dir)
-                    if not entering:
-                        cos_f = -wp.dot(n, wp.vec3(tr[0], tr[1], tr[2]))
-                    refl = schlick(cos_f, ior)
-                    st_org[sp] = p - sw.eps * n
-                    st_dir[sp] = wp.normalize(wp.vec3(tr[0], tr[1], tr[2]))
-                    st_w[sp] = wp.cw_mul(weight, base) * (1.0 - refl)
+                # Secondary rays.
+                if depth + 1 > shading.max_depth:
+                    continue
+                if s.kind == KIND_MIRROR:
+                    st_org[sp] = above
+                    st_dir[sp] = wp.normalize(reflect(dir, s.n))
+                    st_w[sp] = weight * s.prm[2]
                     st_depth[sp] = depth + 1
                     sp += 1
-                st_org[sp] = above
-                st_dir[sp] = wp.normalize(reflect(dir, n))
-                st_w[sp] = weight * refl
-                st_depth[sp] = depth + 1
-                sp += 1
+                elif s.kind == KIND_GLASS:
+                    ior = s.prm[3]
+                    eta = 1.0 / ior
+                    if not s.entering:
+                        eta = ior
+                    tr = refract(dir, s.n, eta)
+                    refl = float(1.0)
+                    if tr[3] > 0.0:
+                        # Schlick uses the angle on the optically thinner side.
+                        cos_f = -wp.dot(s.n, dir)
+                        if not s.entering:
+                            cos_f = -wp.dot(s.n, wp.vec3(tr[0], tr[1], tr[2]))
+                        refl = schlick(cos_f, ior)
+                        st_org[sp] = s.p - shading.eps * s.n
+                        st_dir[sp] = wp.normalize(wp.vec3(tr[0], tr[1], tr[2]))
+                        st_w[sp] = wp.cw_mul(weight, s.base) * (1.0 - refl)
+                        st_depth[sp] = depth + 1
+                        sp += 1
+                    st_org[sp] = above
+                    st_dir[sp] = wp.normalize(reflect(dir, s.n))
+                    st_w[sp] = weight * refl
+                    st_depth[sp] = depth + 1
+                    sp += 1
 
-        px = pixel[k]
-        image_out[px] = color
-        prim_out[px] = first_prim
-        primary_out[px] = wp.vec3i(prim_c.nodes, prim_c.leaves, prim_c.tests)
-        shadow_out[px] = wp.vec4i(shad_c.nodes, shad_c.leaves, shad_c.tests, shad_c.rays)
-        secondary_out[px] = wp.vec4i(sec_c.nodes, sec_c.leaves, sec_c.tests, sec_c.rays)
-        occ_out[px] = occ_hits
+            image_out[px] = color
+            prim_out[px] = first_prim
+            primary_out[px] = wp.vec3i(prim_c.nodes, prim_c.leaves, prim_c.tests)
+            shadow_out[px] = wp.vec4i(shad_c.nodes, shad_c.leaves, shad_c.tests, shad_c.rays)
+            secondary_out[px] = wp.vec4i(sec_c.nodes, sec_c.leaves, sec_c.tests, sec_c.rays)
+            occ_out[px] = occ_hits
+
+    kernel.__name__ = f"render_{'packet' if packet else 'strand'}"
+    kernel.__qualname__ = kernel.__name__
+    return wp.kernel(kernel, enable_backward=False, module="unique")
 
 
 @wp.kernel

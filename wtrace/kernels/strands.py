@@ -4,7 +4,7 @@ import warp as wp
 
 from .intersect import triangle_hit
 from .traverse import traverse
-from .types import MISS, T_FAR, BvhArrays, Ray
+from .types import MISS, T_FAR, BvhArrays, Ray, Switches
 
 wp.config.enable_backward = False
 
@@ -28,12 +28,13 @@ class ShadowAnswer:
 
 
 @wp.func
-def occluded(bvh: BvhArrays, ray: Ray, t_max: float, occluder: int, pet: int, occ: int, set: int) -> ShadowAnswer:
+def occluded(bvh: BvhArrays, ray: Ray, t_max: float, occluder: int, sw: Switches) -> ShadowAnswer:
     """Is anything in (0, t_max] along ``ray``?
 
-    OCC: first re-test the last occluder of this light (none when the last
-    shadow ray to it was unblocked).  Otherwise traverse: any-hit with SET,
-    closest-hit without; the blocker found becomes the light's occluder.
+    OCC (``sw.occ``): first re-test the last occluder of this light (none
+    when the last shadow ray to it was unblocked).  Otherwise traverse:
+    any-hit with SET (``sw.set``), closest-hit without, culled by PET
+    (``sw.pet``); the blocker found becomes the light's occluder.
     """
     a = ShadowAnswer()
     a.blocked = 0
@@ -42,14 +43,14 @@ def occluded(bvh: BvhArrays, ray: Ray, t_max: float, occluder: int, pet: int, oc
     a.nodes = 0
     a.leaves = 0
     a.tests = 0
-    if occ != 0 and occluder >= 0:
+    if sw.occ != 0 and occluder >= 0:
         a.tests = 1
         r = triangle_hit(ray, bvh.tri_a[occluder], bvh.tri_b[occluder], bvh.tri_c[occluder], 0.0, t_max)
         if r[0] < T_FAR:
             a.blocked = 1
             a.cached = 1
             return a
-    h = traverse(bvh, ray, 0.0, t_max, MISS, pet, set)
+    h = traverse(bvh, ray, 0.0, t_max, MISS, sw.pet, sw.set)
     a.nodes = h.nodes
     a.leaves = h.leaves
     a.tests += h.tests

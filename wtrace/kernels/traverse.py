@@ -135,39 +135,3 @@ def traverse(
             if dist_stack[sp] <= bound:
                 node = node_stack[sp]
     return h
-
-
-@wp.kernel
-def trace_kernel(
-    # In:
-    bvh: BvhArrays,
-    origins: wp.array(dtype=wp.vec3),
-    directions: wp.array(dtype=wp.vec3),
-    t_min: wp.array(dtype=float),
-    t_max: wp.array(dtype=float),
-    pet: int,
-    any_hit: int,
-    # Out:
-    t_out: wp.array(dtype=float),
-    prim_out: wp.array(dtype=wp.int32),
-    u_out: wp.array(dtype=float),
-    v_out: wp.array(dtype=float),
-    nodes_out: wp.array(dtype=wp.int32),
-    leaves_out: wp.array(dtype=wp.int32),
-    tests_out: wp.array(dtype=wp.int32),
-):
-    i = wp.tid()
-    ray = make_ray(origins[i], directions[i])
-    h = traverse(bvh, ray, t_min[i], t_max[i], -1, pet, any_hit)
-    prim = int(MISS)
-    t = float(T_FAR)
-    if h.slot >= 0:
-        prim = bvh.prim_id[h.slot]
-        t = h.t
-    t_out[i] = t
-    prim_out[i] = prim
-    u_out[i] = h.u
-    v_out[i] = h.v
-    nodes_out[i] = h.nodes
-    leaves_out[i] = h.leaves
-    tests_out[i] = h.tests

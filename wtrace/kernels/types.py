@@ -2,18 +2,32 @@
 
 import warp as wp
 
+from .. import limits
+
 wp.config.enable_backward = False
 
 #: Entries of the per-ray traversal stack; BVH depth must stay below it.
-STACK_SIZE = wp.constant(64)
+STACK_SIZE = wp.constant(limits.STACK_SIZE)
 #: "No hit" distance.
-T_FAR = wp.constant(3.0e38)
+T_FAR = wp.constant(limits.T_FAR)
 #: Triangle id of a miss.
-MISS = wp.constant(-1)
+MISS = wp.constant(limits.MISS)
 
 #: Local traversal stacks (node index, entry distance), pushed and popped inline.
-NodeStack = wp.types.vector(length=64, dtype=wp.int32)
-DistStack = wp.types.vector(length=64, dtype=wp.float32)
+NodeStack = wp.types.vector(length=limits.STACK_SIZE, dtype=wp.int32)
+DistStack = wp.types.vector(length=limits.STACK_SIZE, dtype=wp.float32)
+
+
+@wp.struct
+class Switches:
+    """The kernels' view of ``wtrace.Optimizations`` (1 = on)."""
+
+    pet: int  # closest-hit early termination
+    seed: int  # previous ray's triangle tested first
+    occ: int  # occlusion cache
+    set: int  # shadow early termination (any-hit shadow rays)
+    packet: int  # primary and shadow rays as tile packets
+    wide: int  # single rays through the 4-wide BVH
 
 
 #: Boxes of an interior node's two children, stored in the parent: rows are

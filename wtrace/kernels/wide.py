@@ -1,0 +1,144 @@
+"""Single-ray traversal of the 4-wide BVH (``wtrace/wide.py`` collapses the binary tree into it).
+
+A wide node stores its four children's boxes structure-of-arrays (rows
+lo x, lo y, lo z, hi x, hi y, hi z; one column per child), so one load
+serves four straight-line slab tests.  The children hit are sorted by entry
+distance with a five-swap network; the nearest is visited next and the
+others pushed farthest first.  Leaves, PET bounds, the seed and the tie rule
+are those of ``traverse.py``: the same hit, in fewer, wider steps.
+"""
+
+import warp as wp
+
+from .intersect import slab_entry
+from .traverse import empty_hit, rounding_slack, test_triangle, widen
+from .types import MISS, T_FAR, BvhArrays, DistStack, Hit, NodeStack, Ray
+
+wp.config.enable_backward = False
+
+#: Children's boxes of a wide node: rows lo x, lo y, lo z, hi x, hi y, hi z; a column per child.
+WideBoxes = wp.types.matrix(shape=(6, 4), dtype=wp.float32)
+#: A child reference: >= 0 a wide node, -1 no child, <= -2 leaf ``-(ref + 2)``.
+NO_CHILD = wp.constant(-1)
+
+
+@wp.struct
+class WideArrays:
+    """Device arrays of a 4-wide BVH over the same leaf slots as the binary tree."""
+
+    root: int  # reference of the root (a wide node, or a leaf when the tree is one leaf)
+    boxes: wp.array(dtype=WideBoxes)
+    child: wp.array(dtype=wp.vec4i)
+    leaf: wp.array(dtype=wp.vec2i)  # (first slot, count)
+
+
+@wp.func
+def child_entry(ray: Ray, b: WideBoxes, j: int, ref: int, t_min: float, bound: float) -> float:
+    if ref == NO_CHILD:
+        return T_FAR
+    return slab_entry(ray, wp.vec3(b[0, j], b[1, j], b[2, j]), wp.vec3(b[3, j], b[4, j], b[5, j]), t_min, bound)
+
+
+@wp.func
+def traverse_wide(
+    bvh: BvhArrays, wide: WideArrays, ray: Ray, t_min: float, t_max: float, seed_slot: int, pet: int, any_hit: int
+) -> Hit:
+    """``traverse`` on the wide tree; ``nodes`` counts wide nodes, ``leaves`` leaves."""
+    h = empty_hit(t_max)
+    if ray.valid == 0 or bvh.tri_a.shape[0] == 0:
+        return h
+    if seed_slot >= 0:
+        h = test_triangle(bvh, ray, seed_slot, t_min, h)
+        if any_hit != 0 and h.slot >= 0:
+            return h
+    t_eps = rounding_slack(ray, bvh.root_lo, bvh.root_hi)
+    bound = widen(t_max, t_eps)
+    if pet != 0:
+        bound = widen(h.t, t_eps)
+    if slab_entry(ray, bvh.root_lo, bvh.root_hi, t_min, bound) >= T_FAR:
+        return h
+    node_stack = NodeStack()
+    dist_stack = DistStack()
+    sp = int(0)
+    node = wide.root
+    while node != NO_CHILD:
+        if node < NO_CHILD:
+            # Leaf: test its triangles.
+            h.leaves += 1
+            link = wide.leaf[-node - 2]
+            for i in range(link[0], link[0] + link[1]):
+                h = test_triangle(bvh, ray, i, t_min, h)
+            if any_hit != 0 and h.slot >= 0:
+                return h
+            if pet != 0:
+                bound = widen(h.t, t_eps)
+            node = NO_CHILD
+        else:
+            # Wide node: four box tests, sort the hits by entry, go to the nearest, push the rest.
+            h.nodes += 1
+            b = wide.boxes[node]
+            c = wide.child[node]
+            r0 = c[0]
+            r1 = c[1]
+            r2 = c[2]
+            r3 = c[3]
+            t0 = child_entry(ray, b, 0, r0, t_min, bound)
+            t1 = child_entry(ray, b, 1, r1, t_min, bound)
+            t2 = child_entry(ray, b, 2, r2, t_min, bound)
+            t3 = child_entry(ray, b, 3, r3, t_min, bound)
+            if t1 < t0:
+                tt = t0
+                t0 = t1
+                t1 = tt
+                rr = r0
+                r0 = r1
+                r1 = rr
+            if t3 < t2:
+                tt = t2
+                t2 = t3
+                t3 = tt
+                rr = r2
+                r2 = r3
+                r3 = rr
+            if t2 < t0:
+                tt = t0
+                t0 = t2
+                t2 = tt
+                rr = r0
+                r0 = r2
+                r2 = rr
+            if t3 < t1:
+                tt = t1
+                t1 = t3
+                t3 = tt
+                rr = r1
+                r1 = r3
+                r3 = rr
+            if t2 < t1:
+                tt = t1
+                t1 = t2
+                t2 = tt
+                rr = r1
+                r1 = r2
+                r2 = rr
+            node = NO_CHILD
+            if t0 < T_FAR:
+                node = r0
+                if t3 < T_FAR:
+                    node_stack[sp] = r3
+                    dist_stack[sp] = t3
+                    sp += 1
+                if t2 < T_FAR:
+                    node_stack[sp] = r2
+                    dist_stack[sp] = t2
+                    sp += 1
+                if t1 < T_FAR:
+                    node_stack[sp] = r1
+                    dist_stack[sp] = t1
+                    sp += 1
+        # Pop; with PET, drop entries whose box starts beyond the current hit.
+        while node == NO_CHILD and sp > 0:
+            sp -= 1
+            if dist_stack[sp] <= bound:
+                node = node_stack[sp]
+    return h
