@@ -31,7 +31,7 @@ ALL_SUBSETS = [
     for k in range(len(THESIS) + 1)
     for c in itertools.combinations(THESIS, k)
 ]
-KEY_COMBOS = ["pet", "seed", "occ", "set", "occ,set", "all"]
+KEY_COMBOS = ["pet", "seed", "occ", "set", "occ,set", "thesis", "packet", "packet,occ", "wide", "pet,wide", "all"]
 
 
 @functools.lru_cache(maxsize=None)
@@ -124,8 +124,9 @@ def test_key_switches_bit_identical_on_every_scene(name: str) -> None:
             r = rendered(name, 32, opt, threads, strand)
             assert_same_image(r, ref, f"{name} {opt} threads={threads} strand={strand}")
             assert_occ_consistent(r)
-    # "all" never does more work than "none" in total, per ray kind where the switches only cull.
-    none, full = ref.stats, rendered(name, 32, "all", 1, None).stats
+    # The thesis switches never do more work than "none" in total, per ray kind where they
+    # only cull.  (Packets count their work differently: per ray, what the tile spent on it.)
+    none, full = ref.stats, rendered(name, 32, "thesis", 1, None).stats
     assert full["primary_steps"] + full["shadow_steps"] + full["secondary_steps"] <= (
         none["primary_steps"] + none["shadow_steps"] + none["secondary_steps"]
     )
@@ -142,11 +143,25 @@ def test_order_strand_and_threads_do_not_change_the_image() -> None:
     # threads=None: all cores, default strand.
     r = render(scene("sponza"), 32, 32, order="tiled", optimizations="all", threads=None)
     assert_same_image(r, ref, "threads=None")
-    # And counters are bit-identical between thread counts for a fixed strand.
-    a = rendered("sponza", 32, "all", 1, 50)
-    b = rendered("sponza", 32, "all", 2, 50)
-    for f in ("primary", "shadow", "secondary", "occ_hits"):
-        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+    # And counters are bit-identical between thread counts, for a fixed strand and
+    # for the default one (which does not depend on the thread count).
+    for opt in ("thesis", "all"):
+        for strand in (50, None):
+            a = render(scene("sponza"), 48, 40, optimizations=opt, threads=1, strand=strand)
+            b = render(scene("sponza"), 48, 40, optimizations=opt, threads=2, strand=strand)
+            for f in ("primary", "shadow", "secondary", "occ_hits"):
+                np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f"{opt} strand={strand} {f}")
+
+
+@pytest.mark.parametrize("tile", [4, 8, 16])
+def test_packets_render_the_same_image_at_every_tile_and_odd_size(tile: int) -> None:
+    ref = render(scene("conference"), 37, 23, optimizations="none", threads=1)
+    for opt in ("packet", "all"):
+        r = render(scene("conference"), 37, 23, optimizations=opt, threads=2, packet_tile=tile)
+        assert_same_image(r, ref, f"{opt} tile {tile}")
+        assert_occ_consistent(r)
+    with pytest.raises(ValueError, match="tile"):
+        render(scene("conference"), 8, 8, optimizations="packet", packet_tile=5)
 
 
 def test_result_fields_and_stats() -> None:
