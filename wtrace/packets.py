@@ -87,12 +87,12 @@ def pinhole(camera: Camera, width: int, height: int) -> PinholeCamera:
 
 def run_packets(bvh: Bvh, width: int, height: int, tile: int, *, camera: Camera | None = None,
                 origins=None, directions=None, t_max=None, light=None, any_hit: bool = False, pet: bool = True,
-                occ: bool = False, threads: int = 1, device: str = "cpu", count: bool = True):
+                occ: bool = False, threads: int = 1, device: str = "cpu"):
     """Launch the packet kernel over every tile; returns (t, slot, u, v, work, cached, tile) numpy arrays."""
     n = width * height
     tiles = -(-width // tile) * -(-height // tile)
     strands = -(-tiles // TILES_PER_STRAND)
-    kernel = packet_kernel(tile, camera is not None, bool(any_hit), bool(pet), bool(occ), bool(count), light is not None)
+    kernel = packet_kernel(tile, camera is not None, bool(any_hit), bool(pet), bool(occ), light is not None)
     cam = pinhole(camera, width, height) if camera is not None else PinholeCamera()
     empty3 = wp.empty(0, dtype=wp.vec3, device=device)
     if camera is None:

@@ -171,6 +171,27 @@ def triangle_box_hi(a: wp.vec3, b: wp.vec3, c: wp.vec3) -> wp.vec3:
 
 
 @wp.func
+def compact_bits(v: int) -> int:
+    """Every other bit of an 8-bit value, packed: the x (or, shifted, y) of a Morton index."""
+    v = v & 0x55
+    v = (v | (v >> 1)) & 0x33
+    return (v | (v >> 2)) & 0x0F
+
+
+@wp.func
+def tile_pixel(i: int, morton: bool, x0: int, y0: int, nx: int, ny: int, width: int) -> int:
+    """Flat pixel of the tile's ``i``-th ray (Morton order inside the tile), -1 past the image edge."""
+    tx = i % nx
+    ty = i // nx
+    if morton:
+        tx = compact_bits(i)
+        ty = compact_bits(i >> 1)
+        if tx >= nx or ty >= ny:
+            return -1
+    return (y0 + ty) * width + x0 + tx
+
+
+@wp.func
 def near_first(boxes: ChildBoxes, d: wp.vec3) -> bool:
     """True when the left child lies first along the tile's direction."""
     gap = (boxes[2] + boxes[3]) - (boxes[0] + boxes[1])
@@ -178,8 +199,15 @@ def near_first(boxes: ChildBoxes, d: wp.vec3) -> bool:
 
 
 @functools.lru_cache(maxsize=None)
-def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, counters: bool = True, light_hull: bool = False):
-    """The packet kernel for one variant (compiled once per variant)."""
+def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, light_hull: bool):
+    """The packet kernel for one variant (compiled once per variant).
+
+    ``camera``: rays made in the kernel from a ``PinholeCamera`` (else loaded
+    per pixel); ``any_hit``: stop each ray at its first blocker; ``pet``:
+    cull boxes beyond each ray's hit; ``occ``: test the strand's last
+    blockers first; ``light_hull``: cull with the hull of the segments back
+    to a shared light (shadow rays).
+    """
     TT = tile * tile
     TPS = TILES_PER_STRAND
 
@@ -190,17 +218,17 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
         work: wp.array(dtype=wp.vec3i),
         base: int,
         start: int,
-        n: int,
+        stop: int,
+        step: int,
         lo: wp.vec3,
         hi: wp.vec3,
         t_min: float,
     ) -> int:
-        """The first ray from ``start`` on that enters box [lo, hi] within its bound, or -1."""
-        for i in range(start, n):
+        """The first ray of ``range(start, stop, step)`` that enters box [lo, hi] within its bound, or -1."""
+        for i in range(start, stop, step):
             b = bound[base + i]
             if b >= 0.0:
-                if wp.static(counters):
-                    work[base + i] = work[base + i] + wp.vec3i(1, 0, 0)
+                work[base + i] = work[base + i] + wp.vec3i(1, 0, 0)
                 if slab_entry(rays[base + i], lo, hi, t_min, b) < T_FAR:
                     return i
         return -1
@@ -212,27 +240,34 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
         work: wp.array(dtype=wp.vec3i),
         base: int,
         start: int,
-        n: int,
+        stop: int,
+        step: int,
         a: wp.vec3,
         b: wp.vec3,
     ) -> int:
         """``first_active`` for rays sharing one origin (camera tiles): ``a = lo - org``, ``b = hi - org``."""
-        for i in range(start, n):
+        for i in range(start, stop, step):
             bd = bound[base + i]
             if bd >= 0.0:
-                if wp.static(counters):
-                    work[base + i] = work[base + i] + wp.vec3i(1, 0, 0)
+                work[base + i] = work[base + i] + wp.vec3i(1, 0, 0)
                 if slab_shared(a, b, inv[base + i], 0.0, bd):
                     return i
         return -1
 
     @wp.func
-    def find_first(rays: wp.array(dtype=Ray), inv: wp.array(dtype=wp.vec3), bound: wp.array(dtype=float),
-                   work: wp.array(dtype=wp.vec3i), base: int, start: int, n: int, lo: wp.vec3, hi: wp.vec3,
-                   eye: wp.vec3) -> int:
+    def find(rays: wp.array(dtype=Ray), inv: wp.array(dtype=wp.vec3), bound: wp.array(dtype=float),
+             work: wp.array(dtype=wp.vec3i), base: int, start: int, stop: int, step: int, lo: wp.vec3, hi: wp.vec3,
+             eye: wp.vec3) -> int:
         if wp.static(camera):
-            return first_active_shared(inv, bound, work, base, start, n, lo - eye, hi - eye)
-        return first_active(rays, bound, work, base, start, n, lo, hi, 0.0)
+            return first_active_shared(inv, bound, work, base, start, stop, step, lo - eye, hi - eye)
+        return first_active(rays, bound, work, base, start, stop, step, lo, hi, 0.0)
+
+    @wp.func
+    def find_range(rays: wp.array(dtype=Ray), inv: wp.array(dtype=wp.vec3), bound: wp.array(dtype=float),
+                   work: wp.array(dtype=wp.vec3i), base: int, first: int, last: int, lo: wp.vec3, hi: wp.vec3,
+                   eye: wp.vec3) -> wp.vec2i:
+        """(first active ray of box [lo, hi] within [first, last] or -1, last)."""
+        return wp.vec2i(find(rays, inv, bound, work, base, first, last + 1, 1, lo, hi, eye), last)
 
     def kernel(
         # In:
@@ -280,16 +315,20 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
             x0 = (tl % tiles_x) * tile
             y0 = (tl // tiles_x) * tile
             nx = wp.min(tile, width - x0)
-            n = nx * wp.min(tile, height - y0)
+            ny = wp.min(tile, height - y0)
+            n = TT  # Morton order inside the tile; rays past the image edge retire at once
 
             # Set-up: rays, bounds, the tile's hull.
             hull = empty_hull()
             alive = int(0)
             for i in range(n):
-                px = (y0 + i // nx) * width + x0 + i % nx
+                px = tile_pixel(i, True, x0, y0, nx, ny, width)
                 tmax = float(T_FAR)
-                if wp.static(camera):
-                    ray = make_ray(cam.eye, camera_direction(cam, x0 + i % nx, y0 + i // nx))
+                ray = Ray()
+                if px < 0:
+                    ray = make_ray(wp.vec3(0.0), wp.vec3(0.0))  # past the edge: an invalid ray
+                elif wp.static(camera):
+                    ray = make_ray(cam.eye, camera_direction(cam, px % width, px // width))
                 else:
                     ray = make_ray(origins[px], directions[px])
                     tmax = t_max[px]
@@ -310,7 +349,8 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
                     else:
                         hull = grow_hull(hull, ray, b)
                 bound[base + i] = b
-                cached_out[px] = 0
+                if px >= 0:
+                    cached_out[px] = 0
             hull = close_hull(hull)
             if wp.static(light_hull):
                 hull.pad = pad
@@ -332,7 +372,7 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
                                     if r[0] < T_FAR:
                                         slot[base + i] = s
                                         bound[base + i] = RETIRED
-                                        cached_out[(y0 + i // nx) * width + x0 + i % nx] = 1
+                                        cached_out[tile_pixel(i, True, x0, y0, nx, ny, width)] = 1
                                         alive -= 1
 
             # Traversal.
@@ -342,11 +382,15 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
             stale = int(0)
             node_stack = NodeStack()
             first_stack = NodeStack()
+            last_stack = NodeStack()
             sp = int(0)
             node = int(-1)
             first = int(0)
+            last = n - 1
             if alive > 0 and not hull_misses(hull, bvh.root_lo, bvh.root_hi, 0.0):
-                first = find_first(rays, inv, bound, work, base, 0, n, bvh.root_lo, bvh.root_hi, cam.eye)
+                fl = find_range(rays, inv, bound, work, base, 0, n - 1, bvh.root_lo, bvh.root_hi, cam.eye)
+                first = fl[0]
+                last = fl[1]
                 node = wp.where(first >= 0, 0, -1)
             while node >= 0:
                 link = bvh.node_link[node]
@@ -366,7 +410,7 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
                     if keep != 0:
                         lo = node_lo[node]
                         hi = node_hi[node]
-                        for i in range(first, n):
+                        for i in range(first, last + 1):
                             b = bound[base + i]
                             if b < 0.0:
                                 continue
@@ -396,8 +440,7 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
                                         if b >= hull.bound:
                                             stale = 1
                                         bound[base + i] = widen(h.t, slack[base + i])
-                            if wp.static(counters):
-                                work[base + i] = w
+                            work[base + i] = w
                         # The hull's bound only matters once every ray has a hit; then
                         # re-take the maximum when the ray that set it moved closer.
                         if wp.static(pet and not any_hit):
@@ -414,54 +457,61 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
                 else:
                     # Interior: each child's first active ray; nearer child next, the other pushed.
                     visits += 1
-                    active += n - first
+                    active += last + 1 - first
                     boxes = bvh.child_box[node]
-                    f_left = int(-1)
-                    f_right = int(-1)
+                    r_left = wp.vec2i(-1, -1)
+                    r_right = wp.vec2i(-1, -1)
                     if not hull_misses(hull, boxes[0], boxes[1], 0.0):
-                        f_left = find_first(rays, inv, bound, work, base, first, n, boxes[0], boxes[1], cam.eye)
+                        r_left = find_range(rays, inv, bound, work, base, first, last, boxes[0], boxes[1], cam.eye)
                     if not hull_misses(hull, boxes[2], boxes[3], 0.0):
-                        f_right = find_first(rays, inv, bound, work, base, first, n, boxes[2], boxes[3], cam.eye)
+                        r_right = find_range(rays, inv, bound, work, base, first, last, boxes[2], boxes[3], cam.eye)
                     left = node + 1
                     right = link[0]
-                    if f_left >= 0 and f_right >= 0:
-                        left_first = near_first(boxes, d_rep)
-                        if left_first:
+                    node = -1
+                    if r_left[0] >= 0 and r_right[0] >= 0:
+                        if near_first(boxes, d_rep):
                             node_stack[sp] = right
-                            first_stack[sp] = f_right
+                            first_stack[sp] = r_right[0]
+                            last_stack[sp] = r_right[1]
                             node = left
-                            first = f_left
+                            first = r_left[0]
+                            last = r_left[1]
                         else:
                             node_stack[sp] = left
-                            first_stack[sp] = f_left
+                            first_stack[sp] = r_left[0]
+                            last_stack[sp] = r_left[1]
                             node = right
-                            first = f_right
+                            first = r_right[0]
+                            last = r_right[1]
                         sp += 1
-                    elif f_left >= 0:
+                    elif r_left[0] >= 0:
                         node = left
-                        first = f_left
-                    elif f_right >= 0:
+                        first = r_left[0]
+                        last = r_left[1]
+                    elif r_right[0] >= 0:
                         node = right
-                        first = f_right
-                    else:
-                        node = -1
+                        first = r_right[0]
+                        last = r_right[1]
                 # Pop; re-check the node's box with the bounds as they are now.
                 while node < 0 and sp > 0:
                     sp -= 1
                     cand = node_stack[sp]
-                    f = first_stack[sp]
+                    fl = wp.vec2i(first_stack[sp], last_stack[sp])
                     if wp.static(pet or any_hit):
                         if hull_misses(hull, node_lo[cand], node_hi[cand], 0.0):
-                            f = -1
+                            fl = wp.vec2i(-1, -1)
                         else:
-                            f = find_first(rays, inv, bound, work, base, f, n, node_lo[cand], node_hi[cand], cam.eye)
-                    if f >= 0:
+                            fl = find_range(rays, inv, bound, work, base, fl[0], fl[1], node_lo[cand], node_hi[cand], cam.eye)
+                    if fl[0] >= 0:
                         node = cand
-                        first = f
+                        first = fl[0]
+                        last = fl[1]
 
             # Results, and this tile's blockers into the cache.
             for i in range(n):
-                px = (y0 + i // nx) * width + x0 + i % nx
+                px = tile_pixel(i, True, x0, y0, nx, ny, width)
+                if px < 0:
+                    continue
                 s = slot[base + i]
                 t = float(T_FAR)
                 u = float(0.0)
@@ -485,6 +535,6 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
                 work_out[px] = work[base + i]
             tile_out[tl] = wp.vec2i(visits, active)
 
-    kernel.__name__ = f"packet_{tile}_{'camera' if camera else 'rays'}_{'any' if any_hit else 'closest'}_{int(pet)}{int(occ)}{int(counters)}{int(light_hull)}"
+    kernel.__name__ = f"packet_{tile}_{'camera' if camera else 'rays'}_{'any' if any_hit else 'closest'}_{int(pet)}{int(occ)}{int(light_hull)}"
     kernel.__qualname__ = kernel.__name__
     return wp.kernel(kernel, enable_backward=False, module="unique")
