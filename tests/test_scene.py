@@ -24,9 +24,10 @@ from wtrace.scene import (
     load_mesh,
     load_scene,
     scene_dir,
+    scene_dirs,
 )
 
-# Triangle counts from scenes/ATTRIBUTION.md.
+# Triangle counts from wtrace/scenes/ATTRIBUTION.md.
 MESH_TRIANGLES = {
     "bunny": 69_451,
     "conference": 331_179,
@@ -146,15 +147,25 @@ def test_unknown_bundled_name_lists_valid_names() -> None:
     assert "no_such_scene" in msg and "unknown" in msg
     for n in MESH_TRIANGLES:
         assert n in msg
+    assert str(scene_dir()) in msg and "WTRACE_SCENES" in msg  # where it looked and how to add a folder
 
 
 def test_wtrace_scenes_env_override(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     _write_obj(tmp_path / "tri.obj", [(0, 0, 0), (1, 0, 0), (0, 1, 0)], [(1, 2, 3)])
     _write_descriptor(tmp_path / "mine.toml", mesh="tri.obj")
     monkeypatch.setenv("WTRACE_SCENES", str(tmp_path))
-    assert scene_dir() == tmp_path
-    assert list_scenes() == ["mine"]
+    assert scene_dirs() == [tmp_path, scene_dir()]  # the variable adds a folder, searched first
+    assert list_scenes() == sorted([*MESH_TRIANGLES, "mine"])
     assert load_scene("mine").triangle_count == 1
+    assert load_scene("bunny").mesh_triangles == MESH_TRIANGLES["bunny"]
+
+
+def test_bundled_scenes_live_in_the_package() -> None:
+    import wtrace
+
+    assert scene_dir() == Path(wtrace.__file__).parent / "scenes"
+    for name in MESH_TRIANGLES:
+        assert (scene_dir() / f"{name}.toml").is_file() and (scene_dir() / f"{name}.ply").is_file()
 
 
 # -------------------------------------------------------------- file helpers

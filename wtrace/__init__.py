@@ -19,7 +19,12 @@ from .renderer import RenderResult, render  # noqa: E402
 from .scene import Light, Material, Scene, SceneError, list_scenes, load_scene  # noqa: E402
 from .tracing import Hits, trace  # noqa: E402
 
-__version__ = "0.1.0"
+try:
+    from importlib.metadata import PackageNotFoundError as _NotFound, version as _version
+
+    __version__ = _version("wtrace")
+except _NotFound:  # a source tree on sys.path, never installed
+    __version__ = "0.1.0"
 
 __all__ = [
     "ORDERS",

@@ -16,3 +16,23 @@ MAX_LIGHTS: int = 8
 MAX_DEPTH: int = 8
 #: Material kinds, in the order of their kernel codes (0, 1, 2).
 MATERIAL_KINDS: tuple[str, ...] = ("diffuse", "mirror", "glass")
+
+# ------------------------------------------------------------------ scenes
+#: Largest scene descriptor (.toml) read; a descriptor is a page of text.
+MAX_DESCRIPTOR_BYTES: int = 1 << 20
+#: Largest mesh file read (the bundled conference room is 6 MB).
+MAX_MESH_BYTES: int = 2 << 30
+#: Largest |coordinate| of a scene's vertices, camera and lights. Measured with
+#: ``wtrace.trace`` on the bunny scaled about the origin (framing camera, 64x64
+#: rays): every hit is kept up to coordinates of ~7e12 and all are lost at ~7e14
+#: (the slab and culling slack stop resolving t), so 1e12 leaves a factor 7.
+MAX_COORDINATE: float = 1e12
+#: Smallest extent (largest side of the bounding box) of a scene. The tracer
+#: itself keeps every bunny hit down to an extent of 1.5e-13 (none at 1.5e-15:
+#: the triangle test's 1e-30 determinant cut), but the renderer's surface offset
+#: is ``1e-4 * max(diagonal, 1e-6)``, which stops scaling below 1e-6.
+MIN_EXTENT: float = 1e-6
+#: Smallest extent / largest |coordinate|. The bunny moved away from the origin
+#: keeps its hits at 1.5e-4 of its offset (1.4% of ids change to a neighbour) and
+#: starts losing hits at 1.5e-5 (float32 resolves ~6e-8 of the offset).
+MIN_EXTENT_RATIO: float = 1e-4

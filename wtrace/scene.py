@@ -1,30 +1,36 @@
 """Scene loading: triangle meshes plus TOML scene descriptors (numpy + trimesh).
 
-A scene descriptor ``scenes/<name>.toml`` names a mesh file (relative to the
+A scene descriptor ``<name>.toml`` names a mesh file (relative to the
 descriptor) and supplies what the mesh lacks: a camera, point lights,
-materials, material regions and optional extra spheres. See
-``scenes/bunny.toml`` for the format.
+materials, material regions and optional extra spheres (parsed in
+:mod:`wtrace.descriptor`). The five bundled scenes ship inside the package
+(``wtrace/scenes/``, see ``bunny.toml`` for the format); ``$WTRACE_SCENES``
+adds folders searched first.
 
 Triangle ids: the mesh's triangles keep the file's order (``0 ..
 mesh_triangles - 1``); extra objects (spheres) are appended after them.
+
+A :class:`Scene` checks itself when built (shapes, index ranges, material
+ids, light count, a safe ``name``, a coordinate range wtrace traces
+correctly) and keeps its arrays read-only: the BVH and its device copy are
+cached on first use, so an in-place edit would be silently ignored.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import re
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the tomli backport
-    import tomli as tomllib  # type: ignore[no-redef]
-
+from . import limits
 from .camera import Camera
+from .limits import MATERIAL_KINDS
 
 __all__ = [
     "SceneError",
@@ -32,19 +38,59 @@ __all__ = [
     "Material",
     "Scene",
     "scene_dir",
+    "scene_dirs",
     "list_scenes",
     "load_scene",
     "load_mesh",
     "icosphere",
     "MATERIAL_KINDS",
+    "MATERIAL_DEFAULTS",
 ]
 
-#: Accepted ``Material.kind`` values.
-MATERIAL_KINDS: tuple[str, ...] = ("diffuse", "mirror", "glass")
 
-
-class SceneError(Exception):
+class SceneError(ValueError):
     """A scene or mesh file could not be loaded; the message names the file and the problem."""
+
+
+# ------------------------------------------------------------------ materials
+#: Default of every optional material field, per kind: the one table that the
+#: :class:`Material` dataclass (``diffuse`` column) and the descriptor parser share.
+MATERIAL_DEFAULTS: dict[str, dict[str, Any]] = {
+    "diffuse": {"color": (0.8, 0.8, 0.8), "specular": 0.2, "shininess": 32.0, "reflectivity": 0.0, "ior": 1.0},
+    "mirror": {"color": (0.8, 0.8, 0.8), "specular": 0.2, "shininess": 32.0, "reflectivity": 0.9, "ior": 1.0},
+    "glass": {"color": (0.8, 0.8, 0.8), "specular": 0.2, "shininess": 32.0, "reflectivity": 0.0, "ior": 1.5},
+}
+#: Accepted range ``(lo, hi)`` of each numeric material field (None: unbounded).
+MATERIAL_RANGES: dict[str, tuple[float | None, float | None]] = {
+    "color": (0.0, 1.0), "specular": (0.0, None), "shininess": (0.0, None),
+    "reflectivity": (0.0, 1.0), "ior": (1.0, None),
+}  # fmt: skip
+_BASE = MATERIAL_DEFAULTS["diffuse"]
+
+
+def check_range(name: str, value: Any, lo: float | None, hi: float | None) -> None:
+    """Raise ``ValueError`` unless every entry of ``value`` is finite in float32 and in [lo, hi]."""
+    arr = np.asarray(value, dtype=np.float64)
+    with np.errstate(over="ignore"):
+        finite = np.isfinite(arr).all() and np.isfinite(arr.astype(np.float32)).all()
+    if not finite:
+        raise ValueError(f"{name} must be finite in float32 (|x| < 3.4e38), got {np.asarray(value).tolist()!r}")
+    if (lo is not None and (arr < lo).any()) or (hi is not None and (arr > hi).any()):
+        raise ValueError(f"{name} = {np.asarray(value).tolist()!r} out of range [{lo}, {hi}]")
+
+
+def _vec3_f32(name: str, value: Any, lo: float | None = None, hi: float | None = None) -> np.ndarray:
+    """``value`` as a read-only (3,) float32 array, checked after the cast."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be 3 numbers, got {value!r}") from exc
+    if arr.shape != (3,):
+        raise ValueError(f"{name} must be 3 numbers, got shape {arr.shape}")
+    check_range(name, arr, lo, hi)
+    out = arr.astype(np.float32)
+    out.flags.writeable = False
+    return out
 
 
 @dataclass(frozen=True)
@@ -55,59 +101,102 @@ class Light:
     ----------
     position : ndarray, shape (3,), float32
     intensity : ndarray, shape (3,), float32
-        Radiant intensity per channel; irradiance at distance ``d`` is
-        ``intensity / d**2``.
+        Radiant intensity per channel, non-negative; irradiance at distance
+        ``d`` is ``intensity / d**2``.
     """
 
     position: np.ndarray
     intensity: np.ndarray
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "position", _vec3_f32("light position", self.position))
+        object.__setattr__(self, "intensity", _vec3_f32("light intensity", self.intensity, lo=0.0))
+
 
 @dataclass(frozen=True)
 class Material:
-    """Surface material.
+    """Surface material; unset fields take the ``diffuse`` defaults of :data:`MATERIAL_DEFAULTS`.
 
     Attributes
     ----------
     name : str
     kind : str
-        ``"diffuse"``, ``"mirror"`` or ``"glass"``.
+        One of :data:`MATERIAL_KINDS`: ``"diffuse"``, ``"mirror"`` or ``"glass"``.
     color : ndarray, shape (3,), float32
         Diffuse albedo (diffuse), tint (mirror, glass); components in [0, 1].
     specular : float
-        Phong specular coefficient.
+        Phong specular coefficient, >= 0.
     shininess : float
-        Phong exponent.
+        Phong exponent, >= 0.
     reflectivity : float
-        Fraction reflected by a mirror (0 for diffuse unless given).
+        Fraction reflected by a mirror, in [0, 1].
     ior : float
-        Index of refraction (glass; 1.0 otherwise unless given).
+        Index of refraction, >= 1 (glass).
     """
 
     name: str
     kind: str
     color: np.ndarray
-    specular: float = 0.2
-    shininess: float = 32.0
-    reflectivity: float = 0.0
-    ior: float = 1.0
+    specular: float = _BASE["specular"]
+    shininess: float = _BASE["shininess"]
+    reflectivity: float = _BASE["reflectivity"]
+    ior: float = _BASE["ior"]
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"material name must be a non-empty string, got {self.name!r}")
+        if self.kind not in MATERIAL_KINDS:
+            raise ValueError(f"material {self.name}: kind must be one of {MATERIAL_KINDS}, got {self.kind!r}")
+        lo, hi = MATERIAL_RANGES["color"]
+        object.__setattr__(self, "color", _vec3_f32(f"material {self.name}: color", self.color, lo, hi))
+        for key in ("specular", "shininess", "reflectivity", "ior"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise ValueError(f"material {self.name}: {key} must be a number, got {value!r}")
+            check_range(f"material {self.name}: {key}", value, *MATERIAL_RANGES[key])
+            object.__setattr__(self, key, float(value))
 
 
-@dataclass
+# ---------------------------------------------------------------------- scene
+#: A scene name becomes an output file stem: letters, digits, ``_ . + -``, no
+#: leading dot, at most 100 characters (so no ``/``, ``..``, control characters).
+_SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,99}")
+_FROZEN = {"vertices": np.float32, "faces": np.int32, "material_ids": np.int32}
+
+
+def check_scene_name(name: Any) -> str:
+    """``name`` if it is a safe file stem, else ``SceneError`` saying what is allowed."""
+    if not isinstance(name, str) or not _SAFE_NAME.fullmatch(name) or ".." in name:
+        raise SceneError(
+            f"scene name {name!r} is not a safe file name: use 1-100 letters, digits, '_', '.', '+' or '-', "
+            "not starting with '.' and without '..'"
+        )
+    return name
+
+
+def safe_scene_name(stem: str) -> str:
+    """A file stem made safe for :func:`check_scene_name` (other characters become ``_``)."""
+    name = re.sub(r"[^A-Za-z0-9_.+-]", "_", stem)[:100].lstrip(".").replace("..", "_")
+    return name or "mesh"
+
+
+@dataclass(eq=False)
 class Scene:
-    """A loaded scene.
+    """A loaded scene; checked when built, its arrays read-only.
 
     Attributes
     ----------
     name : str
-    vertices : ndarray, shape (V, 3), float32
-    faces : ndarray, shape (F, 3), int32
+        A safe file stem (output files are named after it).
+    vertices : ndarray, shape (V, 3), float32, read-only
+    faces : ndarray, shape (F, 3), int32, read-only
         Vertex indices; the first ``mesh_triangles`` rows are the mesh file's
         faces in file order, the rest are extra objects (spheres).
     camera : Camera
     lights : list of Light
+        At most ``limits.MAX_LIGHTS``.
     materials : list of Material
-    material_ids : ndarray, shape (F,), int32
+    material_ids : ndarray, shape (F,), int32, read-only
         Index into ``materials`` for every triangle.
     mesh_triangles : int
         Number of triangles read from the mesh file.
@@ -117,6 +206,13 @@ class Scene:
         The descriptor's one-line description.
     default_material : int
         Index of the descriptor's ``default_material``.
+
+    Raises
+    ------
+    SceneError
+        On arrays of the wrong shape, indices out of range, too many lights,
+        an unsafe name or coordinates outside the range wtrace traces
+        correctly (see ``limits.MAX_COORDINATE``, ``MIN_EXTENT``, ``MIN_EXTENT_RATIO``).
     """
 
     name: str
@@ -130,6 +226,32 @@ class Scene:
     path: Path | None = None
     description: str = ""
     default_material: int = 0
+
+    def __setattr__(self, key: str, value: Any) -> None:
+        # Arrays are stored as read-only copies; new geometry drops the BVH
+        # that wtrace.device caches on the scene (as ``_bvh``).
+        if key in _FROZEN:
+            value = np.array(value, dtype=_FROZEN[key], order="C")
+            value.flags.writeable = False
+            if key != "material_ids":
+                self.__dict__.pop("_bvh", None)
+        super().__setattr__(key, value)
+
+    def __post_init__(self) -> None:
+        check_scene_name(self.name)
+        _check_geometry(self.vertices, self.faces)
+        if not isinstance(self.camera, Camera):
+            raise SceneError(f"scene {self.name}: camera must be a Camera, got {type(self.camera).__name__}")
+        _check_lights_materials(self)
+        _check_scale(self)
+
+    def __repr__(self) -> str:
+        src = f", path='{self.path}'" if self.path is not None else ""
+        return (
+            f"Scene(name={self.name!r}, triangles={self.triangle_count} (mesh {self.mesh_triangles}), "
+            f"vertices={len(self.vertices)}, lights={len(self.lights)}, "
+            f"materials=[{', '.join(f'{m.name}:{m.kind}' for m in self.materials)}]{src})"
+        )
 
     @property
     def triangle_count(self) -> int:
@@ -150,24 +272,109 @@ class Scene:
         raise KeyError(name)
 
 
-# --------------------------------------------------------------------- paths
+def _check_geometry(vertices: np.ndarray, faces: np.ndarray) -> None:
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise SceneError(f"vertices must have shape (V, 3), got {vertices.shape}")
+    if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
+        raise SceneError(f"faces must have shape (F, 3) with F >= 1, got {faces.shape}")
+    if not np.isfinite(vertices).all():
+        raise SceneError("vertices contain NaN or infinite values")
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        raise SceneError(f"faces index vertices out of range 0..{len(vertices) - 1}")
+
+
+def _check_lights_materials(sc: Scene) -> None:
+    f = len(sc.faces)
+    if not 0 <= sc.mesh_triangles <= f:
+        raise SceneError(f"scene {sc.name}: mesh_triangles {sc.mesh_triangles} not in 0..{f}")
+    if len(sc.lights) > limits.MAX_LIGHTS or not all(isinstance(li, Light) for li in sc.lights):
+        raise SceneError(f"scene {sc.name}: at most {limits.MAX_LIGHTS} Light objects, got {len(sc.lights)}")
+    if not sc.materials or not all(isinstance(m, Material) for m in sc.materials):
+        raise SceneError(f"scene {sc.name}: materials must be a non-empty list of Material")
+    ids = sc.material_ids
+    if ids.shape != (f,):
+        raise SceneError(f"scene {sc.name}: material_ids must have shape ({f},), got {ids.shape}")
+    if ids.min() < 0 or ids.max() >= len(sc.materials):
+        bad = int(np.argmax((ids < 0) | (ids >= len(sc.materials))))
+        raise SceneError(
+            f"scene {sc.name}: material_ids[{bad}] = {int(ids[bad])} out of range 0..{len(sc.materials) - 1}"
+        )
+    if not 0 <= sc.default_material < len(sc.materials):
+        raise SceneError(f"scene {sc.name}: default_material {sc.default_material} out of range")
+
+
+def scale_problem(lo: np.ndarray, hi: np.ndarray, far: float = 0.0) -> str | None:
+    """Why box ``[lo, hi]`` (and points ``far`` from the origin) cannot be traced correctly, or None.
+
+    The float32 tracer's bounds are measured in :mod:`wtrace.limits`.
+    """
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    extent, biggest = float((hi - lo).max()), float(np.abs([lo, hi]).max())
+    if (
+        extent >= limits.MIN_EXTENT
+        and max(biggest, far) <= limits.MAX_COORDINATE
+        and extent >= limits.MIN_EXTENT_RATIO * biggest
+    ):
+        return None
+    return (
+        f"extent {extent:.3g}, largest |coordinate| {max(biggest, far):.3g}; wtrace traces correctly only "
+        f"extents >= {limits.MIN_EXTENT:g}, |coordinates| <= {limits.MAX_COORDINATE:g} (camera and lights "
+        f"included) and extent >= {limits.MIN_EXTENT_RATIO:g} x the largest vertex |coordinate|: rescale "
+        "or recentre the mesh"
+    )
+
+
+def _check_scale(sc: Scene) -> None:
+    lo, hi = sc.bounds
+    points = [sc.camera.eye, sc.camera.target] + [li.position for li in sc.lights]
+    problem = scale_problem(lo, hi, float(np.abs(np.asarray(points, np.float64)).max()))
+    if problem:
+        raise SceneError(f"scene {sc.name}: {problem}")
+
+
+# ---------------------------------------------------------------------- paths
 def scene_dir() -> Path:
-    """The bundled scene folder (``$WTRACE_SCENES`` if set, else ``<repo>/scenes``)."""
-    env = os.environ.get("WTRACE_SCENES")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parent.parent / "scenes"
+    """The folder of the bundled scenes, inside the installed package."""
+    from importlib.resources import files
+
+    # wtrace installs as plain files (never zipped), so the resource is a real folder.
+    return Path(str(files("wtrace").joinpath("scenes")))
+
+
+def scene_dirs() -> list[Path]:
+    """Folders searched for scene names: those of ``$WTRACE_SCENES`` (``os.pathsep``-separated) first, then :func:`scene_dir`."""
+    env = os.environ.get("WTRACE_SCENES", "")
+    return [Path(d) for d in env.split(os.pathsep) if d] + [scene_dir()]
 
 
 def list_scenes() -> list[str]:
-    """Names of the bundled scene descriptors, sorted."""
-    d = scene_dir()
-    if not d.is_dir():
-        return []
-    return sorted(p.stem for p in d.glob("*.toml"))
+    """Names of the scene descriptors in :func:`scene_dirs`, sorted."""
+    names = {p.stem for d in scene_dirs() if d.is_dir() for p in d.glob("*.toml")}
+    return sorted(names)
 
 
-# ---------------------------------------------------------------------- mesh
+def read_bounded(p: Path, limit: int, what: str) -> bytes:
+    """The bytes of regular file ``p``, at most ``limit``: never blocks on a FIFO or reads a device forever."""
+    try:
+        # O_NONBLOCK: opening a FIFO returns at once instead of waiting for a writer.
+        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except FileNotFoundError:
+        raise SceneError(f"{p}: {what} not found") from None
+    except OSError as exc:
+        raise SceneError(f"{p}: cannot read {what} ({exc.strerror})") from None
+    with os.fdopen(fd, "rb") as fh:
+        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+            raise SceneError(f"{p}: {what} is not a regular file")
+        try:
+            data = fh.read(limit + 1)
+        except OSError as exc:
+            raise SceneError(f"{p}: cannot read {what} ({exc.strerror})") from None
+    if len(data) > limit:
+        raise SceneError(f"{p}: {what} is larger than {limit} bytes")
+    return data
+
+
+# ----------------------------------------------------------------------- mesh
 def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """Read a triangle mesh, keeping the file's vertex and face order.
 
@@ -187,16 +394,22 @@ def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     Raises
     ------
     SceneError
-        Missing, unreadable or empty file, non-finite vertices, or face
-        indices out of range.
+        Missing, unreadable, oversized or empty file; a PLY body that does not
+        match its header (truncated, a half line, faces of fewer than 3
+        vertices); an OBJ face index 0 or a face of fewer than 3 vertices;
+        non-finite vertices or vertices overflowing float32; face indices out
+        of range.
     """
     import trimesh  # deferred: trimesh import is slowish
 
+    from .meshfile import check_mesh_file
+
     p = Path(path)
-    if not p.exists():
-        raise SceneError(f"{p}: mesh file not found")
-    if not p.is_file():
-        raise SceneError(f"{p}: not a regular file")
+    data = read_bounded(p, limits.MAX_MESH_BYTES, "mesh file")
+    try:
+        check_mesh_file(data, p.suffix)
+    except ValueError as exc:
+        raise SceneError(f"{p}: cannot read mesh: {exc}") from None
     try:
         # validate=False / process=False keep faces exactly as in the file.
         loaded = trimesh.load(p, process=False, validate=False, maintain_order=True)
@@ -227,6 +440,7 @@ def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     if not np.isfinite(v32).all():
         raise SceneError(f"{p}: vertex coordinates overflow float32")
     return np.ascontiguousarray(v32), np.ascontiguousarray(faces.astype(np.int32))
+
 
 
 def _geometry_arrays(loaded: Any, p: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -310,7 +524,7 @@ def icosphere(subdivisions: int = 2) -> tuple[np.ndarray, np.ndarray]:
     return v, f
 
 
-# ---------------------------------------------------------------- descriptor
+# ------------------------------------------------------------------ load_scene
 def as_scene(scene: Scene | str | Path) -> Scene:
     """``scene`` itself if it is a loaded :class:`Scene`, else :func:`load_scene` of it."""
     if isinstance(scene, Scene):
@@ -319,15 +533,15 @@ def as_scene(scene: Scene | str | Path) -> Scene:
 
 
 def load_scene(name_or_path: str | Path) -> Scene:
-    """Load a bundled scene, a ``.toml`` descriptor or a bare mesh file.
+    """Load a scene by name, a ``.toml`` descriptor or a bare mesh file.
 
     Parameters
     ----------
     name_or_path : str or Path
-        A bundled scene name (see :func:`list_scenes`), a path to a ``.toml``
-        descriptor, or a path to a mesh file. A bare mesh gets
-        :meth:`Camera.framing` of its bounds, one light above and in front of
-        it, and a single diffuse material.
+        A scene name (a descriptor in :func:`scene_dirs`, see
+        :func:`list_scenes`), a path to a ``.toml`` descriptor, or a path to a
+        mesh file. A bare mesh gets :meth:`Camera.framing` of its bounds, one
+        light above and in front of it, and a single diffuse material.
 
     Returns
     -------
@@ -336,24 +550,32 @@ def load_scene(name_or_path: str | Path) -> Scene:
     Raises
     ------
     SceneError
-        If the file is missing or bad, or the name is not a bundled scene.
+        If the file is missing or bad, or the name is not a known scene (the
+        message names the folders searched and ``WTRACE_SCENES``).
     """
+    if not isinstance(name_or_path, (str, Path)):
+        raise TypeError(f"name_or_path must be a str or Path, got {type(name_or_path).__name__}")
     s = str(name_or_path)
     p = Path(name_or_path)
     looks_like_path = isinstance(name_or_path, Path) or p.suffix != "" or os.sep in s or "/" in s
     if not looks_like_path:
-        cand = scene_dir() / f"{s}.toml"
-        if cand.is_file():
-            return _load_descriptor(cand)
-        names = list_scenes()
+        for d in scene_dirs():
+            cand = d / f"{s}.toml"
+            if cand.is_file():
+                from .descriptor import load_descriptor
+
+                return load_descriptor(cand)
         raise SceneError(
-            f"{s}: unknown bundled scene (valid names: {', '.join(names) or 'none'}; "
-            f"looked in {scene_dir()})"
+            f"{s}: unknown scene (valid names: {', '.join(list_scenes()) or 'none'}; looked in "
+            f"{', '.join(str(d) for d in scene_dirs())}; set WTRACE_SCENES to a folder of .toml "
+            "descriptors to add it)"
         )
     if not p.exists():
         raise SceneError(f"{p}: file not found")
     if p.suffix.lower() == ".toml":
-        return _load_descriptor(p)
+        from .descriptor import load_descriptor
+
+        return load_descriptor(p)
     return _bare_mesh_scene(p)
 
 
@@ -361,6 +583,9 @@ def _bare_mesh_scene(p: Path) -> Scene:
     verts, faces = load_mesh(p)
     used = verts[faces.reshape(-1)]
     lo, hi = used.min(axis=0).astype(np.float64), used.max(axis=0).astype(np.float64)
+    problem = scale_problem(lo, hi)
+    if problem:  # before the automatic camera, which would fail on a tiny mesh with its own error
+        raise SceneError(f"{p}: {problem}")
     cam = Camera.framing(lo, hi)
     centre = 0.5 * (lo + hi)
     size = float(np.linalg.norm(hi - lo)) or 1.0
@@ -369,218 +594,20 @@ def _bare_mesh_scene(p: Path) -> Scene:
     to_eye = eye - centre
     to_eye /= np.linalg.norm(to_eye) or 1.0
     pos = centre + size * (0.6 * to_eye + np.array([0.0, 0.8, 0.0]))
-    light = Light(
-        position=pos.astype(np.float32),
-        intensity=np.full(3, size * size, dtype=np.float32),
-    )
-    mat = Material(name="default", kind="diffuse", color=np.full(3, 0.8, np.float32))
-    return Scene(
-        name=p.stem,
-        vertices=verts,
-        faces=faces,
-        camera=cam,
-        lights=[light],
-        materials=[mat],
-        material_ids=np.zeros(faces.shape[0], dtype=np.int32),
-        mesh_triangles=int(faces.shape[0]),
-        path=p,
-        description=f"bare mesh {p.name}",
-    )
-
-
-def _err(p: Path, msg: str) -> SceneError:
-    return SceneError(f"{p}: {msg}")
-
-
-def _get_vec(p: Path, table: dict[str, Any], key: str, where: str, default: Any = None) -> np.ndarray:
-    if key not in table:
-        if default is None:
-            raise _err(p, f"{where}: missing field '{key}'")
-        return np.asarray(default, dtype=np.float64)
-    val = table[key]
-    if (
-        not isinstance(val, list)
-        or len(val) != 3
-        or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in val)
-    ):
-        raise _err(p, f"{where}.{key} must be a list of 3 numbers, got {val!r}")
-    arr = np.asarray(val, dtype=np.float64)
-    if not np.isfinite(arr).all():
-        raise _err(p, f"{where}.{key} must be finite, got {val!r}")
-    return arr
-
-
-def _get_num(
-    p: Path, table: dict[str, Any], key: str, where: str, default: float | None = None,
-    lo: float | None = None, hi: float | None = None,
-) -> float:
-    if key not in table:
-        if default is None:
-            raise _err(p, f"{where}: missing field '{key}'")
-        return float(default)
-    val = table[key]
-    if not isinstance(val, (int, float)) or isinstance(val, bool) or not math.isfinite(val):
-        raise _err(p, f"{where}.{key} must be a finite number, got {val!r}")
-    if (lo is not None and val < lo) or (hi is not None and val > hi):
-        raise _err(p, f"{where}.{key} = {val!r} out of range [{lo}, {hi}]")
-    return float(val)
-
-
-_TOP_KEYS = {"name", "mesh", "description", "camera", "lights", "materials",
-             "default_material", "regions", "spheres"}  # fmt: skip
-_MAT_KEYS = {"kind", "color", "specular", "shininess", "ior", "reflectivity"}
-
-
-def _load_descriptor(p: Path) -> Scene:
+    light = Light(position=pos, intensity=np.full(3, size * size))
+    mat = Material(name="default", kind="diffuse", color=MATERIAL_DEFAULTS["diffuse"]["color"])
     try:
-        with open(p, "rb") as fh:
-            doc = tomllib.load(fh)
-    except FileNotFoundError as exc:
-        raise _err(p, "descriptor not found") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise _err(p, f"invalid TOML ({exc})") from exc
-    except (OSError, UnicodeDecodeError) as exc:
-        raise _err(p, f"cannot read descriptor ({exc})") from exc
-
-    unknown = set(doc) - _TOP_KEYS
-    if unknown:
-        raise _err(p, f"unknown top-level field(s): {', '.join(sorted(unknown))}")
-    name = doc.get("name", p.stem)
-    if not isinstance(name, str) or not name:
-        raise _err(p, f"'name' must be a non-empty string, got {name!r}")
-    description = doc.get("description", "")
-    if not isinstance(description, str):
-        raise _err(p, "'description' must be a string")
-    mesh_rel = doc.get("mesh")
-    if not isinstance(mesh_rel, str) or not mesh_rel:
-        raise _err(p, "missing or non-string field 'mesh'")
-    mesh_path = (p.parent / mesh_rel).resolve() if not Path(mesh_rel).is_absolute() else Path(mesh_rel)
-    if not mesh_path.exists():
-        raise _err(p, f"mesh file {mesh_path} not found")
-    try:
-        verts, faces = load_mesh(mesh_path)
-    except SceneError as exc:
-        raise _err(p, f"bad mesh: {exc}") from exc
-    mesh_triangles = int(faces.shape[0])
-
-    # camera
-    cam_t = doc.get("camera")
-    if not isinstance(cam_t, dict):
-        raise _err(p, "missing [camera] table")
-    try:
-        camera = Camera(
-            eye=tuple(_get_vec(p, cam_t, "eye", "camera")),
-            target=tuple(_get_vec(p, cam_t, "target", "camera")),
-            up=tuple(_get_vec(p, cam_t, "up", "camera", default=(0.0, 1.0, 0.0))),
-            fov=_get_num(p, cam_t, "fov", "camera", default=45.0),
+        return Scene(
+            name=safe_scene_name(p.stem),
+            vertices=verts,
+            faces=faces,
+            camera=cam,
+            lights=[light],
+            materials=[mat],
+            material_ids=np.zeros(faces.shape[0], dtype=np.int32),
+            mesh_triangles=int(faces.shape[0]),
+            path=p,
+            description=f"bare mesh {p.name}",
         )
     except ValueError as exc:
-        raise _err(p, f"bad camera: {exc}") from exc
-
-    # lights
-    lights_t = doc.get("lights", [])
-    if not isinstance(lights_t, list) or not all(isinstance(x, dict) for x in lights_t):
-        raise _err(p, "'lights' must be an array of tables ([[lights]])")
-    if not lights_t:
-        raise _err(p, "at least one [[lights]] entry is required")
-    lights = []
-    for i, lt in enumerate(lights_t):
-        where = f"lights[{i}]"
-        pos = _get_vec(p, lt, "position", where)
-        inten = _get_vec(p, lt, "intensity", where)
-        if (inten < 0).any():
-            raise _err(p, f"{where}.intensity must be non-negative")
-        lights.append(Light(pos.astype(np.float32), inten.astype(np.float32)))
-
-    # materials
-    mats_t = doc.get("materials")
-    if not isinstance(mats_t, dict) or not mats_t:
-        raise _err(p, "missing [materials.<name>] tables")
-    materials: list[Material] = []
-    index: dict[str, int] = {}
-    for mname, mt in mats_t.items():
-        where = f"materials.{mname}"
-        if not isinstance(mt, dict):
-            raise _err(p, f"{where} must be a table")
-        bad = set(mt) - _MAT_KEYS
-        if bad:
-            raise _err(p, f"{where}: unknown field(s) {', '.join(sorted(bad))}")
-        kind = mt.get("kind", "diffuse")
-        if kind not in MATERIAL_KINDS:
-            raise _err(p, f"{where}.kind must be one of {MATERIAL_KINDS}, got {kind!r}")
-        color = _get_vec(p, mt, "color", where, default=(0.8, 0.8, 0.8))
-        if (color < 0).any():
-            raise _err(p, f"{where}.color must be non-negative")
-        mat = Material(
-            name=mname,
-            kind=kind,
-            color=color.astype(np.float32),
-            specular=_get_num(p, mt, "specular", where, 0.2, lo=0.0),
-            shininess=_get_num(p, mt, "shininess", where, 32.0, lo=0.0),
-            reflectivity=_get_num(p, mt, "reflectivity", where,
-                                  0.9 if kind == "mirror" else 0.0, lo=0.0, hi=1.0),
-            ior=_get_num(p, mt, "ior", where, 1.5 if kind == "glass" else 1.0, lo=1.0),
-        )  # fmt: skip
-        index[mname] = len(materials)
-        materials.append(mat)
-
-    def mat_index(mname: Any, where: str) -> int:
-        if not isinstance(mname, str) or mname not in index:
-            raise _err(p, f"{where}: unknown material {mname!r} (defined: {', '.join(index)})")
-        return index[mname]
-
-    default_name = doc.get("default_material", next(iter(index)))
-    default_id = mat_index(default_name, "default_material")
-    material_ids = np.full(mesh_triangles, default_id, dtype=np.int32)
-
-    # regions (applied in file order; later regions win)
-    regions_t = doc.get("regions", [])
-    if not isinstance(regions_t, list) or not all(isinstance(x, dict) for x in regions_t):
-        raise _err(p, "'regions' must be an array of tables ([[regions]])")
-    if regions_t:
-        centroids = verts[faces].astype(np.float64).mean(axis=1)
-        for i, rt in enumerate(regions_t):
-            where = f"regions[{i}]"
-            mid = mat_index(rt.get("material"), f"{where}.material")
-            rlo = _get_vec(p, rt, "lo", where)
-            rhi = _get_vec(p, rt, "hi", where)
-            if (rlo > rhi).any():
-                raise _err(p, f"{where}: lo {rlo.tolist()} must be <= hi {rhi.tolist()}")
-            inside = np.all((centroids >= rlo) & (centroids <= rhi), axis=1)
-            material_ids[inside] = mid
-
-    # spheres, appended after the mesh
-    spheres_t = doc.get("spheres", [])
-    if not isinstance(spheres_t, list) or not all(isinstance(x, dict) for x in spheres_t):
-        raise _err(p, "'spheres' must be an array of tables ([[spheres]])")
-    v_parts, f_parts, m_parts = [verts], [faces], [material_ids]
-    nv = verts.shape[0]
-    for i, st in enumerate(spheres_t):
-        where = f"spheres[{i}]"
-        centre = _get_vec(p, st, "center", where)
-        radius = _get_num(p, st, "radius", where)
-        if radius <= 0:
-            raise _err(p, f"{where}.radius must be > 0, got {radius}")
-        mid = mat_index(st.get("material"), f"{where}.material")
-        sub = st.get("subdivisions", 3)
-        if not isinstance(sub, int) or isinstance(sub, bool) or not 0 <= sub <= 6:
-            raise _err(p, f"{where}.subdivisions must be an int in 0..6, got {sub!r}")
-        sv, sf = icosphere(sub)
-        v_parts.append((centre + radius * sv).astype(np.float32))
-        f_parts.append((sf + nv).astype(np.int32))
-        m_parts.append(np.full(sf.shape[0], mid, dtype=np.int32))
-        nv += sv.shape[0]
-
-    return Scene(
-        name=name,
-        vertices=np.ascontiguousarray(np.concatenate(v_parts).astype(np.float32)),
-        faces=np.ascontiguousarray(np.concatenate(f_parts).astype(np.int32)),
-        camera=camera,
-        lights=lights,
-        materials=materials,
-        material_ids=np.ascontiguousarray(np.concatenate(m_parts).astype(np.int32)),
-        mesh_triangles=mesh_triangles,
-        path=p,
-        description=description,
-        default_material=default_id,
-    )
+        raise SceneError(f"{p}: {exc}") from None
