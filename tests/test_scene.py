@@ -461,3 +461,242 @@ def test_error_bad_descriptor_structure(tmp_path: Path) -> None:
         p = tmp_path / fname
         p.write_text(text)
         _assert_scene_error(p, pattern)
+
+
+# ------------------------------------------------- hostile input (issue 11)
+def _finishes(fn, seconds: float = 20.0):
+    """Run ``fn`` in a daemon thread; fail (instead of hanging the suite) if it blocks."""
+    import threading
+
+    out: dict = {}
+
+    def target() -> None:
+        try:
+            out["value"] = fn()
+        except BaseException as exc:  # noqa: BLE001 - handed to the test
+            out["error"] = exc
+
+    th = threading.Thread(target=target, daemon=True)
+    th.start()
+    th.join(seconds)
+    assert not th.is_alive(), f"still running after {seconds} s"
+    return out
+
+
+def test_descriptor_fifo_does_not_block(tmp_path: Path) -> None:
+    import os
+
+    fifo = tmp_path / "f.toml"
+    os.mkfifo(fifo)
+    out = _finishes(lambda: load_scene(fifo))
+    assert isinstance(out.get("error"), SceneError) and "not a regular file" in str(out["error"])
+    mesh_fifo = tmp_path / "m.ply"
+    os.mkfifo(mesh_fifo)
+    out = _finishes(lambda: load_mesh(mesh_fifo))
+    assert isinstance(out.get("error"), SceneError) and "not a regular file" in str(out["error"])
+
+
+def test_descriptor_symlink_to_dev_zero_is_refused(tmp_path: Path) -> None:
+    link = tmp_path / "zero.toml"
+    link.symlink_to("/dev/zero")
+    out = _finishes(lambda: load_scene(link))
+    assert isinstance(out.get("error"), SceneError) and "not a regular file" in str(out["error"])
+
+
+def test_descriptor_size_is_capped(tmp_path: Path) -> None:
+    from wtrace.limits import MAX_DESCRIPTOR_BYTES
+
+    _write_ply(tmp_path / "quad.ply", QUAD, [(0, 1, 2)])
+    good = _write_descriptor(tmp_path / "tiny.toml").read_text()
+    (tmp_path / "big.toml").write_text(good + "#" * MAX_DESCRIPTOR_BYTES + "\n")
+    _assert_scene_error(tmp_path / "big.toml", f"larger than {MAX_DESCRIPTOR_BYTES} bytes")
+    assert load_scene(tmp_path / "tiny.toml").triangle_count == 1  # the same text, small, loads
+
+
+def _ply_text(verts: list, faces: list, declared_faces: int | None = None) -> str:
+    head = [
+        "ply", "format ascii 1.0", f"element vertex {len(verts)}",
+        "property float x", "property float y", "property float z",
+        f"element face {len(faces) if declared_faces is None else declared_faces}",
+        "property list uchar int vertex_indices", "end_header",
+    ]  # fmt: skip
+    body = [f"{x} {y} {z}" for x, y, z in verts] + [f"{len(f)} " + " ".join(map(str, f)) for f in faces]
+    return "\n".join(head + body) + "\n"
+
+
+@pytest.mark.parametrize(
+    "text,pattern",
+    [
+        (_ply_text(QUAD, [(0, 1, 2), (2, 3, 0)], declared_faces=1000), "declares 1000 face.*has 2"),
+        (_ply_text(QUAD, [(0, 1, 2), (2, 3, 0)]).replace("3 2 3 0\n", "3 2 3\n"), "face 1: 3 values"),
+        (_ply_text(QUAD, [(0, 1, 2), (2, 3)]), "face 1 has 2 vertices"),
+        (_ply_text(QUAD, [(0, 1, 2)]).replace("1 1 0\n", "1 1\n"), "vertex 2: 2 values"),
+        (_ply_text(QUAD, [(0, 1, 2), (2, 3, 0)], declared_faces=1), "1 lines after"),
+    ],
+    ids=["declares-1000-faces", "half-face-line", "two-vertex-face", "half-vertex-line", "undeclared-rows"],
+)
+def test_malformed_ascii_ply_is_refused(tmp_path: Path, text: str, pattern: str) -> None:
+    p = tmp_path / "bad.ply"
+    p.write_text(text)
+    _assert_scene_error(p, pattern)
+
+
+def _binary_ply(faces: list, declared_faces: int | None = None, cut: int = 0) -> bytes:
+    verts = np.array(QUAD, "<f4")
+    n = len(faces) if declared_faces is None else declared_faces
+    head = (
+        "ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+        f"property float z\nelement face {n}\nproperty list uchar int vertex_indices\nend_header\n"
+    ).encode()
+    body = verts.tobytes() + b"".join(bytes([len(f)]) + np.array(f, "<i4").tobytes() for f in faces)
+    return head + body[: len(body) - cut]
+
+
+@pytest.mark.parametrize(
+    "data,pattern",
+    [
+        (_binary_ply([(0, 1, 2), (2, 3, 0)], declared_faces=1000), "declares 1000 face.*has 2"),
+        (_binary_ply([(0, 1, 2), (2, 3, 0)], cut=3), "declares 2 face.*has 1"),
+        (_binary_ply([(0, 1, 2), (0, 1, 2, 3)]), "face 1 has 4 entries"),
+        (_binary_ply([(0, 1), (2, 3)]), "2 vertices"),
+        (_binary_ply([(0, 1, 2)]) + b"\x01\x02\x03", "3 bytes after"),
+    ],
+    ids=["declares-1000-faces", "cut-short", "mixed-lists", "two-vertex-faces", "trailing-bytes"],
+)
+def test_malformed_binary_ply_is_refused(tmp_path: Path, data: bytes, pattern: str) -> None:
+    p = tmp_path / "bad.ply"
+    p.write_bytes(data)
+    _assert_scene_error(p, pattern)
+    good = tmp_path / "good.ply"
+    good.write_bytes(_binary_ply([(0, 1, 2), (2, 3, 0)]))
+    np.testing.assert_array_equal(load_mesh(good)[1], [(0, 1, 2), (2, 3, 0)])
+
+
+@pytest.mark.parametrize(
+    "faces,pattern",
+    [([(1, 2, 3), (0, 3, 4)], "line 6: face index 0"), ([(1, 2, 3), (3, 4)], "line 6: face with 2 vertices")],
+)
+def test_malformed_obj_is_refused(tmp_path: Path, faces: list, pattern: str) -> None:
+    _assert_scene_error(_write_obj(tmp_path / "bad.obj", QUAD, faces), pattern)
+
+
+def test_obj_negative_and_slashed_indices_still_load(tmp_path: Path) -> None:
+    p = tmp_path / "ok.obj"
+    p.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\nf 1/1/1 2/1/1 3/1/1\nf -1 -2 -3\n")
+    np.testing.assert_array_equal(load_mesh(p)[1], [(0, 1, 2), (3, 2, 1)])
+
+
+@pytest.mark.parametrize(
+    "extra,pattern",
+    [
+        ('[[spheres]]\ncenter = [0, 0, 0]\nradius = 1e39\nmaterial = "glass"\n', "spheres\\[0\\].radius.*float32"),
+        ('[[spheres]]\ncenter = [3e38, 0, 0]\nradius = 1e38\nmaterial = "glass"\n', "spheres\\[0\\].*overflow"),
+        ("[[lights]]\nposition = [0, 2, 2]\nintensity = [1e300, 1, 1]\n", "lights\\[1\\].intensity.*float32"),
+        ("[[lights]]\nposition = [0, 2, 2]\nintensity = [1, 1, 1]\ncolour = [1, 0, 0]\n", "lights\\[1\\].*colour"),
+        ('[[regions]]\nmaterial = "glass"\nlo = [0,0,0]\nhi = [1,1,1]\nmaterail = "x"\n', "regions\\[0\\].*materail"),
+        ('[[spheres]]\ncenter = [0,0,0]\nradius = 1.0\nmaterial = "glass"\nsubdiv = 2\n', "spheres\\[0\\].*subdiv"),
+        ("[materials.hot]\ncolor = [1.5, 0.5, 0.5]\n", "materials.hot.color.*out of range \\[0.0, 1.0\\]"),
+        ("[materials.neg]\ncolor = [0.5, -0.1, 0.5]\n", "materials.neg.color.*out of range"),
+        ("[materials.shiny]\nshininess = 1e39\n", "materials.shiny.shininess.*float32"),
+    ],
+    ids=["radius-1e39", "sphere-overflow", "intensity-1e300", "light-typo", "region-typo", "sphere-typo",
+         "colour-above-1", "colour-below-0", "shininess-1e39"],
+)  # fmt: skip
+def test_descriptor_values_checked_in_float32_and_keys_known(tmp_path: Path, extra: str, pattern: str) -> None:
+    _write_ply(tmp_path / "quad.ply", QUAD, [(0, 1, 2)])
+    _assert_scene_error(_write_descriptor(tmp_path / "tiny.toml", extra=extra), pattern)
+
+
+def test_camera_typo_is_refused(tmp_path: Path) -> None:
+    _write_ply(tmp_path / "quad.ply", QUAD, [(0, 1, 2)])
+    text = _write_descriptor(tmp_path / "tiny.toml").read_text().replace("fov = 45.0", "fov = 45.0\nfocal = 35.0")
+    (tmp_path / "typo.toml").write_text(text)
+    _assert_scene_error(tmp_path / "typo.toml", "camera: unknown field.*focal")
+
+
+def test_too_many_lights_refused_at_load(tmp_path: Path) -> None:
+    from wtrace.limits import MAX_LIGHTS
+
+    _write_ply(tmp_path / "quad.ply", QUAD, [(0, 1, 2)])
+    one = "[[lights]]\nposition = [0.5, 2.0, 2.0]\nintensity = [0.1, 0.1, 0.1]\n"
+    ok = load_scene(_write_descriptor(tmp_path / "ok.toml", extra=one * (MAX_LIGHTS - 1)))
+    assert len(ok.lights) == MAX_LIGHTS
+    _assert_scene_error(_write_descriptor(tmp_path / "nine.toml", extra=one * MAX_LIGHTS), f"1 to {MAX_LIGHTS}")
+
+
+@pytest.mark.parametrize("name", ["../../x", "/abs/x", "", "a\nb", "a/b", ".hidden", "x" * 101, "a..b", "tab\tx"])
+def test_unsafe_descriptor_name_is_refused(tmp_path: Path, name: str) -> None:
+    _write_ply(tmp_path / "quad.ply", QUAD, [(0, 1, 2)])
+    text = _write_descriptor(tmp_path / "tiny.toml").read_text()
+    toml_name = name.replace("\\", "\\\\").replace("\n", "\\n").replace("\t", "\\t")
+    (tmp_path / "evil.toml").write_text(text.replace('name = "tiny"', f'name = "{toml_name}"'))
+    _assert_scene_error(tmp_path / "evil.toml", "not a safe file name")
+
+
+def test_bare_mesh_name_is_sanitised(tmp_path: Path) -> None:
+    p = _write_ply(tmp_path / "..my mesh (v2)..b.ply", QUAD, [(0, 1, 2)])
+    assert load_scene(p).name == "my_mesh__v2__b"  # an output file stem: no spaces, '(' or '..'
+
+
+
+@pytest.mark.parametrize(
+    "scale,offset,ok",
+    [(1e-13, 0.0, False), (1e-7, 0.0, False), (1e-5, 0.0, True), (1e11, 0.0, True), (1e13, 0.0, False),
+     (1e30, 0.0, False), (1.0, 1e3, True), (1.0, 1e5, False)],
+)  # fmt: skip
+def test_coordinate_range_traced_correctly_or_refused(tmp_path: Path, scale: float, offset: float, ok: bool) -> None:
+    verts = [tuple(scale * c + offset for c in v) for v in icosphere(1)[0]]
+    p = _write_obj(tmp_path / "ball.obj", verts, (icosphere(1)[1] + 1).tolist())
+    if not ok:
+        _assert_scene_error(p, "traces correctly only extents >= 1e-06, \\|coordinates\\| <= 1e\\+12")
+        return
+    sc = load_scene(p)  # and the tracer finds the sphere where float64 brute force does
+    import wtrace
+
+    o, d = sc.camera.rays(16, 16)
+    hits = wtrace.trace(wtrace.build_bvh(sc.vertices, sc.faces), o, d).triangle
+    ids = _embree_ids(sc.vertices, sc.faces, o, d)
+    assert (hits >= 0).sum() > 50 and np.array_equal(hits >= 0, ids >= 0)
+
+
+def test_scene_checks_hand_built_arrays() -> None:
+    v = np.array(QUAD, np.float32)
+    f = np.array([(0, 1, 2), (2, 3, 0)], np.int32)
+    cam = Camera(eye=(0.5, 0.5, 3.0), target=(0.5, 0.5, 0.0))
+    mats = [Material("m", "diffuse", np.float32([0.5, 0.5, 0.5]))]
+    lights = [Light(np.float32([0, 0, 2]), np.float32([1, 1, 1]))]
+    Scene("ok", v, f, cam, lights, mats, np.zeros(2, np.int32), 2)
+    with pytest.raises(SceneError, match=r"material_ids\[1\] = 3 out of range 0..0"):
+        Scene("bad", v, f, cam, lights, mats, np.array([0, 3], np.int32), 2)
+    with pytest.raises(SceneError, match="faces index vertices out of range"):
+        Scene("bad", v, f + 2, cam, lights, mats, np.zeros(2, np.int32), 2)
+    with pytest.raises(SceneError, match="at most 8"):
+        Scene("bad", v, f, cam, lights * 9, mats, np.zeros(2, np.int32), 2)
+    with pytest.raises(SceneError, match="safe file name"):
+        Scene("../x", v, f, cam, lights, mats, np.zeros(2, np.int32), 2)
+    with pytest.raises(ValueError, match="intensity must be finite in float32"):
+        Light(np.float32([0, 0, 2]), np.array([1e300, 1, 1]))
+    with pytest.raises(ValueError, match="color.*out of range"):
+        Material("m", "diffuse", [1.2, 0.5, 0.5])
+    with pytest.raises(ValueError, match="kind must be one of"):
+        Material("m", "metal", [0.5, 0.5, 0.5])
+
+
+def test_scene_arrays_are_read_only_and_new_geometry_drops_the_cached_bvh() -> None:
+    from wtrace.device import scene_bvh
+
+    sc = load_scene("office")
+    for arr in (sc.vertices, sc.faces, sc.material_ids, sc.lights[0].position, sc.materials[0].color):
+        with pytest.raises(ValueError, match="read-only"):
+            arr[0] = 0
+    first = scene_bvh(sc)
+    assert scene_bvh(sc) is first
+    sc.vertices = sc.vertices * 2.0  # reassigning is allowed, the cached BVH is not reused
+    assert scene_bvh(sc) is not first and not sc.vertices.flags.writeable
+    np.testing.assert_array_equal(scene_bvh(sc).vertices, sc.vertices)
+
+
+def test_scene_repr_summarises() -> None:
+    r = repr(load_scene("bunny"))
+    assert r.startswith("Scene(name='bunny', triangles=72011 (mesh 69451)") and "lights=2" in r
+    assert "clay:diffuse" in r and len(r) < 400 and "array" not in r
