@@ -7,6 +7,7 @@ import pytest
 
 import wtrace
 from wtrace import BuildConfig, Bvh, build_bvh
+from wtrace.bvh import BvhError
 
 from oracles import SCENE_NAMES, load_ply, triangle_areas
 
@@ -262,26 +263,74 @@ def test_validate_detects_corruption():
     bvh = build_bvh(v, f)
     bvh.validate()
 
-    def corrupt(fn):
+    def corrupt(name, fn, match):
         b = build_bvh(v, f)
-        fn(b)
-        with pytest.raises(AssertionError):
+        arr = getattr(b, name).copy()  # the tree's own arrays are read-only
+        fn(b, arr)
+        setattr(b, name, arr)
+        with pytest.raises(BvhError, match=match):
             b.validate()
 
-    def shrink_leaf_box(b):
+    def shrink_leaf_box(b, node_hi):
         leaf = np.flatnonzero(b.node_count > 0)[0]
-        b.node_hi[leaf] = b.node_lo[leaf]
+        node_hi[leaf] = b.node_lo[leaf]
 
-    def duplicate_prim(b):
-        b.prim_idx[1] = b.prim_idx[0]
+    def duplicate_prim(b, prim_idx):
+        prim_idx[1] = prim_idx[0]
 
-    def bad_child(b):
+    def bad_child(b, node_first):
         i = np.flatnonzero(b.node_count == 0)[0]
-        b.node_first[i] = i + 1
+        node_first[i] = i + 1
 
-    corrupt(shrink_leaf_box)
-    corrupt(duplicate_prim)
-    corrupt(bad_child)
+    corrupt("node_hi", shrink_leaf_box, "box")
+    corrupt("prim_idx", duplicate_prim, "leaf slot|two leaves")
+    corrupt("node_first", bad_child, "right child")
+
+
+def test_validate_raises_under_python_O():
+    """Not an assert: ``python -O`` still refuses a corrupted tree."""
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np, wtrace\n"
+        "from wtrace.bvh import BvhError\n"
+        "from wtrace.scene import icosphere\n"
+        "v, f = icosphere(2)\n"
+        "b = wtrace.build_bvh(v, f)\n"
+        "first = b.node_first.copy(); first[0] = 1; b.node_first = first\n"
+        "try:\n    b.validate()\nexcept BvhError as e:\n    print('refused:', e)\n"
+    )
+    res = subprocess.run([sys.executable, "-O", "-c", code], capture_output=True, text=True, timeout=120)
+    assert "refused: invalid BVH: right child index out of range" in res.stdout, res.stdout + res.stderr
+
+
+def test_arrays_are_read_only_copies_and_replacing_one_drops_the_device_copy():
+    from wtrace.device import bvh_arrays
+
+    v, f = soup(20)
+    bvh = build_bvh(v, f)
+    for name in ("vertices", "faces", "node_lo", "node_hi", "node_first", "node_count", "prim_idx"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(bvh, name)[0] = 0
+    assert v.flags.writeable and bvh.vertices is not v  # the caller's array is neither frozen nor shared
+    bvh_arrays(bvh)
+    assert bvh._device_cache
+    bvh.vertices = bvh.vertices + 1.0
+    assert not bvh._device_cache and not bvh.vertices.flags.writeable
+
+
+def test_repr_summarises():
+    v, f = soup(20)
+    r = repr(build_bvh(v, f, leaf_size=2))
+    assert r.startswith("Bvh(triangles=20, indexed=20, nodes=") and "leaf_size=2" in r and "array" not in r
+
+
+def test_stack_size_is_the_shared_limit():
+    import wtrace.bvh
+    import wtrace.limits
+
+    assert wtrace.bvh.STACK_SIZE is wtrace.limits.STACK_SIZE
 
 
 # --------------------------------------------------------------- bad input
@@ -377,3 +426,55 @@ def test_parallel_build_of_a_tiny_mesh(monkeypatch):
     b = build_bvh(v, f, threads=2)
     b.validate()
     assert b.node_count_total == 1 and b.node_count[0] == 1
+
+
+def test_float64_vertices_overflowing_float32_rejected():
+    v, f = _tri()
+    big = v.astype(np.float64)
+    big[1, 0] = 1e39  # finite in float64, inf in float32: the triangle would vanish
+    with pytest.raises(ValueError, match="vertices overflow float32"):
+        build_bvh(big, f)
+
+
+@pytest.mark.parametrize("dtype", [np.complex128, bool, object])
+def test_non_real_vertices_rejected(dtype):
+    v, f = _tri()
+    with pytest.raises(ValueError, match="vertices must be real numbers"):
+        build_bvh(v.astype(dtype), f)
+
+
+@pytest.mark.parametrize("faces", [np.array([[True, False, True]]), np.array([["0", "1", "2"]])])
+def test_non_integer_faces_rejected(faces):
+    v, _ = _tri()
+    with pytest.raises(ValueError, match="faces must be integers"):
+        build_bvh(v, faces)
+
+
+@pytest.mark.parametrize(
+    "kwargs,arg",
+    [({"leaf_size": True}, "leaf_size"), ({"leaf_size": 2.0}, "leaf_size"), ({"bins": True}, "bins"),
+     ({"bins": 8.5}, "bins")],
+)  # fmt: skip
+def test_bool_and_float_build_parameters_rejected(kwargs, arg):
+    v, f = _tri()
+    with pytest.raises(ValueError, match=arg):
+        build_bvh(v, f, **kwargs)
+
+
+@pytest.mark.parametrize("cost", [True, 0.0, -1.0, float("nan"), float("inf"), "1"])
+def test_bad_sah_costs_rejected(cost):
+    with pytest.raises(ValueError, match="traversal_cost"):
+        BuildConfig(traversal_cost=cost)
+
+
+def test_numpy_integer_parameters_accepted():
+    v, f = soup(30)
+    a = build_bvh(v, f, leaf_size=np.int64(2), bins=np.int32(8))
+    assert a.config.leaf_size == 2 and type(a.config.leaf_size) is int
+    np.testing.assert_array_equal(a.prim_idx, build_bvh(v, f, leaf_size=2, bins=8).prim_idx)
+
+
+def test_config_must_be_a_build_config():
+    v, f = _tri()
+    with pytest.raises(TypeError, match="config"):
+        build_bvh(v, f, config={"leaf_size": 2})

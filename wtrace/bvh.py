@@ -8,16 +8,38 @@ is stored explicitly; a leaf stores a contiguous range of ``prim_idx``.
 
 from __future__ import annotations
 
+import numbers
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-#: Depth limit of the traversal stack in the kernels; trees must be shallower.
-STACK_SIZE = 64
+from .limits import STACK_SIZE  # the kernels' traversal stack; trees must be shallower
+
+__all__ = ["BuildConfig", "Bvh", "BvhError", "build_bvh", "check_mesh", "STACK_SIZE"]
+
 #: Triangles from which build_bvh splits the root and builds both subtrees concurrently.
 PARALLEL_BUILD_MIN = 100_000
 _NODE_FIELDS = ("node_lo", "node_hi", "node_first", "node_count")
+_ARRAY_FIELDS = {
+    "node_lo": np.float32, "node_hi": np.float32, "node_first": np.int32, "node_count": np.int32,
+    "prim_idx": np.int32, "vertices": np.float32, "faces": np.int32,
+}  # fmt: skip
+
+
+class BvhError(ValueError):
+    """A ``Bvh`` breaks an invariant of the tree (raised by :meth:`Bvh.validate`, also under ``python -O``)."""
+
+
+def _check_int(name: str, value: object, lo: int, hi: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not lo <= value <= hi:
+        raise ValueError(f"{name} must be an int in {lo}..{hi}, got {value!r}")
+
+
+def _check_cost(name: str, value: object) -> None:
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and np.isfinite(value) and value > 0
+    if not ok:
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -40,17 +62,20 @@ class BuildConfig:
     intersection_cost: float = 1.0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.leaf_size, (int, np.integer)) or not 1 <= self.leaf_size <= 64:
-            raise ValueError(f"leaf_size must be an int in 1..64, got {self.leaf_size!r}")
-        if not isinstance(self.bins, (int, np.integer)) or not 2 <= self.bins <= 256:
-            raise ValueError(f"bins must be an int in 2..256, got {self.bins!r}")
-        if not (self.traversal_cost > 0 and self.intersection_cost > 0):
-            raise ValueError("SAH costs must be positive")
+        _check_int("leaf_size", self.leaf_size, 1, 64)
+        _check_int("bins", self.bins, 2, 256)
+        _check_cost("traversal_cost", self.traversal_cost)
+        _check_cost("intersection_cost", self.intersection_cost)
+        object.__setattr__(self, "leaf_size", int(self.leaf_size))
+        object.__setattr__(self, "bins", int(self.bins))
 
 
 @dataclass
 class Bvh:
-    """A flattened BVH over a triangle mesh.
+    """A flattened BVH over a triangle mesh; its arrays are read-only copies.
+
+    The tree and its device copy (cached on first trace) describe the mesh at
+    build time, so the arrays cannot be edited in place: build a new tree.
 
     Attributes
     ----------
@@ -80,6 +105,21 @@ class Bvh:
     config: BuildConfig
     build_seconds: float = 0.0
     _device_cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __setattr__(self, key: str, value: object) -> None:
+        # Arrays are stored as read-only copies; replacing one drops the device copies.
+        if key in _ARRAY_FIELDS:
+            value = np.array(value, dtype=_ARRAY_FIELDS[key], order="C")
+            value.flags.writeable = False
+            self.__dict__.get("_device_cache", {}).clear()
+        super().__setattr__(key, value)
+
+    def __repr__(self) -> str:
+        return (
+            f"Bvh(triangles={self.triangle_count}, indexed={len(self.prim_idx)}, nodes={self.node_count_total}, "
+            f"leaves={int(self.leaf_mask.sum())}, depth={self.depth}, leaf_size={self.config.leaf_size}, "
+            f"bins={self.config.bins}, build_seconds={self.build_seconds:.3g})"
+        )
 
     # ----------------------------------------------------------------- stats
     @property
@@ -151,7 +191,7 @@ class Bvh:
 
     # -------------------------------------------------------------- validate
     def validate(self) -> None:
-        """Check the tree's invariants; raise ``AssertionError`` naming the first broken one.
+        """Check the tree's invariants; raise :class:`BvhError` naming the first broken one.
 
         Every non-degenerate triangle lies in exactly one leaf and inside that
         leaf's box, every child box lies inside its parent's, and the depth
@@ -166,33 +206,38 @@ class Bvh:
         interior = np.flatnonzero(~leaf)
         # Children: left = i + 1, right = first[i]; both in range and after i.
         right = first[interior]
-        assert np.all((right > interior + 1) & (right < n)), "right child index out of range"
+        _require(np.all((right > interior + 1) & (right < n)), "right child index out of range")
         for child in (interior + 1, right):
-            assert np.all(lo[child] >= lo[interior]) and np.all(hi[child] <= hi[interior]), \
-                "child box outside its parent's box"
+            _require(np.all(lo[child] >= lo[interior]) and np.all(hi[child] <= hi[interior]),
+                     "child box outside its parent's box")
         # Each node except the root is the child of exactly one interior node.
         parents = np.zeros(n, np.int64)
         np.add.at(parents, interior + 1, 1)
         np.add.at(parents, right, 1)
-        assert parents[0] == 0 and np.all(parents[1:] == 1), "tree is not a tree"
+        _require(parents[0] == 0 and np.all(parents[1:] == 1), "tree is not a tree")
         # Leaves partition prim_idx.
         lf = np.flatnonzero(leaf)
         covered = np.zeros(len(self.prim_idx), np.int64)
         starts, sizes = first[lf], count[lf]
-        assert np.all(starts >= 0) and np.all(starts + sizes <= len(self.prim_idx)), "leaf range out of bounds"
+        _require(np.all(starts >= 0) and np.all(starts + sizes <= len(self.prim_idx)), "leaf range out of bounds")
         slots = _ranges(starts, sizes)
         np.add.at(covered, slots, 1)
-        assert np.all(covered == 1), "a leaf slot is covered zero or several times"
+        _require(np.all(covered == 1), "a leaf slot is covered zero or several times")
         ids = self.prim_idx
-        assert len(np.unique(ids)) == len(ids), "a triangle appears in two leaves"
+        _require(len(np.unique(ids)) == len(ids), "a triangle appears in two leaves")
         expected = np.flatnonzero(_triangle_areas(self.vertices, self.faces) > 0)
-        assert np.array_equal(np.sort(ids), expected), "indexed triangles differ from the non-degenerate ones"
+        _require(np.array_equal(np.sort(ids), expected), "indexed triangles differ from the non-degenerate ones")
         # Triangles inside their leaf's box.
         owner = np.repeat(lf, sizes)
         tri = self.vertices[self.faces[ids[slots]]]  # (P, 3, 3)
-        assert np.all(tri.min(axis=1) >= lo[owner]) and np.all(tri.max(axis=1) <= hi[owner]), \
-            "triangle outside its leaf's box"
-        assert self.depth < STACK_SIZE, f"depth {self.depth} exceeds the traversal stack ({STACK_SIZE})"
+        _require(np.all(tri.min(axis=1) >= lo[owner]) and np.all(tri.max(axis=1) <= hi[owner]),
+                 "triangle outside its leaf's box")
+        _require(self.depth < STACK_SIZE, f"depth {self.depth} exceeds the traversal stack ({STACK_SIZE})")
+
+
+def _require(ok: object, what: str) -> None:
+    if not ok:
+        raise BvhError(f"invalid BVH: {what}")
 
 
 def _ranges(starts: np.ndarray, sizes: np.ndarray) -> np.ndarray:
@@ -217,22 +262,32 @@ def _triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def check_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Validate and convert a mesh to (float32 (V, 3), int32 (F, 3)); raise ``ValueError`` naming the argument."""
+    """Validate and convert a mesh to (float32 (V, 3), int32 (F, 3)); raise ``ValueError`` naming the argument.
+
+    Values are checked after the cast: float64 vertices beyond float32's range
+    would become inf and their triangles would silently vanish.
+    """
     vertices = np.asarray(vertices)
     faces = np.asarray(faces)
+    if vertices.dtype.kind not in "fiu":
+        raise ValueError(f"vertices must be real numbers, got dtype {vertices.dtype}")
     if vertices.ndim != 2 or vertices.shape[1] != 3:
         raise ValueError(f"vertices must have shape (V, 3), got {vertices.shape}")
     if faces.ndim != 2 or faces.shape[1] != 3:
         raise ValueError(f"faces must have shape (F, 3), got {faces.shape}")
-    if not np.issubdtype(faces.dtype, np.integer):
+    if faces.dtype.kind not in "iu":
         raise ValueError(f"faces must be integers, got dtype {faces.dtype}")
     if len(faces) == 0:
         raise ValueError("faces is empty: a BVH needs at least one triangle")
     if not np.all(np.isfinite(vertices)):
         raise ValueError("vertices contain NaN or infinite values")
+    with np.errstate(over="ignore"):
+        v32 = np.ascontiguousarray(vertices, np.float32)
+    if not np.all(np.isfinite(v32)):
+        raise ValueError("vertices overflow float32 (|coordinate| > 3.4e38)")
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise ValueError(f"faces index vertices out of range 0..{len(vertices) - 1}")
-    return np.ascontiguousarray(vertices, np.float32), np.ascontiguousarray(faces, np.int32)
+    return v32, np.ascontiguousarray(faces, np.int32)
 
 
 def build_bvh(
@@ -260,9 +315,18 @@ def build_bvh(
     -------
     Bvh
         Zero-area triangles are not indexed (they can never be hit) but keep
-        their ids.
+        their ids. Its arrays are read-only copies (the caller's are untouched).
+
+    Raises
+    ------
+    ValueError
+        Naming the argument: bad shapes, non-real or complex vertices, values
+        that are not finite in float32, non-integer or out-of-range faces, a
+        bool or out-of-range ``leaf_size`` / ``bins``.
     """
     start = time.perf_counter()
+    if config is not None and not isinstance(config, BuildConfig):
+        raise TypeError(f"config must be a BuildConfig or None, got {type(config).__name__}")
     cfg = config or BuildConfig(leaf_size=leaf_size, bins=bins)
     vertices, faces = check_mesh(vertices, faces)
     from .parallel import resolve_threads
