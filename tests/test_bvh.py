@@ -9,12 +9,7 @@ import wtrace
 from wtrace import BuildConfig, Bvh, build_bvh
 from wtrace.bvh import BvhError
 
-from oracles import SCENE_NAMES, load_ply, triangle_areas
-
-
-@pytest.fixture(scope="module")
-def ply_meshes():
-    return {name: load_ply(name) for name in SCENE_NAMES}
+from oracles import SCENE_NAMES, triangle_areas
 
 
 def soup(n: int, seed: int = 0):

@@ -42,15 +42,6 @@ ROOMS = ("conference", "office", "sibenik", "sponza")
 # (recorded in each descriptor's description line), 256x256 primary rays.
 SCANLINE = {"bunny": 56410, "conference": 53446, "office": 60231, "sibenik": 37264, "sponza": 44254}
 
-_SCENE_CACHE: dict[str, Scene] = {}
-
-
-def _scene(name: str) -> Scene:
-    if name not in _SCENE_CACHE:
-        _SCENE_CACHE[name] = load_scene(name)
-    return _SCENE_CACHE[name]
-
-
 def _embree_ids(vertices: np.ndarray, faces: np.ndarray, o: np.ndarray, d: np.ndarray) -> np.ndarray:
     rtcs = pytest.importorskip("embreex.rtcore_scene")
     mc = pytest.importorskip("embreex.mesh_construction")
@@ -66,8 +57,8 @@ def test_list_scenes_and_scene_dir() -> None:
 
 
 @pytest.mark.parametrize("name", sorted(MESH_TRIANGLES))
-def test_bundled_scene_loads(name: str) -> None:
-    sc = _scene(name)
+def test_bundled_scene_loads(name: str, bundled_scene) -> None:
+    sc = bundled_scene(name)
     doc = tomllib.loads((scene_dir() / f"{name}.toml").read_text())
     assert sc.name == name
     assert sc.path == scene_dir() / f"{name}.toml"
@@ -87,8 +78,8 @@ def test_bundled_scene_loads(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", sorted(MESH_TRIANGLES))
-def test_bundled_scene_materials_and_lights(name: str) -> None:
-    sc = _scene(name)
+def test_bundled_scene_materials_and_lights(name: str, bundled_scene) -> None:
+    sc = bundled_scene(name)
     used = {sc.materials[i].kind for i in np.unique(sc.material_ids)}
     assert {"mirror", "glass", "diffuse"} <= used
     assert 1 <= len(sc.lights) <= 3
@@ -110,8 +101,8 @@ def test_bundled_scene_materials_and_lights(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", sorted(MESH_TRIANGLES))
-def test_bundled_mesh_keeps_file_order(name: str) -> None:
-    sc = _scene(name)
+def test_bundled_mesh_keeps_file_order(name: str, bundled_scene) -> None:
+    sc = bundled_scene(name)
     v, f = load_mesh(scene_dir() / f"{name}.ply")
     assert f.shape[0] == MESH_TRIANGLES[name]
     np.testing.assert_array_equal(sc.faces[: sc.mesh_triangles], f)
@@ -125,8 +116,8 @@ def test_bundled_mesh_keeps_file_order(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", sorted(MESH_TRIANGLES))
-def test_bundled_camera_view_and_coherence(name: str) -> None:
-    sc = _scene(name)
+def test_bundled_camera_view_and_coherence(name: str, bundled_scene) -> None:
+    sc = bundled_scene(name)
     o, d = sc.camera.rays(256, 256)
     ids = _embree_ids(sc.vertices, sc.faces, o, d)
     scan = int((ids[1:] == ids[:-1]).sum())
