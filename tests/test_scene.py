@@ -691,3 +691,10 @@ def test_scene_repr_summarises() -> None:
     r = repr(load_scene("bunny"))
     assert r.startswith("Scene(name='bunny', triangles=72011 (mesh 69451)") and "lights=2" in r
     assert "clay:diffuse" in r and len(r) < 400 and "array" not in r
+
+
+def test_obj_vertex_split_by_a_carriage_return_is_refused(tmp_path: Path) -> None:
+    """Found by the property tests: trimesh returned 3k+1 coordinates and the reshape raised a bare ValueError."""
+    p = tmp_path / "cr.obj"
+    p.write_bytes(b"v 0 0 0\nv 1 0 0\nv 1 1 -2\r5\nv 0 1 0\nf 1 2 3\nf 1 3 4\n")
+    _assert_scene_error(p, "vertices have shape|cannot read mesh|out of range")

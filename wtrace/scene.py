@@ -448,31 +448,34 @@ def _geometry_arrays(loaded: Any, p: Path) -> tuple[np.ndarray, np.ndarray]:
     import trimesh
 
     if isinstance(loaded, trimesh.Scene):
-        parts = []
         try:
             dumped = loaded.dump(concatenate=False)
         except Exception as exc:
             raise SceneError(f"{p}: cannot read mesh ({type(exc).__name__}: {exc})") from exc
-        for g in dumped:
-            if isinstance(g, trimesh.Trimesh):
-                parts.append(g)
+        parts = [_part_arrays(g, p) for g in dumped if isinstance(g, trimesh.Trimesh)]
         if not parts:
             raise SceneError(f"{p}: mesh has no faces (no triangle geometry in file)")
-        verts_l, faces_l, off = [], [], 0
-        for g in parts:
-            v = np.asarray(g.vertices, dtype=np.float64).reshape(-1, 3)
-            f = np.asarray(g.faces, dtype=np.int64).reshape(-1, 3)
-            verts_l.append(v)
-            faces_l.append(f + off)
-            off += v.shape[0]
-        return np.concatenate(verts_l), np.concatenate(faces_l)
+        offsets = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])
+        return np.concatenate([v for v, _ in parts]), np.concatenate([f + o for (_, f), o in zip(parts, offsets)])
     if isinstance(loaded, trimesh.Trimesh):
-        v = np.asarray(loaded.vertices, dtype=np.float64)
-        f = np.asarray(loaded.faces, dtype=np.int64)
-        if f.size == 0:
-            f = f.reshape(0, 3)
-        return v.reshape(-1, 3) if v.size else v.reshape(0, 3), f
+        return _part_arrays(loaded, p)
     raise SceneError(f"{p}: mesh has no faces (file holds {type(loaded).__name__}, not triangles)")
+
+
+def _part_arrays(g: Any, p: Path) -> tuple[np.ndarray, np.ndarray]:
+    """One trimesh geometry's (V, 3) float64 vertices and (F, 3) int64 faces, or ``SceneError``."""
+    try:
+        v = np.asarray(g.vertices, dtype=np.float64)
+        f = np.asarray(g.faces, dtype=np.int64)
+    except (TypeError, ValueError) as exc:
+        raise SceneError(f"{p}: cannot read mesh ({type(exc).__name__}: {exc})") from exc
+    v = v.reshape(0, 3) if v.size == 0 else v
+    f = f.reshape(0, 3) if f.size == 0 else f
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise SceneError(f"{p}: vertices have shape {v.shape}, expected (V, 3)")
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise SceneError(f"{p}: faces have shape {f.shape}, expected (F, 3) triangles")
+    return v, f
 
 
 # ----------------------------------------------------------------- icosphere
