@@ -99,3 +99,7 @@ def test_installed_wheel_loads_a_bundled_scene_from_another_folder(wheel: Path, 
     where, counts = _run([str(py), "-c", code], work, env).strip().splitlines()[-2:]
     assert Path(where).is_relative_to(venv), where  # the installed copy, not this checkout
     assert counts.split()[0] == "69451"
+    import tomllib
+
+    declared = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["version"]
+    assert counts.split()[1] == declared  # __version__ comes from the installed metadata

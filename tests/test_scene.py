@@ -698,3 +698,26 @@ def test_obj_vertex_split_by_a_carriage_return_is_refused(tmp_path: Path) -> Non
     p = tmp_path / "cr.obj"
     p.write_bytes(b"v 0 0 0\nv 1 0 0\nv 1 1 -2\r5\nv 0 1 0\nf 1 2 3\nf 1 3 4\n")
     _assert_scene_error(p, "vertices have shape|cannot read mesh|out of range")
+
+
+def test_load_scene_refuses_non_path_arguments() -> None:
+    from wtrace.scene import as_scene
+
+    with pytest.raises(TypeError, match="name_or_path must be a str or Path, got NoneType"):
+        load_scene(None)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="scene must be a Scene, a scene name or a path, got int"):
+        as_scene(3)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("mesh", ["x" * 300 + ".ply", "a\\u0000b.ply", "sub/" * 2000 + "q.ply"])
+def test_unresolvable_mesh_paths_are_scene_errors(tmp_path: Path, mesh: str) -> None:
+    """Found by the property tests: a mesh path too long for the OS raised OSError from Path.exists."""
+    _assert_scene_error(_write_descriptor(tmp_path / "tiny.toml", mesh=mesh), "mesh")
+
+
+@pytest.mark.parametrize("name", ["y" * 300, "a\x00b"])
+def test_unresolvable_scene_names_and_paths_are_scene_errors(name: str) -> None:
+    with pytest.raises(SceneError):
+        load_scene(name)
+    with pytest.raises(SceneError):
+        load_scene(name + ".ply")

@@ -219,13 +219,13 @@ def _parse_mesh(p: Path, doc: dict) -> tuple[np.ndarray, np.ndarray]:
     mesh = doc.get("mesh")
     if not isinstance(mesh, str) or not mesh:
         raise SceneError(f"{p}: missing or non-string field 'mesh'")
-    path = Path(mesh) if Path(mesh).is_absolute() else (p.parent / mesh).resolve()
-    if not path.exists():
-        raise SceneError(f"{p}: mesh file {path} not found")
     try:
+        path = Path(mesh) if Path(mesh).is_absolute() else (p.parent / mesh).resolve()
         return load_mesh(path)
     except SceneError as exc:
         raise SceneError(f"{p}: bad mesh: {exc}") from None
+    except (OSError, ValueError) as exc:  # a mesh path the OS cannot even resolve (too long, NUL byte)
+        raise SceneError(f"{p}: bad mesh path {mesh!r} ({exc})") from None
 
 
 # ---------------------------------------------------------------- the scene

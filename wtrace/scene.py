@@ -349,8 +349,16 @@ def scene_dirs() -> list[Path]:
 
 def list_scenes() -> list[str]:
     """Names of the scene descriptors in :func:`scene_dirs`, sorted."""
-    names = {p.stem for d in scene_dirs() if d.is_dir() for p in d.glob("*.toml")}
+    names = {p.stem for d in scene_dirs() if _stat_is(d, stat.S_ISDIR) for p in d.glob("*.toml")}
     return sorted(names)
+
+
+def _stat_is(p: Path, test: Any) -> bool:
+    """``test(mode)`` of ``p``; False for any OS error (a name too long, a loop), not only a missing file."""
+    try:
+        return bool(test(p.stat().st_mode))
+    except (OSError, ValueError):
+        return False
 
 
 def read_bounded(p: Path, limit: int, what: str) -> bytes:
@@ -362,6 +370,8 @@ def read_bounded(p: Path, limit: int, what: str) -> bytes:
         raise SceneError(f"{p}: {what} not found") from None
     except OSError as exc:
         raise SceneError(f"{p}: cannot read {what} ({exc.strerror})") from None
+    except ValueError:  # os.open refuses a NUL byte in the path
+        raise SceneError(f"{str(p)!r}: {what} path contains a NUL byte") from None
     with os.fdopen(fd, "rb") as fh:
         if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
             raise SceneError(f"{p}: {what} is not a regular file")
@@ -532,6 +542,8 @@ def as_scene(scene: Scene | str | Path) -> Scene:
     """``scene`` itself if it is a loaded :class:`Scene`, else :func:`load_scene` of it."""
     if isinstance(scene, Scene):
         return scene
+    if not isinstance(scene, (str, Path)):
+        raise TypeError(f"scene must be a Scene, a scene name or a path, got {type(scene).__name__}")
     return load_scene(scene)
 
 
@@ -564,7 +576,7 @@ def load_scene(name_or_path: str | Path) -> Scene:
     if not looks_like_path:
         for d in scene_dirs():
             cand = d / f"{s}.toml"
-            if cand.is_file():
+            if _stat_is(cand, stat.S_ISREG):
                 from .descriptor import load_descriptor
 
                 return load_descriptor(cand)
@@ -573,9 +585,7 @@ def load_scene(name_or_path: str | Path) -> Scene:
             f"{', '.join(str(d) for d in scene_dirs())}; set WTRACE_SCENES to a folder of .toml "
             "descriptors to add it)"
         )
-    if not p.exists():
-        raise SceneError(f"{p}: file not found")
-    if p.suffix.lower() == ".toml":
+    if p.suffix.lower() == ".toml":  # both loaders report a missing or unreadable file
         from .descriptor import load_descriptor
 
         return load_descriptor(p)
