@@ -326,7 +326,7 @@ def scale_problem(lo: np.ndarray, hi: np.ndarray, far: float = 0.0) -> str | Non
 
 def _check_scale(sc: Scene) -> None:
     lo, hi = sc.bounds
-    points = [sc.camera.eye, sc.camera.target] + [li.position for li in sc.lights]
+    points = [sc.camera.eye] + [li.position for li in sc.lights]  # ray origins (the target only aims)
     problem = scale_problem(lo, hi, float(np.abs(np.asarray(points, np.float64)).max()))
     if problem:
         raise SceneError(f"scene {sc.name}: {problem}")
@@ -599,17 +599,17 @@ def _bare_mesh_scene(p: Path) -> Scene:
     problem = scale_problem(lo, hi)
     if problem:  # before the automatic camera, which would fail on a tiny mesh with its own error
         raise SceneError(f"{p}: {problem}")
-    cam = Camera.framing(lo, hi)
-    centre = 0.5 * (lo + hi)
-    size = float(np.linalg.norm(hi - lo)) or 1.0
-    # above and in front (towards the camera), slightly to the side
-    eye = np.asarray(cam.eye)
-    to_eye = eye - centre
-    to_eye /= np.linalg.norm(to_eye) or 1.0
-    pos = centre + size * (0.6 * to_eye + np.array([0.0, 0.8, 0.0]))
-    light = Light(position=pos, intensity=np.full(3, size * size))
-    mat = Material(name="default", kind="diffuse", color=MATERIAL_DEFAULTS["diffuse"]["color"])
-    try:
+    try:  # the automatic camera and light, and the scene's own checks
+        cam = Camera.framing(lo, hi)
+        centre = 0.5 * (lo + hi)
+        size = float(np.linalg.norm(hi - lo)) or 1.0
+        # above and in front (towards the camera), slightly to the side
+        eye = np.asarray(cam.eye)
+        to_eye = eye - centre
+        to_eye /= np.linalg.norm(to_eye) or 1.0
+        pos = centre + size * (0.6 * to_eye + np.array([0.0, 0.8, 0.0]))
+        light = Light(position=pos, intensity=np.full(3, size * size))
+        mat = Material(name="default", kind="diffuse", color=MATERIAL_DEFAULTS["diffuse"]["color"])
         return Scene(
             name=safe_scene_name(p.stem),
             vertices=verts,
