@@ -33,45 +33,16 @@ def load_ply(name: str) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
-def pinhole_rays(lo, hi, width: int, height: int, fov: float = 50.0):
-    """Camera-like rays: a pinhole outside the bounds [lo, hi] looking at their centre."""
-    lo = np.asarray(lo, np.float64)
-    hi = np.asarray(hi, np.float64)
-    centre = 0.5 * (lo + hi)
-    size = float(np.linalg.norm(hi - lo)) or 1.0
-    eye = centre + size * np.array([0.35, 0.25, 0.9])
-    fwd = centre - eye
-    fwd /= np.linalg.norm(fwd)
-    right = np.cross(fwd, [0.0, 1.0, 0.0])
-    right /= np.linalg.norm(right)
-    up = np.cross(right, fwd)
-    th = np.tan(np.radians(fov) / 2)
-    ys, xs = np.divmod(np.arange(width * height), width)
-    u = ((xs + 0.5) / width * 2 - 1) * th * width / height
-    v = (1 - (ys + 0.5) / height * 2) * th
-    d = fwd + u[:, None] * right + v[:, None] * up
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    o = np.broadcast_to(eye, d.shape)
-    return np.ascontiguousarray(o, np.float32), np.ascontiguousarray(d, np.float32)
-
-
 def scene_with_camera(name: str, width: int, height: int):
     """(vertices, faces, origins, directions) of a bundled scene and its camera's rays.
 
-    Uses ``wtrace.load_scene`` when it exists and loads the scene; otherwise
-    the bare PLY and a pinhole framing its bounds.
+    No fallback: a loader that fails must fail the test that uses it.
     """
-    try:
-        from wtrace import load_scene
+    from wtrace import load_scene
 
-        sc = load_scene(name)
-        o, d = sc.camera.rays(width, height)
-        return sc.vertices, sc.faces, np.asarray(o, np.float32), np.asarray(d, np.float32)
-    except Exception:  # loader absent or broken: fall back to the raw mesh
-        v, f = load_ply(name)
-        used = v[f.reshape(-1)]
-        o, d = pinhole_rays(used.min(0), used.max(0), width, height)
-        return v, f, o, d
+    sc = load_scene(name)
+    o, d = sc.camera.rays(width, height)
+    return sc.vertices, sc.faces, np.asarray(o, np.float32), np.asarray(d, np.float32)
 
 
 def triangle_areas(vertices, faces) -> np.ndarray:
