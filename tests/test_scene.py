@@ -589,9 +589,10 @@ def test_obj_negative_and_slashed_indices_still_load(tmp_path: Path) -> None:
         ("[materials.hot]\ncolor = [1.5, 0.5, 0.5]\n", "materials.hot.color.*out of range \\[0.0, 1.0\\]"),
         ("[materials.neg]\ncolor = [0.5, -0.1, 0.5]\n", "materials.neg.color.*out of range"),
         ("[materials.shiny]\nshininess = 1e39\n", "materials.shiny.shininess.*float32"),
+        ("[[lights]]\nposition = [0, 2, 2]\nintensity = [1, 1, " + "9" * 400 + "]\n", "lights\\[1\\].intensity"),
     ],
     ids=["radius-1e39", "sphere-overflow", "intensity-1e300", "light-typo", "region-typo", "sphere-typo",
-         "colour-above-1", "colour-below-0", "shininess-1e39"],
+         "colour-above-1", "colour-below-0", "shininess-1e39", "integer-beyond-float64"],
 )  # fmt: skip
 def test_descriptor_values_checked_in_float32_and_keys_known(tmp_path: Path, extra: str, pattern: str) -> None:
     _write_ply(tmp_path / "quad.ply", QUAD, [(0, 1, 2)])

@@ -70,7 +70,10 @@ _BASE = MATERIAL_DEFAULTS["diffuse"]
 
 def check_range(name: str, value: Any, lo: float | None, hi: float | None) -> None:
     """Raise ``ValueError`` unless every entry of ``value`` is finite in float32 and in [lo, hi]."""
-    arr = np.asarray(value, dtype=np.float64)
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (OverflowError, TypeError, ValueError):  # e.g. a TOML integer beyond float64
+        raise ValueError(f"{name} must be finite numbers in float32, got {value!r}") from None
     with np.errstate(over="ignore"):
         finite = np.isfinite(arr).all() and np.isfinite(arr.astype(np.float32)).all()
     if not finite:
