@@ -101,5 +101,7 @@ def test_installed_wheel_loads_a_bundled_scene_from_another_folder(wheel: Path, 
     assert counts.split()[0] == "69451"
     import tomllib
 
+    info = _run([str(venv / "bin" / "wtrace"), "info", "bunny"], work, env)  # the README's first command
+    assert "72,011" in info and str(venv) in info, info
     declared = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["version"]
     assert counts.split()[1] == declared  # __version__ comes from the installed metadata

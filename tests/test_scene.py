@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
@@ -144,8 +145,14 @@ def test_unknown_bundled_name_lists_valid_names() -> None:
 def test_wtrace_scenes_env_override(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     _write_obj(tmp_path / "tri.obj", [(0, 0, 0), (1, 0, 0), (0, 1, 0)], [(1, 2, 3)])
     _write_descriptor(tmp_path / "mine.toml", mesh="tri.obj")
+    other = tmp_path / "other"
+    other.mkdir()
+    _write_descriptor(other / "theirs.toml", mesh="../tri.obj")
+    monkeypatch.setenv("WTRACE_SCENES", os.pathsep.join([str(tmp_path), str(other)]))
+    assert scene_dirs() == [tmp_path, other, scene_dir()]  # the variable adds folders, searched first
+    assert load_scene("theirs").triangle_count == 1
     monkeypatch.setenv("WTRACE_SCENES", str(tmp_path))
-    assert scene_dirs() == [tmp_path, scene_dir()]  # the variable adds a folder, searched first
+    assert scene_dirs() == [tmp_path, scene_dir()]
     assert list_scenes() == sorted([*MESH_TRIANGLES, "mine"])
     assert load_scene("mine").triangle_count == 1
     assert load_scene("bunny").mesh_triangles == MESH_TRIANGLES["bunny"]
@@ -666,6 +673,9 @@ def test_scene_checks_hand_built_arrays() -> None:
         Scene("bad", v, f, cam, lights * 9, mats, np.zeros(2, np.int32), 2)
     with pytest.raises(SceneError, match="safe file name"):
         Scene("../x", v, f, cam, lights, mats, np.zeros(2, np.int32), 2)
+    ok = Scene("ok", v, f, cam, lights, mats, np.zeros(2, np.int32), 2)
+    with pytest.raises(SceneError, match="safe file name"):
+        ok.name = "/etc/x"  # renaming later is checked too
     with pytest.raises(ValueError, match="intensity must be finite in float32"):
         Light(np.float32([0, 0, 2]), np.array([1e300, 1, 1]))
     with pytest.raises(ValueError, match="color.*out of range"):

@@ -233,6 +233,8 @@ class Scene:
     def __setattr__(self, key: str, value: Any) -> None:
         # Arrays are stored as read-only copies; new geometry drops the BVH
         # that wtrace.device caches on the scene (as ``_bvh``).
+        if key == "name":
+            check_scene_name(value)  # it becomes an output file name
         if key in _FROZEN:
             value = np.array(value, dtype=_FROZEN[key], order="C")
             value.flags.writeable = False
@@ -241,7 +243,6 @@ class Scene:
         super().__setattr__(key, value)
 
     def __post_init__(self) -> None:
-        check_scene_name(self.name)
         _check_geometry(self.vertices, self.faces)
         if not isinstance(self.camera, Camera):
             raise SceneError(f"scene {self.name}: camera must be a Camera, got {type(self.camera).__name__}")
