@@ -473,3 +473,10 @@ def test_config_must_be_a_build_config():
     v, f = _tri()
     with pytest.raises(TypeError, match="config"):
         build_bvh(v, f, config={"leaf_size": 2})
+
+
+def test_build_depth_cap_is_derived_from_the_stack():
+    from wtrace.kernels.build import MAX_BUILD_DEPTH
+    from wtrace.limits import STACK_SIZE
+
+    assert int(MAX_BUILD_DEPTH) == STACK_SIZE - 4 < STACK_SIZE

@@ -422,7 +422,7 @@ def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     data = read_bounded(p, limits.MAX_MESH_BYTES, "mesh file")
     try:
         check_mesh_file(data, p.suffix)
-    except ValueError as exc:
+    except (ValueError, OverflowError, IndexError) as exc:  # numbers in a header that make no sense
         raise SceneError(f"{p}: cannot read mesh: {exc}") from None
     try:
         # validate=False / process=False keep faces exactly as in the file.

@@ -13,10 +13,12 @@ triangles reads memory sequentially.
 
 import warp as wp
 
+from ..limits import STACK_SIZE
+
 wp.config.enable_backward = False
 
-#: Deepest node the builder creates; deeper nodes become leaves (stack safety).
-MAX_BUILD_DEPTH = wp.constant(60)
+#: Deepest node the builder creates; deeper nodes become leaves, so every tree fits the traversal stack.
+MAX_BUILD_DEPTH = wp.constant(STACK_SIZE - 4)
 
 
 @wp.func
