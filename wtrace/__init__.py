@@ -10,6 +10,10 @@ _wp.config.enable_backward = False  # never differentiated; compiles a third fas
 _wp.config.quiet = True
 _wp.config.log_level = getattr(_wp, "LOG_WARNING", 30)  # no start-up banner or per-module load lines
 
+from . import warp_init as _warp_init  # noqa: E402
+
+_warp_init.init()  # wp.init() without the CPU-only "could not load the CUDA driver" line
+
 from .bvh import BuildConfig, Bvh, build_bvh  # noqa: E402
 from .camera import Camera  # noqa: E402
 from .coherence import CoherenceResult, coherence_map  # noqa: E402
