@@ -1,24 +1,90 @@
-"""The ``wtrace`` command line: ``info``, ``coherence``, ``table1``, ``render``, ``view``, ``bench``."""
+"""The ``wtrace`` command line: ``info``, ``coherence``, ``table1``, ``render``, ``view``, ``bench``.
+
+Every user error -- a bad scene, a bad value, an unwritable ``--out`` -- is one
+line on stderr (``wtrace: error: ...``) and exit status 2, never a traceback
+(set ``WTRACE_DEBUG=1`` to get the traceback of an unexpected error).
+Destinations are checked before any work, and every file is written
+atomically (see :mod:`wtrace.io`).
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
+from typing import NoReturn
+
+DESCRIPTION = (
+    "wtrace: a Warp ray tracer on the CPU that measures and exploits ray coherence. "
+    "Scenes are bundled names (bunny, conference, office, sibenik, sponza), .toml descriptors or mesh files."
+)
+SIZE_HELP = "image width = height in pixels, 1..16384"
+
+
+class _Parser(argparse.ArgumentParser):
+    """``ArgumentParser`` whose usage errors are one line (exit status 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _one_line(exc: BaseException) -> str:
+    """An exception's message on one line (multi-line messages are joined)."""
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
 
 
 def _scene_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("scene", help="bundled scene name (bunny, conference, office, sibenik, sponza), a .toml descriptor or a mesh file")
 
 
-def cmd_info(args) -> int:
+def _warm(*kernels: str) -> None:
+    """Load (on a cold cache: compile, with a one-line notice) the kernel modules a command needs, before timing."""
+    from . import warp_init
+    from .kernels import build, coherence, render, traverse
+
+    table = {
+        "build": build.build_kernel,
+        "coherence": coherence.coherence_kernel,
+        "render": render.render_kernel,
+        "trace": traverse.trace_kernel,
+    }
+    warp_init.load_kernels([table[k] for k in kernels])
+
+
+# --------------------------------------------------------------------------- #
+# Commands
+# --------------------------------------------------------------------------- #
+def cmd_info(args: argparse.Namespace) -> int:
     from .device import scene_bvh
     from .scene import load_scene
 
     t0 = time.perf_counter()
     scene = load_scene(args.scene)
     load_s = time.perf_counter() - t0
+    _warm("build")  # the build time below is the build, not Warp's start-up or a compile
     bvh = scene_bvh(scene)
     st = bvh.stats()
     lo, hi = scene.bounds
@@ -34,38 +100,55 @@ def cmd_info(args) -> int:
     return 0
 
 
-def cmd_coherence(args) -> int:
-    from .coherence import coherence_map, save_maps
+def cmd_coherence(args: argparse.Namespace) -> int:
+    from .coherence import coherence_map
+    from .io import check_out_dir, write_coherence
+    from .scene import load_scene
 
-    r = coherence_map(args.scene, args.size, args.size, args.order, strand=args.strand, threads=args.threads)
+    if args.threads != 1 and args.strand is None:
+        raise ValueError("--threads needs --strand: without it the image is one strand, traced by one thread")
+    if args.out is not None:
+        check_out_dir(args.out)
+    scene = load_scene(args.scene)
+    _warm("build", "coherence")
+    r = coherence_map(scene, args.size, args.size, args.order, strand=args.strand, threads=args.threads)
     print(f"{r.scene} {r.order} {r.width}x{r.height}: {r.count} / {r.pixels} coherent ({100 * r.fraction:.1f}%), "
           f"{r.hit_count} counting only hits ({100 * r.hit_fraction:.1f}%), "
           f"{r.steps.mean():.1f} steps/ray, {r.seconds:.3f} s")
-    if args.out:
-        for p in save_maps(r, args.out):
+    if args.out is not None:
+        for p in write_coherence(r, args.out, camera=scene.camera):
             print(f"wrote {p}")
     return 0
 
 
-def cmd_table1(args) -> int:
+def cmd_table1(args: argparse.Namespace) -> int:
+    from .io import check_out_dir
     from .table1 import markdown, table1, write
 
+    if args.out is not None:
+        check_out_dir(args.out)
+    _warm("build", "coherence")
     t0 = time.perf_counter()
-    rows = table1(size=args.size, poses=args.poses, seed=args.seed, threads=args.threads)
+    rows = table1(size=args.size, poses=args.poses, seed=args.seed, threads=args.threads, spheres=args.with_spheres)
     print(markdown(rows))
-    if args.out:
+    if args.out is not None:
         written = write(rows, args.out)
         print(f"wrote {len(written)} files to {args.out}")
     print(f"({time.perf_counter() - t0:.1f} s)")
     return 0
 
 
-def cmd_render(args) -> int:
-    from .png import to_rgb_uint8, write_png
+def cmd_render(args: argparse.Namespace) -> int:
+    from .io import RENDER_FORMATS, check_out_file, write_render
     from .renderer import render
+    from .scene import load_scene
 
+    if args.out is not None:
+        check_out_file(args.out, RENDER_FORMATS)
     w, h = args.size
-    r = render(args.scene, w, h, order=args.order, optimizations=args.opt, max_depth=args.max_depth,
+    scene = load_scene(args.scene)
+    _warm("build", "render")
+    r = render(scene, w, h, order=args.order, optimizations=args.opt, max_depth=args.max_depth,
                strand=args.strand, threads=args.threads)
     s = r.stats
     print(f"{r.scene} {w}x{h} order={r.order} opt={r.optimizations} threads={r.threads}: "
@@ -76,51 +159,97 @@ def cmd_render(args) -> int:
         n = s[f"{kind}_rays"]
         per = s[f"{kind}_steps"] / n if n else 0.0
         print(f"| {kind} | {n:,} | {s[f'{kind}_nodes']:,} | {s[f'{kind}_leaves']:,} | {s[f'{kind}_tests']:,} | {per:.1f} |")
-    if args.out:
-        print(f"wrote {write_png(args.out, to_rgb_uint8(r.image))}")
+    if args.out is not None:
+        print(f"wrote {write_render(args.out, r, camera=scene.camera, strand=args.strand)}")
     return 0
 
 
+def cmd_view(args: argparse.Namespace) -> int:
+    from . import viewer
+
+    if args.screenshot is not None:
+        from .io import check_out_file
+
+        check_out_file(args.screenshot, (".png",))
+    _warm("build", "render", "trace")
+    return viewer.run(args)
+
+
+# --------------------------------------------------------------------------- #
+# Parser
+# --------------------------------------------------------------------------- #
 def build_parser() -> argparse.ArgumentParser:
+    """The ``wtrace`` argument parser (every option has a help text)."""
+    import warp
+
+    from . import __version__
+    from .optimizations import OPTIMIZATIONS
     from .orders import ORDERS
 
-    parser = argparse.ArgumentParser(prog="wtrace", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+    orders = ", ".join(ORDERS)
+    opts_help = f'optimization switches: "all" (default), "none", "thesis" or a list such as pet,occ of {", ".join(OPTIMIZATIONS)}'
+    parser = _Parser(prog="wtrace", description=DESCRIPTION)
+    parser.add_argument("--version", action="version", version=f"wtrace {__version__} (warp {warp.__version__})",
+                        help="print the wtrace and Warp versions and exit")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("info", help="triangles, bounds, BVH stats and build time of a scene")
+    p = sub.add_parser("info", help="triangles, bounds, BVH stats and build time of a scene",
+                       description="Triangles, bounds, camera, lights, materials and BVH statistics of a scene.")
     _scene_arg(p)
     p.set_defaults(func=cmd_info)
 
-    p = sub.add_parser("coherence", help="primary-ray coherence map of one scene and order")
+    p = sub.add_parser("coherence", help="primary-ray coherence map of one scene and order",
+                       description="Count the pixels whose primary ray hits the same triangle as the previous pixel "
+                                   "in the traversal order (a miss counts as triangle -1).")
     _scene_arg(p)
-    p.add_argument("--order", default="scanline", choices=ORDERS)
-    p.add_argument("--size", type=int, default=256, help="image width = height (default 256)")
-    p.add_argument("--strand", type=int, default=None, help="rays per thread (default: the whole image)")
-    p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--out", type=Path, default=None, help="folder for the PNG map and .npz arrays")
+    p.add_argument("--order", default="scanline", choices=ORDERS, metavar="ORDER",
+                   help=f"pixel traversal order: {orders} (default scanline)")
+    p.add_argument("--size", type=_positive_int, default=256, help=f"{SIZE_HELP} (default 256)")
+    p.add_argument("--strand", type=_positive_int, default=None,
+                   help="rays per Warp thread; coherence restarts at each strand's first ray (default: the whole image, one strand)")
+    p.add_argument("--threads", type=_positive_int, default=1,
+                   help="CPU threads to share the strands (default 1; needs --strand)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="folder for <scene>_<order>.npz (arrays and metadata) and the .png map")
     p.set_defaults(func=cmd_coherence)
 
-    p = sub.add_parser("table1", help="the thesis's Table 1: five scenes, scanline vs Hilbert")
-    p.add_argument("--size", type=int, default=256)
-    p.add_argument("--poses", type=int, default=0, help="also trace N jittered camera poses per scene")
-    p.add_argument("--seed", type=int, default=0, help="seed of the pose jitter")
-    p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--out", type=Path, default=None, help="folder for table1.md, table1.csv and the maps")
+    p = sub.add_parser("table1", help="the thesis's Table 1: five scenes, scanline vs Hilbert",
+                       description="Scanline and Hilbert coherence of the five bundled scenes, beside the thesis's "
+                                   "figures. The bare meshes are traced unless --with-spheres is given.")
+    p.add_argument("--size", type=_positive_int, default=256, help=f"{SIZE_HELP} (default 256, as the thesis)")
+    p.add_argument("--poses", type=_count, default=0, help="also trace N jittered camera poses per scene (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the pose jitter (default 0)")
+    p.add_argument("--threads", type=_positive_int, default=1,
+                   help="CPU threads: the views (scene, order, pose) are traced concurrently (default 1)")
+    p.add_argument("--with-spheres", action="store_true",
+                   help="trace the scenes with the mirror and glass spheres added for secondary rays")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="folder for table1.md, table1.csv, the maps (.npz, .png) and the figures")
     p.set_defaults(func=cmd_table1)
 
-    p = sub.add_parser("render", help="Whitted render with the optimization switches")
+    p = sub.add_parser("render", help="Whitted render with the optimization switches",
+                       description="Whitted render (shadows, mirrors, glass) and the work per ray kind.")
     _scene_arg(p)
-    p.add_argument("--size", type=int, nargs=2, default=(256, 256), metavar=("W", "H"))
-    p.add_argument("--order", default="hilbert", choices=ORDERS)
-    p.add_argument("--opt", default="all", help='"all", "none" or a list such as pet,seed,occ,set')
-    p.add_argument("--max-depth", type=int, default=4)
-    p.add_argument("--strand", type=int, default=None)
-    p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")
-    p.add_argument("--out", type=Path, default=None, help="PNG file for the image")
+    p.add_argument("--size", type=_positive_int, nargs=2, default=(256, 256), metavar=("W", "H"),
+                   help="image width and height in pixels, 1..16384 each (default 256 256)")
+    p.add_argument("--order", default="hilbert", choices=ORDERS, metavar="ORDER",
+                   help=f"pixel traversal order that strands follow: {orders} (default hilbert)")
+    p.add_argument("--opt", default="all", help=opts_help)
+    p.add_argument("--max-depth", type=int, default=4, help="bounces of reflection and refraction, 0..8 (default 4)")
+    p.add_argument("--strand", type=_positive_int, default=None,
+                   help="pixels per Warp thread; seed and occluder state carry along a strand (default: 128 strands per thread)")
+    p.add_argument("--threads", type=_positive_int, default=None, help="CPU threads (default: all cores)")
+    p.add_argument("--out", type=Path, default=None, metavar="FILE",
+                   help="image file: .png (8-bit sRGB), .npy (float32 linear image) or .npz (image, per-pixel arrays, metadata)")
     p.set_defaults(func=cmd_render)
 
+    from . import viewer
+
+    p = sub.add_parser("view", help="interactive pyvista viewer (or --screenshot FILE headless)")
+    viewer.add_arguments(p)
+    p.set_defaults(func=cmd_view)
+
     for name, module, help_text in (
-        ("view", "viewer", "interactive pyvista viewer (or --screenshot FILE headless)"),
         ("bench", "bench", "benchmark sweeps: CSV and Markdown report"),
     ):
         p = sub.add_parser(name, help=help_text)
@@ -135,21 +264,46 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _unavailable(e: Exception) -> int:
-    print(f"wtrace: this command is unavailable: {e}", file=sys.stderr)
+    print(f"wtrace: this command is unavailable: {_one_line(e)}", file=sys.stderr)
     return 2
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``wtrace`` console script."""
-    args = build_parser().parse_args(argv)
+    """Entry point of the ``wtrace`` console script; returns the exit status.
+
+    Usage errors exit through ``SystemExit(2)`` with one line on stderr;
+    every other error returns 2 after one ``wtrace: error: ...`` line.
+    """
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("wtrace: interrupted", file=sys.stderr)
+        return 130
+    except SystemExit:
+        raise
+    except MemoryError:
+        print("wtrace: error: out of memory (try a smaller --size)", file=sys.stderr)
+        return 2
+    except Exception as e:  # every error is one line; WTRACE_DEBUG=1 shows the traceback
+        if os.environ.get("WTRACE_DEBUG"):
+            raise
+        print(f"wtrace: error: {_error_text(e)}", file=sys.stderr)
+        return 2
+
+
+def _error_text(e: BaseException) -> str:
+    from .gl import RenderingUnavailable
     from .scene import SceneError
 
-    try:
-        return int(args.func(args) or 0)
-    except (SceneError, ValueError) as e:
-        print(f"wtrace: error: {e}", file=sys.stderr)
-        return 2
+    if isinstance(e, (SceneError, ValueError, TypeError, RenderingUnavailable)):
+        return _one_line(e)
+    if isinstance(e, OSError):
+        where = f"{e.filename}: " if getattr(e, "filename", None) else ""
+        return f"{where}{e.strerror or _one_line(e)}"
+    return f"unexpected {type(e).__name__}: {_one_line(e)} (set WTRACE_DEBUG=1 for the traceback)"
 
 
 if __name__ == "__main__":
     sys.exit(main())
+

@@ -164,35 +164,7 @@ def coherence_map(
 
 
 def save_maps(result: CoherenceResult, out_dir, *, png: bool = True) -> list:
-    """Write ``<scene>_<order>.npz`` (raw arrays) and, when rendering works, ``<scene>_<order>.png``.
+    """Moved to :func:`wtrace.io.write_coherence` (computing and drawing stay apart); kept as a forwarder."""
+    from .io import write_coherence
 
-    Returns the paths written.  A machine without a GL library gets the
-    ``.npz`` and a warning instead of a crash.
-    """
-    import warnings
-    from pathlib import Path
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    stem = out / f"{result.scene}_{result.order}"
-    np.savez_compressed(
-        stem.with_suffix(".npz"),
-        same=result.same,
-        triangle=result.triangle,
-        nodes=result.nodes,
-        leaves=result.leaves,
-        tests=result.tests,
-        order_xy=result.order_xy,
-    )
-    written = [stem.with_suffix(".npz")]
-    if png:
-        from .gl import RenderingUnavailable
-
-        try:
-            from .viz import coherence_plot
-
-            coherence_plot(result, screenshot=stem.with_suffix(".png")).close()
-            written.append(stem.with_suffix(".png"))
-        except RenderingUnavailable as e:
-            warnings.warn(f"coherence map PNG skipped: {e}", stacklevel=2)
-    return written
+    return write_coherence(result, out_dir, png=png)

@@ -187,3 +187,131 @@ def safe_stem(name: str, default: str = "scene", max_length: int = 100) -> str:
     """
     stem = _UNSAFE.sub("_", str(name)).lstrip("._")[:max_length].rstrip("._")
     return stem or default
+
+
+# --------------------------------------------------------------------------- #
+# Result files (formats documented in docs/formats.md)
+# --------------------------------------------------------------------------- #
+#: Extensions ``wtrace render --out`` writes.
+RENDER_FORMATS: tuple[str, ...] = (".png", ".npz", ".npy")
+
+
+def metadata(result: Any, *, kind: str, camera: Any = None, optimizations: str | None = None,
+             strand: int | None = None) -> dict[str, np.ndarray]:
+    """The metadata keys every wtrace ``.npz`` carries (see docs/formats.md).
+
+    Parameters
+    ----------
+    result : CoherenceResult or RenderResult
+    kind : {"coherence", "render"}
+    camera : Camera, optional
+        The camera the result was traced with (``eye``, ``target``, ``up``, ``fov``).
+    optimizations : str, optional
+        Canonical switch name; default ``result.optimizations``.
+    strand : int, optional
+        Rays per strand; default ``result.strand``; -1 when unknown (the
+        renderer's default strand length).
+    """
+    import warp
+
+    from . import __version__
+
+    opt = optimizations if optimizations is not None else str(result.optimizations)
+    if strand is None:
+        strand = int(result.strand) if hasattr(result, "strand") else -1
+    meta: dict[str, np.ndarray] = {
+        "kind": np.str_(kind),
+        "scene": np.str_(result.scene),
+        "order": np.str_(result.order),
+        "width": np.int64(result.width),
+        "height": np.int64(result.height),
+        "strand": np.int64(strand),
+        "optimizations": np.str_(opt),
+        "wtrace_version": np.str_(__version__),
+        "warp_version": np.str_(warp.__version__),
+    }
+    if camera is not None:
+        meta.update(
+            camera_eye=np.asarray(camera.eye, np.float64),
+            camera_target=np.asarray(camera.target, np.float64),
+            camera_up=np.asarray(camera.up, np.float64),
+            camera_fov=np.float64(camera.fov),
+        )
+    return meta
+
+
+def coherence_arrays(result: Any, *, camera: Any = None, optimizations: str = "pet+seed") -> dict[str, np.ndarray]:
+    """Arrays and metadata of a ``CoherenceResult`` as saved in its ``.npz``.
+
+    ``optimizations`` names the ``pet``/``seed`` switches it was traced with
+    (``coherence_map``'s default is both).  The hit distance ``t`` is saved
+    when the result carries one.
+    """
+    arrays = {k: getattr(result, k) for k in ("same", "triangle", "nodes", "leaves", "tests", "order_xy")}
+    t = getattr(result, "t", None)  # CoherenceResult has no hit distance yet
+    if t is not None:
+        arrays["t"] = t
+    return {**arrays, **metadata(result, kind="coherence", camera=camera, optimizations=optimizations)}
+
+
+def render_arrays(result: Any, *, camera: Any = None, strand: int | None = None) -> dict[str, np.ndarray]:
+    """Float image, per-pixel arrays and metadata of a ``RenderResult`` as saved in its ``.npz``."""
+    keys = ("image", "triangle", "primary", "shadow", "secondary", "shadow_rays", "secondary_rays", "occ_hits")
+    arrays = {k: getattr(result, k) for k in keys}
+    t = getattr(result, "t", None)  # RenderResult has no hit distance yet
+    if t is not None:
+        arrays["t"] = t
+    arrays["threads"] = np.int64(result.threads)
+    arrays["seconds"] = np.float64(result.seconds)
+    return {**arrays, **metadata(result, kind="render", camera=camera, strand=strand)}
+
+
+def write_render(path: PathLike, result: Any, *, camera: Any = None, strand: int | None = None) -> Path:
+    """Write a render to ``path`` in the format its extension names (:data:`RENDER_FORMATS`).
+
+    ``.png``: the tone-mapped 8-bit image; ``.npy``: the (H, W, 3) float32
+    linear image; ``.npz``: :func:`render_arrays`.
+    """
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix == ".png":
+        from .png import to_rgb_uint8, write_png
+
+        return write_png(p, to_rgb_uint8(result.image))
+    if suffix == ".npy":
+        return save_npy(p, np.asarray(result.image, np.float32))
+    if suffix == ".npz":
+        return save_npz(p, render_arrays(result, camera=camera, strand=strand))
+    raise OutputError(f"{p}: extension {p.suffix!r} is not a supported output format (use {', '.join(RENDER_FORMATS)})")
+
+
+def write_coherence(result: Any, out_dir: PathLike, *, camera: Any = None, png: bool = True,
+                    optimizations: str = "pet+seed") -> list[Path]:
+    """Write ``<scene>_<order>.npz`` and, when rendering works, the map ``<scene>_<order>.png``.
+
+    The stem is :func:`safe_stem` of the scene name, so the files stay in
+    ``out_dir`` whatever the name.  A machine without a GL library gets the
+    ``.npz`` and a warning instead of a crash.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    import warnings
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = out / f"{safe_stem(result.scene)}_{safe_stem(result.order)}"
+    written = [save_npz(stem.with_suffix(".npz"), coherence_arrays(result, camera=camera, optimizations=optimizations))]
+    if png:
+        from .gl import RenderingUnavailable
+
+        try:
+            from .viz import coherence_plot
+
+            coherence_plot(result, screenshot=stem.with_suffix(".png")).close()
+            written.append(stem.with_suffix(".png"))
+        except RenderingUnavailable as e:
+            warnings.warn(f"coherence map PNG skipped: {e}", stacklevel=2)
+    return written

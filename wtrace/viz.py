@@ -2,23 +2,30 @@
 
 Every public plotting function builds and returns a :class:`pyvista.Plotter`
 and never calls ``show()``.  With ``screenshot=path`` the plotter renders
-off-screen and writes a PNG there.
+off-screen and writes a PNG there (atomically, see :mod:`wtrace.io`).
 
 Maps are drawn pixel-exact: an ``(H, W)`` map becomes a flat
 ``pyvista.ImageData`` of ``W x H`` cells (one cell per map pixel, map row 0 at
 the top of the picture), coloured with cell data and no lighting, viewed with a
 parallel-projection camera looking down ``-z`` and fitted so one map pixel is
 exactly ``scale x scale`` screen pixels (``scale = 1`` for maps of 256 pixels
-or more).  Titles and scalar bars live in margins outside the map.
+or more).  Titles (one font size, :data:`TITLE_FONT`, wrapped onto two lines
+when long), scalar bars and the coherence legend live in margins outside the
+map.  All five plots are laid out by one helper, ``_figure``: a grid of map
+cells, an optional scalar-bar column and an optional legend row.
 
-Colormaps ``viridis``, ``RdBu_r`` and ``coolwarm`` are embedded (256 entries,
-identical to matplotlib's), so no matplotlib import is needed for them; other
-names are resolved by pyvista (which then needs matplotlib or colorcet).
+Picture sizes are bounded (:data:`MAX_WINDOW_SIDE`, :data:`MAX_WINDOW_PIXELS`):
+a larger request raises ``ValueError`` instead of aborting the process in VTK.
+
+Colormaps ``viridis``, ``RdBu_r`` and ``coolwarm`` are embedded
+(:mod:`wtrace.colormaps`); other names are resolved by pyvista (which then
+needs matplotlib or colorcet).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -30,16 +37,25 @@ gl.configure_headless()
 
 import pyvista as pv  # noqa: E402  (must follow configure_headless)
 
+from wtrace.colormaps import colormap_rgb  # noqa: E402
 from wtrace.orders import pixel_order  # noqa: E402
 from wtrace.png import to_rgb_uint8  # noqa: E402
 
 __all__ = [
+    "BAR_PX",
     "COHERENT_RGB",
+    "LEGEND_LINES",
+    "LEGEND_PX",
+    "MAX_WINDOW_PIXELS",
+    "MAX_WINDOW_SIDE",
     "STEP_KINDS",
+    "TITLE_FONT",
+    "TITLE_PX",
+    "coherence_grid",
     "coherence_plot",
     "coherence_rgb",
-    "fit_camera",
     "comparison_grid",
+    "fit_camera",
     "image_data",
     "image_plot",
     "lookup_table",
@@ -48,6 +64,8 @@ __all__ = [
     "scalar_bar_args",
     "steps_array",
     "steps_heatmap",
+    "title_lines",
+    "add_label",
     "to_rgb_uint8",
 ]
 
@@ -55,90 +73,23 @@ __all__ = [
 COHERENT_RGB = (0, 0, 255)
 #: Heatmap kinds accepted by :func:`steps_array`.
 STEP_KINDS = ("primary", "shadow", "secondary", "total")
+#: The coherence legend, one line per colour.
+LEGEND_LINES = ("same triangle as previous pixel", "different (a miss is triangle -1)")
 
-TITLE_PX = 28  # top margin reserved for a title
-BAR_PX = 110  # right margin reserved for a vertical scalar bar
-_TITLE_FONT = 9  # largest title font size; shrunk to fit narrow windows
+TITLE_PX = 32  # top margin of each map: room for two title lines
+BAR_PX = 110  # width of the scalar-bar column
+LEGEND_PX = 36  # height of the coherence legend row
+#: Font size in pixels of every title (fixed; long titles wrap at " · " instead of shrinking).
+TITLE_FONT = 12
+_LEGEND_FONT = 10  # pixels
 _AUTO_TARGET = 256  # maps smaller than this get an integer up-scale
+_LEGEND_OUTLINE = (128, 128, 128)
+#: Largest window side in pixels (Mesa llvmpipe's maximum framebuffer size).
+MAX_WINDOW_SIDE = 16384
+#: Largest window area in pixels (256 MiB of RGBA).
+MAX_WINDOW_PIXELS = 1 << 26
 
 PathLike = str | Path
-
-
-# 256-entry colormaps, sampled from matplotlib 3.x (8-bit RGB hex).
-_EMBEDDED_CMAPS_HEX: dict[str, str] = {
-    "viridis": (
-        "44015444025645045745055946075a46085c460a5d460b5e470d60470e61471063471164"
-        "47136548146748166848176948186a481a6c481b6d481c6e481d6f481f70482071482173"
-        "482374482475482576482677482878482979472a7a472c7a472d7b472e7c472f7d46307e"
-        "46327e46337f463480453581453781453882443983443a83443b84433d84433e85423f85"
-        "4240864241864142874144874045884046883f47883f48893e49893e4a893e4c8a3d4d8a"
-        "3d4e8a3c4f8a3c508b3b518b3b528b3a538b3a548c39558c39568c38588c38598c375a8c"
-        "375b8d365c8d365d8d355e8d355f8d34608d34618d33628d33638d32648e32658e31668e"
-        "31678e31688e30698e306a8e2f6b8e2f6c8e2e6d8e2e6e8e2e6f8e2d708e2d718e2c718e"
-        "2c728e2c738e2b748e2b758e2a768e2a778e2a788e29798e297a8e297b8e287c8e287d8e"
-        "277e8e277f8e27808e26818e26828e26828e25838e25848e25858e24868e24878e23888e"
-        "23898e238a8d228b8d228c8d228d8d218e8d218f8d21908d21918c20928c20928c20938c"
-        "1f948c1f958b1f968b1f978b1f988b1f998a1f9a8a1e9b8a1e9c891e9d891f9e891f9f88"
-        "1fa0881fa1881fa1871fa28720a38620a48621a58521a68522a78522a88423a98324aa83"
-        "25ab8225ac8226ad8127ad8128ae8029af7f2ab07f2cb17e2db27d2eb37c2fb47c31b57b"
-        "32b67a34b67935b77937b87838b9773aba763bbb753dbc743fbc7340bd7242be7144bf70"
-        "46c06f48c16e4ac16d4cc26c4ec36b50c46a52c56954c56856c66758c7655ac8645cc863"
-        "5ec96260ca6063cb5f65cb5e67cc5c69cd5b6ccd5a6ece5870cf5773d05675d05477d153"
-        "7ad1517cd2507fd34e81d34d84d44b86d54989d5488bd6468ed64590d74393d74195d840"
-        "98d83e9bd93c9dd93ba0da39a2da37a5db36a8db34aadc32addc30b0dd2fb2dd2db5de2b"
-        "b8de29bade28bddf26c0df25c2df23c5e021c8e020cae11fcde11dd0e11cd2e21bd5e21a"
-        "d8e219dae319dde318dfe318e2e418e5e419e7e419eae51aece51befe51cf1e51df4e61e"
-        "f6e620f8e621fbe723fde725"
-    ),
-    "RdBu_r": (
-        "05306106326407346708366a09386d0a3b700c3d730d3f760e41790f437b10457e114781"
-        "124984134c87144e8a15508d1752901854931956961a58991b5a9c1c5c9f1d5fa21e61a5"
-        "1f63a82065ab2267ac2369ad246aae266caf276eb02870b12a71b22b73b32c75b42e77b5"
-        "2f79b5307ab6327cb7337eb83480b93681ba3783bb3885bc3a87bd3b88be3c8abe3e8cbf"
-        "3f8ec0408fc14291c24393c34695c44997c54c99c64f9bc7529dc8569fc959a1ca5ca3cb"
-        "5fa5cd62a7ce65a9cf68abd06bacd16eaed271b0d375b2d478b4d57bb6d67eb8d781bad8"
-        "84bcd987beda8ac0db8dc2dc90c4dd93c6de96c7df98c8e09bc9e09dcbe1a0cce2a2cde3"
-        "a5cee3a7d0e4a9d1e5acd2e5aed3e6b1d5e7b3d6e8b6d7e8b8d8e9bbdaeabddbeac0dceb"
-        "c2ddecc5dfecc7e0edcae1eecce2efcfe4efd1e5f0d2e6f0d4e6f1d5e7f1d7e8f1d8e9f1"
-        "dae9f2dbeaf2ddebf2deebf2e0ecf3e1edf3e3edf3e4eef4e6eff4e7f0f4e9f0f4eaf1f5"
-        "ecf2f5edf2f5eff3f5f0f4f6f2f5f6f3f5f6f5f6f7f6f7f7f7f6f6f7f5f4f8f4f2f8f3f0"
-        "f8f2eff8f1edf9f0ebf9efe9f9eee7f9ede5f9ebe3faeae1fae9dffae8defae7dcfbe6da"
-        "fbe5d8fbe4d6fbe3d4fce2d2fce0d0fcdfcffcdecdfdddcbfddcc9fddbc7fdd9c4fcd7c2"
-        "fcd5bffcd3bcfbd0b9fbceb7fbccb4facab1fac8aff9c6acf9c4a9f9c2a7f8bfa4f8bda1"
-        "f8bb9ef7b99cf7b799f7b596f6b394f6b191f6af8ef5ac8bf5aa89f5a886f4a683f3a481"
-        "f2a17ff19e7df09c7bef9979ee9677ec9374eb9172ea8e70e98b6ee8896ce6866ae58368"
-        "e48066e37e64e27b62e17860df765ede735cdd7059dc6e57db6b55da6853d86551d7634f"
-        "d6604dd55d4cd35a4ad25849d05548cf5246ce4f45cc4c44cb4942c94741c84440c6413e"
-        "c53e3dc43b3cc2383ac13639bf3338be3036bd2d35bb2a34ba2832b82531b72230b61f2e"
-        "b41c2db3192cb1182bae172aab162aa81529a51429a213289f12289c1127991027960f27"
-        "930e26900d268d0c258a0b25870a248409248108237f08237c0722790622760521730421"
-        "7003206d02206a011f67001f"
-    ),
-    "coolwarm": (
-        "3b4cc03c4ec23d50c33e51c53f53c64055c84257c94358cb445acc455cce465ecf485fd1"
-        "4961d24a63d34b64d54c66d64e68d84f69d9506bda516ddb536edd5470de5572df5673e0"
-        "5875e15977e35a78e45b7ae55d7ce65e7de75f7fe86180e96282ea6384eb6485ec6687ed"
-        "6788ee688aef6a8bef6b8df06c8ff16e90f26f92f37093f37295f47396f57597f67699f6"
-        "779af7799cf87a9df87b9ff97da0f97ea1fa80a3fa81a4fb82a6fb84a7fc85a8fc86a9fc"
-        "88abfd89acfd8badfd8caffe8db0fe8fb1fe90b2fe92b4fe93b5fe94b6ff96b7ff97b8ff"
-        "98b9ff9abbff9bbcff9dbdff9ebeff9fbfffa1c0ffa2c1ffa3c2fea5c3fea6c4fea7c5fe"
-        "a9c6fdaac7fdabc8fdadc9fdaec9fcafcafcb1cbfcb2ccfbb3cdfbb5cdfab6cefab7cff9"
-        "b9d0f9bad0f8bbd1f8bcd2f7bed2f6bfd3f6c0d4f5c1d4f4c3d5f4c4d5f3c5d6f2c6d6f1"
-        "c7d7f0c9d7f0cad8efcbd8eeccd9edcdd9eccedaebcfdaead1dae9d2dbe8d3dbe7d4dbe6"
-        "d5dbe5d6dce4d7dce3d8dce2d9dce1dadce0dbdcdedcdddddddcdcdedcdbdfdbd9e0dbd8"
-        "e1dad6e2dad5e3d9d3e4d9d2e5d8d1e6d7cfe7d7cee8d6cce9d5cbead5c9ead4c8ebd3c6"
-        "ecd3c5edd2c3edd1c2eed0c0efcfbfefcebdf0cdbbf1cdbaf1ccb8f2cbb7f2cab5f2c9b4"
-        "f3c8b2f3c7b1f4c6aff4c5adf5c4acf5c2aaf5c1a9f5c0a7f6bfa6f6bea4f6bda2f7bca1"
-        "f7ba9ff7b99ef7b89cf7b79bf7b599f7b497f7b396f7b194f7b093f7af91f7ad90f7ac8e"
-        "f7aa8cf7a98bf7a889f7a688f6a586f6a385f6a283f5a081f59f80f59d7ef59c7df49a7b"
-        "f4987af39778f39577f39475f29274f29072f18f71f18d6ff08b6ef08a6cef886bee8669"
-        "ee8468ed8366ec8165ec7f63eb7d62ea7b60e97a5fe9785de8765ce7745be67259e57058"
-        "e46e56e36c55e36b54e26952e16751e0654fdf634ede614ddd5f4bdc5d4ada5a49d95847"
-        "d85646d75445d65244d55042d44e41d24b40d1493fd0473dcf453ccd423bcc403acb3e38"
-        "ca3b37c83836c73635c53334c43032c32e31c12b30c0282fbe242ebd1f2dbb1b2cba162b"
-        "b8122ab70d28b50927b40426"
-    ),
-}
 
 
 # --------------------------------------------------------------------------- #
@@ -272,9 +223,8 @@ def lookup_table(cmap: str, clim: tuple[float, float], n_colors: int = 256) -> p
     -------
     pyvista.LookupTable
     """
-    hexstr = _EMBEDDED_CMAPS_HEX.get(cmap)
-    if hexstr is not None:
-        rgb = np.frombuffer(bytes.fromhex(hexstr), dtype=np.uint8).reshape(-1, 3)
+    rgb = colormap_rgb(cmap)
+    if rgb is not None:
         rgba = np.concatenate([rgb, np.full((len(rgb), 1), 255, np.uint8)], axis=1)
         lut = pv.LookupTable(values=rgba)
     else:
@@ -284,30 +234,273 @@ def lookup_table(cmap: str, clim: tuple[float, float], n_colors: int = 256) -> p
 
 
 # --------------------------------------------------------------------------- #
-# Plotter / camera helpers
+# Argument checks
 # --------------------------------------------------------------------------- #
+def _require(result: Any, name: str, attrs: tuple[str, ...], what: str) -> None:
+    """TypeError naming the argument unless ``result`` has one of ``attrs``."""
+    if result is None or not any(hasattr(result, a) for a in attrs):
+        raise TypeError(f"{name} must be {what}, got {type(result).__name__}")
+
+
+def _check_int(value: Any, name: str, lo: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be an int, got {type(value).__name__}")
+    if value < lo:
+        raise ValueError(f"{name} must be >= {lo}, got {value}")
+    return int(value)
+
+
+def _check_window(size: tuple[int, int], what: str) -> tuple[int, int]:
+    """``size`` as ints, or ValueError when the picture would exceed the bounds."""
+    w, h = size
+    if max(w, h) > MAX_WINDOW_SIDE or w * h > MAX_WINDOW_PIXELS:
+        raise ValueError(
+            f"picture of {w} x {h} pixels ({what}) is too large: at most {MAX_WINDOW_SIDE} pixels a side "
+            f"and {MAX_WINDOW_PIXELS:,} in all; use a smaller scale or window_size"
+        )
+    return int(w), int(h)
+
+
+def _window_arg(window_size: Any) -> tuple[int, int] | None:
+    if window_size is None:
+        return None
+    if isinstance(window_size, (str, bytes)) or not isinstance(window_size, Sequence) or len(window_size) != 2:
+        raise TypeError(f"window_size must be a pair of ints (width, height), got {window_size!r}")
+    return _check_int(window_size[0], "window_size[0]"), _check_int(window_size[1], "window_size[1]")
+
+
+# --------------------------------------------------------------------------- #
+# Titles
+# --------------------------------------------------------------------------- #
+def _text_property(font_px: int, color: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> Any:
+    import vtk
+
+    prop = vtk.vtkTextProperty()
+    prop.SetFontFamilyToArial()
+    prop.SetFontSize(int(font_px))
+    prop.SetColor(*color)
+    return prop
+
+
+def _text_width(text: str, font_px: int) -> int:
+    """Width in pixels of ``text`` in Arial of ``font_px`` pixels (VTK at 72 dpi)."""
+    import vtk
+
+    bbox = [0, 0, 0, 0]
+    vtk.vtkTextRenderer().GetBoundingBox(_text_property(font_px), text, bbox, 72)
+    return bbox[1] - bbox[0] + 1
+
+
+def title_lines(text: str, width_px: float, font_px: int = TITLE_FONT) -> list[str]:
+    """Split a title at its `` · `` separators into at most two lines that fit ``width_px``.
+
+    The font size never changes; a title too long even for two lines is
+    clipped by the window.
+    """
+    if not text:
+        return []
+    room = width_px - 6
+    if _text_width(text, font_px) <= room:
+        return [text]
+    parts = text.split(" · ")
+    best, best_w = [text], float("inf")
+    for k in range(1, len(parts)):  # the split whose longer line is shortest
+        lines = [" · ".join(parts[:k]), " · ".join(parts[k:])]
+        widest = max(_text_width(s, font_px) for s in lines)
+        if widest < best_w:
+            best, best_w = lines, widest
+    return best
+
+
+def add_label(plotter: pv.Plotter, text: str, x: float, y: float, font_px: int, *,
+              align: str = "left", valign: str = "bottom", color: tuple[float, float, float] = (1.0, 1.0, 1.0),
+              name: str | None = None) -> Any:
+    """A fixed-size text in the current viewport at pixel ``(x, y)`` (origin bottom-left).
+
+    Unlike pyvista's edge/corner positions (``vtkCornerAnnotation``, whose
+    font scales with the viewport), the font is exactly ``font_px`` pixels.
+    """
+    import vtk
+
+    actor = vtk.vtkTextActor()
+    actor.SetInput(text)
+    prop = actor.GetTextProperty()
+    prop.ShallowCopy(_text_property(font_px, color))
+    {"left": prop.SetJustificationToLeft, "center": prop.SetJustificationToCentered,
+     "right": prop.SetJustificationToRight}[align]()
+    {"bottom": prop.SetVerticalJustificationToBottom, "center": prop.SetVerticalJustificationToCentered,
+     "top": prop.SetVerticalJustificationToTop}[valign]()
+    actor.SetPosition(float(x), float(y))
+    plotter.add_actor(actor, name=name, reset_camera=False)
+    return actor
+
+
+def _add_title(plotter: pv.Plotter, title: str, width_px: float, height_px: float) -> None:
+    lines = title_lines(title, width_px)
+    if lines:
+        add_label(plotter, "\n".join(lines), width_px / 2, height_px - 4, TITLE_FONT, align="center", valign="top")
+
+
+def _resolve_title(title: str | bool | None, default: str) -> str:
+    if title is None or title is True:
+        return default
+    if title is False:
+        return ""
+    return str(title)
+
+
+def _coherence_title(result: Any) -> str:
+    same = np.asarray(result.same, dtype=bool)
+    pixels = int(same.size)
+    count = int(getattr(result, "count", int(same.sum())))
+    pct = 100.0 * count / pixels if pixels else 0.0
+    return f"{getattr(result, 'scene', '?')} · {getattr(result, 'order', '?')} · {count}/{pixels} ({pct:.1f}%)"
+
+
+def _label(result: Any) -> str:
+    parts = [str(getattr(result, "scene", "?")), str(getattr(result, "order", "?"))]
+    opt = getattr(result, "optimizations", None)
+    if opt:
+        parts.append(str(opt))
+    return " · ".join(parts)
+
+
+def _result_size(result: Any, array: np.ndarray) -> tuple[int, int]:
+    h, w = array.shape[:2]
+    rw, rh = getattr(result, "width", w), getattr(result, "height", h)
+    if (int(rw), int(rh)) != (w, h):
+        raise ValueError(f"result says {rw}x{rh} but its map is {w}x{h}")
+    return w, h
+
+
+# --------------------------------------------------------------------------- #
+# The one layout helper
+# --------------------------------------------------------------------------- #
+@dataclass
+class _Cell:
+    """One map of a figure: a mesh in map world coordinates and its title."""
+
+    mesh: Any
+    scalars: str
+    title: str = ""
+    rgb: bool = False
+    kwargs: dict = field(default_factory=dict)
+
+
+@dataclass
+class _Bar:
+    """A scalar bar column: lookup table, colour limits and title."""
+
+    lut: Any
+    clim: tuple[float, float]
+    title: str
+
+
 def _auto_scale(w: int, h: int, target: int = _AUTO_TARGET) -> int:
     return max(1, target // max(w, h))
 
 
-def _new_plotter(
-    window_size: tuple[int, int],
-    screenshot: PathLike | None,
-    **kwargs: Any,
-) -> pv.Plotter:
+def _new_plotter(window_size: tuple[int, int], screenshot: PathLike | None, **kwargs: Any) -> pv.Plotter:
     gl.probe_rendering()
     off_screen = screenshot is not None or bool(pv.OFF_SCREEN) or not gl.has_display()
-    p = pv.Plotter(
-        off_screen=off_screen,
-        window_size=[int(window_size[0]), int(window_size[1])],
-        border=False,
-        **kwargs,
-    )
+    p = pv.Plotter(off_screen=off_screen, window_size=[int(window_size[0]), int(window_size[1])], border=False, **kwargs)
     p.disable_anti_aliasing()
     p.set_background("black", all_renderers=True)
     return p
 
 
+def _figure(
+    cells: list[list[_Cell]],
+    w: int,
+    h: int,
+    *,
+    scale: int | None,
+    window_size: tuple[int, int] | None,
+    screenshot: PathLike | None,
+    bar: _Bar | None = None,
+    legend: bool = False,
+    default_scale: int | None = None,
+) -> pv.Plotter:
+    """Draw a grid of ``w x h`` maps, with an optional scalar-bar column and legend row.
+
+    Each cell is ``w * scale`` by ``h * scale + TITLE_PX`` pixels (no title
+    margin when no cell has a title); the bar column is :data:`BAR_PX` wide
+    and spans the rows; the legend row is :data:`LEGEND_PX` tall and spans
+    the columns.  With ``window_size`` the cells share what the bar and
+    legend leave, and each map is fitted (letterboxed) in its cell.
+    """
+    rows, cols = len(cells), len(cells[0])
+    top = TITLE_PX if any(c.title for row in cells for c in row) else 0
+    bar_w = BAR_PX if bar is not None else 0
+    legend_h = LEGEND_PX if legend else 0
+    if window_size is None:
+        s = (default_scale or _auto_scale(w, h)) if scale is None else _check_int(scale, "scale")
+        cell_w, cell_h = w * s, h * s + top
+        size = _check_window((cols * cell_w + bar_w, rows * cell_h + legend_h), f"{cols} x {rows} maps of {w} x {h} at scale {s}")
+    else:
+        size = _check_window(window_size, "window_size")
+        cell_w, cell_h = (size[0] - bar_w) / cols, (size[1] - legend_h) / rows
+        if cell_w < 1 or cell_h <= top:
+            raise ValueError(f"window_size {size} leaves no room for the maps")
+    shape = (rows + bool(legend), cols + bool(bar))
+    groups = []
+    if bar is not None and rows > 1:
+        groups.append((np.s_[:rows], cols))
+    if legend and shape[1] > 1:
+        groups.append((rows, np.s_[:]))
+    extra: dict[str, Any] = {}
+    if shape != (1, 1):
+        extra = dict(shape=shape, row_weights=[cell_h] * rows + ([legend_h] if legend else []),
+                     col_weights=[cell_w] * cols + ([bar_w] if bar else []))
+        if groups:
+            extra["groups"] = groups
+    p = _new_plotter(size, screenshot, **extra)
+    actor = None
+    for i, row in enumerate(cells):
+        for j, cell in enumerate(row):
+            p.subplot(i, j)
+            if cell.rgb:
+                p.add_mesh(cell.mesh, scalars=cell.scalars, rgb=True, lighting=False, show_scalar_bar=False)
+            else:
+                actor = p.add_mesh(cell.mesh, scalars=cell.scalars, lighting=False, show_scalar_bar=False,
+                                   cmap=bar.lut, clim=bar.clim, **cell.kwargs)
+            _add_title(p, cell.title, cell_w, cell_h)
+            fit_camera(p.renderer, w, h, (cell_w, cell_h), (top, 0, 0, 0))
+    if bar is not None and actor is not None:
+        p.subplot(0, cols)
+        p.add_scalar_bar(mapper=actor.mapper, **scalar_bar_args(bar_w, rows * cell_h, bar_w, top, bar.title))
+    if legend:
+        p.subplot(rows, 0)
+        _draw_legend(p, size[0], legend_h)
+    return _finish(p, screenshot)
+
+
+def _draw_legend(p: pv.Plotter, width: float, height: float) -> None:
+    """The coherence legend: a blue and a black (grey-outlined) square, one line each."""
+    for k, (text, rgb) in enumerate(zip(LEGEND_LINES, (COHERENT_RGB, (0, 0, 0)))):
+        cy = height - 10 - 16 * k  # line centres 16 px apart, from the top
+        x0, x1, y0, y1 = 8.0, 18.0, cy - 5.0, cy + 5.0
+        quad = pv.PolyData(np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]], float), faces=[4, 0, 1, 2, 3])
+        p.add_mesh(quad, color=np.array(rgb) / 255.0, lighting=False)
+        outline = pv.PolyData(np.array([[x0, y0, 0.1], [x1, y0, 0.1], [x1, y1, 0.1], [x0, y1, 0.1]], float),
+                              lines=[5, 0, 1, 2, 3, 0])
+        p.add_mesh(outline, color=np.array(_LEGEND_OUTLINE) / 255.0, lighting=False, line_width=1)
+        add_label(p, text, 24, cy, _LEGEND_FONT, valign="center")
+    fit_camera(p.renderer, width, height, (width, height))
+
+
+def _finish(plotter: pv.Plotter, screenshot: PathLike | None) -> pv.Plotter:
+    if screenshot is not None:
+        from wtrace.png import write_png
+
+        img = plotter.screenshot(None, return_img=True)
+        write_png(Path(screenshot), np.ascontiguousarray(img[..., :3]))
+    return plotter
+
+
+# --------------------------------------------------------------------------- #
+# Camera and scalar bar
+# --------------------------------------------------------------------------- #
 def fit_camera(
     renderer: Any,
     w: int,
@@ -333,40 +526,6 @@ def fit_camera(
     cam.is_set = True
 
 
-def _add_title(plotter: pv.Plotter, title: str | None, width_px: float) -> None:
-    if title:
-        # ~1.15 px per character per font-size unit for VTK's default Arial.
-        size = int(min(_TITLE_FONT, max(5, width_px / (1.15 * len(title)))))
-        plotter.add_text(title, position="upper_edge", font_size=size, color="white")
-
-
-def _finish(plotter: pv.Plotter, screenshot: PathLike | None) -> pv.Plotter:
-    if screenshot is not None:
-        path = Path(screenshot)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        plotter.screenshot(str(path))
-    return plotter
-
-
-def _map_layout(
-    w: int,
-    h: int,
-    *,
-    title: bool,
-    bar: bool,
-    scale: int | None,
-    window_size: tuple[int, int] | None,
-) -> tuple[tuple[int, int], tuple[int, int, int, int]]:
-    """Window size and (top, right, bottom, left) margins for one map."""
-    margins = (TITLE_PX if title else 0, BAR_PX if bar else 0, 0, 0)
-    if window_size is None:
-        s = _auto_scale(w, h) if scale is None else int(scale)
-        if s < 1:
-            raise ValueError(f"scale must be >= 1, got {scale}")
-        window_size = (w * s + margins[1] + margins[3], h * s + margins[0] + margins[2])
-    return (int(window_size[0]), int(window_size[1])), margins
-
-
 def scalar_bar_args(view_w: float, view_h: float, margin_right: float, margin_top: float, title: str) -> dict:
     """Vertical scalar bar inside the right margin of a viewport (scalar-bar
     positions are relative to the renderer's viewport)."""
@@ -385,49 +544,17 @@ def scalar_bar_args(view_w: float, view_h: float, margin_right: float, margin_to
     )
 
 
-def _result_size(result: Any, array: np.ndarray) -> tuple[int, int]:
-    h, w = array.shape[:2]
-    rw, rh = getattr(result, "width", w), getattr(result, "height", h)
-    if (int(rw), int(rh)) != (w, h):
-        raise ValueError(f"result says {rw}x{rh} but its map is {w}x{h}")
-    return w, h
-
-
-def _coherence_title(result: Any) -> str:
-    same = np.asarray(result.same, dtype=bool)
-    pixels = int(same.size)
-    count = int(getattr(result, "count", int(same.sum())))
-    pct = 100.0 * count / pixels if pixels else 0.0
-    return f"{getattr(result, 'scene', '?')} · {getattr(result, 'order', '?')} · {count}/{pixels} ({pct:.1f}%)"
-
-
-def _label(result: Any) -> str:
-    parts = [str(getattr(result, "scene", "?")), str(getattr(result, "order", "?"))]
-    opt = getattr(result, "optimizations", None)
-    if opt:
-        parts.append(str(opt))
-    return " · ".join(parts)
-
-
-def _resolve_title(title: str | bool | None, default: str) -> str:
-    if title is None or title is True:
-        return default
-    if title is False:
-        return ""
-    return str(title)
-
-
 # --------------------------------------------------------------------------- #
 # Public plots
 # --------------------------------------------------------------------------- #
-def _rgb_plot(rgb, w: int, h: int, text: str, scale, window_size, screenshot) -> pv.Plotter:
-    """A pixel-exact RGB picture with an optional title strip (coherence maps, renders)."""
-    size, margins = _map_layout(w, h, title=bool(text), bar=False, scale=scale, window_size=window_size)
-    p = _new_plotter(size, screenshot)
-    p.add_mesh(image_data(rgb, "rgb"), scalars="rgb", rgb=True, lighting=False, show_scalar_bar=False)
-    _add_title(p, text, size[0])
-    fit_camera(p.renderer, w, h, size, margins)
-    return _finish(p, screenshot)
+_COHERENCE = "a CoherenceResult (with a 'same' (H, W) bool map)"
+_STEPS = "a CoherenceResult or RenderResult (with step counters)"
+
+
+def _coherence_cell(result: Any, title: str) -> tuple[_Cell, int, int]:
+    rgb = coherence_rgb(result.same)
+    w, h = _result_size(result, rgb)
+    return _Cell(image_data(rgb, "rgb"), "rgb", title, rgb=True), w, h
 
 
 def coherence_plot(
@@ -435,6 +562,7 @@ def coherence_plot(
     *,
     screenshot: PathLike | None = None,
     title: str | bool | None = None,
+    legend: bool = True,
     scale: int | None = None,
     window_size: tuple[int, int] | None = None,
 ) -> pv.Plotter:
@@ -450,6 +578,9 @@ def coherence_plot(
     title : str or bool, optional
         Default ``"scene · order · count/pixels (pct%)"``; ``False`` or
         ``""`` for none (and no title margin).
+    legend : bool
+        A :data:`LEGEND_PX` row below the map: blue, same triangle as the
+        previous pixel in the order; black, different (a miss is triangle -1).
     scale : int, optional
         Screen pixels per map pixel (integer, so the map stays pixel-exact).
         Default 1 for maps >= 256 pixels, else ``256 // max(W, H)``.
@@ -459,13 +590,64 @@ def coherence_plot(
     Returns
     -------
     pyvista.Plotter
-        Window ``(W*scale, H*scale + 28)`` by default; the map occupies the
-        bottom ``H*scale`` rows, the title the top 28.
+        Window ``(W*scale, TITLE_PX + H*scale + LEGEND_PX)`` by default.
+
+    Raises
+    ------
+    TypeError
+        ``result`` has no ``same`` map, or ``scale``/``window_size`` are not ints.
+    ValueError
+        The picture would exceed :data:`MAX_WINDOW_SIDE` / :data:`MAX_WINDOW_PIXELS`.
     """
-    rgb = coherence_rgb(result.same)
-    w, h = _result_size(result, rgb)
-    text = _resolve_title(title, _coherence_title(result))
-    return _rgb_plot(rgb, w, h, text, scale, window_size, screenshot)
+    _require(result, "result", ("same",), _COHERENCE)
+    cell, w, h = _coherence_cell(result, _resolve_title(title, _coherence_title(result)))
+    return _figure([[cell]], w, h, scale=scale, window_size=_window_arg(window_size), screenshot=screenshot,
+                   legend=bool(legend))
+
+
+def coherence_grid(
+    results: Sequence[Sequence[Any]],
+    *,
+    titles: Sequence[Sequence[str]] | None = None,
+    legend: bool = True,
+    screenshot: PathLike | None = None,
+    scale: int | None = None,
+    window_size: tuple[int, int] | None = None,
+) -> pv.Plotter:
+    """Coherence maps in rows and columns (Table 1's figure: one row per scene, scanline and Hilbert).
+
+    Parameters
+    ----------
+    results : sequence of sequences of CoherenceResult
+        ``results[i][j]`` is drawn in row ``i``, column ``j``; all maps of one size.
+    titles : sequence of sequences of str, optional
+        Same shape as ``results``; default each map's ``scene · order · count/pixels (pct%)``.
+    legend, screenshot, scale, window_size
+        As in :func:`coherence_plot`; one legend row for the whole grid.
+
+    Returns
+    -------
+    pyvista.Plotter
+    """
+    grid = [list(row) for row in results]
+    if not grid or not grid[0] or len({len(r) for r in grid}) != 1:
+        raise ValueError("results must be a non-empty rectangle of results (rows of equal length)")
+    if titles is not None and [len(r) for r in titles] != [len(r) for r in grid]:
+        raise ValueError("titles must have the shape of results")
+    cells, sizes = [], set()
+    for i, row in enumerate(grid):
+        cells.append([])
+        for j, r in enumerate(row):
+            _require(r, f"results[{i}][{j}]", ("same",), _COHERENCE)
+            text = titles[i][j] if titles is not None else _coherence_title(r)
+            cell, w, h = _coherence_cell(r, text)
+            cells[-1].append(cell)
+            sizes.add((w, h))
+    if len(sizes) != 1:
+        raise ValueError(f"results have different map sizes: {sorted(sizes)}")
+    w, h = sizes.pop()
+    return _figure(cells, w, h, scale=scale, window_size=_window_arg(window_size), screenshot=screenshot,
+                   legend=bool(legend))
 
 
 def steps_heatmap(
@@ -492,19 +674,22 @@ def steps_heatmap(
         symmetric colour limits ``(-m, m)``, ``m = max |difference|``.
     clim : (float, float), optional
         Colour limits; default ``(0, max)`` (or symmetric for ``minus``).
+        Pass the same limits to several heatmaps to compare them.
     cmap : str, optional
         Default ``"viridis"``, or ``"RdBu_r"`` with ``minus``.
     screenshot, title, scale, window_size
-        As in :func:`coherence_plot`; the window gets an extra 110-pixel
-        right margin for the scalar bar.
+        As in :func:`coherence_plot`; the window gets a :data:`BAR_PX` column
+        on the right for the scalar bar.
 
     Returns
     -------
     pyvista.Plotter
     """
+    _require(result, "result", ("steps", "primary_steps"), _STEPS)
     values = steps_array(result, kind)
     default_title = f"{_label(result)} · {kind} steps"
     if minus is not None:
+        _require(minus, "minus", ("steps", "primary_steps"), _STEPS)
         other = steps_array(minus, kind)
         if other.shape != values.shape:
             raise ValueError(f"minus has shape {other.shape}, result has {values.shape}")
@@ -517,20 +702,9 @@ def steps_heatmap(
         clim = clim or (0.0, max(float(values.max()) if values.size else 0.0, 1.0))
         cmap = cmap or "viridis"
     w, h = _result_size(result, values)
-    text = _resolve_title(title, default_title)
-    size, margins = _map_layout(w, h, title=bool(text), bar=True, scale=scale, window_size=window_size)
-    p = _new_plotter(size, screenshot)
-    p.add_mesh(
-        image_data(values.astype(np.float64), "steps"),
-        scalars="steps",
-        cmap=lookup_table(cmap, clim),
-        clim=clim,
-        lighting=False,
-        scalar_bar_args=scalar_bar_args(size[0], size[1], margins[1], margins[0], "steps"),
-    )
-    _add_title(p, text, size[0])
-    fit_camera(p.renderer, w, h, size, margins)
-    return _finish(p, screenshot)
+    cell = _Cell(image_data(values.astype(np.float64), "steps"), "steps", _resolve_title(title, default_title))
+    return _figure([[cell]], w, h, scale=scale, window_size=_window_arg(window_size), screenshot=screenshot,
+                   bar=_Bar(lookup_table(cmap, clim), clim, "steps"))
 
 
 def image_plot(
@@ -550,7 +724,7 @@ def image_plot(
         Needs ``image`` (H, W, 3) float32 linear.
     screenshot, title, scale, window_size
         As in :func:`coherence_plot` (default title ``scene · order ·
-        optimizations``).
+        optimizations``; no legend).
     gamma : float
         Display gamma.
 
@@ -558,10 +732,11 @@ def image_plot(
     -------
     pyvista.Plotter
     """
+    _require(result, "result", ("image",), "a RenderResult (with an 'image' (H, W, 3) array)")
     rgb = to_rgb_uint8(result.image, gamma=gamma)
     w, h = _result_size(result, rgb)
-    text = _resolve_title(title, _label(result))
-    return _rgb_plot(rgb, w, h, text, scale, window_size, screenshot)
+    cell = _Cell(image_data(rgb, "rgb"), "rgb", _resolve_title(title, _label(result)), rgb=True)
+    return _figure([[cell]], w, h, scale=scale, window_size=_window_arg(window_size), screenshot=screenshot)
 
 
 def order_plot(
@@ -609,24 +784,13 @@ def order_plot(
     else:
         poly = pv.PolyData(pts)  # a single vertex
     poly.point_data["position"] = np.arange(n, dtype=np.float64)
-    s = max(1, 512 // max(width, height)) if scale is None else int(scale)
-    text = _resolve_title(title, f"{kind} order · {width}×{height}")
-    size, margins = _map_layout(width, height, title=bool(text), bar=True, scale=s, window_size=window_size)
+    default_scale = max(1, 512 // max(width, height))
+    s = default_scale if scale is None else _check_int(scale, "scale")
     clim = (0.0, float(max(n - 1, 1)))
-    p = _new_plotter(size, screenshot)
-    p.add_mesh(
-        poly,
-        scalars="position",
-        cmap=lookup_table(cmap, clim),
-        clim=clim,
-        lighting=False,
-        line_width=line_width if line_width is not None else max(1.0, s / 4),
-        point_size=max(1.0, s / 2),
-        scalar_bar_args=scalar_bar_args(size[0], size[1], margins[1], margins[0], "step"),
-    )
-    _add_title(p, text, size[0])
-    fit_camera(p.renderer, width, height, size, margins)
-    return _finish(p, screenshot)
+    cell = _Cell(poly, "position", _resolve_title(title, f"{kind} order · {width}×{height}"),
+                 kwargs=dict(line_width=line_width if line_width is not None else max(1.0, s / 4), point_size=max(1.0, s / 2)))
+    return _figure([[cell]], width, height, scale=s, window_size=_window_arg(window_size), screenshot=screenshot,
+                   bar=_Bar(lookup_table(cmap, clim), clim, "step"))
 
 
 def comparison_grid(
@@ -635,6 +799,7 @@ def comparison_grid(
     kind: str = "coherence",
     titles: Sequence[str] | None = None,
     cmap: str = "viridis",
+    clim: tuple[float, float] | None = None,
     screenshot: PathLike | None = None,
     scale: int | None = None,
     window_size: tuple[int, int] | None = None,
@@ -646,22 +811,26 @@ def comparison_grid(
     results : sequence of results
         All of the same map size.
     kind : {"coherence", "primary", "shadow", "secondary", "total"}
-        ``coherence`` draws coherence maps; the others step heatmaps with
-        shared colour limits ``(0, max over all results)`` and one scalar bar
-        (titled "steps") in an extra column on the right.
+        ``coherence`` draws coherence maps (with the legend row); the others
+        step heatmaps with shared colour limits and one scalar bar (titled
+        "steps") in an extra column on the right.
     titles : sequence of str, optional
         One per result; default derived from each result.
     cmap : str
         Heatmap colormap.
+    clim : (float, float), optional
+        Heatmap colour limits; default ``(0, max over all results)``.
     screenshot, scale, window_size
         As in :func:`coherence_plot`; ``window_size`` is the whole window.
 
     Returns
     -------
     pyvista.Plotter
-        ``shape=(1, n)`` for coherence, ``(1, n + 1)`` (last column: scalar
-        bar) for heatmaps.
+        ``shape=(1, n)`` plus a legend row for coherence, ``(1, n + 1)``
+        (last column: scalar bar) for heatmaps.
     """
+    if results is None or isinstance(results, (str, bytes)) or not isinstance(results, Sequence):
+        raise TypeError(f"results must be a sequence of results, got {type(results).__name__}")
     results = list(results)
     if not results:
         raise ValueError("results is empty")
@@ -670,48 +839,20 @@ def comparison_grid(
     if titles is not None and len(titles) != len(results):
         raise ValueError(f"{len(titles)} titles for {len(results)} results")
     if kind == "coherence":
-        maps = [coherence_rgb(r.same) for r in results]
-        default_titles = [_coherence_title(r) for r in results]
-    else:
-        maps = [steps_array(r, kind) for r in results]
-        default_titles = [f"{_label(r)} · {kind}" for r in results]
+        return coherence_grid([results], titles=[list(titles)] if titles is not None else None,
+                              screenshot=screenshot, scale=scale, window_size=window_size)
+    for i, r in enumerate(results):
+        _require(r, f"results[{i}]", ("steps", "primary_steps"), _STEPS)
+    maps = [steps_array(r, kind) for r in results]
     shapes = {m.shape[:2] for m in maps}
     if len(shapes) != 1:
         raise ValueError(f"results have different map sizes: {sorted(shapes)}")
     h, w = maps[0].shape[:2]
-    n = len(results)
-    bar = kind != "coherence"
-    if window_size is None:
-        s = _auto_scale(w, h) if scale is None else int(scale)
-        cell_w, cell_h = w * s, h * s + TITLE_PX
-        total_w = n * cell_w + (BAR_PX if bar else 0)
-        window_size = (total_w, cell_h)
-    else:
-        total_w = int(window_size[0])
-        cell_w = (total_w - (BAR_PX if bar else 0)) / n
-        cell_h = int(window_size[1])
-    weights = [cell_w] * n + ([BAR_PX] if bar else [])
-    shape = (1, len(weights))
-    p = _new_plotter(window_size, screenshot, shape=shape, col_weights=weights)
-    clim = (0.0, max(max(float(m.max()) for m in maps), 1.0)) if bar else None
-    lut = lookup_table(cmap, clim) if bar else None
-    actor = None
-    for i, (m, r) in enumerate(zip(maps, results)):
-        p.subplot(0, i)
-        if bar:
-            actor = p.add_mesh(
-                image_data(m.astype(np.float64), "steps"),
-                scalars="steps",
-                cmap=lut,
-                clim=clim,
-                lighting=False,
-                show_scalar_bar=False,
-            )
-        else:
-            p.add_mesh(image_data(m, "rgb"), scalars="rgb", rgb=True, lighting=False, show_scalar_bar=False)
-        _add_title(p, titles[i] if titles is not None else default_titles[i], cell_w)
-        fit_camera(p.renderer, w, h, (cell_w, cell_h), (TITLE_PX, 0, 0, 0))
-    if bar and actor is not None:
-        p.subplot(0, n)
-        p.add_scalar_bar(mapper=actor.mapper, **scalar_bar_args(BAR_PX, cell_h, BAR_PX, TITLE_PX, "steps"))
-    return _finish(p, screenshot)
+    clim = clim or (0.0, max(max(float(m.max()) for m in maps), 1.0))
+    cells = [[
+        _Cell(image_data(m.astype(np.float64), "steps"), "steps",
+              titles[i] if titles is not None else f"{_label(r)} · {kind}")
+        for i, (m, r) in enumerate(zip(maps, results))
+    ]]  # fmt: skip
+    return _figure(cells, w, h, scale=scale, window_size=_window_arg(window_size), screenshot=screenshot,
+                   bar=_Bar(lookup_table(cmap, clim), clim, "steps"))
