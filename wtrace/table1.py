@@ -9,7 +9,9 @@ print its figures as printed and the gains recomputed from its own counts.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,6 +19,7 @@ import numpy as np
 
 from .camera import Camera
 from .coherence import CoherenceResult, coherence_map
+from .scene import Scene
 
 #: scene -> (scanline count, Hilbert count, printed coherence %, printed Hilbert gain %).
 THESIS: dict[str, tuple[int, int, float, float]] = {
@@ -48,6 +51,8 @@ class Row:
     maps: dict[str, CoherenceResult] = field(default_factory=dict, repr=False)
     poses: list[tuple[float, float]] = field(default_factory=list)  # (coherence %, gain %) per pose
     rejected_poses: int = 0  # candidates dropped by degenerate_view
+    spheres: bool = False  # traced with the descriptor's appended spheres
+    camera: Camera | None = field(default=None, repr=False)  # the default camera of the maps
 
     @property
     def coherence(self) -> float:
@@ -62,6 +67,7 @@ class Row:
         t = THESIS.get(self.scene)
         d: dict[str, object] = {
             "scene": self.scene,
+            "spheres": int(self.spheres),
             "triangles": self.triangles,
             "pixels": self.pixels,
             "scanline": self.scanline,
@@ -131,6 +137,29 @@ def _rotate(v: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
     return v * np.cos(angle) + np.cross(axis, v) * np.sin(angle) + axis * np.dot(axis, v) * (1 - np.cos(angle))
 
 
+def bare_mesh(scene: Scene) -> Scene:
+    """``scene`` without the objects appended after its mesh (the descriptor's ``[[spheres]]``).
+
+    :func:`wtrace.load_scene` appends sphere triangles after the mesh file's
+    ``mesh_triangles`` faces, so the bare mesh is the first ``mesh_triangles``
+    rows of ``faces`` and ``material_ids`` (triangle ids are unchanged; the
+    sphere vertices stay in ``vertices``, unreferenced).  The thesis traced
+    the bare models.
+    """
+    n = int(scene.mesh_triangles)
+    if n == scene.triangle_count:
+        return scene
+    return dataclasses.replace(scene, faces=scene.faces[:n], material_ids=scene.material_ids[:n])
+
+
+def _check_count(value, name: str, lo: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be an int, got {type(value).__name__}")
+    if value < lo:
+        raise ValueError(f"{name} must be >= {lo}, got {value}")
+    return int(value)
+
+
 def table1(
     scenes: list[str] | None = None,
     size: int = 256,
@@ -138,46 +167,103 @@ def table1(
     seed: int = 0,
     threads: int | None = 1,
     progress: bool = True,
+    *,
+    spheres: bool = False,
 ) -> list[Row]:
     """Scanline and Hilbert coherence per scene (and over ``poses`` jittered cameras).
 
-    Candidate poses where one triangle fills half the image (the eye ended up
-    against a wall) are redrawn, at most five candidates per requested pose.
+    Parameters
+    ----------
+    scenes : list of str, optional
+        Scene names or paths; default the thesis's five.
+    size : int
+        Image width = height.
+    poses : int
+        Jittered camera poses per scene (>= 0).  Candidate poses where one
+        triangle fills half the image (the eye ended up against a wall) are
+        redrawn, at most five candidates per requested pose.
+    seed : int
+        Seed of the pose jitter.
+    threads : int or None
+        Views (scene x order x pose candidate) traced concurrently (None: all
+        cores).  Each view is one strand, so the counts do not depend on it.
+    progress : bool
+        Show a progress bar.
+    spheres : bool
+        Keep the mirror and glass spheres the descriptors append for
+        secondary rays (default False: the bare meshes, as the thesis).
+
+    Returns
+    -------
+    list of Row
+
+    Raises
+    ------
+    ValueError, TypeError
+        On a negative ``poses`` or a bad ``size`` / ``threads``.
     """
     from tqdm.auto import tqdm
 
+    from .device import bvh_arrays, scene_bvh
+    from .parallel import resolve_threads
     from .scene import load_scene
 
+    poses = _check_count(poses, "poses", 0)
+    size = _check_count(size, "size", 1)
+    workers = resolve_threads(threads)
     scenes = list(scenes or THESIS)
     total = len(scenes) * (1 + poses)
     rows = []
-    with tqdm(total=total, desc="table1", unit="view", disable=not progress) as bar:
+    with ThreadPoolExecutor(max_workers=workers) as pool, tqdm(total=total, desc="table1", unit="view", disable=not progress) as bar:
         for name in scenes:
-            bar.set_postfix_str(name)
+            bar.set_postfix_str(str(name))
             scene = load_scene(name)
-            maps = {o: coherence_map(scene, size, size, o, threads=threads) for o in ("scanline", "hilbert")}
+            if not spheres:
+                scene = bare_mesh(scene)
+            bvh_arrays(scene_bvh(scene))  # build and upload once, before the threads share it
+
+            def trace(order: str, camera=None, scene=scene) -> CoherenceResult:
+                return coherence_map(scene, size, size, order, camera=camera, threads=1)
+
+            scan, hil = pool.map(trace, ("scanline", "hilbert"))
+            maps = {"scanline": scan, "hilbert": hil}
             bar.update(1)
             row = Row(
                 scene=scene.name,
                 triangles=scene.triangle_count,
                 pixels=size * size,
-                scanline=maps["scanline"].count,
-                hilbert=maps["hilbert"].count,
-                scanline_hits=maps["scanline"].hit_count,
-                hilbert_hits=maps["hilbert"].hit_count,
+                scanline=scan.count,
+                hilbert=hil.count,
+                scanline_hits=scan.hit_count,
+                hilbert_hits=hil.hit_count,
                 maps=maps,
+                spheres=bool(spheres),
+                camera=scene.camera,
             )
+
+            def pose(cam: Camera, trace=trace) -> tuple[int, int | None]:
+                """(scanline count, Hilbert count or None when the view is degenerate)."""
+                s = trace("scanline", cam)
+                if degenerate_view(s.triangle):
+                    return s.count, None
+                return s.count, trace("hilbert", cam).count
+
             # Up to 5 candidates per pose: a jitter can put the eye inside a wall.
-            for cam in jittered_poses(scene.camera, 5 * poses, seed=seed):
-                if len(row.poses) == poses:
-                    break
-                scan = coherence_map(scene, size, size, "scanline", camera=cam, threads=threads)
-                if degenerate_view(scan.triangle):
-                    row.rejected_poses += 1
-                    continue
-                h = coherence_map(scene, size, size, "hilbert", camera=cam, threads=threads).count
-                row.poses.append((100.0 * h / (size * size), gain(scan.count, h)))
-                bar.update(1)
+            # Candidates are traced ``workers`` at a time and used in order, so
+            # the accepted poses are the same whatever the thread count.
+            candidates = jittered_poses(scene.camera, 5 * poses, seed=seed)
+            k = 0
+            while len(row.poses) < poses and k < len(candidates):
+                batch = candidates[k : k + max(1, min(workers, poses - len(row.poses)))]
+                k += len(batch)
+                for scan_count, h in pool.map(pose, batch):
+                    if len(row.poses) == poses:
+                        break
+                    if h is None:
+                        row.rejected_poses += 1
+                        continue
+                    row.poses.append((100.0 * h / (size * size), gain(scan_count, h)))
+                    bar.update(1)
             rows.append(row)
     return rows
 
@@ -211,29 +297,89 @@ def markdown(rows: list[Row]) -> str:
                     f"{d['pose_coherence_max']:.1f}% | {d['pose_gain_min']:+.1f} / {d['pose_gain_median']:+.1f} / "
                     f"{d['pose_gain_max']:+.1f}% | {d['pose_gain_positive']} |"
                 )
+    with_spheres = sorted({r.scene for r in rows if r.spheres})
+    traced = ("with the mirror and glass spheres added for secondary rays (" + ", ".join(with_spheres) + ")"
+              if with_spheres else "on the bare meshes (as the thesis; --with-spheres adds the mirror and glass spheres)")
     lines += [
         "",
+        f"Traced {traced}. "
         "coherence = Hilbert count / pixels (as the thesis's row). The thesis prints its gain as "
         "(Hilbert - scanline) / scanline / 10; the recomputed column is the real relative gain.",
     ]
     return "\n".join(lines)
 
 
-def write(rows: list[Row], out: Path) -> list[Path]:
-    """Write table1.md, table1.csv and the coherence maps (PNG when rendering works, always .npz)."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    written = [out / "table1.md", out / "table1.csv"]
-    written[0].write_text(markdown(rows) + "\n")
+def write(rows: list[Row], out: Path, *, figures: bool = True) -> list[Path]:
+    """Write Table 1's files into ``out`` (each atomically).
+
+    ``table1.md``, ``table1.csv`` (columns in docs/formats.md), per map
+    ``<scene>_<order>.npz`` and ``.png``, and with ``figures`` the thesis-style
+    figures: ``<scene>_table1.png`` (scanline and Hilbert side by side, with
+    counts) per scene and ``table1_grid.png`` (all scenes).  PNGs are skipped
+    with a warning where off-screen rendering is unavailable.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    import io
+    import warnings
+
+    from .gl import RenderingUnavailable
+    from .io import check_out_dir, write_coherence, write_text
+
+    out = check_out_dir(out)
+    written = [write_text(out / "table1.md", markdown(rows) + "\n")]
     dicts = [r.as_dict() for r in rows]
     keys = list(dict.fromkeys(k for d in dicts for k in d))
-    with open(written[1], "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        w.writerows(dicts)
-    from .coherence import save_maps
-
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=keys, lineterminator="\n")
+    w.writeheader()
+    w.writerows(dicts)
+    written.append(write_text(out / "table1.csv", buf.getvalue()))
+    png = True
     for r in rows:
         for res in r.maps.values():
-            written += save_maps(res, out)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                written += write_coherence(res, out, camera=r.camera, png=png)
+            if caught:  # no off-screen rendering: stop trying PNGs
+                png = False
+                warnings.warn(str(caught[0].message), stacklevel=2)
+    if figures and png:
+        try:
+            written += write_figures(rows, out)
+        except RenderingUnavailable as e:  # pragma: no cover - probed above
+            warnings.warn(f"Table 1 figures skipped: {e}", stacklevel=2)
+    return written
+
+
+def figure_titles(row: Row) -> list[str]:
+    """Titles of one scene's pair of maps: ``scene · order · count/pixels (pct%)``."""
+    return [f"{row.scene} · {o} · {row.maps[o].count}/{row.pixels} ({100.0 * row.maps[o].count / row.pixels:.1f}%)"
+            for o in ("scanline", "hilbert")]
+
+
+def write_figures(rows: list[Row], out: Path) -> list[Path]:
+    """The thesis-style figures: ``<scene>_table1.png`` per scene and ``table1_grid.png``.
+
+    Each row shows the scene's scanline and Hilbert coherence maps side by
+    side, titled with their counts, above the colour legend.
+    """
+    from .io import safe_stem
+    from .viz import coherence_grid
+
+    out = Path(out)
+    written = []
+    pairs = [r for r in rows if {"scanline", "hilbert"} <= set(r.maps)]
+    for r in pairs:
+        path = out / f"{safe_stem(r.scene)}_table1.png"
+        coherence_grid([[r.maps["scanline"], r.maps["hilbert"]]], titles=[figure_titles(r)], screenshot=path).close()
+        written.append(path)
+    if pairs:
+        path = out / "table1_grid.png"
+        coherence_grid([[r.maps["scanline"], r.maps["hilbert"]] for r in pairs],
+                       titles=[figure_titles(r) for r in pairs], screenshot=path).close()
+        written.append(path)
     return written
