@@ -18,7 +18,9 @@ _spec = importlib.util.spec_from_file_location("wtrace_make_reference", IMAGES /
 ref = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(ref)
 
-VIRIDIS = np.frombuffer(bytes.fromhex(viz._EMBEDDED_CMAPS_HEX["viridis"]), np.uint8).reshape(-1, 3)
+from wtrace.colormaps import colormap_rgb  # noqa: E402
+
+VIRIDIS = colormap_rgb("viridis")
 BLUE = np.array(viz.COHERENT_RGB, np.uint8)
 BLACK = np.zeros(3, np.uint8)
 
@@ -158,7 +160,7 @@ def _render(fn, path: Path, *args, **kwargs) -> np.ndarray:
 
 def test_coherence_pixel_exact(rendering, tmp_path: Path) -> None:
     coh = ref.synthetic_coherence()
-    png = _render(viz.coherence_plot, tmp_path / "c.png", coh, scale=1, title=False)
+    png = _render(viz.coherence_plot, tmp_path / "c.png", coh, scale=1, title=False, legend=False)
     assert png.shape == (ref.H, ref.W, 3)
     np.testing.assert_array_equal(png, viz.coherence_rgb(coh.same))
     w, h = ref.W, ref.H
@@ -173,10 +175,101 @@ def test_coherence_scaled_with_title(rendering, tmp_path: Path) -> None:
     coh = ref.synthetic_coherence()
     s = 3
     png = _render(viz.coherence_plot, tmp_path / "c.png", coh, scale=s)
-    assert png.shape == (ref.H * s + viz.TITLE_PX, ref.W * s, 3)
+    t, m = viz.TITLE_PX, ref.H * s
+    assert png.shape == (t + m + viz.LEGEND_PX, ref.W * s, 3)
     expected = np.kron(viz.coherence_rgb(coh.same), np.ones((s, s, 1), np.uint8))
-    np.testing.assert_array_equal(png[viz.TITLE_PX :], expected)
-    assert png[: viz.TITLE_PX].max() > 100  # some title text was drawn
+    np.testing.assert_array_equal(png[t : t + m], expected)
+    assert png[:t].max() > 100  # some title text was drawn
+
+
+def test_coherence_legend(rendering, tmp_path: Path) -> None:
+    """The legend row: a blue square, a grey-outlined black square, and white text beside each."""
+    coh = ref.synthetic_coherence()
+    s = 8
+    png = _render(viz.coherence_plot, tmp_path / "c.png", coh, scale=s, title=False)
+    legend = png[ref.H * s :]
+    assert legend.shape[0] == viz.LEGEND_PX
+    top_sq = legend[6:14, 9:17]  # inside the first square (centre 10 px below the row's top)
+    assert (top_sq == BLUE).all()
+    lo = 26  # the second line's centre, 16 px below the first (10 px from the top)
+    assert (legend[lo - 3 : lo + 3, 10:16] == BLACK).all()  # black inside ...
+    assert (legend[lo - 4 : lo + 4, 7] >= 100).all()  # ... a grey outline on its left edge
+    for rows in (legend[4:16], legend[lo - 6 : lo + 6]):
+        text = rows[:, 24:]
+        assert (text.min(axis=2) > 100).sum() > 30  # grey-to-white (anti-aliased) text on each line
+    assert viz.LEGEND_LINES == ("same triangle as previous pixel", "different (a miss is triangle -1)")
+
+
+def test_title_font_is_fixed(rendering, tmp_path: Path) -> None:
+    """A short and a long title are drawn at one glyph height; a long one wraps to two lines."""
+    coh = ref.synthetic_coherence()
+
+    def text_rows(title: str) -> np.ndarray:
+        png = _render(viz.coherence_plot, tmp_path / "t.png", coh, scale=8, title=title, legend=False)
+        band = png[: viz.TITLE_PX].max(axis=2) > 128
+        return np.flatnonzero(band.any(axis=1))
+
+    short, long_ = text_rows("Eg"), text_rows("Eg · " + "x" * 20)
+    assert short.min() == long_.min() and short.max() == long_.max()  # same cap height and descender
+    assert viz.title_lines("Eg · " + "x" * 20, 256) == ["Eg · " + "x" * 20]
+    wrapped = viz.title_lines("sibenik · hilbert · 41251/65536 (62.9%)", 160)
+    assert wrapped == ["sibenik · hilbert", "41251/65536 (62.9%)"]
+    two = text_rows("sibenik · hilbert · 41251/65536 (62.9%) · more words")  # 256 px: two lines
+    assert two.max() - two.min() > 1.6 * (short.max() - short.min())
+
+
+def test_size_bounds_raise_before_vtk() -> None:
+    """Pictures VTK cannot allocate are refused with a ValueError, not a SIGABRT."""
+    coh = ref.synthetic_coherence()
+    with pytest.raises(ValueError, match="too large"):
+        viz.steps_heatmap(coh, scale=10**5)
+    with pytest.raises(ValueError, match="too large"):
+        viz.coherence_plot(coh, window_size=(200000, 200000))
+    with pytest.raises(ValueError, match="too large"):
+        viz.comparison_grid([coh] * 3, kind="primary", scale=400)
+    with pytest.raises(ValueError, match="too large"):
+        viz.order_plot("hilbert", 4, 4, scale=5000)
+    with pytest.raises(ValueError, match="scale must be >= 1"):
+        viz.coherence_plot(coh, scale=0)
+
+
+@pytest.mark.parametrize(
+    "call, name",
+    [
+        (lambda: viz.coherence_plot(None), "result"),
+        (lambda: viz.steps_heatmap(None), "result"),
+        (lambda: viz.image_plot(object()), "result"),
+        (lambda: viz.steps_heatmap(ref.synthetic_coherence(), minus=3), "minus"),
+        (lambda: viz.comparison_grid(None), "results"),
+        (lambda: viz.comparison_grid([ref.synthetic_coherence(), None]), "results\\[0\\]\\[1\\]"),
+        (lambda: viz.coherence_plot(ref.synthetic_coherence(), scale="2"), "scale"),
+        (lambda: viz.coherence_plot(ref.synthetic_coherence(), scale=True), "scale"),
+        (lambda: viz.coherence_plot(ref.synthetic_coherence(), window_size=300), "window_size"),
+        (lambda: viz.coherence_plot(ref.synthetic_coherence(), window_size=(300, 2.5)), "window_size"),
+    ],
+)
+def test_wrong_types_name_the_argument(call, name: str) -> None:
+    with pytest.raises(TypeError, match=name):
+        call()
+
+
+def test_coherence_grid_rows(rendering, tmp_path: Path) -> None:
+    """Table 1's figure layout: rows x columns of pixel-exact maps above one legend row."""
+    a, b = ref.synthetic_coherence(), ref.synthetic_coherence("morton")
+    b.same = np.ascontiguousarray(a.same[::-1])
+    titles = [["a", "b"], ["c", "d"]]
+    p = viz.coherence_grid([[a, b], [b, a]], titles=titles, scale=2, screenshot=tmp_path / "g.png")
+    p.close()
+    png = viz.read_png(tmp_path / "g.png")[..., :3]
+    t, mh, mw = viz.TITLE_PX, 2 * ref.H, 2 * ref.W
+    assert png.shape == (2 * (t + mh) + viz.LEGEND_PX, 2 * mw, 3)
+    ea = np.kron(viz.coherence_rgb(a.same), np.ones((2, 2, 1), np.uint8))
+    eb = np.kron(viz.coherence_rgb(b.same), np.ones((2, 2, 1), np.uint8))
+    for (i, j), e in {(0, 0): ea, (0, 1): eb, (1, 0): eb, (1, 1): ea}.items():
+        y0 = i * (t + mh) + t
+        np.testing.assert_array_equal(png[y0 : y0 + mh, j * mw : (j + 1) * mw], e, err_msg=f"cell {i},{j}")
+    with pytest.raises(ValueError, match="rectangle"):
+        viz.coherence_grid([[a, b], [a]])
 
 
 def test_coherence_default_title_text() -> None:
@@ -231,12 +324,13 @@ def test_comparison_grid_shared_clim(rendering, tmp_path: Path) -> None:
 def test_comparison_grid_coherence(rendering, tmp_path: Path) -> None:
     results = [ref.synthetic_coherence(o) for o in ("scanline", "hilbert", "morton")]
     plotter = viz.comparison_grid(results, titles=["a", "b", "c"], scale=1, screenshot=tmp_path / "g.png")
-    assert plotter.shape == (1, 3)
+    assert plotter.shape == (2, 3)  # the maps and the legend row
     plotter.close()
     png = viz.read_png(tmp_path / "g.png")[..., :3]
+    assert png.shape == (viz.TITLE_PX + ref.H + viz.LEGEND_PX, 3 * ref.W, 3)
     expected = viz.coherence_rgb(results[0].same)
     for i in range(3):
-        np.testing.assert_array_equal(png[viz.TITLE_PX :, i * ref.W : (i + 1) * ref.W], expected)
+        np.testing.assert_array_equal(png[viz.TITLE_PX : viz.TITLE_PX + ref.H, i * ref.W : (i + 1) * ref.W], expected)
 
 
 def test_order_plot_path_colours(rendering, tmp_path: Path) -> None:
