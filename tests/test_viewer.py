@@ -1,5 +1,6 @@
-"""Tests for wtrace.viewer: picking logic without a window, re-tracing, and the
-headless / off-screen ``run`` paths (small images; ~15 s)."""
+"""Tests for wtrace.viewer: ViewerState without a window (picking, one render per
+change, coherence derived from the render), the window's keys and clicks, and
+the headless / off-screen ``run`` paths (small images; ~15 s)."""
 
 from __future__ import annotations
 
@@ -16,8 +17,8 @@ W = H = 32
 
 
 @pytest.fixture(scope="module")
-def viewer() -> vw.Viewer:
-    return vw.Viewer("bunny", W, H, "hilbert", "all", threads=1)
+def viewer() -> vw.ViewerState:
+    return vw.ViewerState("bunny", W, H, "hilbert", "all", threads=1)
 
 
 def _args(*argv: str) -> argparse.Namespace:
@@ -35,7 +36,75 @@ def _png_shape(path) -> tuple[int, int]:
 # --------------------------------------------------------------------------- #
 # Picking without a window
 # --------------------------------------------------------------------------- #
-def test_pick_matches_coherence_map(viewer: vw.Viewer) -> None:
+def test_state_has_no_pyvista() -> None:
+    """ViewerState is importable and usable without pyvista (run in a clean interpreter)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from wtrace.viewer import ViewerState; "
+        "s = ViewerState('bunny', 8, 8, threads=1); s.toggle('pet'); s.pick(4, 4); "
+        "print('pyvista' in sys.modules, 'vtk' in sys.modules, s.renders)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", "False", "2"]
+
+
+def test_coherence_derived_from_render_equals_coherence_map(viewer: vw.ViewerState) -> None:
+    from wtrace.coherence import coherence_map
+
+    for order in ("hilbert", "scanline"):
+        viewer.set_order(order)
+        ref = coherence_map(viewer.scene, W, H, order)
+        np.testing.assert_array_equal(viewer.coherence.same, ref.same)
+        np.testing.assert_array_equal(viewer.coherence.triangle, ref.triangle)
+        np.testing.assert_array_equal(viewer.coherence.order_xy, ref.order_xy)
+        assert viewer.coherence.count == ref.count
+        np.testing.assert_array_equal(viewer.coherence.nodes, viewer.result.primary[..., 0])
+    viewer.set_order("hilbert")
+
+
+def test_one_render_per_state_change() -> None:
+    s = vw.ViewerState("bunny", 16, 16, "hilbert", "all", threads=1)
+    assert s.renders == 1
+    s.cycle_panel()
+    s.pick(3, 3)
+    assert s.renders == 1  # panel and pick trace nothing new
+    s.toggle("pet")
+    assert s.renders == 2
+    s.cycle_order()
+    assert s.renders == 3
+
+
+def test_heatmap_scale_shared_across_toggles() -> None:
+    s = vw.ViewerState("bunny", 16, 16, "hilbert", "all", panel="heatmap", threads=1)
+    seen = [float(s.result.total_steps.max())]
+    assert s.heat_clim() == (0.0, seen[0])
+    for opt in ("pet", "seed", "occ", "set"):
+        s.toggle(opt)
+        seen.append(float(s.result.total_steps.max()))
+        assert s.heat_clim() == (0.0, max(seen))  # the largest so far, never one render's own
+    assert seen[-1] > seen[0]  # without the switches the work grows ...
+    top = max(seen)
+    for opt in ("pet", "seed", "occ", "set"):
+        s.toggle(opt)
+    assert float(s.result.total_steps.max()) < top
+    assert s.heat_clim() == (0.0, top)  # ... and the scale stays put when it shrinks again
+
+
+def test_keys_avoid_vtk_and_pyvista_defaults() -> None:
+    assert not set(vw.KEYS) & vw.RESERVED_KEYS
+    assert "3" in vw.RESERVED_KEYS and "r" in vw.RESERVED_KEYS  # the collisions of the old keys
+    from wtrace.optimizations import OPTIMIZATIONS
+
+    assert sorted(vw.TOGGLE_KEYS.values()) == sorted(OPTIMIZATIONS)
+    text = vw.keys_help()
+    for key, what in vw.KEYS.items():
+        assert f"{key}" in text and what in text
+
+
+def test_pick_matches_coherence_map(viewer: vw.ViewerState) -> None:
     c = viewer.coherence
     misses = np.argwhere(c.triangle < 0)
     hits = np.argwhere(c.triangle >= 0)
@@ -99,11 +168,12 @@ def test_world_pixel_conversion_round_trip() -> None:
 # Re-tracing: switches never change hits, orders change `same` only
 # --------------------------------------------------------------------------- #
 def test_toggles_and_orders_retrace_keep_triangles() -> None:
-    v = vw.Viewer("bunny", W, H, "hilbert", "all", threads=1)
+    v = vw.ViewerState("bunny", W, H, "hilbert", "thesis", threads=1)
     tri = v.coherence.triangle.copy()
     image = v.result.image.copy()
     steps = v.result.total_steps.copy()
     np.testing.assert_array_equal(v.result.triangle, tri)
+    assert v.opt_name == "pet+seed+occ+set"
     v.pick(16, 16)
     for opt in ("pet", "seed", "occ", "set"):
         before = v.coherence
@@ -138,11 +208,12 @@ def test_toggles_and_orders_retrace_keep_triangles() -> None:
 # Plotter: key and click handlers through the real interactor, off-screen
 # --------------------------------------------------------------------------- #
 def test_plotter_keys_and_click(tmp_path) -> None:
-    v = vw.Viewer("bunny", W, H, "hilbert", "all", threads=1)
-    p = v.plotter(off_screen=True)
+    win = vw.Viewer("bunny", W, H, "hilbert", "thesis", threads=1)
+    v = win.state
+    p = win.plotter(off_screen=True)
     try:
         assert p.shape == (1, 2)
-        assert tuple(p.window_size) == v.window_size()
+        assert tuple(p.window_size) == win.window_size()
         p.render()
         it = p.iren.interactor
 
@@ -150,15 +221,49 @@ def test_plotter_keys_and_click(tmp_path) -> None:
             it.SetKeySym(key)
             it.InvokeEvent("KeyPressEvent")
 
-        press("m")
+        def heat_index() -> np.ndarray:
+            """(H, W) viridis index of each map pixel's centre in the panel."""
+            from wtrace import viz
+            from wtrace.colormaps import colormap_rgb
+
+            img = p.screenshot(None, return_img=True)[..., :3].astype(int)
+            k = v.panel_scale()
+            x0, y0 = win.window_size()[0] // 2, viz.TITLE_PX
+            centres = img[y0 + k // 2 : y0 + H * k : k, x0 + k // 2 : x0 + W * k : k]
+            lut = colormap_rgb("viridis").astype(int)
+            return np.abs(centres[:, :, None, :] - lut[None, None]).sum(axis=3).argmin(axis=2)
+
+        def expected_index() -> np.ndarray:
+            lo, hi = v.heat_clim()
+            return np.round(255 * (v.result.total_steps - lo) / (hi - lo))
+
+        press("n")
         assert v.panel == "coherence"
-        press("m")
+        press("n")
         assert v.panel == "heatmap"
-        press("2")
+        press("F2")
         assert v.optimizations == {"pet", "occ", "set"}
+        press("F1")  # without PET: more steps
+        assert v.optimizations == {"occ", "set"}
+        without = heat_index()
+        assert np.abs(without - expected_index()).max() <= 2
+        press("3")  # VTK's stereo key: no wtrace action, no re-render
+        assert v.optimizations == {"occ", "set"} and v.renders == 3
+        clim = v.heat_clim()
+        press("F1")  # PET back on: same colour scale, so the map darkens
+        assert v.heat_clim() == clim
+        with_pet = heat_index()
+        assert np.abs(with_pet - expected_index()).max() <= 2
+        assert with_pet.mean() < without.mean() - 1
         press("o")
         assert v.order == "morton"
         assert "opt pet+occ+set" in v.status() and f"{v.coherence.count}/{W * H}" in v.status()
+        press("h")  # the 3-D pane looks through the scene camera
+        cam = v.scene.camera
+        pos = p.renderers[0].camera_position
+        np.testing.assert_allclose(pos[0], cam.eye)
+        np.testing.assert_allclose(pos[1], cam.target)
+        assert p.renderers[0].camera.view_angle == pytest.approx(cam.fov)
 
         # click on the centre of pixel (20, 10) of the 2D panel
         ren = p.renderers[1]
@@ -174,10 +279,10 @@ def test_plotter_keys_and_click(tmp_path) -> None:
         assert p.renderers[0].actors.get("ray") is not None
         # a click on the 3D viewport picks nothing
         v.picked = None
-        assert v.on_click((10, 10)) is None and v.picked is None
+        assert win.on_click((10, 10)) is None and v.picked is None
         out = tmp_path / "keys.png"
         p.screenshot(str(out))
-        assert _png_shape(out) == (v.window_size()[1], v.window_size()[0])
+        assert _png_shape(out) == (win.window_size()[1], win.window_size()[0])
     finally:
         p.close()
 
@@ -210,6 +315,8 @@ def test_run_screenshot_writes_png(monkeypatch, capsys, tmp_path) -> None:
     assert str(out) in capsys.readouterr().out
     assert out.stat().st_size > 1000
     ww, wh = vw.Viewer("bunny", 32, threads=1).window_size()
+    png = __import__("wtrace.viz", fromlist=["read_png"]).read_png(out)[..., :3]
+    assert png[:, ww // 2 :].max(axis=2).astype(bool).any()  # the panel is drawn
     assert _png_shape(out) == (wh, ww)
 
 
