@@ -11,7 +11,7 @@ import pytest
 from wtrace.camera import Camera
 from wtrace.coherence import coherence_map
 from wtrace.scene import load_scene
-from wtrace.table1 import THESIS, THESIS_PIXELS, Row, gain, jittered_poses, markdown, table1, write
+from wtrace.table1 import THESIS, THESIS_PIXELS, Row, bare_mesh, gain, jittered_poses, markdown, table1, write
 
 SCENES = ["bunny", "sibenik"]
 SIZE = 64
@@ -20,7 +20,8 @@ POSES = 2
 
 @functools.lru_cache(maxsize=None)
 def scene(name: str):
-    return load_scene(name)
+    """The bare mesh Table 1 traces by default."""
+    return bare_mesh(load_scene(name))
 
 
 @pytest.fixture(scope="module")
@@ -58,12 +59,12 @@ def test_pose_rows_recomputed(rows) -> None:
             if len(expected) == POSES:
                 break
             scan = coherence_map(sc, SIZE, SIZE, "scanline", camera=cam)
-            if hasattr(t1, "degenerate_view") and t1.degenerate_view(scan.triangle):
+            if t1.degenerate_view(scan.triangle):
                 rejected += 1
                 continue
             h = coherence_map(sc, SIZE, SIZE, "hilbert", camera=cam).count
             expected.append((100.0 * h / (SIZE * SIZE), gain(scan.count, h)))
-        assert getattr(r, "rejected_poses", 0) == rejected
+        assert r.rejected_poses == rejected
         for (coh, g), (ecoh, eg) in zip(r.poses, expected):
             assert coh == pytest.approx(ecoh)
             assert g == pytest.approx(eg)
@@ -153,17 +154,87 @@ def test_write_files(rows, tmp_path) -> None:
         assert float(d["hilbert_gain_pct"]) == pytest.approx(r.gain, abs=0.006)
         assert float(d["thesis_gain_recomputed_pct"]) == pytest.approx(gain(*THESIS[r.scene][:2]), abs=0.006)
         assert int(d["poses"]) == POSES
-        if "rejected_poses" in d:
-            assert int(d["rejected_poses"]) == r.rejected_poses
+        assert int(d["rejected_poses"]) == r.rejected_poses
+        assert d["spheres"] == "0"
     for r in rows:
         for order in ("scanline", "hilbert"):
             npz = out / f"{r.scene}_{order}.npz"
             assert npz in written
             with np.load(npz) as z:
                 np.testing.assert_array_equal(z["same"], r.maps[order].same)
+                assert str(z["scene"]) == r.scene and str(z["order"]) == order and str(z["kind"]) == "coherence"
+                assert int(z["width"]) == SIZE and int(z["strand"]) == SIZE * SIZE
+                np.testing.assert_allclose(z["camera_eye"], scene(r.scene).camera.eye)
             if gl.rendering_available():
                 assert out / f"{r.scene}_{order}.png" in written
     assert all(p.is_file() for p in written)
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary files left
+
+
+def test_write_figures(rows, tmp_path) -> None:
+    """One thesis-style figure per scene (scanline | Hilbert, counts in the titles) and one grid of all."""
+    import wtrace.gl as gl
+
+    if not gl.rendering_available():
+        pytest.skip("no off-screen rendering")
+    from wtrace import viz
+
+    out = tmp_path / "fig"
+    written = write(rows, out)
+    s = max(1, 256 // SIZE)
+    t, m = viz.TITLE_PX, SIZE * s
+    for r in rows:
+        path = out / f"{r.scene}_table1.png"
+        assert path in written
+        png = viz.read_png(path)[..., :3]
+        assert png.shape == (t + m + viz.LEGEND_PX, 2 * m, 3)
+        for j, order in enumerate(("scanline", "hilbert")):
+            expected = np.kron(viz.coherence_rgb(r.maps[order].same), np.ones((s, s, 1), np.uint8))
+            np.testing.assert_array_equal(png[t : t + m, j * m : (j + 1) * m], expected, err_msg=order)
+    grid = viz.read_png(out / "table1_grid.png")[..., :3]
+    assert grid.shape == (len(rows) * (t + m) + viz.LEGEND_PX, 2 * m, 3)
+    from wtrace.table1 import figure_titles
+
+    assert figure_titles(rows[0])[1] == (
+        f"{rows[0].scene} · hilbert · {rows[0].hilbert}/{SIZE * SIZE} ({100 * rows[0].hilbert / SIZE**2:.1f}%)"
+    )
+
+
+def test_bare_mesh_drops_only_the_spheres() -> None:
+    full = load_scene("bunny")
+    bare = bare_mesh(full)
+    assert full.triangle_count > full.mesh_triangles  # the descriptor appends spheres
+    assert bare.triangle_count == full.mesh_triangles
+    np.testing.assert_array_equal(bare.faces, full.faces[: full.mesh_triangles])
+    np.testing.assert_array_equal(bare.material_ids, full.material_ids[: full.mesh_triangles])
+    assert {full.materials[i].kind for i in np.unique(full.material_ids[full.mesh_triangles :])} == {"mirror", "glass"}
+    assert bare_mesh(bare) is bare
+    assert not hasattr(bare, "_bvh") or bare._bvh is not getattr(full, "_bvh", None)
+
+
+def test_with_spheres_traces_the_spheres() -> None:
+    bare, = table1(scenes=["bunny"], size=32, progress=False)
+    full, = table1(scenes=["bunny"], size=32, progress=False, spheres=True)
+    n = load_scene("bunny").mesh_triangles
+    assert bare.triangles == n and not bare.spheres
+    assert full.triangles == load_scene("bunny").triangle_count and full.spheres
+    assert (bare.maps["hilbert"].triangle < n).all()  # no sphere triangle in the bare view
+    assert (full.maps["hilbert"].triangle >= n).any()  # the spheres are in the frame
+    assert full.hilbert == coherence_map(load_scene("bunny"), 32, 32, "hilbert").count
+    assert "bare meshes" in markdown([bare]) and "with the mirror and glass spheres" in markdown([full])
+
+
+def test_threads_do_not_change_rows() -> None:
+    one = table1(scenes=["sibenik"], size=24, poses=3, seed=5, threads=1, progress=False)
+    two = table1(scenes=["sibenik"], size=24, poses=3, seed=5, threads=2, progress=False)
+    assert [r.as_dict() for r in one] == [r.as_dict() for r in two]
+
+
+@pytest.mark.parametrize("kwargs, exc", [(dict(poses=-1), ValueError), (dict(poses=1.5), TypeError),
+                                         (dict(size=0), ValueError), (dict(threads=0), ValueError)])
+def test_bad_arguments(kwargs, exc) -> None:
+    with pytest.raises(exc, match=next(iter(kwargs))):
+        table1(scenes=["bunny"], progress=False, **kwargs)
 
 
 def test_jittered_poses_seeded() -> None:
