@@ -1,4 +1,5 @@
-"""Tests for wtrace.cli: the ``wtrace`` command line, in-process and as ``python -m wtrace``."""
+"""Tests for wtrace.cli and wtrace.io: the ``wtrace`` command line (in-process and as
+``python -m wtrace``), its one-line errors, ``--out`` checks, output formats and atomic writes."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import wtrace
+from wtrace import io as wio
 from wtrace.cli import build_parser, main
 from wtrace.coherence import coherence_map
 from wtrace.scene import load_scene
@@ -51,6 +54,16 @@ def test_coherence_writes_npz(capsys, tmp_path) -> None:
     with np.load(npz) as z:
         np.testing.assert_array_equal(z["same"], ref.same)
         np.testing.assert_array_equal(z["triangle"], ref.triangle)
+        cam = load_scene("bunny").camera
+        assert str(z["kind"]) == "coherence" and str(z["scene"]) == "bunny" and str(z["order"]) == "hilbert"
+        assert (int(z["width"]), int(z["height"]), int(z["strand"])) == (32, 32, 32 * 32)
+        assert str(z["optimizations"]) == "pet+seed"
+        assert str(z["wtrace_version"]) == wtrace.__version__
+        np.testing.assert_allclose(z["camera_eye"], cam.eye)
+        np.testing.assert_allclose(z["camera_target"], cam.target)
+        assert float(z["camera_fov"]) == cam.fov
+    png = out_dir / "bunny_hilbert.png"
+    assert png.is_file() and png_size(png)[0] == 256  # the 32x32 map at scale 8
 
 
 def test_coherence_with_strand_and_threads(capsys) -> None:
@@ -85,15 +98,25 @@ def test_render_options(capsys, tmp_path) -> None:
 
 def test_table1(capsys, tmp_path) -> None:
     out_dir = tmp_path / "t1"
-    assert main(["table1", "--size", "32", "--out", str(out_dir)]) == 0
+    assert main(["table1", "--size", "16", "--threads", "2", "--out", str(out_dir)]) == 0
     out = capsys.readouterr().out
     for name in ("bunny", "conference", "sibenik", "office", "sponza"):
         assert f"| {name} |" in out
         for order in ("scanline", "hilbert"):
             assert (out_dir / f"{name}_{order}.npz").is_file()
+        assert png_size(out_dir / f"{name}_table1.png")[0] == 2 * 256
+    assert png_size(out_dir / "table1_grid.png")[0] == 2 * 256
     assert (out_dir / "table1.md").is_file() and (out_dir / "table1.csv").is_file()
-    assert "wrote" in out
+    assert "wrote" in out and "bare meshes" in out
     assert (out_dir / "table1.md").read_text().strip() in out
+    bunny = load_scene("bunny")
+    assert f"| bunny | {bunny.mesh_triangles:,} |" in out  # the bare mesh by default
+
+
+def test_table1_with_spheres(capsys) -> None:
+    assert main(["table1", "--size", "8", "--with-spheres"]) == 0
+    out = capsys.readouterr().out
+    assert f"| bunny | {load_scene('bunny').triangle_count:,} |" in out and "with the mirror and glass spheres" in out
 
 
 @pytest.mark.parametrize(
@@ -108,7 +131,7 @@ def test_missing_scene_exit_2(capsys, argv) -> None:
     assert main(argv) == 2
     cap = capsys.readouterr()
     assert cap.err.startswith("wtrace: error:")
-    assert "Traceback" not in cap.err
+    assert len(cap.err.splitlines()) == 1
     assert argv[1] in cap.err
     assert "not found" in cap.err or "unknown bundled scene" in cap.err
 
@@ -124,9 +147,9 @@ def test_bad_opt_exit_2(capsys) -> None:
     "argv",
     [
         ["render", "bunny", "--size", "4", "4", "--max-depth", "12"],
-        ["coherence", "bunny", "--size", "0"],
-        ["coherence", "bunny", "--size", "4", "--strand", "0"],
-        ["render", "bunny", "--size", "4", "4", "--threads", "0"],
+        ["coherence", "bunny", "--size", "20000"],
+        ["coherence", "bunny", "--size", "4", "--threads", "2"],  # --threads without --strand does nothing
+        ["render", "bunny", "--size", "4", "4", "--opt", ",,"],
     ],
 )
 def test_bad_values_exit_2(capsys, argv) -> None:
@@ -137,13 +160,17 @@ def test_bad_values_exit_2(capsys, argv) -> None:
 
 @pytest.mark.parametrize(
     "argv",
-    [[], ["frobnicate"], ["coherence", "bunny", "--order", "zigzag"], ["render", "bunny", "--size", "4"]],
+    [
+        [], ["frobnicate"], ["coherence", "bunny", "--order", "zigzag"], ["render", "bunny", "--size", "4"],
+        ["table1", "--poses", "-1"], ["coherence", "bunny", "--size", "-3"], ["render", "bunny", "--threads", "0"],
+    ],
 )
 def test_argparse_errors_exit_2(capsys, argv) -> None:
     with pytest.raises(SystemExit) as e:
         main(argv)
     assert e.value.code == 2
-    assert "usage:" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "error:" in err and "--help" in err
 
 
 def test_help_lists_commands(capsys) -> None:
@@ -151,8 +178,282 @@ def test_help_lists_commands(capsys) -> None:
         build_parser().parse_args(["--help"])
     assert e.value.code == 0
     out = capsys.readouterr().out
-    for cmd in ("info", "coherence", "table1", "render"):
+    for cmd in ("info", "coherence", "table1", "render", "view", "bench"):
         assert cmd in out
+    assert "`" not in out  # no raw reST markup
+
+
+def _subparsers(parser):
+    import argparse
+
+    (action,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return action.choices
+
+
+def test_every_option_has_help() -> None:
+    parser = build_parser()
+    for name, sub in _subparsers(parser).items():
+        if name == "bench":  # a colleague's parser
+            continue
+        for action in sub._actions:
+            assert action.help, f"wtrace {name} {action.option_strings or action.dest} has no help"
+
+
+def test_view_help_lists_the_keys(capsys) -> None:
+    from wtrace.viewer import KEYS
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["view", "--help"])
+    out = capsys.readouterr().out
+    assert "keys:" in out
+    for key, what in KEYS.items():
+        assert f"  {key}" in out and what in out
+
+
+def test_version(capsys) -> None:
+    import warp
+
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0
+    assert capsys.readouterr().out.strip() == f"wtrace {wtrace.__version__} (warp {warp.__version__})"
+
+
+# --------------------------------------------------------------------------- #
+# --out: checked before any work, one line, exit 2
+# --------------------------------------------------------------------------- #
+@pytest.fixture
+def no_tracing(monkeypatch):
+    """Make any trace fail loudly: the destination must be refused first."""
+    import wtrace.coherence
+    import wtrace.renderer
+    import wtrace.table1
+
+    def boom(*a, **k):
+        raise AssertionError("traced before checking --out")
+
+    monkeypatch.setattr(wtrace.coherence, "coherence_map", boom)
+    monkeypatch.setattr(wtrace.renderer, "render", boom)
+    monkeypatch.setattr(wtrace.table1, "table1", boom)
+
+
+def _one_line_error(capsys) -> str:
+    err = capsys.readouterr().err
+    assert err.startswith("wtrace: error:") and len(err.splitlines()) == 1, err
+    return err
+
+
+def test_out_file_used_as_folder(capsys, tmp_path, no_tracing) -> None:
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    for argv in (
+        ["coherence", "bunny", "--size", "8", "--out", str(blocker / "sub")],
+        ["table1", "--size", "8", "--out", str(blocker)],
+        ["render", "bunny", "--size", "8", "8", "--out", str(blocker / "img.png")],
+    ):
+        assert main(argv) == 2
+        err = _one_line_error(capsys)
+        assert str(blocker) in err and "is a file" in err
+    assert blocker.read_text() == "x"
+
+
+def test_out_unwritable_folder(capsys, tmp_path, no_tracing) -> None:
+    target = Path("/proc/wtrace-no-such-dir")  # /proc takes no new folders, even for root
+    assert main(["coherence", "bunny", "--size", "8", "--out", str(target)]) == 2
+    assert "not writable" in _one_line_error(capsys)
+    if os.geteuid() != 0:  # root ignores permission bits
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o500)
+        try:
+            assert main(["table1", "--size", "8", "--out", str(ro)]) == 2
+            assert "not writable" in _one_line_error(capsys)
+        finally:
+            ro.chmod(0o700)
+
+
+@pytest.mark.parametrize("name", ["img.jpg", "img.exr", "img", "img.PNG.txt"])
+def test_render_unsupported_format_refused(capsys, tmp_path, no_tracing, name) -> None:
+    assert main(["render", "bunny", "--size", "8", "8", "--out", str(tmp_path / name)]) == 2
+    err = _one_line_error(capsys)
+    assert ".png, .npz, .npy" in err
+    assert not list(tmp_path.iterdir())
+
+
+def test_render_formats(capsys, tmp_path) -> None:
+    from wtrace.renderer import render
+
+    ref = render("bunny", 12, 8, "hilbert", "none", threads=1)
+    for name in ("x.npz", "x.npy", "x.png", "X.NPZ"):
+        path = tmp_path / name
+        assert main(["render", "bunny", "--size", "12", "8", "--opt", "none", "--threads", "1", "--out", str(path)]) == 0
+        assert f"wrote {path}" in capsys.readouterr().out
+    img = np.load(tmp_path / "x.npy")
+    assert img.dtype == np.float32 and img.shape == (8, 12, 3)
+    np.testing.assert_array_equal(img, ref.image)
+    with np.load(tmp_path / "x.npz") as z:
+        np.testing.assert_array_equal(z["image"], ref.image)
+        for key in ("triangle", "primary", "shadow", "secondary", "shadow_rays", "secondary_rays", "occ_hits"):
+            np.testing.assert_array_equal(z[key], getattr(ref, key), err_msg=key)
+        assert str(z["kind"]) == "render" and str(z["optimizations"]) == "none" and str(z["order"]) == "hilbert"
+        assert (int(z["width"]), int(z["height"]), int(z["threads"])) == (12, 8, 1)
+        assert int(z["strand"]) == -1  # the renderer's default strand length
+        np.testing.assert_allclose(z["camera_up"], load_scene("bunny").camera.up)
+        assert str(z["wtrace_version"]) == wtrace.__version__
+    assert png_size(tmp_path / "x.png") == (12, 8)
+    with np.load(tmp_path / "X.NPZ") as z:
+        assert z["image"].shape == (8, 12, 3)
+
+
+def _tiny_scene(tmp_path: Path, name: str) -> Path:
+    (tmp_path / "quad.obj").write_text("v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nf 1 2 3\nf 1 3 4\n")
+    toml = tmp_path / "evil.toml"
+    toml.write_text(
+        f"name = {name!r}\nmesh = \"quad.obj\"\n"
+        "[camera]\neye = [0.0, 0.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n"
+        "[[lights]]\nposition = [0.0, 2.0, 2.0]\nintensity = [1.0, 1.0, 1.0]\n"
+        "[materials.m]\nkind = \"diffuse\"\n"
+    )
+    return toml
+
+
+@pytest.mark.parametrize("name", ["../../escaped", "/tmp/wtrace-abs-escape", "..", "a/../../b"])
+def test_scene_name_cannot_escape_out(capsys, tmp_path, name) -> None:
+    toml = _tiny_scene(tmp_path, name.replace("/tmp/", str(tmp_path / "abs") + "/"))
+    out = tmp_path / "deep" / "out"
+    before = set(tmp_path.rglob("*"))
+    rc = main(["coherence", str(toml), "--size", "8", "--out", str(out)])
+    err = capsys.readouterr().err
+    new = set(tmp_path.rglob("*")) - before
+    outside = [p for p in new if p.is_file() and out not in p.parents]
+    assert outside == []
+    if rc == 0:  # the loader accepted the name: the stem was sanitised
+        assert {p.suffix for p in new if p.is_file()} == {".npz", ".png"}
+        assert all(p.parent == out and not p.name.startswith(".") for p in new if p.is_file())
+    else:  # the loader refused the name (validated at load)
+        assert rc == 2 and err.startswith("wtrace: error:") and len(err.splitlines()) == 1
+
+
+def test_safe_stem() -> None:
+    assert wio.safe_stem("../../x") == "x"
+    assert wio.safe_stem("/etc/passwd") == "etc_passwd"
+    assert wio.safe_stem("..") == "scene"
+    assert wio.safe_stem("") == "scene"
+    assert wio.safe_stem("a/../../b") == "a_.._.._b"
+    assert wio.safe_stem("sponza") == "sponza" and wio.safe_stem("my scene-2") == "my_scene-2"
+    assert "/" not in wio.safe_stem("x" * 500 + "/y") and len(wio.safe_stem("x" * 500)) == 100
+
+
+# --------------------------------------------------------------------------- #
+# Atomic writes
+# --------------------------------------------------------------------------- #
+def _fail_replace(monkeypatch) -> None:
+    import errno
+
+    def full_disk(src, dst):
+        raise OSError(errno.ENOSPC, "No space left on device", str(dst))
+
+    monkeypatch.setattr(wio.os, "replace", full_disk)
+
+
+@pytest.mark.parametrize("writer", ["png", "npz", "npy", "text"])
+def test_failed_write_keeps_the_old_file(monkeypatch, tmp_path, writer) -> None:
+    from wtrace.png import write_png
+
+    path = tmp_path / f"old.{writer}"
+    path.write_bytes(b"previous contents")
+    _fail_replace(monkeypatch)
+    with pytest.raises(OSError, match="No space"):
+        if writer == "png":
+            write_png(path, np.zeros((4, 4, 3), np.uint8))
+        elif writer == "npz":
+            wio.save_npz(path, {"a": np.arange(3)})
+        elif writer == "npy":
+            wio.save_npy(path, np.arange(3))
+        else:
+            wio.write_text(path, "new")
+    assert path.read_bytes() == b"previous contents"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]  # no temporary file left
+
+
+def test_write_interrupted_midway_keeps_the_old_file(tmp_path) -> None:
+    path = tmp_path / "f.bin"
+    path.write_bytes(b"old")
+    with pytest.raises(KeyboardInterrupt):
+        with wio.atomic_write(path) as fh:
+            fh.write(b"half of the new")
+            raise KeyboardInterrupt
+    assert path.read_bytes() == b"old" and len(list(tmp_path.iterdir())) == 1
+
+
+def test_atomic_write_result_and_mode(tmp_path) -> None:
+    path = wio.write_text(tmp_path / "t.txt", "hello")
+    assert path.read_text() == "hello"
+    mask = os.umask(0)
+    os.umask(mask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask
+    arrays = {"a": np.arange(5), "s": np.str_("x")}
+    wio.save_npz(tmp_path / "noext", arrays)  # exactly that name, no .npz appended
+    with np.load(tmp_path / "noext") as z:
+        assert z["a"].tolist() == [0, 1, 2, 3, 4] and str(z["s"]) == "x"
+
+
+def test_cli_full_disk_is_one_line(monkeypatch, capsys, tmp_path) -> None:
+    _fail_replace(monkeypatch)
+    assert main(["render", "bunny", "--size", "4", "4", "--threads", "1", "--out", str(tmp_path / "x.png")]) == 2
+    err = _one_line_error(capsys)
+    assert "No space left on device" in err and "x.png" in err
+    assert not list(tmp_path.iterdir())
+
+
+def test_unexpected_error_is_one_line(monkeypatch, capsys) -> None:
+    import wtrace.cli as cli
+
+    def broken(args):
+        raise RuntimeError("something\ninternal")
+
+    monkeypatch.setattr(cli, "cmd_info", broken)
+    assert main(["info", "bunny"]) == 2
+    err = _one_line_error(capsys)
+    assert "RuntimeError: something internal" in err and "WTRACE_DEBUG=1" in err
+    monkeypatch.setenv("WTRACE_DEBUG", "1")
+    with pytest.raises(RuntimeError):
+        main(["info", "bunny"])
+
+
+# --------------------------------------------------------------------------- #
+# Warp start-up: no CUDA warning, a compile notice
+# --------------------------------------------------------------------------- #
+def test_filter_cuda_warning() -> None:
+    from wtrace.warp_init import filter_cuda_warning
+
+    data = (b"real error 1\nWarp CUDA warning: Could not find or load the NVIDIA CUDA driver. "
+            b"GPU execution will not be available.\nreal error 2\n")
+    assert filter_cuda_warning(data) == b"real error 1\nreal error 2\n"
+    assert filter_cuda_warning(b"Warp CUDA warning: something else\n") == b"Warp CUDA warning: something else\n"
+
+
+def test_compile_notice_once(tmp_path, monkeypatch, capfd) -> None:
+    """A module missing from the kernel cache is announced once, then loads silently."""
+    import importlib
+    import uuid
+
+    from wtrace import warp_init
+
+    name = f"wtrace_notice_{uuid.uuid4().hex[:8]}"  # a module no cache has seen
+    (tmp_path / f"{name}.py").write_text(
+        "import warp as wp\n\n@wp.kernel\ndef k(a: wp.array(dtype=float)):\n    a[wp.tid()] = 1.0\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    mod = importlib.import_module(name)
+    assert warp_init.needs_compile(mod.k.module)
+    warp_init.load_kernels([mod.k])
+    err = capfd.readouterr().err
+    assert err.count("wtrace: compiling Warp kernels, once, about") == 1
+    assert not warp_init.needs_compile(mod.k.module)
+    warp_init.load_kernels([mod.k])
+    assert "compiling" not in capfd.readouterr().err
+
 
 
 def test_python_m_wtrace_subprocess() -> None:
@@ -164,9 +465,15 @@ def test_python_m_wtrace_subprocess() -> None:
     )  # fmt: skip
     assert p.returncode == 0, p.stderr
     assert "triangles" in p.stdout and "BVH nodes" in p.stdout
+    assert "CUDA" not in p.stderr  # the CPU-only driver warning is filtered out
     bad = subprocess.run(
         [sys.executable, "-m", "wtrace", "info", "nowhere.toml"],
         cwd=REPO, env=env, capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert bad.returncode == 2
-    assert "wtrace: error:" in bad.stderr and "Traceback" not in bad.stderr
+    assert bad.stderr.startswith("wtrace: error:") and len(bad.stderr.splitlines()) == 1
+    version = subprocess.run(
+        [sys.executable, "-m", "wtrace", "--version"], cwd=REPO, env=env, capture_output=True, text=True, timeout=120
+    )
+    assert version.returncode == 0 and version.stdout.startswith(f"wtrace {wtrace.__version__} (warp ")
+    assert version.stderr == ""

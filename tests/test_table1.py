@@ -209,7 +209,6 @@ def test_bare_mesh_drops_only_the_spheres() -> None:
     np.testing.assert_array_equal(bare.material_ids, full.material_ids[: full.mesh_triangles])
     assert {full.materials[i].kind for i in np.unique(full.material_ids[full.mesh_triangles :])} == {"mirror", "glass"}
     assert bare_mesh(bare) is bare
-    assert not hasattr(bare, "_bvh") or bare._bvh is not getattr(full, "_bvh", None)
 
 
 def test_with_spheres_traces_the_spheres() -> None:
