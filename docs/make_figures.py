@@ -1,14 +1,17 @@
 """Regenerate the README figures in this folder.
 
-    .venv/bin/python docs/make_figures.py          # all figures
-    .venv/bin/python docs/make_figures.py viewer   # only some: coherence, heatmap, viewer
+    PYTHONPATH=. .venv/bin/python docs/make_figures.py          # all figures
+    PYTHONPATH=. .venv/bin/python docs/make_figures.py viewer   # only some: coherence, heatmap, viewer, table1
 
-Works headless (off-screen EGL rendering, see wtrace.gl).
+Works headless (off-screen EGL rendering, see wtrace.gl).  tests/test_viz.py
+redraws every figure and fails when a committed one no longer matches what the
+code draws; rerun this script (and commit the PNGs) after a deliberate change.
 """
 
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import wtrace.gl as gl
@@ -18,38 +21,57 @@ gl.configure_headless()
 DOCS = Path(__file__).resolve().parent
 
 
-def coherence() -> Path:
+def coherence(folder: Path = DOCS) -> Path:
+    """Sibenik, Hilbert order, 256 x 256, with its spheres (the README's coherence map)."""
     from wtrace import viz
     from wtrace.coherence import coherence_map
 
-    out = DOCS / "coherence_sibenik_hilbert.png"
+    out = Path(folder) / "coherence_sibenik_hilbert.png"
     viz.coherence_plot(coherence_map("sibenik", 256, 256, "hilbert"), screenshot=out).close()
     return out
 
 
-def heatmap() -> Path:
+def heatmap(folder: Path = DOCS) -> Path:
+    """Sponza primary-ray steps without and with every optimization, one colour scale."""
     from wtrace import viz
     from wtrace.renderer import render
 
-    out = DOCS / "heatmap_sponza_primary.png"
-    results = [render("sponza", 256, 256, "hilbert", opt) for opt in ("none", "all")]
+    out = Path(folder) / "heatmap_sponza_primary.png"
+    results = [render("sponza", 256, 256, "hilbert", opt, threads=1) for opt in ("none", "all")]
     viz.comparison_grid(results, kind="primary", screenshot=out).close()
     return out
 
 
-def viewer() -> Path:
+def viewer(folder: Path = DOCS) -> Path:
+    """The viewer on the bunny, coherence panel, one pixel picked."""
+    import numpy as np
+
+    from wtrace.png import write_png
     from wtrace.viewer import Viewer
 
-    out = DOCS / "viewer_bunny.png"
-    v = Viewer("bunny", 128, 128, "hilbert", "all", panel="coherence")
-    v.pick(66, 60)
+    out = Path(folder) / "viewer_bunny.png"
+    v = Viewer("bunny", 128, 128, "hilbert", "all", panel="coherence", threads=1)
+    v.state.pick(66, 60)
     p = v.plotter(off_screen=True)
-    p.screenshot(str(out))
+    write_png(out, np.ascontiguousarray(p.screenshot(None, return_img=True)[..., :3]))
     p.close()
     return out
 
 
-FIGURES = {"coherence": coherence, "heatmap": heatmap, "viewer": viewer}
+def table1(folder: Path = DOCS) -> Path:
+    """Table 1's figure: the five bare meshes at 256 x 256, scanline beside Hilbert."""
+    from wtrace.table1 import table1 as run_table1, write_figures
+
+    rows = run_table1(size=256, progress=False)
+    folder = Path(folder)
+    written = write_figures(rows, folder)
+    for p in written:  # keep only the grid in docs/
+        if p.name != "table1_grid.png":
+            p.unlink()
+    return folder / "table1_grid.png"
+
+
+FIGURES: dict[str, Callable[..., Path]] = {"coherence": coherence, "heatmap": heatmap, "viewer": viewer, "table1": table1}
 
 
 def main(argv: list[str]) -> int:

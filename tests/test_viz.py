@@ -367,3 +367,24 @@ def test_reference_threshold_detects_flip() -> None:
     b = viz.read_png(IMAGES / "coherence_32x24.png")[..., :3]
     assert ref.within_threshold(b, b)
     assert not ref.within_threshold(b[::-1], b)
+
+
+# --------------------------------------------------------------------------- #
+# The committed README figures match what the code draws
+# --------------------------------------------------------------------------- #
+DOCS = Path(__file__).resolve().parent.parent / "docs"
+_fig_spec = importlib.util.spec_from_file_location("wtrace_make_figures", DOCS / "make_figures.py")
+figures = importlib.util.module_from_spec(_fig_spec)
+_fig_spec.loader.exec_module(figures)
+
+
+@pytest.mark.parametrize("name", list(figures.FIGURES))
+def test_committed_figure_matches_code(rendering, tmp_path: Path, name: str) -> None:
+    """Redraw each docs/ figure; no pixel may differ by more than 16/255 (a changed digit, count or
+    colour fails; sub-threshold anti-aliasing noise passes).  Fix: ``python docs/make_figures.py``."""
+    fresh = figures.FIGURES[name](tmp_path)
+    committed = DOCS / fresh.name
+    a, b = viz.read_png(fresh)[..., :3], viz.read_png(committed)[..., :3]
+    assert a.shape == b.shape, f"{committed.name}: size {b.shape} vs drawn {a.shape}; run docs/make_figures.py"
+    bad = int((np.abs(a.astype(np.int16) - b.astype(np.int16)).max(axis=2) > ref.BAD_PIXEL_DIFF).sum())
+    assert bad == 0, f"{committed.name}: {bad} pixels differ from what the code draws; run docs/make_figures.py {name}"

@@ -165,13 +165,14 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_view(args: argparse.Namespace) -> int:
-    from . import viewer
+    from . import gl, viewer
 
     if args.screenshot is not None:
         from .io import check_out_file
 
         check_out_file(args.screenshot, (".png",))
-    _warm("build", "render", "trace")
+    if args.screenshot is not None or gl.has_display():  # else run() says there is no display
+        _warm("build", "render", "trace")
     return viewer.run(args)
 
 

@@ -771,8 +771,9 @@ def _text(p: Any, text: str, **kwargs: Any) -> Any:
 # --------------------------------------------------------------------------- #
 def keys_help() -> str:
     """The viewer's keys as an indented list (``wtrace view --help``)."""
-    width = max(len(k) for k in KEYS)
-    return "keys:\n" + "\n".join(f"  {k:<{width}}  {v}" for k, v in KEYS.items()) + "\n  click    pick the pixel under the mouse in the 2D panel"
+    rows = {**KEYS, "click": "pick the pixel under the mouse in the 2D panel"}
+    width = max(len(k) for k in rows)
+    return "keys:\n" + "\n".join(f"  {k:<{width}}  {v}" for k, v in rows.items())
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

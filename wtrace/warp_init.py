@@ -27,8 +27,8 @@ __all__ = ["CUDA_WARNING", "COMPILE_SECONDS", "filter_cuda_warning", "init", "lo
 
 #: Start of the line dropped from Warp's start-up output.
 CUDA_WARNING = b"Warp CUDA warning: Could not find or load the NVIDIA CUDA driver"
-#: Rough compile time of one kernel module on one core (README: 5-10 s).
-COMPILE_SECONDS = 8
+#: Rough compile time of one kernel module on one core (3-10 s measured).
+COMPILE_SECONDS = 5
 
 
 def filter_cuda_warning(data: bytes) -> bytes:
