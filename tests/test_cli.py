@@ -477,3 +477,17 @@ def test_python_m_wtrace_subprocess() -> None:
     )
     assert version.returncode == 0 and version.stdout.startswith(f"wtrace {wtrace.__version__} (warp ")
     assert version.stderr == ""
+
+
+def test_png_skipped_without_gl_is_one_warning_line(monkeypatch, capsys, tmp_path) -> None:
+    """Without off-screen GL the .npz is written and the skipped PNG is one warning line, exit 0."""
+    import wtrace.gl as gl
+
+    def broken(*a, **k):
+        raise gl.RenderingUnavailable("Off-screen rendering is unavailable: test.\nSecond line.")
+
+    monkeypatch.setattr(gl, "probe_rendering", broken)
+    assert main(["coherence", "bunny", "--size", "8", "--out", str(tmp_path)]) == 0
+    cap = capsys.readouterr()
+    assert cap.err.splitlines() == ["wtrace: warning: coherence map PNG skipped: Off-screen rendering is unavailable: test. Second line."]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bunny_scanline.npz"]

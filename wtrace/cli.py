@@ -10,9 +10,12 @@ atomically (see :mod:`wtrace.io`).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import time
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from typing import NoReturn
 
@@ -34,6 +37,18 @@ def _one_line(exc: BaseException) -> str:
     """An exception's message on one line (multi-line messages are joined)."""
     text = " ".join(str(exc).split())
     return text or type(exc).__name__
+
+
+@contextlib.contextmanager
+def _warnings_as_lines() -> Iterator[None]:
+    """Print each warning raised inside as one ``wtrace: warning: ...`` line (e.g. a PNG skipped without GL)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            yield
+        finally:
+            for w in caught:
+                print(f"wtrace: warning: {_one_line(w.message)}", file=sys.stderr)
 
 
 def _positive_int(text: str) -> int:
@@ -116,7 +131,9 @@ def cmd_coherence(args: argparse.Namespace) -> int:
           f"{r.hit_count} counting only hits ({100 * r.hit_fraction:.1f}%), "
           f"{r.steps.mean():.1f} steps/ray, {r.seconds:.3f} s")
     if args.out is not None:
-        for p in write_coherence(r, args.out, camera=scene.camera):
+        with _warnings_as_lines():
+            written = write_coherence(r, args.out, camera=scene.camera)
+        for p in written:
             print(f"wrote {p}")
     return 0
 
@@ -132,7 +149,8 @@ def cmd_table1(args: argparse.Namespace) -> int:
     rows = table1(size=args.size, poses=args.poses, seed=args.seed, threads=args.threads, spheres=args.with_spheres)
     print(markdown(rows))
     if args.out is not None:
-        written = write(rows, args.out)
+        with _warnings_as_lines():
+            written = write(rows, args.out)
         print(f"wrote {len(written)} files to {args.out}")
     print(f"({time.perf_counter() - t0:.1f} s)")
     return 0

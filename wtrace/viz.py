@@ -419,7 +419,6 @@ def _figure(
     screenshot: PathLike | None,
     bar: _Bar | None = None,
     legend: bool = False,
-    default_scale: int | None = None,
 ) -> pv.Plotter:
     """Draw a grid of ``w x h`` maps, with an optional scalar-bar column and legend row.
 
@@ -434,7 +433,7 @@ def _figure(
     bar_w = BAR_PX if bar is not None else 0
     legend_h = LEGEND_PX if legend else 0
     if window_size is None:
-        s = (default_scale or _auto_scale(w, h)) if scale is None else _check_int(scale, "scale")
+        s = _auto_scale(w, h) if scale is None else _check_int(scale, "scale")
         cell_w, cell_h = w * s, h * s + top
         size = _check_window((cols * cell_w + bar_w, rows * cell_h + legend_h), f"{cols} x {rows} maps of {w} x {h} at scale {s}")
     else:
