@@ -1,4 +1,4 @@
-"""Tests for wtrace.coherence: the coherence engine (coherence_map, save_maps).
+"""Tests for wtrace.coherence: the coherence engine (coherence_map; its files via wtrace.io.write_coherence).
 
 Checked against wtrace.trace (same rays, no strands) and Embree (tests/oracles.py
 tie rule), and against an independent numpy recomputation of ``same``.
@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 import wtrace
-from wtrace.coherence import CoherenceResult, coherence_map, save_maps
+from wtrace.coherence import CoherenceResult, coherence_map
+from wtrace.io import write_coherence as save_maps
 from wtrace.device import scene_bvh
 from wtrace.orders import ORDERS, pixel_order
 from wtrace.scene import load_scene

@@ -75,18 +75,12 @@ def _scene_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("scene", help="bundled scene name (bunny, conference, office, sibenik, sponza), a .toml descriptor or a mesh file")
 
 
-def _warm(*kernels: str) -> None:
+def _warm(*jobs: str) -> None:
     """Load (on a cold cache: compile, with a one-line notice) the kernel modules a command needs, before timing."""
     from . import warp_init
-    from .kernels import build, coherence, render, traverse
+    from .kernels import warm_list
 
-    table = {
-        "build": build.build_kernel,
-        "coherence": coherence.coherence_kernel,
-        "render": render.render_kernel,
-        "trace": traverse.trace_kernel,
-    }
-    warp_init.load_kernels([table[k] for k in kernels])
+    warp_init.load_kernels([k for job in jobs for k in warm_list(job)])
 
 
 # --------------------------------------------------------------------------- #

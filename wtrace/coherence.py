@@ -8,15 +8,14 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .device import bvh_arrays, scene_bvh
+from .device import bvh_arrays
+from .frame import Frame
 from .kernels.coherence import coherence_kernel
-from .orders import order_index, pixel_order
-from .parallel import check_strand, launch_strands, resolve_threads
 from .optimizations import Optimizations, OptimizationsLike
-from .scene import as_scene
+from .parallel import check_strand, launch_strands, resolve_threads
 
 
-@dataclass
+@dataclass(repr=False)
 class CoherenceResult:
     """Primary-ray coherence of one image in one traversal order.
 
@@ -29,6 +28,7 @@ class CoherenceResult:
         strand's first pixel is never coherent).
     triangle : (H, W) int32 hit triangle id, -1 on a miss.
     nodes, leaves, tests : (H, W) int32 traversal counters of each primary ray.
+    t : (H, W) float32 hit distance, ``inf`` on a miss.
     order_xy : (N, 2) int32 (x, y) of the traversal order.
     count : pixels with ``same``; hit_count: those where both rays hit.
     seconds : wall time of the trace.
@@ -46,6 +46,11 @@ class CoherenceResult:
     tests: np.ndarray
     order_xy: np.ndarray
     seconds: float
+    t: np.ndarray
+
+    def __repr__(self) -> str:
+        return (f"CoherenceResult({self.scene!r}, {self.width}x{self.height}, order={self.order!r}, "
+                f"count={self.count}, fraction={self.fraction:.3f})")
 
     @property
     def pixels(self) -> int:
@@ -77,10 +82,11 @@ class CoherenceResult:
 def trace_strands(bvh, origins, directions, strand, *, pet=True, seed=True, threads=1, device="cpu"):
     """Run the coherence kernel on rays already in traversal order.
 
-    Returns (triangle, same, nodes, leaves, tests), each (N,) int32 in that order.
+    Returns (triangle, same, nodes, leaves, tests, t), each (N,) in that order
+    (int32, t float32 with ``inf`` on a miss).
     """
     n = len(origins)
-    outs = [wp.zeros(n, dtype=wp.int32, device=device) for _ in range(5)]
+    outs = [wp.zeros(n, dtype=wp.int32, device=device) for _ in range(5)] + [wp.zeros(n, dtype=float, device=device)]
     inputs = [
         bvh_arrays(bvh, device),
         wp.array(origins, dtype=wp.vec3, device=device),
@@ -90,7 +96,8 @@ def trace_strands(bvh, origins, directions, strand, *, pet=True, seed=True, thre
         int(seed),
     ]
     launch_strands(coherence_kernel, -(-n // strand), inputs, outs, threads, device)
-    return [a.numpy() for a in outs]
+    tri, same, nodes, leaves, tests, t = (a.numpy() for a in outs)
+    return tri, same, nodes, leaves, tests, np.where(tri >= 0, t, np.inf).astype(np.float32)
 
 
 def coherence_map(
@@ -135,45 +142,30 @@ def coherence_map(
     -------
     CoherenceResult
     """
-    scene = as_scene(scene)
     opts = Optimizations.parse(optimizations)
-    xy = pixel_order(order, width, height, tile=tile)
-    n = width * height
+    frame = Frame.of(scene, width, height, order, camera=camera, tile=tile)
+    n = frame.pixels
     strand = check_strand(n if strand is None else strand, n)
     threads = resolve_threads(threads)
-    cam = camera if camera is not None else scene.camera
-    origins, directions = cam.rays(width, height)
-    flat = order_index(xy, width)
-    bvh = scene_bvh(scene)
+    bvh = frame.bvh
     start = time.perf_counter()
-    tri, same, nodes, leaves, tests = trace_strands(
-        bvh, origins[flat], directions[flat], strand, pet=opts.pet, seed=opts.seed, threads=threads, device=device
+    tri, same, nodes, leaves, tests, t = trace_strands(
+        bvh, frame.ordered_origins, frame.ordered_directions, strand,
+        pet=opts.pet, seed=opts.seed, threads=threads, device=device,
     )
     seconds = time.perf_counter() - start
-
-    def to_image(a: np.ndarray, dtype) -> np.ndarray:
-        img = np.empty(n, dtype)
-        img[flat] = a
-        return img.reshape(height, width)
-
     return CoherenceResult(
-        scene=scene.name,
+        scene=frame.scene.name,
         order=order,
-        width=width,
-        height=height,
+        width=frame.width,
+        height=frame.height,
         strand=strand,
-        same=to_image(same, np.int32).astype(bool),
-        triangle=to_image(tri, np.int32),
-        nodes=to_image(nodes, np.int32),
-        leaves=to_image(leaves, np.int32),
-        tests=to_image(tests, np.int32),
-        order_xy=xy,
+        same=frame.to_image(same).astype(bool),
+        triangle=frame.to_image(tri),
+        nodes=frame.to_image(nodes),
+        leaves=frame.to_image(leaves),
+        tests=frame.to_image(tests),
+        order_xy=frame.order_xy,
         seconds=seconds,
+        t=frame.to_image(t),
     )
-
-
-def save_maps(result: CoherenceResult, out_dir, *, png: bool = True) -> list:
-    """Moved to :func:`wtrace.io.write_coherence` (computing and drawing stay apart); kept as a forwarder."""
-    from .io import write_coherence
-
-    return write_coherence(result, out_dir, png=png)

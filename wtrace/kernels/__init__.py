@@ -1,1 +1,22 @@
-"""Warp kernels: BVH build, ray/box and ray/triangle tests, traversal."""
+"""Warp kernels (no NumPy-side logic here); ``warm_list`` names what each job compiles."""
+
+
+def warm_list(job: str) -> list:
+    """The kernels a job ("build", "coherence", "render", "trace") runs with its default switches."""
+    from . import batch, build, coherence, packets, render
+
+    table = {
+        "build": lambda: [build.build_kernel, build.triangle_boxes_kernel],
+        "coherence": lambda: [coherence.coherence_kernel],
+        "render": lambda: [
+            render.render_kernel(False),
+            render.render_kernel(True),
+            render.primary_shadow_rays_kernel,
+            packets.packet_kernel(8, True, False, True, False, False),
+            packets.packet_kernel(8, False, True, True, True, True),
+        ],
+        "trace": lambda: [batch.trace_kernel(False), batch.trace_kernel(True)],
+    }
+    if job not in table:
+        raise ValueError(f"unknown job {job!r}; valid: {', '.join(table)}")
+    return table[job]()

@@ -33,6 +33,7 @@ def coherence_kernel(
     nodes_out: wp.array(dtype=wp.int32),
     leaves_out: wp.array(dtype=wp.int32),
     tests_out: wp.array(dtype=wp.int32),
+    t_out: wp.array(dtype=float),
 ):
     rays = strand_range(wp.tid(), strand, strand_offset, strand_stride, origins.shape[0])
     begin = rays[0]
@@ -44,8 +45,10 @@ def coherence_kernel(
             seed_slot = prev_slot
         h = traverse(bvh, make_ray(origins[k], directions[k]), 0.0, T_FAR, seed_slot, pet, 0)
         prim = int(MISS)
+        t = float(T_FAR)
         if h.slot >= 0:
             prim = bvh.prim_id[h.slot]
+            t = h.t
         same = int(0)
         if k > begin and prim == prev_prim:
             same = 1
@@ -54,5 +57,6 @@ def coherence_kernel(
         nodes_out[k] = h.nodes
         leaves_out[k] = h.leaves
         tests_out[k] = h.tests
+        t_out[k] = t
         prev_slot = h.slot
         prev_prim = prim
