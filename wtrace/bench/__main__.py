@@ -1,0 +1,7 @@
+"""``python -m wtrace.bench``: the same as ``wtrace bench``."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

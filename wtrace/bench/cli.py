@@ -1,0 +1,137 @@
+"""``wtrace bench``: options, checks and the run of one sweep (``python -m wtrace.bench`` too)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .rows import BenchError, read_rows
+
+__all__ = ["add_arguments", "main", "run", "run_sweep_config"]
+
+SWEEP_NAMES = ("table1", "ablation", "peers", "scaling", "trace")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``wtrace bench``."""
+    parser.add_argument("sweep_name", nargs="?", choices=SWEEP_NAMES, metavar="SWEEP",
+                        help=f"a predefined sweep ({', '.join(SWEEP_NAMES)}); same as --sweep; "
+                             "without one: the cross product of the options below")
+    parser.add_argument("--sweep", choices=SWEEP_NAMES, default=None, help="a predefined sweep (see SWEEP)")
+    parser.add_argument("--scenes", nargs="+", default=None, help="scene names or files (default: all bundled)")
+    parser.add_argument("--orders", nargs="+", default=None, help="traversal orders (default: scanline hilbert)")
+    parser.add_argument("--opts", nargs="+", default=None,
+                        help="optimization sets: none, all, thesis, or e.g. pet+seed occ+set (default: none all)")
+    parser.add_argument("--sizes", nargs="+", type=int, default=None, help="square image sizes (default: 256)")
+    parser.add_argument("--threads", nargs="+", type=int, default=None, help="CPU thread counts (default: 1)")
+    parser.add_argument("--repeat", type=int, default=None, help="timed runs per setting; median reported (default 3)")
+    parser.add_argument("--out", default=None, help="output folder for results.csv and report.md (default bench-out)")
+    parser.add_argument("--peers", action="store_true",
+                        help="also trace each frame with wp.Mesh and Embree (needs embreex)")
+    parser.add_argument("--plots", action="store_true", help="add PNG charts (mrays.png, steps.png) to the report")
+    parser.add_argument("--no-big", action="store_true", help="trace sweep: skip the 1M-triangle build")
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="run the sweep's runs on a local Dask cluster of N worker processes (needs dask[distributed])")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="run them on an existing Dask cluster, e.g. tcp://head:8786")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the rows already in OUT/results.csv and measure only the missing ones")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _validate(args) -> None:
+    from ..optimizations import Optimizations
+    from ..orders import ORDERS
+    from ..scene import list_scenes
+
+    for o in args.orders or []:
+        if o not in ORDERS:
+            raise BenchError(f"unknown order {o!r}; valid: {', '.join(ORDERS)}")
+    for o in args.opts or []:
+        Optimizations.parse(o)
+    for name, vals in (("sizes", args.sizes), ("threads", args.threads)):
+        if vals and any(v < 1 for v in vals):
+            raise BenchError(f"--{name} must be positive")
+    if args.repeat is not None and args.repeat < 1:
+        raise BenchError("--repeat must be >= 1")
+    if args.workers is not None and args.workers < 1:
+        raise BenchError(f"--workers must be >= 1, got {args.workers}")
+    if args.workers is not None and args.scheduler:
+        raise BenchError("give --workers (a local cluster) or --scheduler (an existing one), not both")
+    if args.sweep and args.sweep_name and args.sweep != args.sweep_name:
+        raise BenchError(f"two sweeps named: {args.sweep_name} and --sweep {args.sweep}")
+    known = set(list_scenes())
+    for s in args.scenes or []:
+        if s not in known and not Path(s).exists():
+            raise BenchError(f"unknown scene {s!r}; bundled: {', '.join(sorted(known))}")
+
+
+def run_sweep_config(name: str | None, overrides: dict | None = None, *, workers=None, scheduler=None,
+                     resume: bool = False, progress: bool = True, plots: bool = False, on_row=None):
+    """Run the predefined sweep ``name`` (None: the custom cross product) with ``overrides`` of its defaults.
+
+    Writes ``results.csv`` (rows as they arrive) and ``report.md`` into the
+    config's ``out`` folder.  Returns (rows, sweep's own Markdown sections, report path).
+    """
+    from . import peers
+    from .report import write_report
+    from .runner import run_plan
+    from .sweeps import config, get_sweep
+
+    sweep = get_sweep(name)
+    cfg = config(sweep, overrides)
+    if sweep.needs_embree or cfg.get("peers"):
+        peers.require_embree(f"the {sweep.name} sweep" if sweep.needs_embree else "--peers")
+    if workers is not None or scheduler:
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise BenchError("--workers / --scheduler need Dask: pip install 'dask[distributed]' (or 'wtrace[dist]')") from None
+    out = Path(cfg["out"])
+    rows = run_plan(sweep.plan(cfg), out / "results.csv", workers=workers, scheduler=scheduler, resume=resume,
+                    progress=progress, on_row=on_row)
+    sections = sweep.sections(rows, cfg)
+    path = write_report(rows, out, title=sweep.title, sections=sections, plots=plots)
+    return rows, sections, path
+
+
+def run(args) -> int:
+    """Run ``wtrace bench`` with parsed ``args``; returns the exit status."""
+    from .sweeps import get_sweep
+
+    name = args.sweep or args.sweep_name
+    overrides = {k: getattr(args, k) for k in ("scenes", "orders", "opts", "sizes", "threads", "repeat", "out")}
+    if args.peers:
+        overrides["peers"] = True
+    if args.no_big:
+        overrides["big"] = False
+    out = Path(args.out or get_sweep(name).defaults["out"])
+    try:
+        _validate(args)
+        rows, sections, path = run_sweep_config(
+            name, overrides, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+            progress=not args.no_progress, plots=args.plots,
+        )
+    except ValueError as exc:  # BenchError, bad switch names, SceneError-free user errors
+        print(f"wtrace bench: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        csv_path = out / "results.csv"
+        n = len(read_rows(csv_path)) if csv_path.exists() else 0
+        print(f"wtrace bench: interrupted; {n} rows are in {csv_path}; add --resume to finish the sweep",
+              file=sys.stderr)
+        return 130
+    if get_sweep(name).print_report:
+        print(path.read_text())
+    else:
+        print("\n".join(sections))
+    print(f"\nwrote {len(rows)} rows to {out / 'results.csv'} and {path}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m wtrace.bench`` (the same options as ``wtrace bench``)."""
+    parser = argparse.ArgumentParser(prog="wtrace bench", description="wtrace benchmark sweeps: results.csv and report.md")
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
