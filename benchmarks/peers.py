@@ -13,31 +13,11 @@ from __future__ import annotations
 
 import sys
 
-from wtrace.bench import run_sweep, target_lines
-
-from .common import merged, parse, write_outputs
-
-DEFAULTS = dict(scenes=["bunny", "conference", "office", "sibenik", "sponza"], orders=["hilbert"],
-                opts=["none", "pet+seed", "all"], sizes=[256], threads=[1], repeat=3, out="bench-out/peers")
+from .common import sweep_main
 
 
-def main_from(overrides: dict, progress: bool = True) -> int:
-    cfg = merged(DEFAULTS, overrides)
-    rows = run_sweep(cfg["scenes"], cfg["orders"], cfg["opts"], cfg["sizes"], cfg["threads"], cfg["repeat"], None,
-                     progress, peers=True)
-    path = write_outputs(rows, cfg, "wtrace vs wp.Mesh and Embree on the same frames")
-    text = path.read_text()
-    start = text.find("## Peers")
-    print(text[start:] if start >= 0 else text)
-    if not target_lines(rows):
-        print("(no target could be evaluated: need rows with pet+seed / occ+set)")
-    print(f"\nwrote {path} and {path.with_name('results.csv')}")
-    return 0
-
-
-def main(argv=None) -> int:
-    cfg, progress = parse(argv, DEFAULTS, __doc__.split("\n\n")[0])
-    return main_from(cfg, progress)
+def main(argv: list[str] | None = None) -> int:
+    return sweep_main("peers", argv)
 
 
 if __name__ == "__main__":

@@ -17,7 +17,7 @@ import numpy as np
 from ..optimizations import Optimizations
 from .rows import machine_info, machine_kind
 
-__all__ = ["markdown_table", "target_lines", "write_report", "charts"]
+__all__ = ["chart_figures", "charts", "markdown_table", "target_lines", "write_report"]
 
 
 def markdown_table(headers: list[str], rows: list[list]) -> str:
@@ -188,11 +188,11 @@ def _label(r: dict) -> str:
     return f"{r['scene']} {r['order']} {r['optimizations']} {r['size']}² t{r['threads']}"
 
 
-def charts(rows: list[dict], out: Path, title: str) -> list[str]:
-    """PNG bar charts (matplotlib, no display needed) of throughput and steps per ray; file names.
+def chart_figures(rows: list[dict], title: str) -> dict:
+    """Matplotlib figures of throughput and steps per ray per run, by file name (nothing is drawn on screen).
 
     Only rows of the most common machine kind are drawn (timings of different
-    machines are not compared); the chart says which.
+    machines are not compared); the throughput chart names the kind.
     """
     import matplotlib
 
@@ -201,41 +201,48 @@ def charts(rows: list[dict], out: Path, title: str) -> list[str]:
 
     rows = render_rows(rows)
     if not rows:
-        return []
+        return {}
     kind = Counter(machine_kind(r) for r in rows).most_common(1)[0][0]
     rows = [r for r in rows if machine_kind(r) == kind]
     labels = [_label(r) for r in rows]
     y = np.arange(len(rows))
-    height = 2.4 + 0.3 * len(rows)
-    made = []
+    size = (8, 2.4 + 0.3 * len(rows))
+    ylabel = "run (scene, order, switches, size, threads)"
+    figs = {}
 
-    fig, ax = plt.subplots(figsize=(8, height), layout="constrained")
+    fig, ax = plt.subplots(figsize=size, layout="constrained")
     ax.barh(y, [_num(r, "mrays_per_s") for r in rows], color="#3b6ea8")
-    ax.set_yticks(y, labels, fontsize=8)
-    ax.invert_yaxis()
-    ax.set_xlabel(f"Mrays/s (all ray kinds, median of {rows[0]['repeat']} renders)")
-    ax.set_ylabel("run (scene, order, switches, size, threads)", fontsize=8)
     ax.set_title(f"{title}: render throughput\n{kind}", fontsize=10)
-    ax.grid(axis="x", alpha=0.3)
-    fig.savefig(out / "mrays.png", dpi=120)
-    plt.close(fig)
-    made.append("mrays.png")
+    ax.set_xlabel(f"Mrays/s (all ray kinds, median of {rows[0]['repeat']} renders)")
+    figs["mrays.png"] = (fig, ax)
 
-    fig, ax = plt.subplots(figsize=(8, height), layout="constrained")
+    fig, ax = plt.subplots(figsize=size, layout="constrained")
     w = 0.27
-    for i, (kind_name, color) in enumerate((("primary", "#3b6ea8"), ("shadow", "#d08c2f"), ("secondary", "#5a9e5a"))):
-        ax.barh(y + (i - 1) * w, [_num(r, f"{kind_name}_steps_per_ray") for r in rows], height=w, color=color,
-                label=kind_name)
-    ax.set_yticks(y, labels, fontsize=8)
-    ax.invert_yaxis()
-    ax.set_xlabel("traversal steps per ray (interior nodes + leaves + triangle tests)")
-    ax.set_ylabel("run (scene, order, switches, size, threads)", fontsize=8)
+    for i, (ray_kind, color) in enumerate((("primary", "#3b6ea8"), ("shadow", "#d08c2f"), ("secondary", "#5a9e5a"))):
+        ax.barh(y + (i - 1) * w, [_num(r, f"{ray_kind}_steps_per_ray") for r in rows], height=w, color=color,
+                label=ray_kind)
     ax.set_title(f"{title}: steps per ray, by ray kind", fontsize=10)
+    ax.set_xlabel("traversal steps per ray (interior nodes + leaves + triangle tests)")
     ax.legend(title="ray kind", fontsize=8)
-    ax.grid(axis="x", alpha=0.3)
-    fig.savefig(out / "steps.png", dpi=120)
-    plt.close(fig)
-    made.append("steps.png")
+    figs["steps.png"] = (fig, ax)
+
+    for fig, ax in figs.values():
+        ax.set_yticks(y, labels, fontsize=8)
+        ax.invert_yaxis()
+        ax.set_ylabel(ylabel, fontsize=8)
+        ax.grid(axis="x", alpha=0.3)
+    return {name: fig for name, (fig, _ax) in figs.items()}
+
+
+def charts(rows: list[dict], out: Path, title: str) -> list[str]:
+    """Write :func:`chart_figures` as PNGs into ``out``; the file names."""
+    import matplotlib.pyplot as plt
+
+    made = []
+    for name, fig in chart_figures(rows, title).items():
+        fig.savefig(Path(out) / name, dpi=120)
+        plt.close(fig)
+        made.append(name)
     return made
 
 

@@ -63,7 +63,7 @@ def _check_workers(workers) -> None:
 
 
 @contextlib.contextmanager
-def dask_client(workers: int | None = None, scheduler: str | None = None, timeout: float = 5.0):
+def dask_client(workers: int | None = None, scheduler: str | None = None, timeout: float = 4.0):
     """A ``distributed.Client`` on a new ``LocalCluster`` of ``workers`` processes or on ``scheduler``.
 
     Raises :class:`BenchError` (one line) when Dask is missing, ``workers`` is

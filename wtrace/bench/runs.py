@@ -147,7 +147,7 @@ def _worker() -> tuple[str, int]:
         w = get_worker()
     except (ImportError, ValueError):
         return "local", 1
-    return str(w.name), int(w.state.nthreads)
+    return f"{w.name}@{w.address}", int(w.state.nthreads)
 
 
 def execute(run: Run, sweep_id: str = "") -> dict:

@@ -205,7 +205,8 @@ SCALING = Sweep(
 def _trace_plan(cfg: dict) -> list[Run]:
     scenes = cfg.get("scenes") or _all_scenes()
     size, order, rep = int(cfg["sizes"][0]), cfg["orders"][0], int(cfg["repeat"])
-    runs = [Run("trace", "frame", SceneSpec(s), order, "thesis", size, 1, rep, group="frame") for s in scenes]
+    runs = [Run("trace", "frame", SceneSpec(s), order, str(Optimizations.parse("thesis")), size, 1, rep,
+                group="frame") for s in scenes]
     if cfg.get("big", True):
         runs.append(Run("trace", "build", SceneSpec(cfg["big_scene"], min_triangles=int(cfg["big_triangles"])),
                         order, "none", 0, 1, max(1, rep - 1), group="big"))
