@@ -1,16 +1,26 @@
-"""The sweep engine: a tiny sweep's CSV and report are complete and self-consistent."""
+"""The sweep engine: rows, CSV, report, sweep definitions and the CLI; the package stands without benchmarks/."""
 
 from __future__ import annotations
 
 import argparse
 import csv
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
+import wtrace
 from wtrace import bench
+from wtrace.bench import report, sweeps
+from wtrace.bench.rows import META_COLUMNS, ResultsFile, read_rows
 from wtrace.coherence import coherence_map
+from wtrace.table1 import THESIS
 
 SIZE = 32
+REPO = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="module")
@@ -31,23 +41,35 @@ def test_csv_has_the_required_columns(sweep):
     }
     required |= {f"{k}_{c}" for k in ("primary", "shadow", "secondary") for c in ("rays", "nodes", "leaves", "tests")}
     assert required <= set(table[0]), required - set(table[0])
+    assert list(table[0])[: len(META_COLUMNS)] == META_COLUMNS
     assert [r["optimizations"] for r in table] == ["none", "all"]
     assert all(float(r["seconds"]) > 0 for r in table)
 
 
-def test_rows_are_consistent(sweep):
+def test_every_row_says_where_it_was_measured(sweep):
     _, _, table = sweep
-    none, opt = ({k: (float(v) if k not in ("scene", "order", "optimizations") else v) for k, v in r.items()}
-                 for r in table)
+    import warp as wp
+
+    for r in table:
+        assert r["warp"] == wp.__version__
+        assert r["cpu"] and r["host"] and int(r["host_cpus"]) >= 1
+        assert r["worker"] == "local" and r["worker_threads"] == "1"
+        assert r["row_key"].startswith("custom/") and len(r["sweep_id"]) == 12
+    assert len({r["row_key"] for r in table}) == len(table)
+    assert len({r["sweep_id"] for r in table}) == 1
+
+
+def test_rows_are_consistent(sweep):
+    _, rows, _ = sweep
+    none, opt = rows
     for r in (none, opt):
         assert r["primary_rays"] == SIZE * SIZE
         assert r["triangles"] > 0
         for k in ("primary", "shadow", "secondary"):
             assert r[f"{k}_steps"] == r[f"{k}_nodes"] + r[f"{k}_leaves"] + r[f"{k}_tests"]
     # The optimizations change the work, never the ray tree.
-    assert none["shadow_rays"] == opt["shadow_rays"]
+    assert none["shadow_rays"] == opt["shadow_rays"] > 0
     assert none["secondary_rays"] == opt["secondary_rays"]
-    assert none["shadow_rays"] > 0
     for k in ("primary", "shadow"):
         assert none[f"{k}_steps"] >= opt[f"{k}_steps"], k
     assert none["occ_hits"] == 0
@@ -59,26 +81,152 @@ def test_coherence_count_matches_coherence_map(sweep):
     assert rows[0]["coherence_count"] == coherence_map("bunny", SIZE, SIZE, "hilbert").count
 
 
-def test_report_mentions_the_scene(sweep):
+def test_report_mentions_the_scene_and_the_machine(sweep):
     out, _, _ = sweep
     text = (out / "report.md").read_text()
     assert "bunny" in text
     assert "| scene |" in text  # a Markdown table
-    assert "Python" in text or "python" in text
+    assert "compared only between rows of the same kind" in text
+    assert "- M1: " in text and "- M2: " not in text
+
+
+def test_report_compares_timings_only_within_a_machine_kind(sweep):
+    _, rows, _ = sweep
+    other = [dict(r, cpu="Other CPU", host="elsewhere", seconds=r["seconds"] * (10 if r["optimizations"] == "all"
+                                                                                     else 0.1)) for r in rows]
+    mixed = rows + other
+    lines, labels = report.machine_lines(mixed)
+    assert len(lines) == 2 and "Other CPU" in "".join(lines) and "elsewhere" in "".join(lines)
+    rel = report.relative_table(mixed).splitlines()[2:]
+    speedups = sorted(float(line.split("|")[6]) for line in rel)
+    own = rows[0]["seconds"] / rows[1]["seconds"]
+    # One speed-up per machine: "all" against "none" of its own machine, never across.
+    assert speedups == pytest.approx(sorted([own, own * 0.1 / 10]), rel=1e-3)
+    assert "| machine |" in report.main_table(mixed, labels)
+
+
+def test_charts_have_titles_and_labelled_axes(sweep):
+    _, rows, _ = sweep
+    import matplotlib.pyplot as plt
+
+    figs = report.chart_figures(rows, "tiny sweep")
+    assert set(figs) == {"mrays.png", "steps.png"}
+    for name, fig in figs.items():
+        ax = fig.axes[0]
+        assert ax.get_title().startswith("tiny sweep")
+        assert ("Mrays/s" if name == "mrays.png" else "steps per ray") in ax.get_xlabel()
+        assert ax.get_ylabel().startswith("run")
+        assert [t.get_text() for t in ax.get_yticklabels()] == [f"bunny hilbert {o} {SIZE}² t1" for o in ("none", "all")]
+        plt.close(fig)
+
+
+def test_cli_plots_write_pngs(tmp_path, capsys):
+    rc = bench.main(["--scenes", "bunny", "--sizes", "8", "--orders", "hilbert", "--opts", "all", "--repeat", "1",
+                     "--out", str(tmp_path), "--plots", "--no-progress"])
+    assert rc == 0
+    for name in ("mrays.png", "steps.png"):
+        assert (tmp_path / name).stat().st_size > 5000
+        assert f"![{name}]({name})" in (tmp_path / "report.md").read_text()
 
 
 def test_cli_arguments_parse_and_reject_bad_values(capsys):
     p = argparse.ArgumentParser()
     bench.add_arguments(p)
     a = p.parse_args(["--scenes", "bunny", "office", "--opts", "none", "pet+seed", "--sizes", "32", "64",
-                      "--threads", "1", "2", "--repeat", "2", "--sweep", "ablation"])
+                      "--threads", "1", "2", "--repeat", "2", "--sweep", "ablation", "--workers", "2", "--resume"])
     assert a.scenes == ["bunny", "office"] and a.sizes == [32, 64] and a.threads == [1, 2] and a.sweep == "ablation"
-    bad = p.parse_args(["--opts", "warp-speed"])
-    assert bench.run(bad) == 2
-    assert "unknown optimization" in capsys.readouterr().err
+    assert a.workers == 2 and a.resume
+    for argv, message in ((["--opts", "warp-speed"], "unknown optimization"),
+                          (["--orders", "zigzag"], "unknown order"),
+                          (["--scenes", "nowhere"], "unknown scene")):
+        assert bench.run(p.parse_args(argv)) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, err
+
+
+def test_peers_without_embreex_is_one_line(monkeypatch, tmp_path, capsys):
+    monkeypatch.setitem(sys.modules, "embreex", None)  # import embreex now raises ImportError
+    for argv in (["--peers"], ["peers"], ["trace"]):
+        rc = bench.main(argv + ["--scenes", "bunny", "--sizes", "8", "--out", str(tmp_path), "--no-progress"])
+        err = capsys.readouterr().err
+        assert rc == 2 and "needs Embree: pip install embreex" in err and err.count("\n") == 1, err
+    assert not (tmp_path / "results.csv").exists()
 
 
 def test_markdown_table():
     t = bench.markdown_table(["a", "b"], [[1, 0.5], ["x", float("nan")]])
     assert t.splitlines()[0] == "| a | b |"
     assert "n/a" in t
+
+
+def test_sweep_plans_have_unique_stable_keys():
+    for name, sw in sweeps.SWEEPS.items():
+        cfg = sweeps.config(sw, {"scenes": ["bunny", "office"]})
+        runs = sw.plan(cfg)
+        keys = [r.key for r in runs]
+        assert runs and len(set(keys)) == len(keys), name
+        assert keys == [r.key for r in sw.plan(cfg)], name
+    scaling = sweeps.SWEEPS["scaling"].plan(sweeps.config(sweeps.SWEEPS["scaling"]))
+    assert {r.group for r in scaling} == {"resolution", "triangles", "threads"}
+    assert [r.scene.label for r in scaling if r.group == "triangles"] == ["bunny", "bunny-l1", "bunny-l2"]
+    trace = sweeps.SWEEPS["trace"].plan(sweeps.config(sweeps.SWEEPS["trace"], {"scenes": ["bunny"]}))
+    assert [r.kind for r in trace] == ["frame", "build"] and trace[1].scene.min_triangles == 1_000_000
+
+
+def test_table1_sweep_uses_the_package_thesis_figures():
+    rows = [{"scene": s, "order": o, "size": 256, "coherence_count": c}
+            for s in ("bunny", "sibenik") for o, c in (("scanline", 100), ("hilbert", 110))]
+    text = "\n".join(sweeps.SWEEPS["table1"].sections(rows, {}))
+    for s in ("bunny", "sibenik"):
+        assert f"| {s} | 256 | 100 | {THESIS[s][0]} | 110 | {THESIS[s][1]} | 10 |" in text
+
+
+def test_results_file_appends_flushes_and_resumes(tmp_path):
+    path = tmp_path / "results.csv"
+    cols = ["row_key", "x"]
+    with ResultsFile(path, cols) as rf:
+        assert rf.append({"row_key": "a", "x": 1})
+        assert read_rows(path) == [{"row_key": "a", "x": 1}]  # on disk before close
+        assert not rf.append({"row_key": "a", "x": 2})  # a key is written once
+        with pytest.raises(ValueError):
+            rf.append({"row_key": "b", "x": 1, "surprise": 3})  # never drops a column silently
+    with open(path, "a") as fh:
+        fh.write("c,")  # a torn last line (killed mid-write)
+    rf = ResultsFile(path, cols, resume=True)
+    assert rf.done == {"a"}
+    rf.append({"row_key": "d", "x": 4.5})
+    rf.close()
+    assert read_rows(path) == [{"row_key": "a", "x": 1}, {"row_key": "d", "x": 4.5}]
+    with pytest.raises(bench.BenchError, match="another sweep"):
+        ResultsFile(path, ["row_key", "y"], resume=True)
+
+
+def test_package_never_imports_benchmarks():
+    for p in (REPO / "wtrace").rglob("*.py"):
+        text = p.read_text()
+        assert "import benchmarks" not in text and "from benchmarks" not in text and "sys.path" not in text, p
+
+
+@pytest.mark.slow
+def test_bench_sweeps_work_from_a_copy_outside_the_repository(tmp_path):
+    """As after a normal install: only the wtrace package on the path, another working folder."""
+    site = tmp_path / "site"
+    shutil.copytree(REPO / "wtrace", site / "wtrace", ignore=shutil.ignore_patterns("__pycache__"))
+    env = dict(os.environ, PYTHONPATH=str(site), WTRACE_SCENES=str(REPO / "scenes"))
+    code = (
+        "import sys, wtrace.bench as b; assert 'benchmarks' not in sys.modules; "
+        "common = ['--scenes', 'bunny', '--sizes', '8', '--repeat', '1', '--no-progress']; "
+        "assert b.main(['trace', '--no-big', '--out', 'tr'] + common) == 0; "
+        "assert b.main(['--peers', '--out', 'pe', '--opts', 'all'] + common) == 0; "
+        "assert 'benchmarks' not in sys.modules; print(b.__file__)"
+    )
+    run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.strip().splitlines()[-1].startswith(str(site))
+    tr = read_rows(tmp_path / "tr" / "results.csv")
+    assert tr[0]["run_kind"] == "frame" and tr[0]["embree_primary_agree"] == 1.0
+    pe = read_rows(tmp_path / "pe" / "results.csv")
+    assert pe[0]["wtrace_primary_agree"] == 1.0 and pe[0]["warp_mesh_primary_mrays"] > 0
+    assert pe[0]["wtrace_trace_primary_steps"] > 0
+    assert wtrace.__file__  # the test process itself is untouched
