@@ -18,6 +18,7 @@ The CLI (registered by ``wtrace.cli``)::
 from __future__ import annotations
 
 from .cli import add_arguments, main, run, run_sweep_config
+from .poses import table1_rows
 from .report import markdown_table, target_lines, write_report
 from .rows import RENDER_COLUMNS, BenchError, machine_info, read_rows, write_csv
 from .runner import run_plan
@@ -29,7 +30,7 @@ COLUMNS = RENDER_COLUMNS
 
 __all__ = [
     "COLUMNS", "SWEEPS", "BenchError", "Run", "SceneSpec", "add_arguments", "machine_info", "main",
-    "markdown_table", "read_rows", "run", "run_plan", "run_sweep", "run_sweep_config", "target_lines",
+    "markdown_table", "read_rows", "run", "run_plan", "run_sweep", "run_sweep_config", "table1_rows", "target_lines",
     "write_csv", "write_report",
 ]
 
