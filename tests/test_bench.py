@@ -230,3 +230,20 @@ def test_bench_sweeps_work_from_a_copy_outside_the_repository(tmp_path):
     assert pe[0]["wtrace_primary_agree"] == 1.0 and pe[0]["warp_mesh_primary_mrays"] > 0
     assert pe[0]["wtrace_trace_primary_steps"] > 0
     assert wtrace.__file__  # the test process itself is untouched
+
+
+def test_a_new_wtrace_variant_gets_its_columns_and_report_line(monkeypatch, tmp_path):
+    """The hook for more ways of tracing a frame (tile packets, BVH4): append a Variant."""
+    from wtrace.bench import frames
+
+    def no_pet(frame, bvh, opts, threads):
+        h = wtrace.trace(bvh, frame.origins, frame.directions, pet=False)
+        return h.triangle, h.steps
+
+    monkeypatch.setattr(frames, "PRIMARY_VARIANTS", frames.PRIMARY_VARIANTS + [frames.Variant("nopet", no_pet)])
+    rows, sections, path = bench.run_sweep_config("peers", {"scenes": ["bunny"], "sizes": [8], "opts": ["all"],
+                                                           "repeat": 1, "out": str(tmp_path)}, progress=False)
+    r = rows[0]
+    assert r["nopet_primary_agree"] == 1.0 and r["nopet_primary_mrays"] > 0
+    assert r["nopet_primary_steps"] >= r["wtrace_trace_primary_steps"]  # PET only removes work
+    assert "nopet P Mrays/s" in "\n".join(sections) and "nopet P Mrays/s" in path.read_text()

@@ -183,6 +183,28 @@ def peer_table(rows: list[dict]) -> str | None:
     )
 
 
+def variant_table(rows: list[dict]) -> str | None:
+    """Every wtrace variant of :mod:`.frames` (Mrays/s and steps per ray) on each row's frame, vs ``wp.Mesh``."""
+    from .frames import PRIMARY_VARIANTS, SHADOW_VARIANTS
+
+    pr = [r for r in rows if _num(r, "warp_mesh_primary_mrays") > 0]
+    if not pr:
+        return None
+    headers = ["scene", "order", "opts", "size"]
+    for kind, variants in (("P", PRIMARY_VARIANTS), ("S", SHADOW_VARIANTS)):
+        for v in variants:
+            headers += [f"{v.name} {kind} Mrays/s", "steps/ray", "/wp"]
+    body = []
+    for r in pr:
+        line = [r["scene"], r["order"], r["optimizations"], r["size"]]
+        for kind, variants in (("primary", PRIMARY_VARIANTS), ("shadow", SHADOW_VARIANTS)):
+            for v in variants:
+                m = _num(r, f"{v.name}_{kind}_mrays")
+                line += [m, _num(r, f"{v.name}_{kind}_steps"), _ratio(m, _num(r, f"warp_mesh_{kind}_mrays"))]
+        body.append(line)
+    return markdown_table(headers, body)
+
+
 # ------------------------------------------------------------------- charts
 def _label(r: dict) -> str:
     return f"{r['scene']} {r['order']} {r['optimizations']} {r['size']}² t{r['threads']}"

@@ -109,10 +109,13 @@ ABLATION = Sweep(
 
 # ------------------------------------------------------------------- peers
 def _peer_sections(rows: list[dict], cfg: dict) -> list[str]:
-    from .report import peer_table
+    from .report import peer_table, variant_table
 
     t = peer_table(rows)
     out = ["## Peers on the same frames", "", t or "(no peer figures)", ""]
+    v = variant_table(rows)
+    if v:
+        out += ["## Every wtrace variant on the same frames", "", v, ""]
     tl = target_lines(rows)
     out += ["## Targets", ""] + (tl or ["(no target could be evaluated: need rows with pet+seed / occ+set)"])
     return out
