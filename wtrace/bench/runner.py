@@ -187,7 +187,7 @@ def run_plan(
 
 
 def _run_dask(todo: list[Run], sid: str, workers, scheduler, retries: int, arrived: Callable) -> None:
-    from distributed import as_completed
+    from distributed import KilledWorker, as_completed
 
     token = uuid.uuid4().hex[:8]  # two sweeps on one scheduler never share a task key
     with dask_client(workers, scheduler) as client:
@@ -198,7 +198,12 @@ def _run_dask(todo: list[Run], sid: str, workers, scheduler, retries: int, arriv
         ]
         try:
             for fut in as_completed(futures):
-                arrived(fut.result())
+                try:
+                    row = fut.result()
+                except KilledWorker as exc:  # the same task took down several workers: not a flaky node
+                    raise BenchError(f"task {exc.args[0] if exc.args else '?'} killed every worker it ran on "
+                                     "(out of memory?); the rows so far are kept, --resume retries the rest") from None
+                arrived(row)
         except BaseException:
             client.cancel(futures)
             raise
