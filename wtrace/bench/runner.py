@@ -172,7 +172,7 @@ def run_plan(
             bar.set_postfix_str(f"{row.get('scene', '')} {row.get('order', '')} {row.get('optimizations', '')}")
 
         try:
-            if workers is None and scheduler is None:
+            if workers is None and not scheduler:
                 for run in todo:
                     arrived(execute(run, sid))
             elif todo:
