@@ -24,7 +24,7 @@ from .. import tracing
 from ..device import scene_bvh
 from ..optimizations import Optimizations
 from ..orders import order_index, pixel_order
-from . import peers, strands
+from . import strands
 from .rows import median_seconds, mrays, time_build
 
 __all__ = ["Frame", "PRIMARY_VARIANTS", "SHADOW_VARIANTS", "Variant", "frame_columns", "make_frame",
