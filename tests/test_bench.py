@@ -101,7 +101,7 @@ def test_report_compares_timings_only_within_a_machine_kind(sweep):
     speedups = sorted(float(line.split("|")[6]) for line in rel)
     own = rows[0]["seconds"] / rows[1]["seconds"]
     # One speed-up per machine: "all" against "none" of its own machine, never across.
-    assert speedups == pytest.approx(sorted([own, own * 0.1 / 10]), rel=1e-3)
+    assert speedups == pytest.approx(sorted([own, own * 0.1 / 10]), rel=1e-2)  # the table prints 3 digits
     assert "| machine |" in report.main_table(mixed, labels)
 
 
@@ -247,3 +247,18 @@ def test_a_new_wtrace_variant_gets_its_columns_and_report_line(monkeypatch, tmp_
     assert r["nopet_primary_agree"] == 1.0 and r["nopet_primary_mrays"] > 0
     assert r["nopet_primary_steps"] >= r["wtrace_trace_primary_steps"]  # PET only removes work
     assert "nopet P Mrays/s" in "\n".join(sections) and "nopet P Mrays/s" in path.read_text()
+
+
+def test_benchmark_scripts_are_thin_wrappers(tmp_path, capsys):
+    from benchmarks import ablation, trace
+
+    assert ablation.main(["--scenes", "bunny", "--sizes", "8", "--orders", "hilbert", "--opts", "none", "pet",
+                          "--repeat", "1", "--out", str(tmp_path / "a"), "--no-progress"]) == 0
+    assert "## Ablation" in capsys.readouterr().out
+    assert [r["optimizations"] for r in read_rows(tmp_path / "a" / "results.csv")] == ["none", "pet"]
+    # The trace script keeps its own spellings --size / --order.
+    assert trace.main(["--scenes", "office", "--size", "8", "--order", "morton", "--repeat", "1", "--no-big",
+                       "--out", str(tmp_path / "t"), "--no-progress"]) == 0
+    (row,) = read_rows(tmp_path / "t" / "results.csv")
+    assert (row["scene"], row["size"], row["order"], row["run_kind"]) == ("office", 8, "morton", "frame")
+    assert row["wtrace_primary_agree"] == 1.0 and row["primary_rays"] == 64
