@@ -212,7 +212,9 @@ def test_bench_sweeps_work_from_a_copy_outside_the_repository(tmp_path):
     """As after a normal install: only the wtrace package on the path, another working folder."""
     site = tmp_path / "site"
     shutil.copytree(REPO / "wtrace", site / "wtrace", ignore=shutil.ignore_patterns("__pycache__"))
-    env = dict(os.environ, PYTHONPATH=str(site), WTRACE_SCENES=str(REPO / "scenes"))
+    env = dict(os.environ, PYTHONPATH=str(site))
+    if (REPO / "scenes").is_dir():  # scenes beside the package (today) rather than inside it
+        env["WTRACE_SCENES"] = str(REPO / "scenes")
     code = (
         "import sys, wtrace.bench as b; assert 'benchmarks' not in sys.modules; "
         "common = ['--scenes', 'bunny', '--sizes', '8', '--repeat', '1', '--no-progress']; "
