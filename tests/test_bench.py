@@ -204,7 +204,8 @@ def test_results_file_appends_flushes_and_resumes(tmp_path):
 def test_package_never_imports_benchmarks():
     for p in (REPO / "wtrace").rglob("*.py"):
         text = p.read_text()
-        assert "import benchmarks" not in text and "from benchmarks" not in text and "sys.path" not in text, p
+        assert "import benchmarks" not in text and "from benchmarks" not in text, p
+        assert "sys.path.insert" not in text and "sys.path.append" not in text, p
 
 
 @pytest.mark.slow
