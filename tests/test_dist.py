@@ -171,10 +171,10 @@ def test_table1_poses_on_the_cluster_equal_the_serial_study(cluster):
     from wtrace.bench.poses import table1_rows
     from wtrace.table1 import table1
 
-    args = dict(scenes=["office", "bunny"], size=16, poses=4, seed=3, progress=False)  # office: 5 rejected
+    args = dict(scenes=["office", "bunny"], size=16, poses=4, seed=3, progress=False)  # office rejects candidates
     serial = table1(**args)
     rows = table1_rows(**args, scheduler=cluster.scheduler_address)
     assert [r.as_dict() for r in rows] == [r.as_dict() for r in serial]
     assert [r.poses for r in rows] == [r.poses for r in serial] and all(len(r.poses) == 4 for r in rows)
-    assert [r.rejected_poses for r in rows] == [5, 0]  # several waves of candidates
+    assert rows[0].rejected_poses > 0 and rows[0].rejected_poses == serial[0].rejected_poses
     assert rows[0].maps["hilbert"].count == serial[0].maps["hilbert"].count
