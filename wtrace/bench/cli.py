@@ -126,7 +126,8 @@ def run(args) -> int:
         print(path.read_text())
     else:
         print("\n".join(sections))
-    print(f"\nwrote {len(rows)} rows to {out / 'results.csv'} and {path}")
+    sid = f" (sweep id {rows[0]['sweep_id']})" if rows else ""
+    print(f"\nwrote {len(rows)} rows{sid} to {out / 'results.csv'} and {path}")
     return 0
 
 
