@@ -1,8 +1,15 @@
-"""Warp's built-in mesh BVH as a peer: ``wp.mesh_query_ray`` / ``wp.mesh_query_ray_anyhit``.
+"""The peers wtrace is measured against: Warp's mesh BVH and Embree (through ``embreex``).
 
-The kernels live at module level so Warp compiles (and caches) them once.
-Each query function takes and returns NumPy arrays, like ``wtrace.trace``, so
-the timings of all peers include the same upload / read-back work.
+* :class:`WarpMeshPeer`: ``wp.Mesh`` (SAH BVH on the CPU) queried with
+  ``wp.mesh_query_ray`` / ``wp.mesh_query_ray_anyhit``.  The kernels live at
+  module level so Warp compiles (and caches) them once.  Each query takes and
+  returns NumPy arrays, like ``wtrace.trace``, so every peer's timing includes
+  the same upload / read-back work.
+* :class:`EmbreePeer`: ``embreex`` traces one ray at a time in a compiled loop
+  on the calling thread; its scene commit (the BVH build) uses Embree's own
+  thread pool, i.e. every core.  embreex is optional: :func:`embree_available`
+  says whether it is installed and :func:`require_embree` raises a one-line
+  :class:`~wtrace.bench.rows.BenchError` when it is not.
 """
 
 from __future__ import annotations
@@ -12,8 +19,10 @@ import time
 import numpy as np
 import warp as wp
 
+from ..limits import T_FAR
+from .rows import BenchError
+
 wp.config.enable_backward = False
-wp.config.quiet = True
 
 DEVICE = "cpu"
 
@@ -51,7 +60,7 @@ def anyhit_kernel(
 
 def _tmax(tmax, n: int) -> np.ndarray:
     if tmax is None:
-        return np.full(n, 3.0e38, np.float32)
+        return np.full(n, T_FAR, np.float32)
     a = np.asarray(tmax, np.float32)
     return np.full(n, float(a), np.float32) if a.ndim == 0 else np.ascontiguousarray(a)
 
@@ -114,3 +123,58 @@ def warm_up() -> None:
     d = np.array([[0.0, 0.0, 1.0]], np.float32)
     peer.closest(o, d)
     peer.anyhit(o, d, 10.0)
+
+
+
+def embree_available() -> bool:
+    try:
+        import embreex  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def require_embree(what: str = "--peers") -> None:
+    """Raise a one-line :class:`BenchError` unless embreex is installed."""
+    if not embree_available():
+        raise BenchError(f"{what} needs Embree: pip install embreex (or 'wtrace[bench]')")
+
+
+class EmbreePeer:
+    """An Embree scene over a triangle mesh; ``build_seconds`` is mesh upload + commit."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        from embreex import rtcore_scene as rtcs
+        from embreex.mesh_construction import TriangleMesh
+
+        tris = np.ascontiguousarray(np.asarray(vertices, np.float32)[np.asarray(faces)])
+        probe_o = np.zeros((1, 3), np.float32)
+        probe_d = np.array([[0.0, 0.0, 1.0]], np.float32)
+        start = time.perf_counter()
+        self.scene = rtcs.EmbreeScene()
+        self._mesh = TriangleMesh(self.scene, tris)
+        self.scene.run(probe_o, probe_d)  # embreex commits the scene on the first query
+        self.build_seconds = time.perf_counter() - start
+
+    def closest(self, origins: np.ndarray, directions: np.ndarray, tmax=None) -> tuple[np.ndarray, np.ndarray]:
+        """(t, face) per ray; t = inf and face = -1 on a miss."""
+        o = np.ascontiguousarray(origins, np.float32)
+        d = np.ascontiguousarray(directions, np.float32)
+        dists = None if tmax is None else _dists(tmax, len(o))
+        r = self.scene.run(o, d, dists=dists, output=True)
+        face = np.asarray(r["primID"], np.int32)
+        face = np.where(np.asarray(r["geomID"]) < 0, -1, face).astype(np.int32)
+        t = np.where(face >= 0, r["tfar"], np.inf).astype(np.float32)
+        return t, face
+
+    def occluded(self, origins: np.ndarray, directions: np.ndarray, tmax) -> np.ndarray:
+        """(N,) bool: some triangle within ``tmax`` (embreex returns 0 for occluded, -1 for free)."""
+        o = np.ascontiguousarray(origins, np.float32)
+        d = np.ascontiguousarray(directions, np.float32)
+        ids = self.scene.run(o, d, dists=_dists(tmax, len(o)), query="OCCLUDED")
+        return np.asarray(ids) >= 0
+
+
+def _dists(tmax, n: int) -> np.ndarray:
+    a = np.asarray(tmax, np.float32)
+    return np.full(n, float(a), np.float32) if a.ndim == 0 else np.ascontiguousarray(a, np.float32).copy()

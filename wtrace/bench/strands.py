@@ -16,17 +16,17 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from wtrace.coherence import trace_strands
-from wtrace.device import bvh_arrays
-from wtrace.kernels.intersect import make_ray
-from wtrace.kernels.strands import occluded, strand_range
-from wtrace.kernels.types import MISS, BvhArrays
-from wtrace.parallel import launch_strands
+from ..coherence import trace_strands
+from ..device import bvh_arrays
+from ..kernels.intersect import make_ray
+from ..kernels.strands import occluded, strand_range
+from ..kernels.types import MISS, BvhArrays
+from ..parallel import launch_strands
 
 wp.config.enable_backward = False
-wp.config.quiet = True
 
 
+# TODO(lead): use wtrace.shadows -- this kernel belongs in wtrace/kernels/.
 @wp.kernel
 def shadow_strand_kernel(
     bvh: BvhArrays,
