@@ -26,7 +26,7 @@ REPO = Path(__file__).resolve().parent.parent
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
-    rows = bench.run_sweep(["bunny"], ["hilbert"], ["none", "all"], [SIZE], [1], 1, out, progress=False)
+    rows = bench.run_sweep(["bunny"], ["hilbert"], ["none", "thesis"], [SIZE], [1], 1, out, progress=False)
     with open(out / "results.csv", newline="") as fh:
         table = list(csv.DictReader(fh))
     return out, rows, table
@@ -42,7 +42,7 @@ def test_csv_has_the_required_columns(sweep):
     required |= {f"{k}_{c}" for k in ("primary", "shadow", "secondary") for c in ("rays", "nodes", "leaves", "tests")}
     assert required <= set(table[0]), required - set(table[0])
     assert list(table[0])[: len(META_COLUMNS)] == META_COLUMNS
-    assert [r["optimizations"] for r in table] == ["none", "all"]
+    assert [r["optimizations"] for r in table] == ["none", "pet+seed+occ+set"]
     assert all(float(r["seconds"]) > 0 for r in table)
 
 
@@ -92,7 +92,7 @@ def test_report_mentions_the_scene_and_the_machine(sweep):
 
 def test_report_compares_timings_only_within_a_machine_kind(sweep):
     _, rows, _ = sweep
-    other = [dict(r, cpu="Other CPU", host="elsewhere", seconds=r["seconds"] * (10 if r["optimizations"] == "all"
+    other = [dict(r, cpu="Other CPU", host="elsewhere", seconds=r["seconds"] * (10 if r["optimizations"] != "none"
                                                                                      else 0.1)) for r in rows]
     mixed = rows + other
     lines, labels = report.machine_lines(mixed)
@@ -116,7 +116,7 @@ def test_charts_have_titles_and_labelled_axes(sweep):
         assert ax.get_title().startswith("tiny sweep")
         assert ("Mrays/s" if name == "mrays.png" else "steps per ray") in ax.get_xlabel()
         assert ax.get_ylabel().startswith("run")
-        assert [t.get_text() for t in ax.get_yticklabels()] == [f"bunny hilbert {o} {SIZE}² t1" for o in ("none", "all")]
+        assert [t.get_text() for t in ax.get_yticklabels()] == [f"bunny hilbert {o} {SIZE}² t1" for o in ("none", "pet+seed+occ+set")]
         plt.close(fig)
 
 
@@ -240,7 +240,7 @@ def test_a_new_wtrace_variant_gets_its_columns_and_report_line(monkeypatch, tmp_
     from wtrace.bench import frames
 
     def no_pet(frame, bvh, opts, threads):
-        h = wtrace.trace(bvh, frame.origins, frame.directions, pet=False)
+        h = wtrace.trace(bvh, frame.origins, frame.directions, optimizations="none")
         return h.triangle, h.steps
 
     monkeypatch.setattr(frames, "PRIMARY_VARIANTS", frames.PRIMARY_VARIANTS + [frames.Variant("nopet", no_pet)])

@@ -92,7 +92,8 @@ def _stats(r: RenderResult) -> dict:
     return out
 
 
-def _scene_structs(scene, bvh, device: str):
+def scene_structs(scene, bvh, device: str = "cpu"):
+    """The kernels' ``Materials`` (per leaf slot) and ``Lights`` of a scene."""
     mats = rk.Materials()
     mats.kind = wp.array(np.array([MATERIAL_KINDS.index(m.kind) for m in scene.materials], np.int32), dtype=wp.int32, device=device)
     mats.color = wp.array(np.array([m.color for m in scene.materials], np.float32), dtype=wp.vec3, device=device)
@@ -108,6 +109,24 @@ def _scene_structs(scene, bvh, device: str):
     lights.position = wp.array(pos, dtype=wp.vec3, device=device)
     lights.intensity = wp.array(inten, dtype=wp.vec3, device=device)
     return mats, lights
+
+
+def shading_struct(scene, max_depth: int = 4, ambient: float = 0.08,
+                   background: tuple[float, float, float] = (0.05, 0.06, 0.08)) -> "rk.Shading":
+    """Shading parameters; the surface offset of secondary and shadow rays is 1e-4 of the scene's diagonal."""
+    try:
+        values = [float(ambient), *(float(c) for c in background)]
+    except (TypeError, ValueError):
+        values = []
+    if len(values) != 4 or not all(np.isfinite(v) and v >= 0 for v in values):
+        raise ValueError(f"ambient and background must be finite and >= 0, got {ambient!r}, {background!r}")
+    lo, hi = scene.bounds
+    shading = rk.Shading()
+    shading.max_depth = int(max_depth)
+    shading.eps = float(1e-4 * max(np.linalg.norm(np.asarray(hi, np.float64) - lo), 1e-6))
+    shading.ambient = values[0]
+    shading.background = wp.vec3(*values[1:])
+    return shading
 
 
 def render(
@@ -186,13 +205,8 @@ def render(
     origins, directions = cam.rays(width, height)
     flat = order_index(xy, width)
     bvh = scene_bvh(scene)
-    mats, lights = _scene_structs(scene, bvh, device)
-    shading = rk.Shading()
-    lo, hi = scene.bounds
-    shading.max_depth = int(max_depth)
-    shading.eps = float(1e-4 * max(np.linalg.norm(np.asarray(hi, np.float64) - lo), 1e-6))
-    shading.ambient = float(ambient)
-    shading.background = wp.vec3(*[float(c) for c in background])
+    mats, lights = scene_structs(scene, bvh, device)
+    shading = shading_struct(scene, max_depth, ambient, background)
     kernel = rk.render_kernel(opts.packet)
     wp.load_module(kernel.module, device=device)
     wide = wide_arrays(bvh, device) if opts.wide else no_wide(device)  # collapsed once per BVH, not timed

@@ -1,9 +1,9 @@
 """One frame's rays and the peer measurements on them.
 
-A :class:`Frame` holds a scene's camera rays permuted into a traversal order,
-their closest hits (wtrace), and the shadow rays of the hit points toward the
-scene's first light: origin = hit point + 1e-4 * scene diagonal along the
-normal facing the ray, tmax = distance to the light * (1 - 1e-4).  Every
+A :class:`PeerFrame` holds a scene's camera rays permuted into a traversal
+order (:class:`wtrace.frame.Frame`), their closest hits (wtrace), and the
+shadow rays a render sends from the hit points toward the scene's first
+light (:func:`wtrace.shadows.shadow_rays`, the renderer's own rule).  Every
 measurement below traces exactly these arrays.
 
 The wtrace ways of tracing a frame are listed in :data:`PRIMARY_VARIANTS` and
@@ -23,17 +23,20 @@ import numpy as np
 from .. import tracing
 from ..device import scene_bvh
 from ..optimizations import Optimizations
-from ..orders import order_index, pixel_order
+from ..frame import Frame
+from ..packets import TILE_SIZES, shadows_of, trace_camera
+from ..shadows import shadow_rays
 from . import strands
 from .rows import median_seconds, mrays, time_build
 
-__all__ = ["Frame", "PRIMARY_VARIANTS", "SHADOW_VARIANTS", "Variant", "frame_columns", "make_frame",
+__all__ = ["PeerFrame", "PRIMARY_VARIANTS", "SHADOW_VARIANTS", "Variant", "frame_columns", "make_frame",
            "measure_peers", "measure_wtrace", "shadow_rays"]
 
 
 @dataclass
-class Frame:
-    """The ordered primary rays of one image, their wtrace hits, and the shadow rays of those hits."""
+class PeerFrame:
+    """The ordered primary rays of one image (a :class:`wtrace.frame.Frame`), their wtrace hits, and the
+    shadow rays a render sends from those hits toward the first light (:func:`wtrace.shadows.shadow_rays`)."""
 
     scene: object
     width: int
@@ -43,9 +46,11 @@ class Frame:
     directions: np.ndarray
     triangle: np.ndarray  # (N,) wtrace closest hit id, -1 on a miss
     t: np.ndarray
-    shadow_origins: np.ndarray  # (M, 3), M = primary hits, same order
+    shadow_origins: np.ndarray  # (M, 3): the primary hits that send one, same order
     shadow_directions: np.ndarray
     shadow_tmax: np.ndarray
+    flat: np.ndarray  # (N,) row-major pixel of each position in the order
+    shadow_pixel: np.ndarray  # (M,) row-major pixel of each shadow ray
 
     @property
     def primary_rays(self) -> int:
@@ -56,35 +61,16 @@ class Frame:
         return len(self.shadow_origins)
 
 
-def make_frame(scene, width: int, height: int, order: str = "hilbert") -> Frame:
+def make_frame(scene, width: int, height: int, order: str = "hilbert") -> PeerFrame:
     """The frame of ``scene`` (a ``Scene``) at ``width`` x ``height`` in ``order``."""
-    o, d = scene.camera.rays(width, height)
-    flat = order_index(pixel_order(order, width, height), width)
-    o, d = np.ascontiguousarray(o[flat]), np.ascontiguousarray(d[flat])
-    hits = tracing.trace(scene_bvh(scene), o, d)
-    so, sd, st = shadow_rays(scene, o, d, hits.t, hits.triangle)
-    return Frame(scene, width, height, order, o, d, hits.triangle, hits.t, so, sd, st)
-
-
-# TODO(lead): use wtrace.shadows -- the same rule as the render kernel's shadow rays, in numpy.
-def shadow_rays(scene, origins, directions, t, triangle, light: int = 0):
-    """Shadow rays of the hit primary rays toward ``scene.lights[light]``: (origins, unit dirs, tmax)."""
-    hit = np.flatnonzero(triangle >= 0)
-    lo, hi = scene.bounds
-    eps = 1e-4 * max(float(np.linalg.norm(np.asarray(hi, np.float64) - lo)), 1e-6)
-    o = origins[hit].astype(np.float64)
-    d = directions[hit].astype(np.float64)
-    p = o + t[hit, None].astype(np.float64) * d
-    tri = scene.vertices[scene.faces[triangle[hit]]].astype(np.float64)  # (M, 3, 3)
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
-    n = np.where((np.einsum("ij,ij->i", n, d) > 0)[:, None], -n, n)  # face the incoming ray
-    so = p + eps * n
-    to_light = np.asarray(scene.lights[light].position, np.float64)[None, :] - so
-    dist = np.linalg.norm(to_light, axis=1)
-    sd = to_light / np.maximum(dist, 1e-30)[:, None]
-    tmax = dist * (1.0 - 1e-4)
-    return so.astype(np.float32), sd.astype(np.float32), tmax.astype(np.float32)
+    frame = Frame.of(scene, width, height, order)
+    o, d = frame.ordered_origins, frame.ordered_directions
+    hits = tracing.trace(frame.bvh, o, d)
+    so, sd, st = shadow_rays(frame.scene, d, hits, 0) if frame.scene.lights else (o[:0], d[:0], hits.t[:0])
+    sent = ~np.isnan(so).any(axis=1)
+    return PeerFrame(frame.scene, width, height, order, o, d, hits.triangle, hits.t,
+                     np.ascontiguousarray(so[sent]), np.ascontiguousarray(sd[sent]), np.ascontiguousarray(st[sent]),
+                     frame.flat, frame.flat[sent])
 
 
 # ------------------------------------------------------------------- peers
@@ -102,7 +88,7 @@ def peers_for(scene, repeat: int = 3):
     return warp, embree, builds
 
 
-def measure_peers(frame: Frame, repeat: int = 3) -> dict:
+def measure_peers(frame: PeerFrame, repeat: int = 3) -> dict:
     """Mrays/s and agreement of Warp's mesh BVH and Embree on the frame's primary and shadow rays.
 
     Agreement is against wtrace's answers: primary = same triangle id (miss = -1),
@@ -147,41 +133,85 @@ class Variant:
 
 
 def _trace_primary(frame, bvh, opts, threads):
-    h = tracing.trace(bvh, frame.origins, frame.directions, pet=opts.pet)
+    h = tracing.trace(bvh, frame.origins, frame.directions, optimizations=opts.replace(wide=False))
     return h.triangle, h.steps
 
 
 def _trace_shadow(frame, bvh, opts, threads):
     h = tracing.trace(bvh, frame.shadow_origins, frame.shadow_directions, frame.shadow_tmax,
-                      any_hit=opts.set, pet=opts.pet)
+                      any_hit=opts.set, optimizations=opts.replace(wide=False))
     return h.hit, h.steps, 0
 
 
 def _strand_primary(frame, bvh, opts, threads):
-    return strands.primary(bvh, frame.origins, frame.directions, pet=opts.pet, seed=opts.seed, threads=threads)
+    return strands.primary(bvh, frame.origins, frame.directions, opts, threads)
 
 
 def _strand_shadow(frame, bvh, opts, threads):
-    return strands.shadow(bvh, frame.shadow_origins, frame.shadow_directions, frame.shadow_tmax,
-                          pet=opts.pet, occ=opts.occ, set_=opts.set, threads=threads)
+    return strands.shadow(bvh, frame.shadow_origins, frame.shadow_directions, frame.shadow_tmax, opts, threads)
+
+
+def _wide_primary(frame, bvh, opts, threads):
+    h = tracing.trace(bvh, frame.origins, frame.directions, optimizations="pet,wide")
+    return h.triangle, h.steps
+
+
+def _wide_shadow(frame, bvh, opts, threads):
+    h = tracing.trace(bvh, frame.shadow_origins, frame.shadow_directions, frame.shadow_tmax,
+                      any_hit=True, optimizations="pet,wide")
+    return h.hit, h.steps, 0
+
+
+def _packet_primary(tile: int):
+    def fn(frame, bvh, opts, threads):
+        h = trace_camera(bvh, frame.scene.camera, frame.width, frame.height, tile=tile, threads=threads)
+        return h.triangle[frame.flat], h.steps[frame.flat]
+    return fn
+
+
+def _shadow_image(frame) -> tuple:
+    """The frame's shadow rays laid out as an image (NaN where a pixel sends none), as packets take them."""
+    n = frame.width * frame.height
+    o = np.full((n, 3), np.nan, np.float32)
+    d = np.full((n, 3), np.nan, np.float32)
+    t = np.zeros(n, np.float32)
+    o[frame.shadow_pixel] = frame.shadow_origins
+    d[frame.shadow_pixel] = frame.shadow_directions
+    t[frame.shadow_pixel] = frame.shadow_tmax
+    return o, d, t
+
+
+def _packet_shadow(tile: int):
+    def fn(frame, bvh, opts, threads):
+        o, d, t = _shadow_image(frame)
+        light = np.asarray(frame.scene.lights[0].position, np.float32)
+        s = shadows_of(bvh, o, d, t, light, frame.width, frame.height, tile, True, threads)
+        px = frame.shadow_pixel
+        return s.blocked[px], s.steps[px], int(s.cached[px].sum())
+    return fn
 
 
 #: wtrace on a frame's primary rays: ``wtrace_trace`` = plain ``trace()`` (PET as the row says),
-#: ``wtrace`` = the coherence strand kernel with the row's PET / seed.
-#: Hook: the lead appends ``trace_camera(tile=4/8/16)`` and BVH4 variants here.
+#: ``wtrace`` = the coherence strand kernel with the row's PET / seed, ``wtrace_wide`` =
+#: ``trace()`` on the 4-wide BVH, ``wtrace_packetN`` = ``trace_camera`` with N x N tiles.
 PRIMARY_VARIANTS: list[Variant] = [
     Variant("wtrace_trace", _trace_primary),
     Variant("wtrace", _strand_primary),
+    Variant("wtrace_wide", _wide_primary),
+    *(Variant(f"wtrace_packet{t}", _packet_primary(t)) for t in TILE_SIZES),
 ]
 #: wtrace on a frame's shadow rays: ``wtrace_trace`` = ``trace()`` (any-hit with SET),
-#: ``wtrace`` = the OCC / SET shadow strand kernel.
+#: ``wtrace`` = the OCC / SET shadow strand kernel, ``wtrace_wide`` = any-hit ``trace()`` on
+#: the 4-wide BVH, ``wtrace_packetN`` = shadow packets with the tile occluder cache.
 SHADOW_VARIANTS: list[Variant] = [
     Variant("wtrace_trace", _trace_shadow),
     Variant("wtrace", _strand_shadow),
+    Variant("wtrace_wide", _wide_shadow),
+    *(Variant(f"wtrace_packet{t}", _packet_shadow(t)) for t in TILE_SIZES),
 ]
 
 
-def measure_wtrace(frame: Frame, repeat: int = 3, opts=Optimizations.parse("thesis"), threads: int = 1) -> dict:
+def measure_wtrace(frame: PeerFrame, repeat: int = 3, opts=Optimizations.parse("thesis"), threads: int = 1) -> dict:
     """Every variant of :data:`PRIMARY_VARIANTS` / :data:`SHADOW_VARIANTS` on the frame, with ``opts``."""
     opts = Optimizations.parse(opts)
     bvh = scene_bvh(frame.scene)
