@@ -18,9 +18,9 @@ def resolve_threads(threads: int | None) -> int:
     """``None`` means every core; otherwise an int >= 1."""
     if threads is None:
         return max(1, os.cpu_count() or 1)
-    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
         raise ValueError(f"threads must be a positive int or None, got {threads!r}")
-    return threads
+    return int(threads)
 
 
 def check_strand(strand, n_rays: int) -> int:

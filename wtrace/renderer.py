@@ -26,7 +26,7 @@ STRANDS = 256
 MIN_STRAND = 256
 
 
-@dataclass
+@dataclass(repr=False)
 class RenderResult:
     """A rendered image and the work each ray kind took, per pixel.
 
@@ -37,7 +37,10 @@ class RenderResult:
     primary, shadow, secondary : (H, W, 3) int32 nodes, leaves, triangle tests per ray kind.
     shadow_rays, secondary_rays : (H, W) int32 rays of that kind per pixel.
     occ_hits : (H, W) int32 shadow rays answered by the occlusion cache.
-    seconds : wall time of the render kernel.
+    seconds : wall time of every pass (packets, strands), compile time excluded.
+    threads, strand : CPU threads used; pixels per strand.
+    t : (H, W) float32 primary hit distance, ``inf`` on a miss.
+    stats : totals per ray kind (:func:`render` fills it).
     """
 
     scene: str
@@ -55,7 +58,13 @@ class RenderResult:
     occ_hits: np.ndarray
     seconds: float
     threads: int = 1
+    strand: int = 0
+    t: np.ndarray | None = None
     stats: dict = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        return (f"RenderResult({self.scene!r}, {self.width}x{self.height}, order={self.order!r}, "
+                f"optimizations={self.optimizations!r}, rays={self.stats.get('rays', '?')}, seconds={self.seconds:.3f})")
 
     @property
     def primary_steps(self) -> np.ndarray:
@@ -221,6 +230,7 @@ def render(
         wp.zeros(n, dtype=wp.vec4i, device=device),
         wp.zeros(n, dtype=wp.vec4i, device=device),
         wp.zeros(n, dtype=wp.int32, device=device),
+        wp.zeros(n, dtype=float, device=device),
     ]
     inputs = [
         bvh_arrays(bvh, device),
@@ -238,7 +248,7 @@ def render(
     launch_strands(kernel, -(-n // strand), inputs, outs, threads, device)
     wp.synchronize_device(device)
     seconds = time.perf_counter() - start
-    image, tri, prim, shadow, secondary, occ = (a.numpy() for a in outs)
+    image, tri, prim, shadow, secondary, occ, t = (a.numpy() for a in outs)
     shape = (height, width)
     result = RenderResult(
         scene=scene.name,
@@ -256,6 +266,8 @@ def render(
         occ_hits=occ.reshape(shape),
         seconds=seconds,
         threads=threads,
+        strand=strand,
+        t=np.where(tri >= 0, t, np.inf).astype(np.float32).reshape(shape),
     )
     result.stats = _stats(result)
     return result
@@ -265,7 +277,7 @@ def _no_packet_passes(device: str) -> list:
     """Empty packet inputs for the strand-only kernel."""
     return [
         wp.empty(0, dtype=wp.int32, device=device),
-        wp.empty(0, dtype=wp.vec2, device=device),
+        wp.empty(0, dtype=wp.vec3, device=device),
         wp.empty(0, dtype=wp.vec3i, device=device),
         wp.empty((0, 0), dtype=wp.int32, device=device),
         wp.empty((0, 0), dtype=wp.vec3i, device=device),
@@ -275,7 +287,7 @@ def _no_packet_passes(device: str) -> list:
 def _packet_passes(scene, bvh, cam, width, height, tile, opts, mats, shading, directions, threads, device) -> list:
     """Primary rays, then each light's shadow rays from their hits, as tile packets (inputs of the packet kernel)."""
     n = width * height
-    _, slot, u, v, work, _, _ = run_packets(bvh, width, height, tile, camera=cam, pet=True, threads=threads, device=device)
+    t, slot, u, v, work, _, _ = run_packets(bvh, width, height, tile, camera=cam, pet=True, threads=threads, device=device)
     w_slot = wp.array(slot, dtype=wp.int32, device=device)
     w_u = wp.array(u, dtype=float, device=device)
     w_v = wp.array(v, dtype=float, device=device)
@@ -298,7 +310,7 @@ def _packet_passes(scene, bvh, cam, width, height, tile, opts, mats, shading, di
         s_work[l] = sw
     return [
         w_slot,
-        wp.array(np.stack([u, v], axis=1), dtype=wp.vec2, device=device),
+        wp.array(np.stack([t, u, v], axis=1), dtype=wp.vec3, device=device),
         wp.array(work, dtype=wp.vec3i, device=device),
         wp.array(blocked, dtype=wp.int32, device=device),
         wp.array(s_work, dtype=wp.vec3i, device=device),

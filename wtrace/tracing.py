@@ -14,7 +14,7 @@ from .limits import STACK_SIZE, T_FAR
 from .optimizations import Optimizations, OptimizationsLike
 
 
-@dataclass
+@dataclass(repr=False)
 class Hits:
     """Per-ray results of :func:`trace`; all arrays have shape (N,).
 
@@ -34,6 +34,9 @@ class Hits:
     leaves: np.ndarray
     tests: np.ndarray
 
+    def __repr__(self) -> str:
+        return f"Hits(rays={len(self.triangle)}, hit={int((self.triangle >= 0).sum())}, steps/ray={float(self.steps.mean()) if len(self.triangle) else 0.0:.2f})"
+
     @property
     def hit(self) -> np.ndarray:
         """(N,) bool, True where the ray hit a triangle."""
@@ -43,6 +46,27 @@ class Hits:
     def steps(self) -> np.ndarray:
         """(N,) int32 traversal steps: interior nodes + leaves + triangle tests."""
         return self.nodes + self.leaves + self.tests
+
+
+#: Directions shorter than this are scaled up by a power of two before tracing.
+TINY_DIRECTION = 2.0**-40
+
+
+def _rescale_tiny(d: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """Scale tiny (but non-zero) directions by exact powers of two to unit size.
+
+    The kernels' slab test gives a zero component a huge finite inverse
+    (1e30), which a direction of 1e-30 would compete with; scaling by 2**k
+    keeps the very same line and rounding, and ``t`` scales back exactly.
+    """
+    m = np.abs(d).max(axis=1) if len(d) else np.zeros(0, np.float32)
+    tiny = (m > 0) & (m < TINY_DIRECTION)
+    if not tiny.any():
+        return d, None
+    _, e = np.frexp(m[tiny].astype(np.float64))
+    scale = np.ones(len(d))
+    scale[tiny] = np.ldexp(1.0, -e.astype(np.int64))  # max component lands in [0.5, 1)
+    return (d.astype(np.float64) * scale[:, None]).astype(np.float32), scale
 
 
 def check_bvh(bvh) -> Bvh:
@@ -129,6 +153,10 @@ def trace(
     n = len(o)
     t0 = _interval(tmin, n, "tmin", 0.0)
     t1 = _interval(tmax, n, "tmax", T_FAR)
+    d, scale = _rescale_tiny(d)
+    if scale is not None:  # t along the rescaled direction is t / scale, exactly
+        t0 = (t0.astype(np.float64) / scale).astype(np.float32)
+        t1 = (t1.astype(np.float64) / scale).astype(np.float32)
     arrays = bvh_arrays(bvh, device)
     outs = [wp.empty(n, dtype=dt, device=device) for dt in (float, wp.int32, float, float, wp.int32, wp.int32, wp.int32)]
     if n:
@@ -150,5 +178,8 @@ def trace(
             device=device,
         )
     t, tri, u, v, nodes, leaves, tests = (a.numpy() for a in outs)
+    if scale is not None:
+        with np.errstate(over="ignore"):
+            t = (t.astype(np.float64) * scale).astype(np.float32)
     t = np.where(tri >= 0, t, np.inf).astype(np.float32)
     return Hits(t=t, triangle=tri, u=u, v=v, nodes=nodes, leaves=leaves, tests=tests)

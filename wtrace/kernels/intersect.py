@@ -30,8 +30,8 @@ def make_ray(org: wp.vec3, dir: wp.vec3) -> Ray:
         # x - x == 0 exactly when x is finite (cheaper than a call to isfinite).
         if not (org[k] - org[k] == 0.0 and dir[k] - dir[k] == 0.0):
             ok = 0
-    if ok == 1 and wp.length_sq(dir) == 0.0:
-        ok = 0
+    if ok == 1 and dir[0] == 0.0 and dir[1] == 0.0 and dir[2] == 0.0:
+        ok = 0  # only an exactly zero direction: tiny ones (1e-30) are valid rays
     r.valid = ok
     if ok == 0:
         r.org = wp.vec3(0.0)

@@ -244,7 +244,7 @@ def render_kernel(packet: bool):
         pixel: wp.array(dtype=wp.int32),  # flat pixel index of each ray
         # In (packet variant, per pixel): primary hits and work, primary shadow answers and work per light
         p_slot: wp.array(dtype=wp.int32),
-        p_uv: wp.array(dtype=wp.vec2),
+        p_tuv: wp.array(dtype=wp.vec3),  # t, u, v
         p_work: wp.array(dtype=wp.vec3i),
         s_blocked: wp.array2d(dtype=wp.int32),  # (light, pixel): 1 blocked, 2 blocked and answered by OCC
         s_work: wp.array2d(dtype=wp.vec3i),
@@ -258,6 +258,7 @@ def render_kernel(packet: bool):
         shadow_out: wp.array(dtype=wp.vec4i),  # nodes, leaves, tests, rays
         secondary_out: wp.array(dtype=wp.vec4i),
         occ_out: wp.array(dtype=wp.int32),
+        t_out: wp.array(dtype=float),  # primary hit distance, T_FAR on a miss
     ):
         rays = strand_range(wp.tid(), strand, strand_offset, strand_stride, origins.shape[0])
         n_lights = wp.min(lights.position.shape[0], MAX_LIGHTS)
@@ -278,6 +279,7 @@ def render_kernel(packet: bool):
             sec_c = Counters()
             occ_hits = int(0)
             first_prim = int(MISS)
+            first_t = float(T_FAR)
 
             # Depth-first ray tree of this pixel.
             st_org = Vec3Stack()
@@ -299,9 +301,10 @@ def render_kernel(packet: bool):
                 h = Hit()
                 if wp.static(packet) and depth == 0:
                     h.slot = p_slot[px]
-                    uv = p_uv[px]
-                    h.u = uv[0]
-                    h.v = uv[1]
+                    tuv = p_tuv[px]
+                    h.t = tuv[0]
+                    h.u = tuv[1]
+                    h.v = tuv[2]
                     w = p_work[px]
                     h.nodes = w[0]
                     h.leaves = w[1]
@@ -322,6 +325,7 @@ def render_kernel(packet: bool):
                     prev_primary = h.slot
                     if h.slot >= 0:
                         first_prim = bvh.prim_id[h.slot]
+                        first_t = h.t
                 else:
                     sec_c = count(sec_c, h.nodes, h.leaves, h.tests)
                     prev_secondary[depth] = h.slot
@@ -395,6 +399,7 @@ def render_kernel(packet: bool):
             shadow_out[px] = wp.vec4i(shad_c.nodes, shad_c.leaves, shad_c.tests, shad_c.rays)
             secondary_out[px] = wp.vec4i(sec_c.nodes, sec_c.leaves, sec_c.tests, sec_c.rays)
             occ_out[px] = occ_hits
+            t_out[px] = first_t
 
     kernel.__name__ = f"render_{'packet' if packet else 'strand'}"
     kernel.__qualname__ = kernel.__name__
