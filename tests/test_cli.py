@@ -133,7 +133,7 @@ def test_missing_scene_exit_2(capsys, argv) -> None:
     assert cap.err.startswith("wtrace: error:")
     assert len(cap.err.splitlines()) == 1
     assert argv[1] in cap.err
-    assert "not found" in cap.err or "unknown bundled scene" in cap.err
+    assert "not found" in cap.err or "unknown scene" in cap.err
 
 
 def test_bad_opt_exit_2(capsys) -> None:
@@ -297,7 +297,7 @@ def test_render_formats(capsys, tmp_path) -> None:
             np.testing.assert_array_equal(z[key], getattr(ref, key), err_msg=key)
         assert str(z["kind"]) == "render" and str(z["optimizations"]) == "none" and str(z["order"]) == "hilbert"
         assert (int(z["width"]), int(z["height"]), int(z["threads"])) == (12, 8, 1)
-        assert int(z["strand"]) == -1  # the renderer's default strand length
+        assert int(z["strand"]) == ref.strand > 0  # the renderer's default strand length
         np.testing.assert_allclose(z["camera_up"], load_scene("bunny").camera.up)
         assert str(z["wtrace_version"]) == wtrace.__version__
     assert png_size(tmp_path / "x.png") == (12, 8)

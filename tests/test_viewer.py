@@ -78,7 +78,7 @@ def test_one_render_per_state_change() -> None:
 
 
 def test_heatmap_scale_shared_across_toggles() -> None:
-    s = vw.ViewerState("bunny", 16, 16, "hilbert", "all", panel="heatmap", threads=1)
+    s = vw.ViewerState("bunny", 16, 16, "hilbert", "thesis", panel="heatmap", threads=1)
     seen = [float(s.result.total_steps.max())]
     assert s.heat_clim() == (0.0, seen[0])
     for opt in ("pet", "seed", "occ", "set"):
