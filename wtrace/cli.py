@@ -140,7 +140,14 @@ def cmd_table1(args: argparse.Namespace) -> int:
         check_out_dir(args.out)
     _warm("build", "coherence")
     t0 = time.perf_counter()
-    rows = table1(size=args.size, poses=args.poses, seed=args.seed, threads=args.threads, spheres=args.with_spheres)
+    if args.workers is not None or args.scheduler:
+        from .bench.poses import table1_rows
+
+        rows = table1_rows(size=args.size, poses=args.poses, seed=args.seed, threads=args.threads,
+                           workers=args.workers, scheduler=args.scheduler, spheres=args.with_spheres)
+    else:
+        rows = table1(size=args.size, poses=args.poses, seed=args.seed, threads=args.threads,
+                      spheres=args.with_spheres)
     print(markdown(rows))
     if args.out is not None:
         with _warnings_as_lines():
@@ -234,6 +241,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the pose jitter (default 0)")
     p.add_argument("--threads", type=_positive_int, default=1,
                    help="CPU threads: the views (scene, order, pose) are traced concurrently (default 1)")
+    p.add_argument("--workers", type=_positive_int, default=None, metavar="N",
+                   help="trace the scenes as tasks on a local Dask cluster of N worker processes (pip install 'wtrace[dist]')")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="send the scenes as tasks to an existing Dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--with-spheres", action="store_true",
                    help="trace the scenes with the mirror and glass spheres added for secondary rays")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
