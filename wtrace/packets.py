@@ -69,7 +69,7 @@ def check_tile(tile) -> int:
     return int(tile)
 
 
-def pinhole(camera: Camera, width: int, height: int) -> PinholeCamera:
+def pinhole(camera: Camera, width: int, height: int, device: str = "cpu") -> PinholeCamera:
     """The kernel's view of ``camera`` at this image size (rays bit-identical to ``camera.rays``)."""
     right, up, forward = camera.basis()
     tan_half = math.tan(math.radians(camera.fov) * 0.5)
@@ -78,10 +78,20 @@ def pinhole(camera: Camera, width: int, height: int) -> PinholeCamera:
     c.right = wp.vec3d(*right.tolist())
     c.up = wp.vec3d(*up.tolist())
     c.forward = wp.vec3d(*forward.tolist())
-    c.scale_x = wp.float64(tan_half * (width / height))
-    c.scale_y = wp.float64(tan_half)
+    # The screen coordinates exactly as Camera._directions computes them.
+    xs = np.arange(width, dtype=np.float64)
+    ys = np.arange(height, dtype=np.float64)
+    c.u = wp.array(((xs + 0.5) / width * 2.0 - 1.0) * (tan_half * (width / height)), dtype=wp.float64, device=device)
+    c.v = wp.array((1.0 - (ys + 0.5) / height * 2.0) * tan_half, dtype=wp.float64, device=device)
     c.width = int(width)
     c.height = int(height)
+    return c
+
+
+def _no_camera(device: str) -> PinholeCamera:
+    c = PinholeCamera()
+    c.u = wp.empty(0, dtype=wp.float64, device=device)
+    c.v = wp.empty(0, dtype=wp.float64, device=device)
     return c
 
 
@@ -93,7 +103,7 @@ def run_packets(bvh: Bvh, width: int, height: int, tile: int, *, camera: Camera 
     tiles = -(-width // tile) * -(-height // tile)
     strands = -(-tiles // TILES_PER_STRAND)
     kernel = packet_kernel(tile, camera is not None, bool(any_hit), bool(pet), bool(occ), light is not None)
-    cam = pinhole(camera, width, height) if camera is not None else PinholeCamera()
+    cam = pinhole(camera, width, height, device) if camera is not None else _no_camera(device)
     empty3 = wp.empty(0, dtype=wp.vec3, device=device)
     if camera is None:
         if not isinstance(origins, wp.array):
@@ -125,7 +135,7 @@ def run_packets(bvh: Bvh, width: int, height: int, tile: int, *, camera: Camera 
         return [wp.empty(m, dtype=Ray, device=device), wp.empty(m, dtype=float, device=device),
                 wp.empty(m, dtype=wp.int32, device=device), wp.empty(m, dtype=float, device=device),
                 wp.empty(m, dtype=float, device=device), wp.empty(m, dtype=wp.vec3i, device=device),
-                wp.empty(m, dtype=wp.vec3, device=device)]
+                wp.empty(m, dtype=wp.vec3, device=device), wp.empty(m, dtype=wp.vec2, device=device)]
 
     launch_chunked(kernel, strands, scratch, inputs, outs, threads, device=device)
     return [a.numpy() for a in outs]

@@ -1,8 +1,9 @@
 """Primary rays generated inside a kernel, bit for bit as ``Camera.rays`` computes them in numpy.
 
 The numpy camera works in float64 and rounds the unit direction to float32 at
-the end; this function repeats those operations in the same order, so a
-packet thread can make its own rays instead of loading them.
+the end; this function repeats those operations in the same order (from the
+per-column and per-row screen coordinates numpy computes), so a packet
+thread can make its own rays instead of loading them.
 """
 
 import warp as wp
@@ -18,8 +19,8 @@ class PinholeCamera:
     right: wp.vec3d
     up: wp.vec3d
     forward: wp.vec3d
-    scale_x: wp.float64  # tan(fov / 2) * width / height
-    scale_y: wp.float64  # tan(fov / 2)
+    u: wp.array(dtype=wp.float64)  # screen coordinate of each column, as numpy computes it
+    v: wp.array(dtype=wp.float64)  # ... and of each row
     width: int
     height: int
 
@@ -27,11 +28,8 @@ class PinholeCamera:
 @wp.func
 def camera_direction(cam: PinholeCamera, x: int, y: int) -> wp.vec3:
     """Unit float32 direction through the centre of pixel (x, y) (y = 0 is the top row)."""
-    half = wp.float64(0.5)
-    two = wp.float64(2.0)
-    one = wp.float64(1.0)
-    u = ((wp.float64(x) + half) / wp.float64(cam.width) * two - one) * cam.scale_x
-    v = (one - (wp.float64(y) + half) / wp.float64(cam.height) * two) * cam.scale_y
+    u = cam.u[x]
+    v = cam.v[y]
     dx = cam.forward[0] + u * cam.right[0] + v * cam.up[0]
     dy = cam.forward[1] + u * cam.right[1] + v * cam.up[1]
     dz = cam.forward[2] + u * cam.right[2] + v * cam.up[2]

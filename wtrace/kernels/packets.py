@@ -48,6 +48,8 @@ LIGHT_S_MAX = wp.constant(1.00001)
 #: Growth of boxes tested against a light-side hull, relative to the scene's scale:
 #: far above the ulp-level gap between a shadow ray and the segment from its light.
 LIGHT_PAD_REL = 1.0e-5
+#: Margin on the slack of camera rays for |dir| a few ulps off 1.
+CAMERA_SLACK = wp.constant(1.001)
 #: A ray that takes no further part in the packet (invalid, or blocked).
 RETIRED = wp.constant(-1.0)
 
@@ -292,6 +294,7 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
         slack: wp.array(dtype=float),
         work: wp.array(dtype=wp.vec3i),
         inv: wp.array(dtype=wp.vec3),
+        best_uv: wp.array(dtype=wp.vec2),  # u, v of the current closest hit
         # Out (per pixel, row-major):
         t_out: wp.array(dtype=float),
         slot_out: wp.array(dtype=wp.int32),
@@ -310,6 +313,10 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
         t_start = strand * TPS
         t_end = wp.min(t_start + TPS, n_tiles)
         cache = OccCache(MISS, MISS, MISS, MISS)
+        cam_eps = float(0.0)
+        if wp.static(camera):
+            # Every camera ray starts at the eye with |dir| = 1 (to float32 rounding): one slack for all.
+            cam_eps = rounding_slack(make_ray(cam.eye, wp.vec3(1.0, 0.0, 0.0)), bvh.root_lo, bvh.root_hi) * CAMERA_SLACK
         empty = bvh.tri_a.shape[0] == 0
         for tl in range(t_start, t_end):
             x0 = (tl % tiles_x) * tile
@@ -334,7 +341,9 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
                     tmax = t_max[px]
                 rays[base + i] = ray
                 inv[base + i] = ray.inv_dir
-                eps = rounding_slack(ray, bvh.root_lo, bvh.root_hi)
+                eps = cam_eps
+                if wp.static(not camera):
+                    eps = rounding_slack(ray, bvh.root_lo, bvh.root_hi)
                 slack[base + i] = eps
                 best[base + i] = tmax
                 slot[base + i] = MISS
@@ -433,6 +442,7 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
                                         unhit -= 1
                                     slot[base + i] = h.slot
                                     best[base + i] = h.t
+                                    best_uv[base + i] = wp.vec2(h.u, h.v)
                                     if wp.static(any_hit):
                                         bound[base + i] = RETIRED
                                         alive -= 1
@@ -519,9 +529,9 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
                 if s >= 0:
                     t = best[base + i]
                     if wp.static(not any_hit):
-                        r = triangle_hit(rays[base + i], bvh.tri_a[s], bvh.tri_b[s], bvh.tri_c[s], 0.0, T_FAR)
-                        u = r[1]
-                        v = r[2]
+                        uv = best_uv[base + i]
+                        u = uv[0]
+                        v = uv[1]
                     if wp.static(occ):
                         if s != cache[0] and s != cache[1] and s != cache[2] and s != cache[3]:
                             cache[3] = cache[2]
