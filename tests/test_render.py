@@ -544,3 +544,14 @@ def test_too_many_lights() -> None:
     sc.lights = [light((0.0, 0.0, 8.0), (0.1, 0.1, 0.1))] * 9
     with pytest.raises(ValueError, match="lights"):
         render(sc, 4, 4, threads=1)
+
+
+def test_sizes_that_cannot_fit_are_refused_up_front(monkeypatch) -> None:
+    import wtrace.memory as mem
+
+    monkeypatch.setattr(mem, "available_bytes", lambda: 64 * 2**20)  # a 64 MiB machine
+    with pytest.raises(MemoryError, match=r"render at 4096x4096 needs about 3\.4 GiB .* 0\.1 GiB is available"):
+        render(scene("bunny"), 4096, 4096, threads=1)
+    with pytest.raises(MemoryError, match="coherence_map at 4096x4096"):
+        wtrace.coherence_map(scene("bunny"), 4096, 4096)
+    assert render(scene("bunny"), 64, 64, threads=1).image.shape == (64, 64, 3)  # what fits still runs

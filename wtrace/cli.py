@@ -306,8 +306,8 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except SystemExit:
         raise
-    except MemoryError:
-        print("wtrace: error: out of memory (try a smaller --size)", file=sys.stderr)
+    except MemoryError as e:
+        print(f"wtrace: error: {e or 'out of memory'} (try a smaller --size)", file=sys.stderr)
         return 2
     except Exception as e:  # every error is one line; WTRACE_DEBUG=1 shows the traceback
         if os.environ.get("WTRACE_DEBUG"):

@@ -11,7 +11,9 @@ import warp as wp
 from .device import bvh_arrays
 from .frame import Frame
 from .kernels.coherence import coherence_kernel
+from .memory import COHERENCE_BYTES_PER_PIXEL, check_fits
 from .optimizations import Optimizations, OptimizationsLike
+from .orders import check_image_size
 from .parallel import check_strand, launch_strands, resolve_threads
 
 
@@ -143,6 +145,8 @@ def coherence_map(
     CoherenceResult
     """
     opts = Optimizations.parse(optimizations)
+    check_fits("coherence_map", check_image_size("width", width), check_image_size("height", height),
+               COHERENCE_BYTES_PER_PIXEL)
     frame = Frame.of(scene, width, height, order, camera=camera, tile=tile)
     n = frame.pixels
     strand = check_strand(n if strand is None else strand, n)

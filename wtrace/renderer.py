@@ -12,6 +12,7 @@ from .camera import Camera
 from .device import bvh_arrays, no_wide, scene_bvh, switches, wide_arrays
 from .kernels import render as rk
 from .limits import MATERIAL_KINDS, MAX_DEPTH, MAX_LIGHTS
+from .memory import RENDER_BYTES_PER_PIXEL, check_fits
 from .orders import check_image_size, order_index, pixel_order
 from .packets import check_tile, run_packets
 from .parallel import check_strand, launch_strands, resolve_threads
@@ -203,6 +204,7 @@ def render(
     packet_tile = check_tile(packet_tile)
     width = check_image_size("width", width)
     height = check_image_size("height", height)
+    check_fits("render", width, height, RENDER_BYTES_PER_PIXEL)
     xy = pixel_order(order, width, height, tile=tile)
     n = width * height
     if strand is None:
