@@ -19,7 +19,7 @@ from .device import bvh_arrays, node_boxes
 from .kernels.camera import PinholeCamera
 from .kernels.packets import LIGHT_PAD_REL, TILE_SIZES, TILES_PER_STRAND, packet_kernel
 from .kernels.types import Ray
-from .limits import STACK_SIZE
+from .limits import STACK_SIZE, T_FAR
 from .orders import check_image_size
 from .parallel import launch_chunked, resolve_threads
 from .tracing import Hits, check_bvh
@@ -224,7 +224,7 @@ def trace_shadows(bvh: Bvh, points: np.ndarray, light, width: int, height: int, 
         lp = np.asarray(light, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"light must be 3 finite numbers, got {light!r}") from exc
-    if lp.shape != (3,) or not np.all(np.isfinite(lp)) or np.any(np.abs(lp) > 3.0e38):
+    if lp.shape != (3,) or not np.all(np.isfinite(lp)) or np.any(np.abs(lp) > T_FAR):
         raise ValueError(f"light must be 3 finite numbers, got {light!r}")
     pts = np.asarray(points)
     if pts.shape != (width * height, 3):

@@ -13,10 +13,12 @@ triangles reads memory sequentially.
 
 import warp as wp
 
-from ..limits import STACK_SIZE
+from ..limits import STACK_SIZE, T_FAR
 
 wp.config.enable_backward = False
 
+#: Empty-box sentinel (boxes are finite: inputs are validated).
+BIG = wp.constant(T_FAR)
 #: Deepest node the builder creates; deeper nodes become leaves, so every tree fits the traversal stack.
 MAX_BUILD_DEPTH = wp.constant(STACK_SIZE - 4)
 
@@ -96,6 +98,141 @@ def push(
     bounds[sp, 3] = chi
 
 
+@wp.func
+def bin_centroids(
+    start: int, end: int, nb: int, clo: wp.vec3, scale: wp.vec3,
+    tri_lo: wp.array(dtype=wp.vec3), tri_hi: wp.array(dtype=wp.vec3),
+    bin_lo: wp.array(dtype=wp.vec3), bin_hi: wp.array(dtype=wp.vec3), bin_count: wp.array(dtype=wp.int32),
+):
+    """Clear ``nb`` bins per axis, then bin every triangle's centroid on all three axes in one pass."""
+    for b in range(3 * nb):
+        bin_lo[b] = wp.vec3(BIG)
+        bin_hi[b] = wp.vec3(-BIG)
+        bin_count[b] = 0
+    for i in range(start, end):
+        blo = tri_lo[i]
+        bhi = tri_hi[i]
+        cen = blo + bhi
+        for axis in range(3):
+            b = axis * nb + bin_index(cen[axis], clo[axis], scale[axis], nb)
+            bin_lo[b] = vmin(bin_lo[b], blo)
+            bin_hi[b] = vmax(bin_hi[b], bhi)
+            bin_count[b] = bin_count[b] + 1
+
+
+@wp.struct
+class Split:
+    cost: float  # sum over both sides of half area x triangles
+    axis: int  # -1: no usable split (all centroids in one bin)
+    bin: int  # first bin of the right side
+
+
+@wp.func
+def best_split(
+    count: int, nb: int, scale: wp.vec3,
+    bin_lo: wp.array(dtype=wp.vec3), bin_hi: wp.array(dtype=wp.vec3), bin_count: wp.array(dtype=wp.int32),
+    right_area: wp.array(dtype=float),
+) -> Split:
+    """Sweep each axis's bins right to left, then left to right, for the cheapest SAH split."""
+    best = Split()
+    best.cost = BIG
+    best.axis = -1
+    best.bin = 0
+    for axis in range(3):
+        if scale[axis] <= 0.0:
+            continue
+        row = axis * nb
+        rlo = wp.vec3(BIG)
+        rhi = wp.vec3(-BIG)
+        rcount = int(0)
+        for k in range(nb - 1, 0, -1):
+            rlo = vmin(rlo, bin_lo[row + k])
+            rhi = vmax(rhi, bin_hi[row + k])
+            rcount += bin_count[row + k]
+            right_area[k] = half_area(rlo, rhi) * float(rcount)
+        llo = wp.vec3(BIG)
+        lhi = wp.vec3(-BIG)
+        lcount = int(0)
+        for k in range(1, nb):
+            llo = vmin(llo, bin_lo[row + k - 1])
+            lhi = vmax(lhi, bin_hi[row + k - 1])
+            lcount += bin_count[row + k - 1]
+            if lcount > 0 and lcount < count:
+                cost = half_area(llo, lhi) * float(lcount) + right_area[k]
+                if cost < best.cost:
+                    best.cost = cost
+                    best.axis = axis
+                    best.bin = k
+    return best
+
+
+@wp.struct
+class Children:
+    """Where a partition put the split and both children's boxes and (doubled) centroid boxes."""
+
+    mid: int
+    l_lo: wp.vec3
+    l_hi: wp.vec3
+    l_clo: wp.vec3
+    l_chi: wp.vec3
+    r_lo: wp.vec3
+    r_hi: wp.vec3
+    r_clo: wp.vec3
+    r_chi: wp.vec3
+
+
+@wp.func
+def partition(
+    start: int, end: int, split: Split, nb: int, clo: wp.vec3, scale: wp.vec3,
+    order: wp.array(dtype=wp.int32), tri_lo: wp.array(dtype=wp.vec3), tri_hi: wp.array(dtype=wp.vec3),
+) -> Children:
+    """Partition in place (ids and boxes together), gathering both children's boxes.
+
+    Without a usable split (all centroids in one bin) cut at the median.
+    """
+    ch = Children()
+    ch.l_lo = wp.vec3(BIG)
+    ch.l_hi = wp.vec3(-BIG)
+    ch.l_clo = wp.vec3(BIG)
+    ch.l_chi = wp.vec3(-BIG)
+    ch.r_lo = wp.vec3(BIG)
+    ch.r_hi = wp.vec3(-BIG)
+    ch.r_clo = wp.vec3(BIG)
+    ch.r_chi = wp.vec3(-BIG)
+    mid = start + (end - start) / 2
+    i = int(start)
+    j = int(end - 1)
+    axis = split.axis
+    while i <= j:
+        left = i < mid
+        if axis >= 0:
+            c = tri_lo[i][axis] + tri_hi[i][axis]
+            left = bin_index(c, clo[axis], scale[axis], nb) < split.bin
+        if left:
+            ch.l_lo = vmin(ch.l_lo, tri_lo[i])
+            ch.l_hi = vmax(ch.l_hi, tri_hi[i])
+            ch.l_clo = vmin(ch.l_clo, tri_lo[i] + tri_hi[i])
+            ch.l_chi = vmax(ch.l_chi, tri_lo[i] + tri_hi[i])
+            i += 1
+        else:
+            t = order[i]
+            order[i] = order[j]
+            order[j] = t
+            tl = tri_lo[i]
+            tri_lo[i] = tri_lo[j]
+            tri_lo[j] = tl
+            th = tri_hi[i]
+            tri_hi[i] = tri_hi[j]
+            tri_hi[j] = th
+            ch.r_lo = vmin(ch.r_lo, tl)
+            ch.r_hi = vmax(ch.r_hi, th)
+            ch.r_clo = vmin(ch.r_clo, tl + th)
+            ch.r_chi = vmax(ch.r_chi, tl + th)
+            j -= 1
+    ch.mid = i
+    return ch
+
+
 @wp.kernel
 def build_kernel(
     # In:
@@ -124,9 +261,6 @@ def build_kernel(
     max_nodes: int,
 ):
     # The job starts as stack[0] / bounds[0], filled in by the caller.
-    big = 3.0e38
-    empty_lo = wp.vec3(big)
-    empty_hi = wp.vec3(-big)
     sp = int(1)
     nodes = int(0)
     while sp > 0 and nodes < max_nodes:
@@ -139,7 +273,6 @@ def build_kernel(
         hi = bounds[sp, 1]
         clo = bounds[sp, 2]
         chi = bounds[sp, 3]
-        end = start + count
         node = nodes
         nodes += 1
         if parent >= 0:
@@ -151,109 +284,27 @@ def build_kernel(
         if count <= 1 or depth >= MAX_BUILD_DEPTH:
             continue
 
-        # Bin centroids on all three axes in one pass; small nodes use fewer
-        # bins (clearing and sweeping 32 bins would cost more than their triangles).
+        # Small nodes use fewer bins (clearing and sweeping 32 would cost more than their triangles).
         nb = wp.clamp(count, 2, bins)
         scale = wp.vec3(0.0)
         for axis in range(3):
             ext = chi[axis] - clo[axis]
             if ext > 0.0:
                 scale[axis] = float(nb) / ext
-        for b in range(3 * nb):
-            bin_lo[b] = empty_lo
-            bin_hi[b] = empty_hi
-            bin_count[b] = 0
-        for i in range(start, end):
-            blo = tri_lo[i]
-            bhi = tri_hi[i]
-            cen = blo + bhi
-            for axis in range(3):
-                b = axis * nb + bin_index(cen[axis], clo[axis], scale[axis], nb)
-                bin_lo[b] = vmin(bin_lo[b], blo)
-                bin_hi[b] = vmax(bin_hi[b], bhi)
-                bin_count[b] = bin_count[b] + 1
-
-        # Sweep each axis for the cheapest split.
-        best_cost = float(big)
-        best_axis = int(-1)
-        best_split = int(0)
-        for axis in range(3):
-            if scale[axis] <= 0.0:
-                continue
-            row = axis * nb
-            rlo = empty_lo
-            rhi = empty_hi
-            rcount = int(0)
-            for k in range(nb - 1, 0, -1):
-                rlo = vmin(rlo, bin_lo[row + k])
-                rhi = vmax(rhi, bin_hi[row + k])
-                rcount += bin_count[row + k]
-                right_area[k] = half_area(rlo, rhi) * float(rcount)
-            llo = empty_lo
-            lhi = empty_hi
-            lcount = int(0)
-            for k in range(1, nb):
-                llo = vmin(llo, bin_lo[row + k - 1])
-                lhi = vmax(lhi, bin_hi[row + k - 1])
-                lcount += bin_count[row + k - 1]
-                if lcount > 0 and lcount < count:
-                    cost = half_area(llo, lhi) * float(lcount) + right_area[k]
-                    if cost < best_cost:
-                        best_cost = cost
-                        best_axis = axis
-                        best_split = k
+        bin_centroids(start, start + count, nb, clo, scale, tri_lo, tri_hi, bin_lo, bin_hi, bin_count)
+        split = best_split(count, nb, scale, bin_lo, bin_hi, bin_count, right_area)
 
         # SAH leaf-cost termination up to leaf_size; larger nodes always split.
-        area = half_area(lo, hi)
-        split_cost = traversal_cost + intersection_cost * best_cost / wp.max(area, 1.0e-30)
+        split_cost = traversal_cost + intersection_cost * split.cost / wp.max(half_area(lo, hi), 1.0e-30)
         leaf_cost = intersection_cost * float(count)
-        if count <= leaf_size and (best_axis < 0 or leaf_cost <= split_cost):
+        if count <= leaf_size and (split.axis < 0 or leaf_cost <= split_cost):
             continue
 
-        # Partition in place, gathering both children's boxes and centroid boxes.
-        # Without a usable split (all centroids in one bin) cut at the median.
-        l_lo = empty_lo
-        l_hi = empty_hi
-        l_clo = empty_lo
-        l_chi = empty_hi
-        r_lo = empty_lo
-        r_hi = empty_hi
-        r_clo = empty_lo
-        r_chi = empty_hi
-        mid = start + count / 2
-        i = int(start)
-        j = int(end - 1)
-        while i <= j:
-            left = i < mid
-            if best_axis >= 0:
-                c = tri_lo[i][best_axis] + tri_hi[i][best_axis]
-                left = bin_index(c, clo[best_axis], scale[best_axis], nb) < best_split
-            if left:
-                l_lo = vmin(l_lo, tri_lo[i])
-                l_hi = vmax(l_hi, tri_hi[i])
-                l_clo = vmin(l_clo, tri_lo[i] + tri_hi[i])
-                l_chi = vmax(l_chi, tri_lo[i] + tri_hi[i])
-                i += 1
-            else:
-                t = order[i]
-                order[i] = order[j]
-                order[j] = t
-                tl = tri_lo[i]
-                tri_lo[i] = tri_lo[j]
-                tri_lo[j] = tl
-                th = tri_hi[i]
-                tri_hi[i] = tri_hi[j]
-                tri_hi[j] = th
-                r_lo = vmin(r_lo, tl)
-                r_hi = vmax(r_hi, th)
-                r_clo = vmin(r_clo, tl + th)
-                r_chi = vmax(r_chi, tl + th)
-                j -= 1
-        mid = i
+        ch = partition(start, start + count, split, nb, clo, scale, order, tri_lo, tri_hi)
         node_count[node] = 0
         # Push right first so the left child is popped next (node + 1).
-        push(stack, bounds, sp, mid, end - mid, node, depth + 1, r_lo, r_hi, r_clo, r_chi)
-        push(stack, bounds, sp + 1, start, mid - start, -1, depth + 1, l_lo, l_hi, l_clo, l_chi)
+        push(stack, bounds, sp, ch.mid, start + count - ch.mid, node, depth + 1, ch.r_lo, ch.r_hi, ch.r_clo, ch.r_chi)
+        push(stack, bounds, sp + 1, start, ch.mid - start, -1, depth + 1, ch.l_lo, ch.l_hi, ch.l_clo, ch.l_chi)
         sp += 2
     total_out[0] = nodes
     total_out[1] = sp
