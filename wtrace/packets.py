@@ -19,7 +19,7 @@ from .device import bvh_arrays, node_boxes
 from .kernels.camera import PinholeCamera
 from .kernels.packets import LIGHT_PAD_REL, TILE_SIZES, TILES_PER_STRAND, packet_kernel
 from .kernels.types import Ray
-from .limits import STACK_SIZE, T_FAR
+from .limits import T_FAR
 from .orders import check_image_size
 from .parallel import launch_chunked, resolve_threads
 from .tracing import Hits, check_bvh

@@ -13,7 +13,7 @@ and whatever order it is walked in, seeded or not, culled or not.
 
 import warp as wp
 
-from .intersect import make_ray, slab_entry, triangle_hit
+from .intersect import slab_entry, triangle_hit
 from .types import MISS, T_FAR, BvhArrays, DistStack, Hit, NodeStack, Ray
 
 wp.config.enable_backward = False

@@ -12,7 +12,7 @@ import warp as wp
 
 from .intersect import slab_entry
 from .traverse import empty_hit, rounding_slack, test_triangle, widen
-from .types import MISS, T_FAR, BvhArrays, DistStack, Hit, NodeStack, Ray
+from .types import T_FAR, BvhArrays, DistStack, Hit, NodeStack, Ray
 
 wp.config.enable_backward = False
 
