@@ -8,8 +8,6 @@ on the same rays, only the work differs.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import numpy as np
 import warp as wp
 
@@ -22,45 +20,13 @@ from .kernels.types import Ray
 from .limits import T_FAR
 from .orders import check_image_size
 from .parallel import launch_chunked, resolve_threads
+from .shadows import Shadows
 from .tracing import Hits, check_bvh
 
 __all__ = ["Shadows", "trace_camera", "trace_shadows", "TILE_SIZES", "SHADOW_TMAX"]
 
 #: Shadow rays end short of the light: hits count for t in (0, SHADOW_TMAX].
 SHADOW_TMAX = float(np.float32(1.0 - 1.0e-4))
-
-
-@dataclass(repr=False)
-class Shadows:
-    """Per-pixel answers of :func:`trace_shadows`; arrays are (H*W,), row-major.
-
-    Attributes
-    ----------
-    blocked : bool, a triangle lies between the point and the light.
-    triangle : int32, a blocker's triangle id (which one depends on the
-        switches), -1 where unblocked or no ray was sent.
-    cached : bool, answered by the occlusion cache.
-    nodes, leaves, tests : int32, box tests, leaf box tests and triangle tests spent on the ray.
-    tile_visits, tile_active : (tiles,) int32, interior nodes each tile visited and the
-        sum of its active rays over those visits.
-    """
-
-    blocked: np.ndarray
-    triangle: np.ndarray
-    cached: np.ndarray
-    nodes: np.ndarray
-    leaves: np.ndarray
-    tests: np.ndarray
-    tile_visits: np.ndarray
-    tile_active: np.ndarray
-
-    @property
-    def steps(self) -> np.ndarray:
-        """(N,) int32 nodes + leaves + tests."""
-        return self.nodes + self.leaves + self.tests
-
-    def __repr__(self) -> str:
-        return f"Shadows(rays={len(self.blocked)}, blocked={int(self.blocked.sum())}, cached={int(self.cached.sum())})"
 
 
 def check_tile(tile) -> int:

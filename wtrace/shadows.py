@@ -21,7 +21,7 @@ from .optimizations import Optimizations, OptimizationsLike
 from .parallel import check_strand, launch_strands, resolve_threads
 from .tracing import Hits, check_bvh
 
-__all__ = ["ShadowStrands", "shadow_rays", "trace_shadow_strands"]
+__all__ = ["Shadows", "shadow_rays", "trace_shadow_strands"]
 
 
 def shadow_rays(scene, directions: np.ndarray, hits: Hits, light: int = 0, *, device: str = "cpu"):
@@ -70,15 +70,19 @@ def shadow_rays(scene, directions: np.ndarray, hits: Hits, light: int = 0, *, de
 
 
 @dataclass(repr=False)
-class ShadowStrands:
-    """Answers and work of :func:`trace_shadow_strands`, per ray in the order given.
+class Shadows:
+    """Answers and work of a batch of shadow rays, per ray (packets: per pixel, row-major).
 
     Attributes
     ----------
-    blocked : (N,) bool
-    triangle : (N,) int32, the blocker found (-1 when free).
-    cached : (N,) bool, answered by the occluder cache.
-    nodes, leaves, tests : (N,) int32 traversal counters.
+    blocked : bool, a triangle lies between the point and the light.
+    triangle : int32, a blocker's triangle id (which one depends on the
+        switches), -1 where unblocked or no ray was sent.
+    cached : bool, answered by the occluder cache.
+    nodes, leaves, tests : int32, box tests (packets) or interior nodes (strands),
+        leaf visits and triangle tests spent on the ray.
+    tile_visits, tile_active : (tiles,) int32 for packets, else None: interior
+        nodes each tile visited and the sum of its active rays over those visits.
     """
 
     blocked: np.ndarray
@@ -87,18 +91,21 @@ class ShadowStrands:
     nodes: np.ndarray
     leaves: np.ndarray
     tests: np.ndarray
+    tile_visits: np.ndarray | None = None
+    tile_active: np.ndarray | None = None
 
     @property
     def steps(self) -> np.ndarray:
+        """(N,) int32 nodes + leaves + tests."""
         return self.nodes + self.leaves + self.tests
 
     def __repr__(self) -> str:
-        return f"ShadowStrands(rays={len(self.blocked)}, blocked={int(self.blocked.sum())}, cached={int(self.cached.sum())})"
+        return f"Shadows(rays={len(self.blocked)}, blocked={int(self.blocked.sum())}, cached={int(self.cached.sum())})"
 
 
 def trace_shadow_strands(bvh: Bvh, origins: np.ndarray, directions: np.ndarray, tmax: np.ndarray, *,
                          optimizations: OptimizationsLike = "thesis", strand: int | None = None,
-                         threads: int | None = 1, device: str = "cpu") -> ShadowStrands:
+                         threads: int | None = 1, device: str = "cpu") -> Shadows:
     """Shadow rays in the order given, ``strand`` consecutive rays per Warp thread.
 
     ``occ`` re-tests each strand's last occluder first, ``set`` stops a ray
@@ -126,6 +133,6 @@ def trace_shadow_strands(bvh: Bvh, origins: np.ndarray, directions: np.ndarray, 
     slot = blocked.numpy()
     c = counters.numpy().reshape(-1, 4)
     tri = np.where(slot >= 0, bvh.prim_idx[np.maximum(slot, 0)] if len(bvh.prim_idx) else -1, -1).astype(np.int32)
-    return ShadowStrands(blocked=slot >= 0, triangle=tri, cached=c[:, 3] != 0,
+    return Shadows(blocked=slot >= 0, triangle=tri, cached=c[:, 3] != 0,
                          nodes=np.ascontiguousarray(c[:, 0]), leaves=np.ascontiguousarray(c[:, 1]),
                          tests=np.ascontiguousarray(c[:, 2]))

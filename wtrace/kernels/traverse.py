@@ -67,26 +67,52 @@ def widen(t: float, t_eps: float) -> float:
     return wp.min(t * CULL_REL + t_eps, T_FAR)
 
 
+@wp.struct
+class Start:
+    """Where a walk starts: the hit so far (the seed's), the culling slack and bound, and whether to walk."""
+
+    h: Hit
+    t_eps: float
+    bound: float
+    walk: int
+
+
+@wp.func
+def start_walk(
+    bvh: BvhArrays, ray: Ray, t_min: float, t_max: float, seed_slot: int, pet: int, any_hit: int
+) -> Start:
+    """The part every tree walk shares: invalid rays, the seed, the bound, the root box."""
+    s = Start()
+    s.h = empty_hit(t_max)
+    s.walk = 0
+    if ray.valid == 0 or bvh.tri_a.shape[0] == 0:
+        return s
+    if seed_slot >= 0:
+        s.h = test_triangle(bvh, ray, seed_slot, t_min, s.h)
+        if any_hit != 0 and s.h.slot >= 0:
+            return s
+    # The box bound: the current hit with PET, the ray's own t_max without,
+    # widened by rounding slack so no box holding a tied hit is culled.
+    s.t_eps = rounding_slack(ray, bvh.root_lo, bvh.root_hi)
+    s.bound = widen(t_max, s.t_eps)
+    if pet != 0:
+        s.bound = widen(s.h.t, s.t_eps)
+    if slab_entry(ray, bvh.root_lo, bvh.root_hi, t_min, s.bound) < T_FAR:
+        s.walk = 1
+    return s
+
+
 @wp.func
 def traverse(
     bvh: BvhArrays, ray: Ray, t_min: float, t_max: float, seed_slot: int, pet: int, any_hit: int
 ) -> Hit:
     """Walk the tree from the root; see the module docstring for the switches."""
-    h = empty_hit(t_max)
-    if ray.valid == 0 or bvh.tri_a.shape[0] == 0:
+    s = start_walk(bvh, ray, t_min, t_max, seed_slot, pet, any_hit)
+    h = s.h
+    if s.walk == 0:
         return h
-    if seed_slot >= 0:
-        h = test_triangle(bvh, ray, seed_slot, t_min, h)
-        if any_hit != 0 and h.slot >= 0:
-            return h
-    # The box bound: the current hit with PET, the ray's own t_max without,
-    # widened by rounding slack so no box holding a tied hit is culled.
-    t_eps = rounding_slack(ray, bvh.root_lo, bvh.root_hi)
-    bound = widen(t_max, t_eps)
-    if pet != 0:
-        bound = widen(h.t, t_eps)
-    if slab_entry(ray, bvh.root_lo, bvh.root_hi, t_min, bound) >= T_FAR:
-        return h
+    t_eps = s.t_eps
+    bound = s.bound
     node_stack = NodeStack()
     dist_stack = DistStack()
     sp = int(0)

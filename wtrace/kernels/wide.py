@@ -11,7 +11,7 @@ are those of ``traverse.py``: the same hit, in fewer, wider steps.
 import warp as wp
 
 from .intersect import slab_entry
-from .traverse import empty_hit, rounding_slack, test_triangle, widen
+from .traverse import start_walk, test_triangle, widen
 from .types import T_FAR, BvhArrays, DistStack, Hit, NodeStack, Ray
 
 wp.config.enable_backward = False
@@ -44,19 +44,12 @@ def traverse_wide(
     bvh: BvhArrays, wide: WideArrays, ray: Ray, t_min: float, t_max: float, seed_slot: int, pet: int, any_hit: int
 ) -> Hit:
     """``traverse`` on the wide tree; ``nodes`` counts wide nodes, ``leaves`` leaves."""
-    h = empty_hit(t_max)
-    if ray.valid == 0 or bvh.tri_a.shape[0] == 0:
+    s = start_walk(bvh, ray, t_min, t_max, seed_slot, pet, any_hit)
+    h = s.h
+    if s.walk == 0:
         return h
-    if seed_slot >= 0:
-        h = test_triangle(bvh, ray, seed_slot, t_min, h)
-        if any_hit != 0 and h.slot >= 0:
-            return h
-    t_eps = rounding_slack(ray, bvh.root_lo, bvh.root_hi)
-    bound = widen(t_max, t_eps)
-    if pet != 0:
-        bound = widen(h.t, t_eps)
-    if slab_entry(ray, bvh.root_lo, bvh.root_hi, t_min, bound) >= T_FAR:
-        return h
+    t_eps = s.t_eps
+    bound = s.bound
     node_stack = NodeStack()
     dist_stack = DistStack()
     sp = int(0)
