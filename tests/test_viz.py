@@ -132,8 +132,10 @@ def test_steps_array_kinds() -> None:
     np.testing.assert_array_equal(
         viz.steps_array(ren, "total"), ren.primary_steps + ren.shadow_steps + ren.secondary_steps
     )
-    with pytest.raises(ValueError, match="shadow_steps"):
+    with pytest.raises(ValueError, match="primary steps only"):
         viz.steps_array(coh, "shadow")
+    with pytest.raises(TypeError, match="result"):
+        viz.steps_array(None, "primary")
     with pytest.raises(ValueError, match="valid kinds"):
         viz.steps_array(coh, "tertiary")
 
@@ -298,7 +300,7 @@ def test_steps_heatmap_colours(rendering, tmp_path: Path) -> None:
 def test_steps_heatmap_diff_symmetric(rendering, tmp_path: Path) -> None:
     a = ref.synthetic_coherence()
     b = ref.synthetic_coherence()
-    b.steps = np.ascontiguousarray(a.steps[:, ::-1])  # a - b antisymmetric in x
+    b.nodes = np.ascontiguousarray(a.steps[:, ::-1])  # a - b antisymmetric in x
     png = _render(viz.steps_heatmap, tmp_path / "d.png", a, minus=b, scale=1, title=False)
     left, right = png[ref.H // 2, 0].astype(int), png[ref.H // 2, ref.W - 1].astype(int)
     assert left[2] > left[0]  # negative: blue side of RdBu_r

@@ -75,6 +75,12 @@ class CoherenceResult:
     def hit_fraction(self) -> float:
         return self.hit_count / self.pixels
 
+    def step_map(self, kind: str = "primary") -> np.ndarray:
+        """(H, W) int32 steps of one ray kind: only primary rays here ("total" is the same)."""
+        if kind in ("primary", "total"):
+            return self.steps
+        raise ValueError(f"a CoherenceResult has primary steps only, not {kind!r}; valid: primary, total")
+
     @property
     def steps(self) -> np.ndarray:
         """(H, W) int32 primary traversal steps: nodes + leaves + triangle tests."""

@@ -84,6 +84,15 @@ class RenderResult:
     def total_steps(self) -> np.ndarray:
         return self.primary_steps + self.shadow_steps + self.secondary_steps
 
+    def step_map(self, kind: str = "primary") -> np.ndarray:
+        """(H, W) int32 steps of one ray kind: "primary", "shadow", "secondary" or "total"."""
+        maps = {"primary": self.primary, "shadow": self.shadow, "secondary": self.secondary}
+        if kind == "total":
+            return self.total_steps
+        if kind not in maps:
+            raise ValueError(f"unknown steps kind {kind!r}; valid: primary, shadow, secondary, total")
+        return maps[kind].sum(axis=2)
+
 
 def _stats(r: RenderResult) -> dict:
     pixels = r.width * r.height

@@ -167,11 +167,10 @@ def steps_array(result: Any, kind: str = "primary") -> np.ndarray:
 
     Parameters
     ----------
-    result : CoherenceResult or RenderResult (duck-typed)
+    result : CoherenceResult or RenderResult
     kind : {"primary", "shadow", "secondary", "total"}
-        ``primary`` uses ``primary_steps`` or, for a CoherenceResult,
-        ``steps``.  ``total`` uses ``total_steps`` if present, else the sum of
-        the available primary/shadow/secondary step maps.
+        Through the result's own ``step_map(kind)``; a CoherenceResult has
+        primary steps only (``total`` is the same).
 
     Returns
     -------
@@ -179,31 +178,9 @@ def steps_array(result: Any, kind: str = "primary") -> np.ndarray:
     """
     if kind not in STEP_KINDS:
         raise ValueError(f"unknown steps kind {kind!r}; valid kinds: {', '.join(STEP_KINDS)}")
-
-    def primary() -> np.ndarray:
-        a = getattr(result, "primary_steps", None)
-        if a is None:
-            a = getattr(result, "steps", None)
-        if a is None:
-            raise ValueError("result has neither 'primary_steps' nor 'steps'")
-        return np.asarray(a, dtype=np.int64)
-
-    if kind == "primary":
-        return primary()
-    if kind in ("shadow", "secondary"):
-        a = getattr(result, f"{kind}_steps", None)
-        if a is None:
-            raise ValueError(f"result has no '{kind}_steps' (is it a CoherenceResult?)")
-        return np.asarray(a, dtype=np.int64)
-    total = getattr(result, "total_steps", None)
-    if total is not None:
-        return np.asarray(total, dtype=np.int64)
-    total = primary().copy()
-    for k in ("shadow", "secondary"):
-        a = getattr(result, f"{k}_steps", None)
-        if a is not None:
-            total += np.asarray(a, dtype=np.int64)
-    return total
+    if not callable(getattr(type(result), "step_map", None)):
+        raise TypeError(f"result must be a CoherenceResult or RenderResult, got {type(result).__name__}")
+    return np.asarray(result.step_map(kind), dtype=np.int64)
 
 
 def lookup_table(cmap: str, clim: tuple[float, float], n_colors: int = 256) -> pv.LookupTable:

@@ -22,7 +22,6 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -54,43 +53,41 @@ def synthetic_steps(w: int = W, h: int = H, scale: int = 1) -> np.ndarray:
     return (scale * (3 * x + y)).astype(np.int32)
 
 
-def synthetic_coherence(order: str = "hilbert", w: int = W, h: int = H, scale: int = 1) -> SimpleNamespace:
-    """A CoherenceResult look-alike."""
+def synthetic_coherence(order: str = "hilbert", w: int = W, h: int = H, scale: int = 1):
+    """A CoherenceResult of made-up arrays (its steps all counted as interior nodes)."""
+    from wtrace.coherence import CoherenceResult
+
     same = synthetic_same(w, h)
-    return SimpleNamespace(
-        scene="synthetic",
-        order=order,
-        width=w,
-        height=h,
-        same=same,
-        triangle=np.where(same, 7, -1).astype(np.int32),
-        count=int(same.sum()),
-        hit_count=w * h,
-        fraction=float(same.mean()),
-        steps=synthetic_steps(w, h, scale),
+    zeros = np.zeros((h, w), np.int32)
+    return CoherenceResult(
+        scene="synthetic", order=order, width=w, height=h, strand=w * h, same=same,
+        triangle=np.where(same, 7, -1).astype(np.int32), nodes=synthetic_steps(w, h, scale).astype(np.int32),
+        leaves=zeros, tests=zeros, order_xy=np.zeros((w * h, 2), np.int32), seconds=0.0,
+        t=np.ones((h, w), np.float32),
     )
 
 
-def synthetic_render(order: str = "scanline", w: int = W, h: int = H) -> SimpleNamespace:
-    """A RenderResult look-alike (no ``total_steps``: viz computes it)."""
+def synthetic_render(order: str = "scanline", w: int = W, h: int = H):
+    """A RenderResult of made-up arrays (each kind's steps all counted as interior nodes)."""
+    from wtrace.renderer import RenderResult
+
     y, x = np.mgrid[0:h, 0:w]
     image = np.zeros((h, w, 3), dtype=np.float32)
     image[..., 0] = x / (w - 1)
     image[..., 1] = y / (h - 1)
     image[..., 2] = 0.25
     image[0, 0] = 4.0  # over-exposed: clipped to white
-    steps = synthetic_steps(w, h)
-    return SimpleNamespace(
-        scene="synthetic",
-        order=order,
-        optimizations="sah",
-        width=w,
-        height=h,
-        image=image,
-        primary_steps=steps,
-        shadow_steps=(steps // 2).astype(np.int32),
-        secondary_steps=np.ascontiguousarray(steps[::-1, ::-1]),
-        occ_hits=np.zeros((h, w), dtype=np.int32),
+    steps = synthetic_steps(w, h).astype(np.int32)
+    zeros = np.zeros((h, w), np.int32)
+
+    def as_counters(a):
+        return np.stack([a, zeros, zeros], axis=2)
+
+    return RenderResult(
+        scene="synthetic", order=order, optimizations="sah", width=w, height=h, image=image,
+        triangle=zeros, primary=as_counters(steps), shadow=as_counters((steps // 2).astype(np.int32)),
+        secondary=as_counters(np.ascontiguousarray(steps[::-1, ::-1])), shadow_rays=zeros,
+        secondary_rays=zeros, occ_hits=zeros, seconds=0.0,
     )
 
 
