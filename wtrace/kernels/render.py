@@ -167,6 +167,59 @@ def phong(s: Surface, ray: ShadowRay, intensity: wp.vec3, view: wp.vec3) -> wp.v
 
 
 @wp.struct
+class Bounce:
+    """The secondary rays of a hit, in push order (so the reflected ray is traced first)."""
+
+    count: int  # 0, 1 (mirror, or glass under total internal reflection) or 2 (glass)
+    org0: wp.vec3
+    dir0: wp.vec3
+    w0: wp.vec3
+    org1: wp.vec3
+    dir1: wp.vec3
+    w1: wp.vec3
+
+
+@wp.func
+def bounce(s: Surface, dir: wp.vec3, weight: wp.vec3, eps: float) -> Bounce:
+    """Mirror reflection; glass refraction (Schlick-weighted) and reflection."""
+    b = Bounce()
+    b.count = 0
+    above = s.p + eps * s.n
+    if s.kind == KIND_MIRROR:
+        b.count = 1
+        b.org0 = above
+        b.dir0 = wp.normalize(reflect(dir, s.n))
+        b.w0 = weight * s.prm[2]
+    elif s.kind == KIND_GLASS:
+        ior = s.prm[3]
+        eta = 1.0 / ior
+        if not s.entering:
+            eta = ior
+        tr = refract(dir, s.n, eta)
+        refl = float(1.0)
+        if tr[3] > 0.0:
+            # Schlick uses the angle on the optically thinner side.
+            cos_f = -wp.dot(s.n, dir)
+            if not s.entering:
+                cos_f = -wp.dot(s.n, wp.vec3(tr[0], tr[1], tr[2]))
+            refl = schlick(cos_f, ior)
+            b.org0 = s.p - eps * s.n
+            b.dir0 = wp.normalize(wp.vec3(tr[0], tr[1], tr[2]))
+            b.w0 = wp.cw_mul(weight, s.base) * (1.0 - refl)
+            b.count = 1
+        if b.count == 0:
+            b.org0 = above
+            b.dir0 = wp.normalize(reflect(dir, s.n))
+            b.w0 = weight * refl
+        else:
+            b.org1 = above
+            b.dir1 = wp.normalize(reflect(dir, s.n))
+            b.w1 = weight * refl
+        b.count += 1
+    return b
+
+
+@wp.struct
 class Counters:
     nodes: int
     leaves: int
@@ -363,33 +416,11 @@ def render_kernel(packet: bool):
                 # Secondary rays.
                 if depth + 1 > shading.max_depth:
                     continue
-                if s.kind == KIND_MIRROR:
-                    st_org[sp] = above
-                    st_dir[sp] = wp.normalize(reflect(dir, s.n))
-                    st_w[sp] = weight * s.prm[2]
-                    st_depth[sp] = depth + 1
-                    sp += 1
-                elif s.kind == KIND_GLASS:
-                    ior = s.prm[3]
-                    eta = 1.0 / ior
-                    if not s.entering:
-                        eta = ior
-                    tr = refract(dir, s.n, eta)
-                    refl = float(1.0)
-                    if tr[3] > 0.0:
-                        # Schlick uses the angle on the optically thinner side.
-                        cos_f = -wp.dot(s.n, dir)
-                        if not s.entering:
-                            cos_f = -wp.dot(s.n, wp.vec3(tr[0], tr[1], tr[2]))
-                        refl = schlick(cos_f, ior)
-                        st_org[sp] = s.p - shading.eps * s.n
-                        st_dir[sp] = wp.normalize(wp.vec3(tr[0], tr[1], tr[2]))
-                        st_w[sp] = wp.cw_mul(weight, s.base) * (1.0 - refl)
-                        st_depth[sp] = depth + 1
-                        sp += 1
-                    st_org[sp] = above
-                    st_dir[sp] = wp.normalize(reflect(dir, s.n))
-                    st_w[sp] = weight * refl
+                b = bounce(s, dir, weight, shading.eps)
+                for j in range(b.count):
+                    st_org[sp] = wp.where(j == 0, b.org0, b.org1)
+                    st_dir[sp] = wp.where(j == 0, b.dir0, b.dir1)
+                    st_w[sp] = wp.where(j == 0, b.w0, b.w1)
                     st_depth[sp] = depth + 1
                     sp += 1
 
