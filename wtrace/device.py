@@ -112,3 +112,30 @@ def switches(opts) -> Switches:
     sw.packet = int(opts.packet)
     sw.wide = int(opts.wide)
     return sw
+
+
+def leaf_ranges(bvh: Bvh, device: str | None = "cpu"):
+    """(P,) ``vec2i`` (first slot, count) of the leaf that holds each leaf slot, uploaded once.
+
+    The leaf-granular occluder cache (``occ_cache="leaf"``) re-tests this
+    contiguous slot range.  With ``device=None`` the (P, 2) int32 numpy
+    array is returned instead (built once as well).
+    """
+    key = "leaf_ranges"
+    host = bvh._device_cache.get(key)
+    if host is None:
+        leaves = np.flatnonzero(bvh.leaf_mask)
+        first = bvh.node_first[leaves].astype(np.int64)
+        count = bvh.node_count[leaves].astype(np.int64)
+        host = np.zeros((len(bvh.prim_idx), 2), np.int32)
+        slot = np.repeat(first, count) + (np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count))
+        host[slot] = np.stack([np.repeat(first, count), np.repeat(count, count)], axis=1)
+        host.flags.writeable = False
+        bvh._device_cache[key] = host
+    if device is None:
+        return host
+    cached = bvh._device_cache.get((device, key))
+    if cached is None:
+        cached = wp.array(np.ascontiguousarray(host), dtype=wp.vec2i, device=device)
+        bvh._device_cache[(device, key)] = cached
+    return cached

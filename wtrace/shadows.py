@@ -3,25 +3,78 @@
 :func:`shadow_rays` runs the renderer's own ``shadow_ray`` function on given
 primary hits, so the rays that peers and benchmarks trace are exactly the
 ones a render sends.  :func:`trace_shadow_strands` traces such a batch in
-order with the occluder cache carried along each strand.
+order with the occluder cache carried along each strand; the cache holds the
+last occluder's triangle or its whole leaf (``occ_cache``), and the batch is
+traced in the order given or sorted in light space (``shadow_order``).
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
 
 from .bvh import Bvh
-from .device import bvh_arrays, scene_bvh, slot_of_triangle, switches
+from .device import bvh_arrays, leaf_ranges, scene_bvh, slot_of_triangle, switches
 from .kernels import render as rk
-from .kernels.shadows import shadow_strand_kernel
+from .kernels.shadows import shadow_kernel
+from .kernels.strands import OCC_CACHES
+from .orders import hilbert_xy2d
 from .optimizations import Optimizations, OptimizationsLike
 from .parallel import check_strand, launch_strands, resolve_threads
 from .tracing import Hits, check_bvh
 
-__all__ = ["ShadowStrands", "shadow_rays", "trace_shadow_strands"]
+__all__ = ["OCC_CACHES", "SHADOW_ORDERS", "ShadowStrands", "check_occ_cache", "check_shadow_order",
+           "light_space_order", "octahedral", "shadow_rays", "trace_shadow_strands"]
+
+#: Orders a batch of shadow rays can be traced in: as given (pixel order) or sorted in light space.
+SHADOW_ORDERS = ("pixel", "light")
+#: Side of the octahedral grid the light-space Hilbert key is taken on.
+LIGHT_GRID = 1 << 16
+
+
+def check_occ_cache(occ_cache) -> str:
+    """``occ_cache`` if it is one of :data:`OCC_CACHES`, else ``ValueError``."""
+    if not isinstance(occ_cache, str) or occ_cache not in OCC_CACHES:
+        raise ValueError(f"unknown occ_cache {occ_cache!r}; valid: {', '.join(OCC_CACHES)}")
+    return occ_cache
+
+
+def check_shadow_order(shadow_order) -> str:
+    """``shadow_order`` if it is one of :data:`SHADOW_ORDERS`, else ``ValueError``."""
+    if not isinstance(shadow_order, str) or shadow_order not in SHADOW_ORDERS:
+        raise ValueError(f"unknown shadow_order {shadow_order!r}; valid: {', '.join(SHADOW_ORDERS)}")
+    return shadow_order
+
+
+def octahedral(d: np.ndarray) -> np.ndarray:
+    """(N, 2) float64 in [0, 1]^2: the octahedral map of (N, 3) directions (need not be unit length).
+
+    The upper hemisphere (z >= 0) fills the inner diamond, the lower one is
+    folded onto the corners, so nearby directions land nearby.
+    """
+    d = np.asarray(d, np.float64)
+    p = d / np.maximum(np.abs(d).sum(axis=1, keepdims=True), 1e-300)
+    x, y = p[:, 0].copy(), p[:, 1].copy()
+    low = p[:, 2] < 0
+    sx = np.where(x[low] >= 0, 1.0, -1.0)
+    sy = np.where(y[low] >= 0, 1.0, -1.0)
+    x[low], y[low] = (1.0 - np.abs(p[low, 1])) * sx, (1.0 - np.abs(p[low, 0])) * sy
+    return np.clip(np.stack([x, y], axis=1) * 0.5 + 0.5, 0.0, 1.0)
+
+
+def light_space_order(directions: np.ndarray) -> np.ndarray:
+    """(N,) int64 permutation sorting shadow rays by the Hilbert key of their direction *from* the light.
+
+    ``directions`` point toward the light, so the key is taken of their
+    negation, on a :data:`LIGHT_GRID` square over :func:`octahedral`; ties
+    keep the given (pixel) order.
+    """
+    uv = octahedral(-np.asarray(directions, np.float64))
+    q = np.minimum((uv * LIGHT_GRID).astype(np.int64), LIGHT_GRID - 1)
+    return np.argsort(hilbert_xy2d(LIGHT_GRID, q[:, 0], q[:, 1]), kind="stable")
 
 
 def shadow_rays(scene, directions: np.ndarray, hits: Hits, light: int = 0, *, device: str = "cpu"):
@@ -79,6 +132,11 @@ class ShadowStrands:
     triangle : (N,) int32, the blocker found (-1 when free).
     cached : (N,) bool, answered by the occluder cache.
     nodes, leaves, tests : (N,) int32 traversal counters.
+    order : (N,) int64 the tracing order: position k traced ray ``order[k]``
+        (the identity for ``shadow_order="pixel"``).
+    strand : rays per strand, along ``order``.
+    seconds : wall time of the sort (if any) and the trace.
+    occ_cache, shadow_order : the switches it was traced with.
     """
 
     blocked: np.ndarray
@@ -87,6 +145,11 @@ class ShadowStrands:
     nodes: np.ndarray
     leaves: np.ndarray
     tests: np.ndarray
+    order: np.ndarray | None = None
+    strand: int = 0
+    seconds: float = 0.0
+    occ_cache: str = "triangle"
+    shadow_order: str = "pixel"
 
     @property
     def steps(self) -> np.ndarray:
@@ -98,34 +161,55 @@ class ShadowStrands:
 
 def trace_shadow_strands(bvh: Bvh, origins: np.ndarray, directions: np.ndarray, tmax: np.ndarray, *,
                          optimizations: OptimizationsLike = "thesis", strand: int | None = None,
-                         threads: int | None = 1, device: str = "cpu") -> ShadowStrands:
+                         threads: int | None = 1, occ_cache: str = "triangle", shadow_order: str = "pixel",
+                         device: str = "cpu") -> ShadowStrands:
     """Shadow rays in the order given, ``strand`` consecutive rays per Warp thread.
 
-    ``occ`` re-tests each strand's last occluder first, ``set`` stops a ray
-    at its first blocker (else the closest blocker is found), ``pet`` culls
-    boxes beyond the current hit.  ``strand`` defaults to the whole batch
-    over ``threads``; answers never depend on any of these.
+    ``occ`` re-tests each strand's last occluder first (``occ_cache``
+    "triangle", the thesis's cache, or "leaf": every triangle of the BVH
+    leaf that held it), ``set`` stops a ray at its first blocker (else the
+    closest blocker is found), ``pet`` culls boxes beyond the current hit.
+    ``shadow_order="light"`` first sorts the batch by
+    :func:`light_space_order` (the sort is timed with the trace) and strands
+    follow the sorted order.  ``strand`` defaults to the whole batch over
+    ``threads``; answers never depend on any of these, and are returned in
+    the order given.
     """
     check_bvh(bvh)
     opts = Optimizations.parse(optimizations)
     threads = resolve_threads(threads)
+    check_occ_cache(occ_cache)
+    check_shadow_order(shadow_order)
     o = np.ascontiguousarray(origins, np.float32)
     d = np.ascontiguousarray(directions, np.float32)
     t = np.ascontiguousarray(tmax, np.float32)
     n = len(o)
     if d.shape != o.shape or t.shape != (n,) or o.ndim != 2 or (n and o.shape[1] != 3):
         raise ValueError(f"origins, directions (N, 3) and tmax (N,) must agree, got {o.shape}, {d.shape}, {t.shape}")
+    kernel = shadow_kernel(occ_cache)
+    wp.load_module(kernel.module, device=device)  # compile outside the timing
+    arrays, ranges = bvh_arrays(bvh, device), leaf_ranges(bvh, device)
     blocked = wp.zeros(n, dtype=wp.int32, device=device)
     counters = wp.zeros(n, dtype=wp.vec4i, device=device)
+    order = np.arange(n, dtype=np.int64)
+    strand = check_strand(max(1, -(-n // threads)) if strand is None else strand, max(n, 1))
+    start = time.perf_counter()
     if n:
-        strand = check_strand(-(-n // threads) if strand is None else strand, n)
-        inputs = [bvh_arrays(bvh, device), wp.array(o, dtype=wp.vec3, device=device),
+        if shadow_order == "light":
+            order = light_space_order(d)
+            o, d, t = o[order], d[order], t[order]
+        inputs = [arrays, ranges, wp.array(o, dtype=wp.vec3, device=device),
                   wp.array(d, dtype=wp.vec3, device=device), wp.array(t, dtype=float, device=device),
                   switches(opts), strand]
-        launch_strands(shadow_strand_kernel, -(-n // strand), inputs, [blocked, counters], threads, device)
-    slot = blocked.numpy()
-    c = counters.numpy().reshape(-1, 4)
+        launch_strands(kernel, -(-n // strand), inputs, [blocked, counters], threads, device)
+        wp.synchronize_device(device)
+    seconds = time.perf_counter() - start
+    slot = np.empty(n, np.int32)
+    c = np.empty((n, 4), np.int32)
+    slot[order] = blocked.numpy()
+    c[order] = counters.numpy().reshape(-1, 4)
     tri = np.where(slot >= 0, bvh.prim_idx[np.maximum(slot, 0)] if len(bvh.prim_idx) else -1, -1).astype(np.int32)
     return ShadowStrands(blocked=slot >= 0, triangle=tri, cached=c[:, 3] != 0,
                          nodes=np.ascontiguousarray(c[:, 0]), leaves=np.ascontiguousarray(c[:, 1]),
-                         tests=np.ascontiguousarray(c[:, 2]))
+                         tests=np.ascontiguousarray(c[:, 2]), order=order, strand=strand, seconds=seconds,
+                         occ_cache=occ_cache, shadow_order=shadow_order)

@@ -58,3 +58,66 @@ def occluded(bvh: BvhArrays, ray: Ray, t_max: float, occluder: int, sw: Switches
     if h.slot >= 0:
         a.blocked = 1
     return a
+
+
+#: Granularities of the occluder cache: the last occluder's triangle (the thesis) or its whole BVH leaf.
+OCC_CACHES = ("triangle", "leaf")
+
+
+@wp.func
+def occluded_by_triangle(bvh: BvhArrays, leaf_range: wp.array(dtype=wp.vec2i), ray: Ray, t_max: float,
+                         occluder: int, sw: Switches) -> ShadowAnswer:
+    """:func:`occluded` with the signature of :func:`occluded_by_leaf` (``leaf_range`` unused)."""
+    return occluded(bvh, ray, t_max, occluder, sw)
+
+
+@wp.func
+def occluded_by_leaf(bvh: BvhArrays, leaf_range: wp.array(dtype=wp.vec2i), ray: Ray, t_max: float,
+                     occluder: int, sw: Switches) -> ShadowAnswer:
+    """:func:`occluded` whose OCC re-tests the whole leaf of the last occluder.
+
+    ``leaf_range[slot]`` is (first slot, count) of the leaf holding
+    ``slot``.  The last occluder is tested first, then the rest of its leaf
+    in slot order, stopping at the first blocker, which becomes the
+    light's occluder.  The answer (blocked or not) is the same as with the
+    triangle cache; only the work and the occluder kept differ.
+    """
+    if sw.occ == 0 or occluder < 0:
+        return occluded(bvh, ray, t_max, MISS, sw)
+    a = ShadowAnswer()
+    a.blocked = 0
+    a.occluder = occluder
+    a.cached = 0
+    a.nodes = 0
+    a.leaves = 0
+    a.tests = 1
+    r = triangle_hit(ray, bvh.tri_a[occluder], bvh.tri_b[occluder], bvh.tri_c[occluder], 0.0, t_max)
+    if r[0] < T_FAR:
+        a.blocked = 1
+        a.cached = 1
+        return a
+    rng = leaf_range[occluder]
+    for i in range(rng[0], rng[0] + rng[1]):
+        if i != occluder:
+            a.tests += 1
+            r = triangle_hit(ray, bvh.tri_a[i], bvh.tri_b[i], bvh.tri_c[i], 0.0, t_max)
+            if r[0] < T_FAR:
+                a.blocked = 1
+                a.cached = 1
+                a.occluder = i
+                return a
+    t = occluded(bvh, ray, t_max, MISS, sw)
+    t.tests += a.tests
+    return t
+
+
+def occlusion_query(occ_cache: str):
+    """The shadow query of one occluder-cache granularity (:data:`OCC_CACHES`), for ``wp.static``.
+
+    Both take ``(bvh, leaf_range, ray, t_max, occluder, sw)``.
+    """
+    if occ_cache == "triangle":
+        return occluded_by_triangle
+    if occ_cache == "leaf":
+        return occluded_by_leaf
+    raise ValueError(f"unknown occ_cache {occ_cache!r}; valid: {', '.join(OCC_CACHES)}")
