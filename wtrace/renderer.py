@@ -9,7 +9,7 @@ import numpy as np
 import warp as wp
 
 from .camera import Camera
-from .device import bvh_arrays, no_wide, scene_bvh, switches, wide_arrays
+from .device import bvh_arrays, leaf_ranges, no_wide, scene_bvh, switches, wide_arrays
 from .kernels import render as rk
 from .limits import MATERIAL_KINDS, MAX_DEPTH, MAX_LIGHTS
 from .orders import check_image_size, order_index, pixel_order
@@ -17,6 +17,7 @@ from .packets import check_tile, run_packets
 from .parallel import check_strand, launch_strands, resolve_threads
 from .optimizations import Optimizations, OptimizationsLike
 from .scene import as_scene
+from .shadows import check_occ_cache
 
 #: Default number of strands: enough to balance two cores (128 per thread measured
 #: 1.95x on two, 8 only 1.83x), fixed so that counters do not depend on the thread
@@ -153,6 +154,7 @@ def render(
     packet_tile: int = 8,
     background: tuple[float, float, float] = (0.05, 0.06, 0.08),
     ambient: float = 0.08,
+    occ_cache: str = "triangle",
     device: str = "cpu",
 ) -> RenderResult:
     """Render ``scene`` with Whitted ray tracing.
@@ -188,6 +190,8 @@ def render(
         Packet side, one of 4, 8, 16.
     background, ambient :
         Colour of rays that miss, and the ambient term.
+    occ_cache : {"triangle", "leaf"}
+        OCC re-tests the light's last occluder, or its whole BVH leaf (same image).
 
     Returns
     -------
@@ -216,7 +220,7 @@ def render(
     bvh = scene_bvh(scene)
     mats, lights = scene_structs(scene, bvh, device)
     shading = shading_struct(scene, max_depth, ambient, background)
-    kernel = rk.render_kernel(opts.packet)
+    kernel = rk.render_kernel(opts.packet, check_occ_cache(occ_cache))
     wp.load_module(kernel.module, device=device)
     wide = wide_arrays(bvh, device) if opts.wide else no_wide(device)  # collapsed once per BVH, not timed
 
@@ -238,6 +242,7 @@ def render(
         mats,
         lights,
         switches(opts),
+        leaf_ranges(bvh, device),
         shading,
         wp.array(origins[flat], dtype=wp.vec3, device=device),
         wp.array(directions[flat], dtype=wp.vec3, device=device),

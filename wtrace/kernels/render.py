@@ -17,7 +17,7 @@ import warp as wp
 
 from .. import limits
 from .intersect import make_ray
-from .strands import occluded, strand_range
+from .strands import occlusion_query, strand_range
 from .traverse import traverse
 from .types import MISS, T_FAR, BvhArrays, Hit, Switches
 from .wide import traverse_wide, WideArrays
@@ -228,8 +228,8 @@ def primary_shadow_rays_kernel(
 
 
 @functools.lru_cache(maxsize=None)
-def render_kernel(packet: bool):
-    """The render kernel; with ``packet`` it reads the primary hits and their shadow answers."""
+def render_kernel(packet: bool, occ_cache: str = "triangle"):
+    """The render kernel; with ``packet`` it reads the primary hits and their shadow answers; OCC re-tests ``occ_cache``."""
 
     def kernel(
         # In:
@@ -238,6 +238,7 @@ def render_kernel(packet: bool):
         mats: Materials,
         lights: Lights,
         sw: Switches,
+        leaf_range: wp.array(dtype=wp.vec2i),  # (first slot, count) of each slot's leaf (occ_cache "leaf")
         shading: Shading,
         origins: wp.array(dtype=wp.vec3),  # primary rays in traversal order
         directions: wp.array(dtype=wp.vec3),
@@ -351,7 +352,7 @@ def render_kernel(packet: bool):
                             sw_work = s_work[l, px]
                             shad_c = count(shad_c, sw_work[0], sw_work[1], sw_work[2])
                         else:
-                            ans = occluded(bvh, make_ray(r.org, r.dir), r.t_max, occluder[l], sw)
+                            ans = wp.static(occlusion_query(occ_cache))(bvh, leaf_range, make_ray(r.org, r.dir), r.t_max, occluder[l], sw)
                             occluder[l] = ans.occluder
                             occ_hits += ans.cached
                             blocked = ans.blocked
@@ -401,7 +402,7 @@ def render_kernel(packet: bool):
             occ_out[px] = occ_hits
             t_out[px] = first_t
 
-    kernel.__name__ = f"render_{'packet' if packet else 'strand'}"
+    kernel.__name__ = f"render_{'packet' if packet else 'strand'}_{occ_cache}"
     kernel.__qualname__ = kernel.__name__
     return wp.kernel(kernel, enable_backward=False, module="unique")
 
