@@ -54,6 +54,11 @@ __all__ = [
     "coherence_grid",
     "coherence_plot",
     "coherence_rgb",
+    "SHADOW_LEGEND",
+    "OCC_LEGEND",
+    "occ_rgb",
+    "shadow_coherence_plot",
+    "shadow_coherence_rgb",
     "comparison_grid",
     "fit_camera",
     "image_data",
@@ -418,7 +423,7 @@ def _figure(
     window_size: tuple[int, int] | None,
     screenshot: PathLike | None,
     bar: _Bar | None = None,
-    legend: bool = False,
+    legend: bool | Sequence[tuple[str, tuple[int, int, int]]] = False,
 ) -> pv.Plotter:
     """Draw a grid of ``w x h`` maps, with an optional scalar-bar column and legend row.
 
@@ -431,7 +436,9 @@ def _figure(
     rows, cols = len(cells), len(cells[0])
     top = TITLE_PX if any(c.title for row in cells for c in row) else 0
     bar_w = BAR_PX if bar is not None else 0
-    legend_h = LEGEND_PX if legend else 0
+    entries = None if isinstance(legend, bool) else list(legend)
+    legend = bool(legend)
+    legend_h = 0 if not legend else LEGEND_PX if entries is None else max(LEGEND_PX, 6 + 16 * len(entries))
     if window_size is None:
         s = _auto_scale(w, h) if scale is None else _check_int(scale, "scale")
         cell_w, cell_h = w * s, h * s + top
@@ -470,13 +477,16 @@ def _figure(
         p.add_scalar_bar(mapper=actor.mapper, **scalar_bar_args(bar_w, rows * cell_h, bar_w, top, bar.title))
     if legend:
         p.subplot(rows, 0)
-        _draw_legend(p, size[0], legend_h)
+        _draw_legend(p, size[0], legend_h, entries)
     return _finish(p, screenshot)
 
 
-def _draw_legend(p: pv.Plotter, width: float, height: float) -> None:
-    """The coherence legend: a blue and a black (grey-outlined) square, one line each."""
-    for k, (text, rgb) in enumerate(zip(LEGEND_LINES, (COHERENT_RGB, (0, 0, 0)))):
+def _draw_legend(p: pv.Plotter, width: float, height: float,
+                 entries: Sequence[tuple[str, tuple[int, int, int]]] | None = None) -> None:
+    """A legend of (grey-outlined) colour squares, one line each; default the coherence legend (blue, black)."""
+    if entries is None:
+        entries = list(zip(LEGEND_LINES, (COHERENT_RGB, (0, 0, 0))))
+    for k, (text, rgb) in enumerate(entries):
         cy = height - 10 - 16 * k  # line centres 16 px apart, from the top
         x0, x1, y0, y1 = 8.0, 18.0, cy - 5.0, cy + 5.0
         quad = pv.PolyData(np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]], float), faces=[4, 0, 1, 2, 3])
@@ -647,6 +657,111 @@ def coherence_grid(
     w, h = sizes.pop()
     return _figure(cells, w, h, scale=scale, window_size=_window_arg(window_size), screenshot=screenshot,
                    legend=bool(legend))
+
+
+#: Shadow coherence map colours and legend: (text, RGB) per class, in drawing order.
+SHADOW_LEGEND: tuple[tuple[str, tuple[int, int, int]], ...] = (
+    ("blocked by the same occluder as the previous shadow ray", COHERENT_RGB),
+    ("unblocked, as the previous shadow ray", (255, 200, 0)),
+    ("different (or first ray)", (0, 0, 0)),
+    ("no shadow ray", (72, 72, 72)),
+)
+#: OCC outcome map colours and legend, in the order of ``wtrace.shadow_coherence.OCC_CODES`` from 0 (-1 last).
+OCC_LEGEND: tuple[tuple[str, tuple[int, int, int]], ...] = (
+    ("unblocked", (0, 0, 0)),
+    ("blocked, answered by OCC", (0, 200, 0)),
+    ("blocked, OCC missed: previous ray unblocked", (255, 140, 0)),
+    ("blocked, OCC missed: occluder changed", (220, 0, 0)),
+    ("no shadow ray", (72, 72, 72)),
+)
+_SHADOW = "a ShadowCoherenceResult (with 'same', 'sends', 'blocked' and 'occ' (H, W) maps)"
+
+
+def shadow_coherence_rgb(same: np.ndarray, blocked: np.ndarray, sends: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 colours of :data:`SHADOW_LEGEND` from (H, W) bool maps."""
+    same, blocked, sends = (np.asarray(a, dtype=bool) for a in (same, blocked, sends))
+    if same.ndim != 2 or blocked.shape != same.shape or sends.shape != same.shape:
+        raise ValueError(f"same, blocked and sends must be (H, W) maps of one shape, got {same.shape}, "
+                         f"{blocked.shape}, {sends.shape}")
+    rgb = np.zeros(same.shape + (3,), np.uint8)
+    rgb[same & blocked] = SHADOW_LEGEND[0][1]
+    rgb[same & ~blocked] = SHADOW_LEGEND[1][1]
+    rgb[~sends] = SHADOW_LEGEND[3][1]
+    return rgb
+
+
+def occ_rgb(occ: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 colours of :data:`OCC_LEGEND` from an (H, W) map of OCC codes (-1..3)."""
+    occ = np.asarray(occ)
+    if occ.ndim != 2 or occ.size and (occ.min() < -1 or occ.max() > 3):
+        raise ValueError(f"occ must be an (H, W) map of codes -1..3, got shape {occ.shape}")
+    palette = np.array([rgb for _, rgb in OCC_LEGEND], np.uint8)  # code -1 indexes the last row
+    return palette[occ.astype(np.int64)]
+
+
+def _shadow_title(result: Any, what: str) -> str:
+    rays = int(np.asarray(result.sends, bool).sum())
+    head = f"{getattr(result, 'scene', '?')} · {getattr(result, 'order', '?')} · light {getattr(result, 'light', '?')}"
+    if what == "occ":
+        hits = int((np.asarray(result.occ) == 1).sum())
+        blocked = int(np.asarray(result.blocked, bool).sum())
+        return (f"{head} · {getattr(result, 'occ_cache', '?')}/{getattr(result, 'shadow_order', '?')} · "
+                f"OCC {hits}/{blocked} blocked of {rays} rays")
+    count = int(np.asarray(result.same, bool).sum())
+    pct = 100.0 * count / rays if rays else 0.0
+    return f"{head} · {count}/{rays} shadow rays ({pct:.1f}%)"
+
+
+def shadow_coherence_plot(
+    result: Any,
+    what: str = "coherence",
+    *,
+    screenshot: PathLike | None = None,
+    title: str | bool | None = None,
+    legend: bool = True,
+    scale: int | None = None,
+    window_size: tuple[int, int] | None = None,
+) -> pv.Plotter:
+    """Shadow-ray coherence map (``what="coherence"``) or where OCC hits and misses (``what="occ"``).
+
+    Parameters
+    ----------
+    result : ShadowCoherenceResult
+    what : {"coherence", "occ", "both"}
+        ``coherence``: :data:`SHADOW_LEGEND` colours (blue: blocked by the
+        same occluder as the previous shadow ray; amber: unblocked as the
+        previous one; black: different; grey: no shadow ray).  ``occ``:
+        :data:`OCC_LEGEND` colours (green: answered by OCC; orange: missed
+        after an unblocked ray; red: missed, the occluder changed; black:
+        unblocked; grey: no shadow ray).  ``both``: the two side by side.
+    screenshot, title, legend, scale, window_size
+        As in :func:`coherence_plot`; the legend row lists the classes.
+
+    Returns
+    -------
+    pyvista.Plotter
+    """
+    _require(result, "result", ("sends",), _SHADOW)
+    if what not in ("coherence", "occ", "both"):
+        raise ValueError(f"what must be 'coherence', 'occ' or 'both', got {what!r}")
+    cells, entries = [], []
+    if what in ("coherence", "both"):
+        rgb = shadow_coherence_rgb(result.same, result.blocked, result.sends)
+        w, h = _result_size(result, rgb)
+        text = _resolve_title(title, _shadow_title(result, "coherence")) if what == "coherence" else _shadow_title(result, "coherence")
+        cells.append(_Cell(image_data(rgb, "rgb"), "rgb", text, rgb=True))
+        entries += list(SHADOW_LEGEND) if what == "coherence" else [(f"left: {t}", c) for t, c in SHADOW_LEGEND[:3]]
+    if what in ("occ", "both"):
+        rgb = occ_rgb(result.occ)
+        w, h = _result_size(result, rgb)
+        text = _resolve_title(title, _shadow_title(result, "occ")) if what == "occ" else _shadow_title(result, "occ")
+        cells.append(_Cell(image_data(rgb, "rgb"), "rgb", text, rgb=True))
+        entries += list(OCC_LEGEND) if what == "occ" else [(f"right: {t}", c) for t, c in OCC_LEGEND[:4]] + [OCC_LEGEND[4]]
+    if what == "both" and title is False:
+        for c in cells:
+            c.title = ""
+    return _figure([cells], w, h, scale=scale, window_size=_window_arg(window_size), screenshot=screenshot,
+                   legend=entries if legend else False)
 
 
 def steps_heatmap(
