@@ -24,6 +24,7 @@ from .renderer import RenderResult, render  # noqa: E402
 from .scene import Light, Material, Scene, SceneError, list_scenes, load_scene  # noqa: E402
 from .tracing import Hits, trace  # noqa: E402
 from .packets import Shadows, trace_camera, trace_shadows  # noqa: E402
+from .shadow_coherence import ShadowCoherenceResult, shadow_coherence_map  # noqa: E402
 
 try:
     from importlib.metadata import PackageNotFoundError as _NotFound, version as _version
@@ -46,6 +47,7 @@ __all__ = [
     "RenderResult",
     "Scene",
     "SceneError",
+    "ShadowCoherenceResult",
     "Shadows",
     "build_bvh",
     "coherence_map",
@@ -53,6 +55,7 @@ __all__ = [
     "load_scene",
     "pixel_order",
     "render",
+    "shadow_coherence_map",
     "trace",
     "trace_camera",
     "trace_shadows",

@@ -116,9 +116,13 @@ def cmd_coherence(args: argparse.Namespace) -> int:
 
     if args.threads != 1 and args.strand is None:
         raise ValueError("--threads needs --strand: without it the image is one strand, traced by one thread")
+    if args.shadow is None and (args.occ_cache is not None or args.shadow_order is not None):
+        raise ValueError("--occ-cache and --shadow-order need --shadow LIGHT")
     if args.out is not None:
         check_out_dir(args.out)
     scene = load_scene(args.scene)
+    if args.shadow is not None:
+        return _shadow_coherence(args, scene)
     _warm("build", "coherence")
     r = coherence_map(scene, args.size, args.size, args.order, strand=args.strand, threads=args.threads)
     print(f"{r.scene} {r.order} {r.width}x{r.height}: {r.count} / {r.pixels} coherent ({100 * r.fraction:.1f}%), "
@@ -127,6 +131,29 @@ def cmd_coherence(args: argparse.Namespace) -> int:
     if args.out is not None:
         with _warnings_as_lines():
             written = write_coherence(r, args.out, camera=scene.camera)
+        for p in written:
+            print(f"wrote {p}")
+    return 0
+
+
+def _shadow_coherence(args: argparse.Namespace, scene) -> int:
+    """``coherence --shadow LIGHT``: shadow-ray coherence toward one light and what OCC captures of it."""
+    from .io import write_shadow_coherence
+    from .shadow_coherence import check_light, shadow_coherence_map
+
+    check_light(scene, args.shadow)  # before any compile or trace
+    _warm("build", "trace")
+    r = shadow_coherence_map(scene, args.size, args.size, args.order, args.shadow, strand=args.strand,
+                             threads=args.threads, occ_cache=args.occ_cache or "triangle",
+                             shadow_order=args.shadow_order or "pixel")
+    print(f"{r.scene} {r.order} {r.width}x{r.height} light {r.light}: {r.count} / {r.rays} shadow rays coherent "
+          f"({100 * r.fraction:.1f}%), {100 * r.blocked_fraction:.1f}% blocked; OCC ({r.optimizations}, "
+          f"{r.occ_cache} cache, {r.shadow_order} order) answered {100 * r.occ_hit_rate:.1f}% of the rays, "
+          f"missed {r.miss_after_unblocked} after an unblocked ray and {r.miss_changed} where the occluder changed; "
+          f"{r.steps_per_ray:.1f} steps/ray, {r.seconds:.3f} s")
+    if args.out is not None:
+        with _warnings_as_lines():
+            written = write_shadow_coherence(r, args.out, camera=scene.camera)
         for p in written:
             print(f"wrote {p}")
     return 0
@@ -222,8 +249,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rays per Warp thread; coherence restarts at each strand's first ray (default: the whole image, one strand)")
     p.add_argument("--threads", type=_positive_int, default=1,
                    help="CPU threads to share the strands (default 1; needs --strand)")
+    p.add_argument("--shadow", type=_count, default=None, metavar="LIGHT",
+                   help="shadow-ray coherence toward light LIGHT (an index) instead: same occluder or both unblocked "
+                        "as the previous shadow ray, and where the occluder cache (OCC) hits and misses")
+    p.add_argument("--occ-cache", default=None, choices=("triangle", "leaf"),
+                   help="with --shadow: OCC re-tests the last occluder's triangle (default) or its whole BVH leaf")
+    p.add_argument("--shadow-order", default=None, choices=("pixel", "light"),
+                   help="with --shadow: trace shadow rays in pixel order (default) or sorted by direction from the light")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help="folder for <scene>_<order>.npz (arrays and metadata) and the .png map")
+                   help="folder for <scene>_<order>.npz (arrays and metadata) and the .png map "
+                        "(with --shadow: <scene>_<order>_shadow<LIGHT>.npz and .png)")
     p.set_defaults(func=cmd_coherence)
 
     p = sub.add_parser("table1", help="the thesis's Table 1: five scenes, scanline vs Hilbert",

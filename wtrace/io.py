@@ -315,3 +315,40 @@ def write_coherence(result: Any, out_dir: PathLike, *, camera: Any = None, png: 
         except RenderingUnavailable as e:
             warnings.warn(f"coherence map PNG skipped: {e}", stacklevel=2)
     return written
+
+
+def shadow_coherence_arrays(result: Any, *, camera: Any = None) -> dict[str, np.ndarray]:
+    """Arrays and metadata of a ``ShadowCoherenceResult`` as saved in its ``.npz``."""
+    keys = ("sends", "same", "occluder", "blocked", "occ", "nodes", "leaves", "tests", "order_xy", "sequence",
+            "trace_order")
+    arrays = {k: getattr(result, k) for k in keys}
+    arrays.update(light=np.int64(result.light), occ_cache=np.str_(result.occ_cache),
+                  shadow_order=np.str_(result.shadow_order), seconds=np.float64(result.seconds))
+    return {**arrays, **metadata(result, kind="shadow_coherence", camera=camera)}
+
+
+def write_shadow_coherence(result: Any, out_dir: PathLike, *, camera: Any = None, png: bool = True) -> list[Path]:
+    """Write ``<scene>_<order>_shadow<L>.npz`` and, when rendering works, its map ``.png`` (coherence beside OCC outcomes).
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    import warnings
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = out / f"{safe_stem(result.scene)}_{safe_stem(result.order)}_shadow{int(result.light)}"
+    written = [save_npz(stem.with_suffix(".npz"), shadow_coherence_arrays(result, camera=camera))]
+    if png:
+        from .gl import RenderingUnavailable
+
+        try:
+            from .viz import shadow_coherence_plot
+
+            shadow_coherence_plot(result, "both", screenshot=stem.with_suffix(".png")).close()
+            written.append(stem.with_suffix(".png"))
+        except RenderingUnavailable as e:
+            warnings.warn(f"shadow coherence map PNG skipped: {e}", stacklevel=2)
+    return written
