@@ -101,9 +101,10 @@ def test_every_switch_gives_the_same_answers_on_every_scene(name: str) -> None:
 def test_render_occ_cache_leaf_is_bit_identical(name: str) -> None:
     sc = scene(name)
     ref = render(sc, 24, 24, optimizations="none", threads=1)
-    for opt, threads in itertools.product(("thesis", "all"), (1, 2)):
-        r = render(sc, 24, 24, optimizations=opt, threads=threads, occ_cache="leaf")
-        np.testing.assert_array_equal(r.image.view(np.uint32), ref.image.view(np.uint32), err_msg=f"{opt} {threads}")
+    for (opt, cache), threads in itertools.product((("thesis", "triangle"), ("thesis", "leaf"), ("all", "leaf")), (1, 2)):
+        r = render(sc, 24, 24, optimizations=opt, threads=threads, occ_cache=cache)
+        np.testing.assert_array_equal(r.image.view(np.uint32), ref.image.view(np.uint32),
+                                      err_msg=f"{opt} {cache} {threads}")
         np.testing.assert_array_equal(r.shadow_rays, ref.shadow_rays)
 
 

@@ -142,7 +142,7 @@ def _shadow_coherence(args: argparse.Namespace, scene) -> int:
     from .shadow_coherence import check_light, shadow_coherence_map
 
     check_light(scene, args.shadow)  # before any compile or trace
-    _warm("build", "trace")
+    _warm("build", "trace", "shadows")
     r = shadow_coherence_map(scene, args.size, args.size, args.order, args.shadow, strand=args.strand,
                              threads=args.threads, occ_cache=args.occ_cache or "triangle",
                              shadow_order=args.shadow_order or "pixel")

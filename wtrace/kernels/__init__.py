@@ -2,8 +2,8 @@
 
 
 def warm_list(job: str) -> list:
-    """The kernels a job ("build", "coherence", "render", "trace") runs with its default switches."""
-    from . import batch, build, coherence, packets, render
+    """The kernels a job ("build", "coherence", "render", "shadows", "trace") runs with its default switches."""
+    from . import batch, build, coherence, packets, render, shadows
 
     table = {
         "build": lambda: [build.build_kernel, build.triangle_boxes_kernel],
@@ -16,6 +16,7 @@ def warm_list(job: str) -> list:
             packets.packet_kernel(8, False, True, True, True, True),
         ],
         "trace": lambda: [batch.trace_kernel(False), batch.trace_kernel(True)],
+        "shadows": lambda: [render.primary_shadow_rays_kernel, shadows.shadow_kernel("triangle"), shadows.shadow_kernel("leaf")],
     }
     if job not in table:
         raise ValueError(f"unknown job {job!r}; valid: {', '.join(table)}")
