@@ -44,17 +44,18 @@ def measure(name: str, size: int, order: str, repeat: int) -> dict:
     row = {"scene": name, "order": order, "size": size, "rays": r,
            "primary": coherence_map(sc, size, size, order).fraction,
            "blocked": float((closest >= 0).mean()), "coherence": float(same_answer(closest, r).mean())}
-    for cache, sorder in COMBOS:
-        secs = []
-        for _ in range(repeat):
-            s = trace_shadow_strands(bvh, o, d, t, optimizations="thesis", strand=r, threads=1,
-                                     occ_cache=cache, shadow_order=sorder)
-            secs.append(s.seconds)
+    runs = {combo: [] for combo in COMBOS}
+    for _ in range(repeat):  # interleaved, so a busy moment on the machine hits every variant alike
+        for cache, sorder in COMBOS:
+            runs[cache, sorder].append(trace_shadow_strands(bvh, o, d, t, optimizations="thesis", strand=r, threads=1,
+                                                            occ_cache=cache, shadow_order=sorder))
+    for (cache, sorder), ss in runs.items():
+        s = ss[0]
         code = occ_outcomes(s.blocked[s.order], s.cached[s.order], r)
-        key = f"{cache}/{sorder}"
-        row[key] = {"hit": float((code == 1).mean()), "miss_unblocked": float((code == 2).mean()),
-                    "miss_changed": float((code == 3).mean()), "steps": float(s.steps.mean()),
-                    "tests": float(s.tests.mean()), "ms": 1e3 * float(np.median(secs))}
+        row[f"{cache}/{sorder}"] = {
+            "hit": float((code == 1).mean()), "miss_unblocked": float((code == 2).mean()),
+            "miss_changed": float((code == 3).mean()), "steps": float(s.steps.mean()), "tests": float(s.tests.mean()),
+            "ms": 1e3 * float(np.median([x.seconds for x in ss])), "sort_ms": 1e3 * float(np.median([x.sort_seconds for x in ss]))}
     return row
 
 
@@ -75,7 +76,8 @@ def tables(rows: list[dict]) -> str:
     out += ["", "| scene | size | order | " + " | ".join(f"{c}/{o}: OCC hit, steps/ray, ms" for c, o in COMBOS) + " |",
             "|---|---:|---|" + "---:|" * len(COMBOS)]
     for r in rows:
-        cells = [f"{pct(r[f'{c}/{o}']['hit'])}, {r[f'{c}/{o}']['steps']:.2f}, {r[f'{c}/{o}']['ms']:.1f}" for c, o in COMBOS]
+        cells = [f"{pct(r[f'{c}/{o}']['hit'])}, {r[f'{c}/{o}']['steps']:.2f}, {r[f'{c}/{o}']['ms']:.1f}"
+                 + (f" ({r[f'{c}/{o}']['sort_ms']:.1f} sort)" if o == "light" else "") for c, o in COMBOS]
         out.append(f"| {r['scene']} | {r['size']}² | {r['order']} | " + " | ".join(cells) + " |")
     return "\n".join(out)
 
@@ -84,12 +86,15 @@ def render_table(size: int, repeat: int) -> str:
     out = ["| scene | order | occ_cache | OCC hit rate | shadow steps/ray | render s (median) |", "|---|---|---|---:|---:|---:|"]
     for name in SCENES:
         for order in ORDERS:
-            for cache in ("triangle", "leaf"):
-                runs = [render(name, size, size, order=order, optimizations="thesis", threads=1, occ_cache=cache)
-                        for _ in range(repeat)]
-                s = runs[0].stats
+            runs = {"triangle": [], "leaf": []}
+            for _ in range(repeat):
+                for cache in runs:
+                    runs[cache].append(render(name, size, size, order=order, optimizations="thesis", threads=1,
+                                              occ_cache=cache))
+            for cache, rr in runs.items():
+                s = rr[0].stats
                 out.append(f"| {name} | {order} | {cache} | {pct(s['occ_hit_rate'])} | "
-                           f"{s['shadow_steps'] / max(s['shadow_rays'], 1):.2f} | {np.median([x.seconds for x in runs]):.3f} |")
+                           f"{s['shadow_steps'] / max(s['shadow_rays'], 1):.2f} | {np.median([x.seconds for x in rr]):.3f} |")
     return "\n".join(out)
 
 

@@ -136,6 +136,7 @@ class ShadowStrands:
         (the identity for ``shadow_order="pixel"``).
     strand : rays per strand, along ``order``.
     seconds : wall time of the sort (if any) and the trace.
+    sort_seconds : the part of ``seconds`` the light-space sort took.
     occ_cache, shadow_order : the switches it was traced with.
     """
 
@@ -148,6 +149,7 @@ class ShadowStrands:
     order: np.ndarray | None = None
     strand: int = 0
     seconds: float = 0.0
+    sort_seconds: float = 0.0
     occ_cache: str = "triangle"
     shadow_order: str = "pixel"
 
@@ -194,10 +196,12 @@ def trace_shadow_strands(bvh: Bvh, origins: np.ndarray, directions: np.ndarray, 
     order = np.arange(n, dtype=np.int64)
     strand = check_strand(max(1, -(-n // threads)) if strand is None else strand, max(n, 1))
     start = time.perf_counter()
+    sort_seconds = 0.0
     if n:
         if shadow_order == "light":
             order = light_space_order(d)
             o, d, t = o[order], d[order], t[order]
+        sort_seconds = time.perf_counter() - start
         inputs = [arrays, ranges, wp.array(o, dtype=wp.vec3, device=device),
                   wp.array(d, dtype=wp.vec3, device=device), wp.array(t, dtype=float, device=device),
                   switches(opts), strand]
@@ -212,4 +216,4 @@ def trace_shadow_strands(bvh: Bvh, origins: np.ndarray, directions: np.ndarray, 
     return ShadowStrands(blocked=slot >= 0, triangle=tri, cached=c[:, 3] != 0,
                          nodes=np.ascontiguousarray(c[:, 0]), leaves=np.ascontiguousarray(c[:, 1]),
                          tests=np.ascontiguousarray(c[:, 2]), order=order, strand=strand, seconds=seconds,
-                         occ_cache=occ_cache, shadow_order=shadow_order)
+                         sort_seconds=sort_seconds, occ_cache=occ_cache, shadow_order=shadow_order)

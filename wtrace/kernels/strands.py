@@ -80,25 +80,26 @@ def occluded_by_leaf(bvh: BvhArrays, leaf_range: wp.array(dtype=wp.vec2i), ray: 
     ``slot``.  The last occluder is tested first, then the rest of its leaf
     in slot order, stopping at the first blocker, which becomes the
     light's occluder.  The answer (blocked or not) is the same as with the
-    triangle cache; only the work and the occluder kept differ.
+    triangle cache; only the work and the occluder kept differ.  (One
+    traversal call site, as in :func:`occluded`.)
     """
-    if sw.occ == 0 or occluder < 0:
-        return occluded(bvh, ray, t_max, MISS, sw)
     a = ShadowAnswer()
     a.blocked = 0
     a.occluder = occluder
     a.cached = 0
     a.nodes = 0
     a.leaves = 0
-    a.tests = 1
-    r = triangle_hit(ray, bvh.tri_a[occluder], bvh.tri_b[occluder], bvh.tri_c[occluder], 0.0, t_max)
-    if r[0] < T_FAR:
-        a.blocked = 1
-        a.cached = 1
-        return a
-    rng = leaf_range[occluder]
-    for i in range(rng[0], rng[0] + rng[1]):
-        if i != occluder:
+    a.tests = 0
+    if sw.occ != 0 and occluder >= 0:
+        rng = leaf_range[occluder]
+        k = int(-1)  # -1: the occluder itself, then the other slots of its leaf
+        while k < rng[1]:
+            i = occluder
+            if k >= 0:
+                i = rng[0] + k
+            k += 1
+            if k > 0 and i == occluder:
+                continue
             a.tests += 1
             r = triangle_hit(ray, bvh.tri_a[i], bvh.tri_b[i], bvh.tri_c[i], 0.0, t_max)
             if r[0] < T_FAR:
@@ -106,9 +107,14 @@ def occluded_by_leaf(bvh: BvhArrays, leaf_range: wp.array(dtype=wp.vec2i), ray: 
                 a.cached = 1
                 a.occluder = i
                 return a
-    t = occluded(bvh, ray, t_max, MISS, sw)
-    t.tests += a.tests
-    return t
+    h = traverse(bvh, ray, 0.0, t_max, MISS, sw.pet, sw.set)
+    a.nodes = h.nodes
+    a.leaves = h.leaves
+    a.tests += h.tests
+    a.occluder = h.slot
+    if h.slot >= 0:
+        a.blocked = 1
+    return a
 
 
 def occlusion_query(occ_cache: str):
