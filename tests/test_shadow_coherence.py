@@ -22,7 +22,7 @@ from wtrace.device import leaf_ranges, scene_bvh
 from wtrace.renderer import render
 from wtrace.scene import Light, Material, Scene, load_scene
 from wtrace.shadow_coherence import OCC_CODES, ShadowCoherenceResult, shadow_coherence_map
-from wtrace.shadows import light_space_order, octahedral, trace_shadow_strands
+from wtrace.shadows import light_space_key, light_space_order, octahedral, trace_shadow_strands
 
 from oracles import SCENE_NAMES
 
@@ -131,8 +131,11 @@ def test_light_space_order_is_a_permutation_sorted_on_the_octahedral_map() -> No
     # The poles and the equator land where the map puts them.
     np.testing.assert_allclose(octahedral(np.array([[0, 0, 1.0], [0, 0, -1.0], [1.0, 0, 0]])),
                                [[0.5, 0.5], [1.0, 1.0], [1.0, 0.5]])
+    d[:20] = np.round(d[:20])  # axis-aligned and diagonal directions: ties and cell edges
+    d[20] = 0.0
     p = light_space_order(d)
     np.testing.assert_array_equal(np.sort(p), np.arange(500))
+    np.testing.assert_array_equal(p, np.argsort(light_space_key(d), kind="stable"))  # the kernel = the numpy key
     # Consecutive rays in light order point in nearby directions (much nearer than at random).
     u = -d / np.linalg.norm(d, axis=1, keepdims=True)
     step = np.arccos(np.clip((u[p[1:]] * u[p[:-1]]).sum(1), -1, 1)).mean()

@@ -19,7 +19,7 @@ import warp as wp
 from .bvh import Bvh
 from .device import bvh_arrays, leaf_ranges, scene_bvh, slot_of_triangle, switches
 from .kernels import render as rk
-from .kernels.shadows import shadow_kernel
+from .kernels.shadows import light_key_kernel, shadow_kernel
 from .kernels.strands import OCC_CACHES
 from .orders import hilbert_xy2d
 from .optimizations import Optimizations, OptimizationsLike
@@ -27,12 +27,12 @@ from .parallel import check_strand, launch_strands, resolve_threads
 from .tracing import Hits, check_bvh
 
 __all__ = ["OCC_CACHES", "SHADOW_ORDERS", "ShadowStrands", "check_occ_cache", "check_shadow_order",
-           "light_space_order", "octahedral", "shadow_rays", "trace_shadow_strands"]
+           "light_space_key", "light_space_order", "octahedral", "shadow_rays", "trace_shadow_strands"]
 
 #: Orders a batch of shadow rays can be traced in: as given (pixel order) or sorted in light space.
 SHADOW_ORDERS = ("pixel", "light")
 #: Side of the octahedral grid the light-space Hilbert key is taken on.
-LIGHT_GRID = 1 << 16
+LIGHT_GRID = 1 << 15
 
 
 def check_occ_cache(occ_cache) -> str:
@@ -65,16 +65,28 @@ def octahedral(d: np.ndarray) -> np.ndarray:
     return np.clip(np.stack([x, y], axis=1) * 0.5 + 0.5, 0.0, 1.0)
 
 
-def light_space_order(directions: np.ndarray) -> np.ndarray:
-    """(N,) int64 permutation sorting shadow rays by the Hilbert key of their direction *from* the light.
+def light_space_key(directions: np.ndarray) -> np.ndarray:
+    """(N,) int64 Hilbert index of each shadow ray's direction *from* the light (numpy reference).
 
     ``directions`` point toward the light, so the key is taken of their
-    negation, on a :data:`LIGHT_GRID` square over :func:`octahedral`; ties
-    keep the given (pixel) order.
+    negation, on a :data:`LIGHT_GRID` square over :func:`octahedral`.
     """
     uv = octahedral(-np.asarray(directions, np.float64))
     q = np.minimum((uv * LIGHT_GRID).astype(np.int64), LIGHT_GRID - 1)
-    return np.argsort(hilbert_xy2d(LIGHT_GRID, q[:, 0], q[:, 1]), kind="stable")
+    return hilbert_xy2d(LIGHT_GRID, q[:, 0], q[:, 1])
+
+
+def light_space_order(directions: np.ndarray, device: str = "cpu") -> np.ndarray:
+    """(N,) int64 permutation sorting shadow rays by :func:`light_space_key` (computed by a Warp kernel).
+
+    Ties keep the given (pixel) order.
+    """
+    d = np.ascontiguousarray(directions, np.float32)
+    key = wp.empty(len(d), dtype=wp.int32, device=device)
+    if len(d):
+        wp.launch(light_key_kernel, dim=len(d), inputs=[wp.array(d, dtype=wp.vec3, device=device)], outputs=[key],
+                  device=device)
+    return np.argsort(key.numpy(), kind="stable")
 
 
 def shadow_rays(scene, directions: np.ndarray, hits: Hits, light: int = 0, *, device: str = "cpu"):
@@ -190,6 +202,8 @@ def trace_shadow_strands(bvh: Bvh, origins: np.ndarray, directions: np.ndarray, 
         raise ValueError(f"origins, directions (N, 3) and tmax (N,) must agree, got {o.shape}, {d.shape}, {t.shape}")
     kernel = shadow_kernel(occ_cache)
     wp.load_module(kernel.module, device=device)  # compile outside the timing
+    if shadow_order == "light":
+        wp.load_module(light_key_kernel.module, device=device)
     arrays, ranges = bvh_arrays(bvh, device), leaf_ranges(bvh, device)
     blocked = wp.zeros(n, dtype=wp.int32, device=device)
     counters = wp.zeros(n, dtype=wp.vec4i, device=device)

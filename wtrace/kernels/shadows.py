@@ -53,3 +53,58 @@ def shadow_kernel(occ_cache: str = "triangle"):
 
 #: The thesis's variant (triangle cache).
 shadow_strand_kernel = shadow_kernel("triangle")
+
+
+#: Side of the octahedral grid of the light-space key (2^15: Hilbert indices fit an int32).
+LIGHT_GRID = wp.constant(1 << 15)
+
+
+@wp.kernel
+def light_key_kernel(
+    # In: shadow ray directions (toward the light)
+    directions: wp.array(dtype=wp.vec3),
+    # Out: Hilbert index of the direction from the light on the octahedral grid
+    key_out: wp.array(dtype=wp.int32),
+):
+    """The light-space sort key of ``wtrace.shadows.light_space_order`` (float64, as its numpy reference)."""
+    i = wp.tid()
+    d = directions[i]
+    x = -wp.float64(d[0])
+    y = -wp.float64(d[1])
+    z = -wp.float64(d[2])
+    l1 = wp.max(wp.abs(x) + wp.abs(y) + wp.abs(z), wp.float64(1.0e-300))
+    px = x / l1
+    py = y / l1
+    pz = z / l1
+    if pz < wp.float64(0.0):
+        sx = wp.float64(1.0)
+        if px < wp.float64(0.0):
+            sx = wp.float64(-1.0)
+        sy = wp.float64(1.0)
+        if py < wp.float64(0.0):
+            sy = wp.float64(-1.0)
+        qx = (wp.float64(1.0) - wp.abs(py)) * sx
+        py = (wp.float64(1.0) - wp.abs(px)) * sy
+        px = qx
+    half = wp.float64(0.5)
+    u = wp.clamp(px * half + half, wp.float64(0.0), wp.float64(1.0))
+    v = wp.clamp(py * half + half, wp.float64(0.0), wp.float64(1.0))
+    n = int(LIGHT_GRID)
+    gx = wp.min(int(u * wp.float64(n)), n - 1)
+    gy = wp.min(int(v * wp.float64(n)), n - 1)
+    # Hilbert xy -> d (as wtrace.orders.hilbert_xy2d).
+    h = int(0)
+    s = n // 2
+    while s > 0:
+        rx = wp.where((gx & s) > 0, 1, 0)
+        ry = wp.where((gy & s) > 0, 1, 0)
+        h += s * s * ((3 * rx) ^ ry)
+        if ry == 0:
+            if rx == 1:
+                gx = n - 1 - gx
+                gy = n - 1 - gy
+            tmp = gx
+            gx = gy
+            gy = tmp
+        s = s // 2
+    key_out[i] = h
