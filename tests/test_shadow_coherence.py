@@ -131,11 +131,13 @@ def test_light_space_order_is_a_permutation_sorted_on_the_octahedral_map() -> No
     # The poles and the equator land where the map puts them.
     np.testing.assert_allclose(octahedral(np.array([[0, 0, 1.0], [0, 0, -1.0], [1.0, 0, 0]])),
                                [[0.5, 0.5], [1.0, 1.0], [1.0, 0.5]])
-    d[:20] = np.round(d[:20])  # axis-aligned and diagonal directions: ties and cell edges
-    d[20] = 0.0
     p = light_space_order(d)
     np.testing.assert_array_equal(np.sort(p), np.arange(500))
-    np.testing.assert_array_equal(p, np.argsort(light_space_key(d), kind="stable"))  # the kernel = the numpy key
+    e = d.copy()
+    e[:20] = np.round(e[:20])  # axis-aligned and diagonal directions: ties and cell edges
+    e[20] = 0.0
+    for x in (d, e):  # the kernel's key is the numpy reference's
+        np.testing.assert_array_equal(light_space_order(x), np.argsort(light_space_key(x), kind="stable"))
     # Consecutive rays in light order point in nearby directions (much nearer than at random).
     u = -d / np.linalg.norm(d, axis=1, keepdims=True)
     step = np.arccos(np.clip((u[p[1:]] * u[p[:-1]]).sum(1), -1, 1)).mean()
