@@ -43,7 +43,8 @@ def measure(name: str, size: int, order: str, repeat: int) -> dict:
     r = len(seq)
     row = {"scene": name, "order": order, "size": size, "rays": r,
            "primary": coherence_map(sc, size, size, order).fraction,
-           "blocked": float((closest >= 0).mean()), "coherence": float(same_answer(closest, r).mean())}
+           "blocked": float((closest >= 0).mean()), "coherence": float(same_answer(closest, r).mean()),
+           "same_occluder": float((same_answer(closest, r) & (closest >= 0)).mean())}
     runs = {combo: [] for combo in COMBOS}
     for _ in range(repeat):  # interleaved, so a busy moment on the machine hits every variant alike
         for cache, sorder in COMBOS:
@@ -64,20 +65,25 @@ def pct(x: float) -> str:
 
 
 def tables(rows: list[dict]) -> str:
-    out = ["| scene | size | order | primary coherence | shadow rays | blocked | shadow coherence | OCC hit rate "
-           "| OCC answers of blocked | miss: after unblocked | miss: occluder changed |",
-           "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    out = ["| scene | size | order | primary coherence | shadow rays | blocked | shadow coherence | same occluder "
+           "| OCC hit rate | OCC answers of blocked | miss: after unblocked | miss: occluder changed |",
+           "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         b = r["triangle/pixel"]
         share = b["hit"] / r["blocked"] if r["blocked"] else 0.0
         out.append(f"| {r['scene']} | {r['size']}² | {r['order']} | {pct(r['primary'])} | {r['rays']:,} | {pct(r['blocked'])} "
-                   f"| {pct(r['coherence'])} | {pct(b['hit'])} | {pct(share)} | {pct(b['miss_unblocked'])} "
+                   f"| {pct(r['coherence'])} | {pct(r['same_occluder'])} | {pct(b['hit'])} | {pct(share)} | {pct(b['miss_unblocked'])} "
                    f"| {pct(b['miss_changed'])} |")
     out += ["", "| scene | size | order | " + " | ".join(f"{c}/{o}: OCC hit, steps/ray, ms" for c, o in COMBOS) + " |",
             "|---|---:|---|" + "---:|" * len(COMBOS)]
     for r in rows:
         cells = [f"{pct(r[f'{c}/{o}']['hit'])}, {r[f'{c}/{o}']['steps']:.2f}, {r[f'{c}/{o}']['ms']:.1f}"
                  + (f" ({r[f'{c}/{o}']['sort_ms']:.1f} sort)" if o == "light" else "") for c, o in COMBOS]
+        out.append(f"| {r['scene']} | {r['size']}² | {r['order']} | " + " | ".join(cells) + " |")
+    out += ["", "| scene | size | order | " + " | ".join(f"{c}/{o}: miss after unblocked, occluder changed" for c, o in COMBOS)
+            + " |", "|---|---:|---|" + "---:|" * len(COMBOS)]
+    for r in rows:
+        cells = [f"{pct(r[f'{c}/{o}']['miss_unblocked'])}, {pct(r[f'{c}/{o}']['miss_changed'])}" for c, o in COMBOS]
         out.append(f"| {r['scene']} | {r['size']}² | {r['order']} | " + " | ".join(cells) + " |")
     return "\n".join(out)
 
