@@ -225,7 +225,10 @@ def test_half_shadow_plot_colours() -> None:
     q = viz.shadow_coherence_plot(r, "occ")
     occ = q.screenshot(None, return_img=True)[..., :3]
     q.close()
-    pick = lambda row, col: tuple(int(c) for c in occ[top + row * scale + scale // 2, col * scale + scale // 2])  # noqa: E731
+
+    def pick(row: int, col: int) -> tuple:
+        return tuple(int(c) for c in occ[top + row * scale + scale // 2, col * scale + scale // 2])
+
     assert pick(5, 3) == viz.OCC_LEGEND[1][1] and pick(5, 0) == viz.OCC_LEGEND[2][1] and pick(5, 12) == (0, 0, 0)
 
 
