@@ -6,8 +6,9 @@ Per scene and tile size: rays per tile that are active when the packet visits
 an interior node (from the first active ray on), interior visits per tile and
 per ray, and steps per ray (box tests, leaf box tests, triangle tests spent on
 each ray), for camera rays and for the shadow rays of their hits toward light
-0.  Then ``render(..., "all")`` against the thesis switches, on 1 and 2
-threads.  Timings: median of ``--repeat`` after a warm-up, this machine only.
+0.  Then ``trace()`` on mirror reflections of the camera rays (incoherent)
+through the binary and the 4-wide BVH, and ``render(..., "all")`` against
+the thesis switches, on 1 and 2 threads.  Timings: median of ``--repeat`` after a warm-up, this machine only.
 """
 
 from __future__ import annotations
@@ -57,6 +58,41 @@ def efficiency_rows(names, size: int) -> list[str]:
     return out
 
 
+def reflected_rays(sc, size: int):
+    """Mirror reflections of the camera rays at their hits (origins lifted off the surface): incoherent rays."""
+    o, d = sc.camera.rays(size, size)
+    hits = wtrace.trace(scene_bvh(sc), o, d)
+    m = hits.hit
+    tri = sc.vertices[sc.faces[hits.triangle[m]]].astype(np.float64)
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    dm = d[m].astype(np.float64)
+    n = np.where((np.einsum("ij,ij->i", n, dm) > 0)[:, None], -n, n)
+    p = o[m] + dm * hits.t[m, None]
+    lo, hi = sc.bounds
+    eps = 1e-4 * float(np.linalg.norm(np.asarray(hi, np.float64) - lo))
+    r = dm - 2.0 * np.einsum("ij,ij->i", dm, n)[:, None] * n
+    return (p + eps * n).astype(np.float32), r.astype(np.float32)
+
+
+def wide_rows(names, size: int, repeat: int) -> list[str]:
+    out = ["| scene | reflected rays | binary Mrays/s | 4-wide Mrays/s | 4-wide / binary | steps/ray binary / 4-wide |",
+           "|---|---:|---:|---:|---:|---|"]
+    for name in names:
+        sc = wtrace.load_scene(name)
+        bvh = scene_bvh(sc)
+        o, d = reflected_rays(sc, size)
+        wtrace.trace(bvh, o[:64], d[:64], optimizations="pet,wide")  # collapse + compile: not timed
+        a = wtrace.trace(bvh, o, d)
+        b = wtrace.trace(bvh, o, d, optimizations="pet,wide")
+        assert np.array_equal(a.triangle, b.triangle)
+        tb = median_seconds(lambda: wtrace.trace(bvh, o, d), repeat)
+        tw = median_seconds(lambda: wtrace.trace(bvh, o, d, optimizations="pet,wide"), repeat)
+        out.append(f"| {name} | {len(o):,} | {len(o) / tb / 1e6:.2f} | {len(o) / tw / 1e6:.2f} | {tb / tw:.2f}x "
+                   f"| {a.steps.mean():.1f} / {b.steps.mean():.1f} |")
+    return out
+
+
 def render_rows(names, size: int, repeat: int) -> list[str]:
     out = ["| scene | thesis (s) | all (s) | all / thesis | all, 2 threads (s) | 2 threads / 1 |",
            "|---|---:|---:|---:|---:|---:|"]
@@ -81,6 +117,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     print(f"## Packet efficiency, {args.size}^2\n")
     print("\n".join(efficiency_rows(args.scenes, args.size)))
+    print(f"\n## 4-wide BVH on reflected rays, {args.size}^2\n")
+    print("\n".join(wide_rows(args.scenes, args.size, args.repeat)))
     if not args.skip_render:
         print(f"\n## Render, {args.size}^2, Hilbert order\n")
         print("\n".join(render_rows(args.scenes, args.size, args.repeat)))
