@@ -43,7 +43,7 @@ def occluded(bvh: BvhArrays, ray: Ray, t_max: float, occluder: int, sw: Switches
     a.nodes = 0
     a.leaves = 0
     a.tests = 0
-    if sw.occ != 0 and occluder >= 0:
+    if sw.occ != 0 and occluder >= 0 and ray.valid != 0:  # an invalid ray (NaN, zero) is never blocked
         a.tests = 1
         r = triangle_hit(ray, bvh.tri_a[occluder], bvh.tri_b[occluder], bvh.tri_c[occluder], 0.0, t_max)
         if r[0] < T_FAR:
@@ -90,7 +90,7 @@ def occluded_by_leaf(bvh: BvhArrays, leaf_range: wp.array(dtype=wp.vec2i), ray: 
     a.nodes = 0
     a.leaves = 0
     a.tests = 0
-    if sw.occ != 0 and occluder >= 0:
+    if sw.occ != 0 and occluder >= 0 and ray.valid != 0:  # an invalid ray (NaN, zero) is never blocked
         rng = leaf_range[occluder]
         k = int(-1)  # -1: the occluder itself, then the other slots of its leaf
         while k < rng[1]:
