@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 import wtrace
+import wtrace.coherence
 from wtrace.device import scene_bvh
 from wtrace.packets import TILE_SIZES, run_packets
 from wtrace.shadows import shadow_rays
@@ -35,6 +36,68 @@ def median_seconds(fn, repeat: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return float(np.median(times))
+
+
+def interleaved_best(fns: dict, rounds: int) -> dict:
+    """Best time of each callable over ``rounds`` rounds that call each once in turn (after a warm-up).
+
+    Interleaving and taking the minimum keeps a burst of load on a shared
+    machine from landing on one variant only.
+    """
+    for fn in fns.values():
+        fn()
+    best = {k: float("inf") for k in fns}
+    for _ in range(rounds):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            best[k] = min(best[k], time.perf_counter() - t0)
+    return best
+
+
+def speed_rows(names, size: int, rounds: int) -> list[str]:
+    """Mrays/s of every way wtrace traces a frame's primary and shadow rays, and of Embree and wp.Mesh."""
+    from wtrace.bench.peers import EmbreePeer, WarpMeshPeer
+    from wtrace.packets import shadows_of, trace_camera
+    from wtrace.shadows import trace_shadow_strands
+
+    head = ["trace", "wide", "strands", "packet4", "packet8", "packet16", "wp.Mesh", "Embree"]
+    out = ["| scene | rays | " + " | ".join(head) + " | packet8 / Embree | best packet / Embree |",
+           "|---|---|" + "---:|" * (len(head) + 2)]
+    for name in names:
+        sc = wtrace.load_scene(name)
+        bvh = scene_bvh(sc)
+        o, d = sc.camera.rays(size, size)
+        hits = wtrace.trace(bvh, o, d)
+        so, sd, st = shadow_rays(sc, d, hits, 0)
+        ok = ~np.isnan(so).any(axis=1)
+        lp = np.asarray(sc.lights[0].position, np.float32)
+        emb, wpm = EmbreePeer(sc.vertices, sc.faces), WarpMeshPeer(sc.vertices, sc.faces)
+        cam = sc.camera
+        prim = {
+            "trace": lambda: wtrace.trace(bvh, o, d),
+            "wide": lambda: wtrace.trace(bvh, o, d, optimizations="pet,wide"),
+            "strands": lambda: wtrace.coherence.trace_strands(bvh, o, d, len(o), pet=True, seed=True),
+            **{f"packet{t}": (lambda t=t: trace_camera(bvh, cam, size, size, tile=t)) for t in TILE_SIZES},
+            "wp.Mesh": lambda: wpm.closest(o, d),
+            "Embree": lambda: emb.closest(o, d),
+        }
+        o2, d2, t2 = so[ok], sd[ok], st[ok]
+        shad = {
+            "trace": lambda: wtrace.trace(bvh, o2, d2, t2, any_hit=True),
+            "wide": lambda: wtrace.trace(bvh, o2, d2, t2, any_hit=True, optimizations="pet,wide"),
+            "strands": lambda: trace_shadow_strands(bvh, o2, d2, t2, optimizations="pet,occ,set"),
+            **{f"packet{t}": (lambda t=t: shadows_of(bvh, so, sd, st, lp, size, size, t, True, 1)) for t in TILE_SIZES},
+            "wp.Mesh": lambda: wpm.anyhit(o2, d2, t2),
+            "Embree": lambda: emb.occluded(o2, d2, t2),
+        }
+        for kind, fns, n in (("primary", prim, len(o)), ("shadow", shad, len(o2))):
+            best = interleaved_best(fns, rounds)
+            mr = {k: n / v / 1e6 for k, v in best.items()}
+            top = max(mr[f"packet{t}"] for t in TILE_SIZES)
+            out.append(f"| {name} | {kind} | " + " | ".join(f"{mr[k]:.2f}" for k in head)
+                       + f" | {mr['packet8'] / mr['Embree']:.2f}x | {top / mr['Embree']:.2f}x |")
+    return out
 
 
 def efficiency_rows(names, size: int) -> list[str]:
@@ -114,8 +177,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--size", type=int, default=512, help="image side in pixels (default 512)")
     p.add_argument("--repeat", type=int, default=3, help="timed repeats, median reported (default 3)")
     p.add_argument("--skip-render", action="store_true", help="only the packet efficiency table")
+    p.add_argument("--rounds", type=int, default=5, help="interleaved rounds of the speed table (default 5)")
+    p.add_argument("--speed-only", action="store_true", help="only the speed table")
     args = p.parse_args(argv)
-    print(f"## Packet efficiency, {args.size}^2\n")
+    print(f"## Mrays/s, {args.size}^2, one thread (best of {args.rounds} interleaved rounds)\n")
+    print("\n".join(speed_rows(args.scenes, args.size, args.rounds)))
+    if args.speed_only:
+        return 0
+    print(f"\n## Packet efficiency, {args.size}^2\n")
     print("\n".join(efficiency_rows(args.scenes, args.size)))
     print(f"\n## 4-wide BVH on reflected rays, {args.size}^2\n")
     print("\n".join(wide_rows(args.scenes, args.size, args.repeat)))
