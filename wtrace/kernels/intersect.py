@@ -78,7 +78,9 @@ def slab_entry(ray: Ray, lo: wp.vec3, hi: wp.vec3, t_min: float, t_max: float) -
     tz0 = (lo[2] - ray.org[2]) * ray.inv_dir[2]
     tz1 = (hi[2] - ray.org[2]) * ray.inv_dir[2]
     t_near = fmax(fmax(fmin(tx0, tx1), fmin(ty0, ty1)), fmax(fmin(tz0, tz1), t_min))
-    t_far = fmin(fmin(fmax(tx0, tx1), fmax(ty0, ty1)), fmax(tz0, tz1)) * SLAB_EPS
+    t_far = fmin(fmin(fmax(tx0, tx1), fmax(ty0, ty1)), fmax(tz0, tz1))
+    # Widen the exit away from the origin whatever its sign (a negative tmin reaches boxes behind).
+    t_far = wp.where(t_far > 0.0, t_far * SLAB_EPS, t_far / SLAB_EPS)
     t_far = fmin(t_far, t_max)
     if t_near <= t_far:
         return t_near
