@@ -1,0 +1,409 @@
+"""Property tests of the tracers against the float64 brute force (hypothesis).
+
+Random small meshes (a soup of a few to ~60 triangles mixed with shared-edge
+grids, closed boxes, zero-area and coincident triangles, at scales 1e-3..1e4
+with offsets) and random rays (from inside and outside, aimed at vertices,
+edges and centres, axis-aligned, with random ``tmin``/``tmax``):
+
+* ``trace`` closest hits equal ``oracles.brute_force`` under the tie rule of
+  ``oracles.assert_hits_match`` (ids may differ only at float64 ties, hit /
+  miss only for rays within ulps of an edge), for every optimization set that
+  applies to ``trace`` ("none", "pet", "wide", "pet,wide"), and those sets
+  give bit-identical t / triangle / u / v;
+* any-hit booleans equal brute-force occlusion away from rounding of the
+  interval ends and edges, and are identical across the sets;
+* ``trace_camera`` (tiles 4, 8, 16) equals ``trace(*camera.rays(w, h))`` bit
+  for bit for random cameras and image sizes (1x1 and odd ones included);
+* ``trace_shadows`` (every tile, OCC on and off) and
+  ``trace_shadow_strands`` (every pet / occ / set combination, several strand
+  lengths) equal any-hit ``trace`` on the same shadow rays;
+* tiny non-zero directions (down to float32 subnormals) hit what the unit
+  direction hits, zero directions miss.
+
+Profiles: ``ci`` (default, conftest.py) and ``--hypothesis-profile=long``.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import example, given, note
+from hypothesis import strategies as st
+
+import wtrace
+from wtrace.camera import Camera
+from wtrace.packets import SHADOW_TMAX, TILE_SIZES, trace_camera, trace_shadows
+from wtrace.shadows import trace_shadow_strands
+
+import oracles as O
+
+# The float64 oracle meets inf / nan in parallel and degenerate cases and masks them out.
+pytestmark = pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
+
+#: The optimization sets that change how ``trace`` walks the tree.
+TRACE_SETS = ("none", "pet", "wide", "pet,wide")
+#: Every combination of the switches a shadow strand uses.
+STRAND_SETS = tuple(
+    ",".join(n for n, on in zip(("pet", "occ", "set"), bits) if on) or "none"
+    for bits in itertools.product((False, True), repeat=3)
+)
+
+
+# --------------------------------------------------------------------------- #
+# Strategies
+# --------------------------------------------------------------------------- #
+def _box(lo, hi):
+    """A closed axis-aligned box: 8 vertices, 12 triangles (shared edges everywhere)."""
+    x0, y0, z0 = lo
+    x1, y1, z1 = hi
+    v = np.array([[x, y, z] for x in (x0, x1) for y in (y0, y1) for z in (z0, z1)], np.float64)
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    f = [tri for a, b, c, d in quads for tri in ((a, b, c), (a, c, d))]
+    return v, np.array(f, np.int64)
+
+
+def _grid(rng, k):
+    """A k x k heightfield patch in [0, 1]^2 x small z: 2 k^2 triangles sharing edges and vertices."""
+    xs, ys = np.meshgrid(np.linspace(0, 1, k + 1), np.linspace(0, 1, k + 1))
+    z = 0.2 * rng.random(xs.shape) * rng.integers(0, 2)  # flat half the time (coplanar neighbours)
+    v = np.stack([xs.ravel(), ys.ravel(), z.ravel()], 1)
+    f = []
+    for j in range(k):
+        for i in range(k):
+            a = j * (k + 1) + i
+            b, c, d = a + 1, a + k + 2, a + k + 1
+            f += [(a, b, c), (a, c, d)] if (i + j) % 2 else [(a, b, d), (b, c, d)]
+    return v, np.array(f, np.int64)
+
+
+@st.composite
+def meshes(draw):
+    """(vertices float32 (V, 3), faces int32 (F, 3)): 1..~60 triangles of mixed kinds."""
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    n_soup = draw(st.integers(0, 24))
+    grid_k = draw(st.sampled_from([0, 0, 1, 2, 3]))
+    n_boxes = draw(st.integers(0, 2))
+    n_degenerate = draw(st.integers(0, 4))
+    n_coincident = draw(st.integers(0, 4))
+    tri_size = draw(st.sampled_from([0.02, 0.2, 0.6]))
+    scale = 10.0 ** draw(st.integers(-3, 4))
+    offset_rel = draw(st.sampled_from([0.0, 0.0, 1.0, 10.0, 100.0]))
+    note(f"seed={seed} soup={n_soup} grid={grid_k} boxes={n_boxes} degenerate={n_degenerate} "
+         f"coincident={n_coincident} size={tri_size} scale={scale:g} offset_rel={offset_rel}")
+
+    vs, fs = [], []
+
+    def add(v, f):
+        fs.append(np.asarray(f, np.int64) + sum(len(x) for x in vs))
+        vs.append(np.asarray(v, np.float64))
+
+    if n_soup:
+        centres = rng.random((n_soup, 1, 3))
+        add((centres + rng.normal(scale=tri_size, size=(n_soup, 3, 3))).reshape(-1, 3),
+            np.arange(3 * n_soup).reshape(-1, 3))
+    if grid_k:
+        add(*_grid(rng, grid_k))
+    for _ in range(n_boxes):
+        lo = rng.random(3) * 0.6
+        add(*_box(lo, lo + 0.1 + rng.random(3) * 0.5))
+    if not fs:  # at least one proper triangle
+        add([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    v = np.concatenate(vs)
+    f = np.concatenate(fs)
+    extra_v, extra_f = [], []
+    for _ in range(n_degenerate):  # zero area exactly: slivers of rounding-level area are SLIVER's case
+        a, b = rng.random(3), rng.random(3)
+        kind = rng.integers(0, 3)
+        if kind == 0:  # collinear, exactly (in any precision): on a line parallel to an axis
+            k = rng.integers(0, 3)
+            b = a.copy()
+            c = a.copy()
+            b[k], c[k] = rng.random(), rng.random()
+        elif kind == 1:  # two equal vertices
+            c = a.copy()
+        else:  # a point: all three equal
+            b = c = a.copy()
+        base = len(v) + 3 * len(extra_f)
+        extra_v += [a, b, c]
+        extra_f.append([base, base + 1, base + 2])
+    if extra_f:
+        v = np.concatenate([v, np.array(extra_v)])
+        f = np.concatenate([f, np.array(extra_f, np.int64)])
+    for _ in range(n_coincident):  # an existing triangle again: the same indices, rotated, or copied vertices
+        src = f[rng.integers(0, len(f))]
+        kind = rng.integers(0, 3)
+        if kind == 0:
+            f = np.concatenate([f, src[None]])
+        elif kind == 1:
+            f = np.concatenate([f, src[[1, 2, 0]][None] if rng.integers(0, 2) else src[[2, 1, 0]][None]])
+        else:
+            f = np.concatenate([f, (np.arange(3) + len(v))[None]])
+            v = np.concatenate([v, v[src]])
+    offset = offset_rel * (rng.random(3) * 2 - 1)
+    verts = ((v + offset) * scale).astype(np.float32)
+    return verts, f.astype(np.int32)
+
+
+def _targets(v, f, rng, n):
+    """Points on the mesh: vertices, edge midpoints and centroids of random triangles."""
+    v = v.astype(np.float64)
+    tri = rng.integers(0, len(f), n)
+    a, b, c = (v[f[tri, k]] for k in range(3))
+    kind = rng.integers(0, 4, n)[:, None]
+    return np.where(kind == 0, a, np.where(kind == 1, 0.5 * (a + b), np.where(kind == 2, (a + b + c) / 3,
+                    a + rng.random((n, 1)) * (b - a) + rng.random((n, 1)) * 0.5 * (c - b))))
+
+
+#: Most rays are aimed at vertices and edges on purpose, so many graze; each one counted
+#: ambiguous has been checked by ``assert_hits_match`` (a ray shifted by ulps gets our answer).
+AMBIGUOUS = 0.4
+
+
+def ray_batch(v, f, seed, n=160):
+    """(origins, directions) float32: oracles.random_rays plus axis-aligned rays and rays from vertices."""
+    rng = np.random.default_rng(seed)
+    o1, d1 = O.random_rays(v, f, n // 2, rng)
+    lo, hi = v.min(0).astype(np.float64), v.max(0).astype(np.float64)
+    ext = np.maximum(hi - lo, 1e-3 * max(float(np.max(hi - lo)), 1e-30))
+    m = n // 4
+    # Axis-aligned rays (zero direction components) through mesh points, from outside the bounds.
+    tgt = _targets(v, f, rng, m)
+    axis = rng.integers(0, 3, m)
+    sign = rng.choice([-1.0, 1.0], m)
+    d2 = np.zeros((m, 3))
+    d2[np.arange(m), axis] = sign
+    o2 = tgt - d2 * (2.0 * ext[axis])[:, None]
+    # Rays starting at a mesh point (vertex, edge, centre) in a random direction: t near 0.
+    o3 = _targets(v, f, rng, n - n // 2 - m)
+    d3 = rng.normal(size=o3.shape) * float(np.linalg.norm(ext))
+    o = np.concatenate([o1, o2, o3]).astype(np.float32)
+    d = np.concatenate([d1, d2, d3]).astype(np.float32)
+    keep = np.linalg.norm(d.astype(np.float64), axis=1) > 0
+    return o[keep], d[keep]
+
+
+def intervals(o, d, v, seed):
+    """Random (tmin, tmax) float32 per ray, a quarter of them the defaults (0, inf)."""
+    rng = np.random.default_rng(seed)
+    n = len(o)
+    size = float(np.linalg.norm(v.max(0).astype(np.float64) - v.min(0))) / np.linalg.norm(d.astype(np.float64), axis=1)
+    tmin = np.where(rng.random(n) < 0.5, 0.0, rng.random(n) * 1.5 * size)
+    tmax = np.where(rng.random(n) < 0.25, np.inf, tmin + rng.random(n) * 2.0 * size)
+    return tmin.astype(np.float32), tmax.astype(np.float32)
+
+
+def bits(a):
+    return np.ascontiguousarray(a, np.float32).view(np.uint32)
+
+
+def assert_bit_identical(a, b, what):
+    np.testing.assert_array_equal(a.triangle, b.triangle, err_msg=f"{what}: ids")
+    np.testing.assert_array_equal(bits(a.t), bits(b.t), err_msg=f"{what}: t")
+    hit = a.triangle >= 0
+    np.testing.assert_array_equal(bits(a.u)[hit], bits(b.u)[hit], err_msg=f"{what}: u")
+    np.testing.assert_array_equal(bits(a.v)[hit], bits(b.v)[hit], err_msg=f"{what}: v")
+
+
+def check_any_hit(h, v, f, o, d, tmin, tmax, what):
+    """Any-hit booleans equal float64 occlusion, except for rays whose only blockers sit within
+    rounding of an interval end (tmin, tmax) or are grazing (assert_hits_match's ambiguity rule)."""
+    t0, t1 = tmin.astype(np.float64), tmax.astype(np.float64)
+    occ = O.brute_force_occluded(v, f, o, d, t0, t1)
+    # Blockers near the interval ends are rounding-dependent: widen and narrow both ends.
+    inner, _ = O.brute_force(v, f, o, d, t0 + 1e-5 * np.abs(t0), t1 * (1 - 1e-5))
+    outer, _ = O.brute_force(v, f, o, d, t0 - 1e-5 * np.abs(t0), t1 * (1 + 1e-5))
+    clear = np.isfinite(inner) == np.isfinite(outer)
+    mism = np.flatnonzero(clear & (h.hit != occ))
+    if len(mism):
+        ref_t, ref_id = O.brute_force(v, f, o[mism], d[mism], t0[mism], t1[mism])
+        O.assert_hits_match(h.t[mism], h.triangle[mism], ref_t, ref_id, v, f, o[mism], d[mism],
+                            tmin=t0[mism], tmax=t1[mism], max_ambiguous_frac=1.0, what=what)
+    # A reported blocker is a genuine hit of that triangle inside the interval.
+    m = h.hit
+    p = o[m].astype(np.float64) + h.t[m, None].astype(np.float64) * d[m]
+    dist = O.point_triangle_distance(v, f, p, h.triangle[m])
+    assert np.all(dist <= 1e-5 * O._pos_scale(o[m], d[m], h.t[m])), f"{what}: blocker not on its triangle"
+    assert np.all(h.t[m] > tmin[m]) and np.all(h.t[m] <= tmax[m]), f"{what}: blocker outside the interval"
+    assert O.triangle_areas(v, f)[h.triangle[m]].min(initial=1.0) > 0, f"{what}: a zero-area blocker"
+    return len(mism)
+
+
+# --------------------------------------------------------------------------- #
+# trace(): closest and any hit against brute force, every optimization set
+# --------------------------------------------------------------------------- #
+@given(mesh=meshes(), seed=st.integers(0, 2**32 - 1), leaf_size=st.sampled_from([1, 2, 4, 8]))
+def test_closest_hits_match_brute_force_for_every_set(mesh, seed, leaf_size):
+    v, f = mesh
+    bvh = wtrace.build_bvh(v, f, leaf_size=leaf_size)
+    bvh.validate()
+    o, d = ray_batch(v, f, seed)
+    tmin, tmax = intervals(o, d, v, seed + 1)
+    t0, t1 = tmin.astype(np.float64), tmax.astype(np.float64)
+    for lo, hi, what in ((None, None, "default interval"), (tmin, tmax, "random interval")):
+        ref_t, ref_id = O.brute_force(v, f, o, d, 0.0 if lo is None else t0, np.inf if hi is None else t1)
+        base = wtrace.trace(bvh, o, d, hi, tmin=lo, optimizations="none")
+        for opts in TRACE_SETS:
+            h = base if opts == "none" else wtrace.trace(bvh, o, d, hi, tmin=lo, optimizations=opts)
+            assert_bit_identical(h, base, f"{what}: {opts} vs none")
+        O.assert_hits_match(base.t, base.triangle, ref_t, ref_id, v, f, o, d,
+                            tmin=0.0 if lo is None else t0, tmax=np.inf if hi is None else t1,
+                            max_ambiguous_frac=AMBIGUOUS, what=what)
+        area = O.triangle_areas(v, f)
+        assert np.all(area[base.triangle[base.hit]] > 0), f"{what}: hit a zero-area triangle"
+        if lo is None:  # a quarter of the rays come from outside straight at mesh points
+            assert base.hit.mean() > 0.1, f"{what}: only {base.hit.sum()} of {len(o)} rays hit"
+        if lo is not None:
+            assert np.all(base.t[base.hit] > tmin[base.hit]) and np.all(base.t[base.hit] <= tmax[base.hit])
+
+
+@given(mesh=meshes(), seed=st.integers(0, 2**32 - 1))
+def test_any_hit_matches_brute_force_occlusion_for_every_set(mesh, seed):
+    v, f = mesh
+    bvh = wtrace.build_bvh(v, f)
+    o, d = ray_batch(v, f, seed)
+    tmin, tmax = intervals(o, d, v, seed + 1)
+    closest = wtrace.trace(bvh, o, d, tmax, tmin=tmin)
+    # A quarter of the rays end just before / at their closest hit, so the answer is decided there.
+    rng = np.random.default_rng(seed)
+    pick = rng.random(len(o)) < 0.25
+    tmax = np.where(pick & closest.hit, closest.t * rng.choice([0.5, 1.0], len(o)), tmax).astype(np.float32)
+    ref = None
+    for opts in TRACE_SETS:
+        h = wtrace.trace(bvh, o, d, tmax, any_hit=True, tmin=tmin, optimizations=opts)
+        check_any_hit(h, v, f, o, d, tmin, tmax, f"any-hit {opts}")
+        if ref is None:
+            ref = h
+        np.testing.assert_array_equal(h.hit, ref.hit, err_msg=f"any-hit {opts} vs none")
+    # Closest and any hit agree on whether something lies in the interval.
+    closest = wtrace.trace(bvh, o, d, tmax, tmin=tmin)
+    np.testing.assert_array_equal(ref.hit, closest.hit, err_msg="any-hit vs closest-hit")
+
+
+# --------------------------------------------------------------------------- #
+# Tiny and zero directions
+# --------------------------------------------------------------------------- #
+@given(mesh=meshes(), seed=st.integers(0, 2**32 - 1), exponent=st.integers(-126, -30))
+@example(mesh=(np.array([[-1, -1, 1], [1, -1, 1], [0, 1, 1]], np.float32), np.array([[0, 1, 2]], np.int32)),
+         seed=0, exponent=-100)  # 1e-30
+def test_tiny_directions_hit_and_zero_directions_miss(mesh, seed, exponent):
+    v, f = mesh
+    bvh = wtrace.build_bvh(v, f)
+    rng = np.random.default_rng(seed)
+    area = O.triangle_areas(v, f)
+    good = np.flatnonzero(area > 1e-3 * area.max())
+    # Rays from outside the bounds at the centroids of proper triangles: a robust hit each.
+    tri = good[rng.integers(0, len(good), 32)]
+    c = v.astype(np.float64)[f[tri]].mean(1)
+    u = rng.normal(size=(32, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    lo, hi = v.min(0).astype(np.float64), v.max(0).astype(np.float64)
+    o = (c - u * 2.0 * max(float(np.linalg.norm(hi - lo)), 1e-30)).astype(np.float32)
+    d = (c - o).astype(np.float32)
+    unit = wtrace.trace(bvh, o, d)
+    assert unit.hit.all(), "the reference rays hit"
+    # The same directions scaled by 2**exponent (exact, down to float32 subnormals).
+    small = (d.astype(np.float64) * 2.0**exponent).astype(np.float32)
+    ok = np.all((small != 0) == (d != 0), axis=1)  # no component flushed to zero: the same line
+    assert ok.any()
+    for opts in TRACE_SETS:
+        h = wtrace.trace(bvh, o[ok], small[ok], optimizations=opts)
+        assert h.hit.all(), f"{opts}: a tiny direction (2**{exponent}) missed"
+        np.testing.assert_array_equal(h.triangle, unit.triangle[ok], err_msg=opts)
+        # t is in units of the direction's length: 2**-exponent times the unit direction's.
+        np.testing.assert_allclose(h.t.astype(np.float64) * 2.0**exponent, unit.t[ok], rtol=1e-6)
+        a = wtrace.trace(bvh, o[ok], small[ok], any_hit=True, optimizations=opts)
+        assert a.hit.all(), f"{opts}: a tiny direction (2**{exponent}) is not occluded"
+        # Below 2**-126 the hit's t (2**-exponent) would exceed float32 (T_FAR = 3e38): those
+        # may miss, but never report a hit without a finite t.
+        tinier = (small[ok].astype(np.float64) * 2.0**-24).astype(np.float32)
+        x = wtrace.trace(bvh, o[ok], tinier, optimizations=opts)
+        assert np.isfinite(x.t[x.hit]).all() and np.isinf(x.t[~x.hit]).all()
+        z = wtrace.trace(bvh, o, np.zeros_like(d), optimizations=opts)
+        assert not z.hit.any() and np.isinf(z.t).all(), f"{opts}: a zero direction hit"
+        za = wtrace.trace(bvh, o, np.zeros_like(d), any_hit=True, optimizations=opts)
+        assert not za.hit.any(), f"{opts}: a zero direction is occluded"
+
+
+# --------------------------------------------------------------------------- #
+# Camera packets
+# --------------------------------------------------------------------------- #
+SIZES = st.one_of(st.sampled_from([(1, 1), (7, 13), (13, 7), (1, 17), (16, 16), (17, 9)]),
+                  st.tuples(st.integers(1, 40), st.integers(1, 40)))
+
+
+@st.composite
+def cameras(draw, v):
+    """A camera around (or inside) the mesh looking at a point near it."""
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    lo, hi = v.min(0).astype(np.float64), v.max(0).astype(np.float64)
+    centre, size = 0.5 * (lo + hi), max(float(np.linalg.norm(hi - lo)), 1e-30)
+    dist = draw(st.sampled_from([0.0, 0.3, 1.0, 3.0]))  # 0 / 0.3: inside the bounds
+    eye = centre + rng.normal(size=3) * dist * size
+    target = centre + rng.normal(size=3) * 0.3 * size
+    if draw(st.booleans()):  # at a vertex
+        target = v[rng.integers(0, len(v))].astype(np.float64)
+    up = draw(st.sampled_from([(0.0, 1.0, 0.0), (0.0, 0.0, 1.0), (1.0, 0.0, 0.0)]))
+    fov = draw(st.floats(1.0, 170.0))
+    try:
+        return Camera(tuple(eye), tuple(target), up, fov)
+    except ValueError:  # eye on target or up parallel to the view: a well-posed one instead
+        return Camera(tuple(centre + [0.0, 0.0, 2.0 * size]), tuple(centre), (0.0, 1.0, 0.0), fov)
+
+
+@given(data=st.data(), mesh=meshes(), size=SIZES)
+def test_trace_camera_equals_trace_bit_for_bit(data, mesh, size):
+    v, f = mesh
+    bvh = wtrace.build_bvh(v, f)
+    cam = data.draw(cameras(v), label="camera")
+    w, h = size
+    ref = wtrace.trace(bvh, *cam.rays(w, h))
+    for tile in TILE_SIZES:
+        got = trace_camera(bvh, cam, w, h, tile=tile)
+        assert_bit_identical(got, ref, f"{w}x{h} tile {tile} {cam}")
+
+
+# --------------------------------------------------------------------------- #
+# Shadow packets and shadow strands
+# --------------------------------------------------------------------------- #
+@given(mesh=meshes(), seed=st.integers(0, 2**32 - 1), size=SIZES, light_at=st.sampled_from(["out", "in", "vertex"]))
+def test_shadow_packets_and_strands_equal_any_hit_trace(mesh, seed, size, light_at):
+    v, f = mesh
+    bvh = wtrace.build_bvh(v, f)
+    rng = np.random.default_rng(seed)
+    w, h = size
+    n = w * h
+    lo, hi = v.min(0).astype(np.float64), v.max(0).astype(np.float64)
+    centre, ext = 0.5 * (lo + hi), max(float(np.linalg.norm(hi - lo)), 1e-30)
+    if light_at == "vertex":
+        light = v[rng.integers(0, len(v))].astype(np.float64)
+    else:
+        light = centre + rng.normal(size=3) * ext * (2.0 if light_at == "out" else 0.3)
+    lp = light.astype(np.float32)
+    # Points on the mesh (vertices, edges, centres) lifted a little, free points in the bounds,
+    # points on the light (no ray), NaN rows (no ray).
+    kind = rng.integers(0, 5, n)
+    pts = _targets(v, f, rng, n) + rng.normal(size=(n, 3)) * 1e-3 * ext
+    free = lo + rng.random((n, 3)) * (hi - lo)
+    pts = np.where((kind == 1)[:, None], free, pts).astype(np.float32)
+    pts[kind == 2] = lp
+    pts[kind == 3] = np.nan
+    dirs = lp[None, :] - pts
+    tmax = np.full(n, SHADOW_TMAX, np.float32)
+    ref = wtrace.trace(bvh, pts, dirs, tmax, any_hit=True)
+    assert not ref.hit[(kind == 2) | (kind == 3)].any(), "a ray from the light or from NaN is blocked"
+    check_any_hit(ref, v, f, *(np.nan_to_num(a) for a in (pts, dirs)), np.zeros(n, np.float32), tmax, "shadow rays")
+    for tile in TILE_SIZES:
+        for occ in (False, True):
+            s = trace_shadows(bvh, pts, lp, w, h, tile=tile, occ=occ)
+            np.testing.assert_array_equal(s.blocked, ref.hit, err_msg=f"trace_shadows tile {tile} occ {occ}")
+            np.testing.assert_array_equal(s.triangle >= 0, s.blocked)
+            assert (s.cached <= s.blocked).all() and (occ or not s.cached.any())
+    for opts in STRAND_SETS:
+        for strand in (None, 1, 5):
+            s = trace_shadow_strands(bvh, pts, dirs, tmax, optimizations=opts, strand=strand)
+            np.testing.assert_array_equal(s.blocked, ref.hit, err_msg=f"strands {opts} strand {strand}")
+            np.testing.assert_array_equal(s.triangle >= 0, s.blocked)
+            assert ("occ" in opts) or not s.cached.any()
