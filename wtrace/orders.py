@@ -255,7 +255,7 @@ def pixel_order(kind: str, width: int, height: int, *, tile: int = 8) -> np.ndar
     width = check_image_size("width", width)
     height = check_image_size("height", height)
     if not isinstance(kind, str) or kind not in ORDERS:
-        raise ValueError(f"unknown order {kind!r}; valid orders: {', '.join(ORDERS)}")
+        raise ValueError(f"unknown order kind {kind!r}; valid orders: {', '.join(ORDERS)}")
     if isinstance(tile, bool) or not isinstance(tile, numbers.Integral) or tile < 1:
         raise ValueError(f"tile must be an int >= 1, got {tile!r}")
     tile = int(tile) if kind == "tiled" else 8  # do not fragment the cache

@@ -22,7 +22,7 @@ from .kernels.types import Ray
 from .limits import STACK_SIZE
 from .orders import check_image_size
 from .parallel import launch_chunked, resolve_threads
-from .tracing import Hits, check_bvh
+from .tracing import Hits, check_bvh, check_device
 
 __all__ = ["Shadows", "trace_camera", "trace_shadows", "TILE_SIZES", "SHADOW_TMAX"]
 
@@ -157,6 +157,7 @@ def trace_camera(bvh: Bvh, camera: Camera, width: int, height: int, *, tile: int
         ``leaves`` its leaf box tests, ``tests`` its triangle tests.
     """
     check_bvh(bvh)
+    check_device(device)
     if not isinstance(camera, Camera):
         raise TypeError(f"camera must be a wtrace.Camera, got {type(camera).__name__}")
     width = check_image_size("width", width)
@@ -204,6 +205,7 @@ def trace_shadows(bvh: Bvh, points: np.ndarray, light, width: int, height: int, 
         the answers of ``trace(bvh, points, light - points, SHADOW_TMAX, any_hit=True)``.
     """
     check_bvh(bvh)
+    check_device(device)
     width = check_image_size("width", width)
     height = check_image_size("height", height)
     tile = check_tile(tile)

@@ -19,7 +19,7 @@ from .kernels import render as rk
 from .kernels.shadows import shadow_strand_kernel
 from .optimizations import Optimizations, OptimizationsLike
 from .parallel import check_strand, launch_strands, resolve_threads
-from .tracing import Hits, check_bvh
+from .tracing import Hits, as_numbers, as_rays, check_bvh, check_device
 
 __all__ = ["ShadowStrands", "shadow_rays", "trace_shadow_strands"]
 
@@ -107,13 +107,13 @@ def trace_shadow_strands(bvh: Bvh, origins: np.ndarray, directions: np.ndarray, 
     over ``threads``; answers never depend on any of these.
     """
     check_bvh(bvh)
+    check_device(device)
     opts = Optimizations.parse(optimizations)
     threads = resolve_threads(threads)
-    o = np.ascontiguousarray(origins, np.float32)
-    d = np.ascontiguousarray(directions, np.float32)
-    t = np.ascontiguousarray(tmax, np.float32)
+    o, d = as_rays(origins, directions)
+    t = np.ascontiguousarray(as_numbers(tmax, "tmax"), np.float32)
     n = len(o)
-    if d.shape != o.shape or t.shape != (n,) or o.ndim != 2 or (n and o.shape[1] != 3):
+    if t.shape != (n,):
         raise ValueError(f"origins, directions (N, 3) and tmax (N,) must agree, got {o.shape}, {d.shape}, {t.shape}")
     blocked = wp.zeros(n, dtype=wp.int32, device=device)
     counters = wp.zeros(n, dtype=wp.vec4i, device=device)

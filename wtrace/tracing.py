@@ -96,10 +96,29 @@ def as_rays(origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np
     return out[0], out[1]
 
 
+def check_device(device) -> str:
+    """``device`` if it names a Warp device on this machine; ``TypeError``/``ValueError`` naming it otherwise."""
+    if not isinstance(device, str):
+        raise TypeError(f"device must be a Warp device name such as 'cpu' or 'cuda:0', got {device!r}")
+    try:
+        wp.get_device(device)
+    except (ValueError, RuntimeError) as exc:
+        raise ValueError(f"device {device!r} is not available here: {exc}") from exc
+    return device
+
+
+def as_numbers(value, name: str) -> np.ndarray:
+    """``value`` as a float64 array if it is a real number or an array of them (not bools, not strings)."""
+    a = np.asarray(value) if not isinstance(value, (str, bytes)) else None
+    if a is None or a.dtype == bool or not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
+        raise ValueError(f"{name} must be a number or an array of numbers, got {value!r:.80}")
+    return a.astype(np.float64)
+
+
 def _interval(value, n: int, name: str, default: float) -> np.ndarray:
     if value is None:
         return np.full(n, default, np.float32)
-    a = np.asarray(value, dtype=np.float64)
+    a = as_numbers(value, name)
     if a.ndim == 0:
         a = np.full(n, float(a))
     if a.shape != (n,):
@@ -146,6 +165,7 @@ def trace(
         Per ray, in input order.
     """
     check_bvh(bvh)
+    check_device(device)
     opts = Optimizations.parse(optimizations)
     if not isinstance(any_hit, (bool, np.bool_)):
         raise TypeError(f"any_hit must be a bool, got {any_hit!r}")
