@@ -63,9 +63,10 @@ class Shadows:
         return f"Shadows(rays={len(self.blocked)}, blocked={int(self.blocked.sum())}, cached={int(self.cached.sum())})"
 
 
-def check_tile(tile) -> int:
+def check_tile(tile, name: str = "tile") -> int:
+    """``tile`` as an int if it is one of :data:`TILE_SIZES`; ``ValueError`` naming ``name`` otherwise."""
     if isinstance(tile, bool) or not isinstance(tile, (int, np.integer)) or int(tile) not in TILE_SIZES:
-        raise ValueError(f"tile must be one of {TILE_SIZES}, got {tile!r}")
+        raise ValueError(f"{name} must be one of {TILE_SIZES}, got {tile!r}")
     return int(tile)
 
 

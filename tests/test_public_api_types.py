@@ -1,0 +1,314 @@
+"""Every public function given wrong argument types refuses them clearly.
+
+Table-driven: for each public callable (everything callable in
+``wtrace.__all__``, plus ``wtrace.shadows.trace_shadow_strands``,
+``wtrace.frame.Frame.of`` and ``wtrace.Optimizations.parse``) and each of its
+parameters, a set of wrong values of the wrong *type* (None where None is not
+documented, a str where a number is expected, a float where an int is, bools,
+lists, arbitrary objects).  Each must raise ``TypeError`` or ``ValueError``
+(``SceneError`` is a ``ValueError``) whose message names the argument, raised
+by wtrace's own code (the innermost frame lies in the ``wtrace`` package, so
+no bare error escapes from numpy or Warp).  Numpy integer scalars are
+accepted wherever ints are, numpy floats wherever floats are.
+
+Wrong values that still pass, or fail without naming the argument, in modules
+this suite's author could not change are listed in ``GAPS`` and run as strict
+xfails: fixing one turns it into a failure until its entry is removed.
+"""
+
+from __future__ import annotations
+
+import inspect
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import wtrace
+from wtrace import (BuildConfig, Bvh, Camera, Light, Material, Optimizations, Scene, build_bvh, coherence_map,
+                    load_scene, pixel_order, render, trace, trace_camera, trace_shadows)
+from wtrace.frame import Frame
+from wtrace.shadows import trace_shadow_strands
+
+WTRACE_DIR = Path(wtrace.__file__).resolve().parent
+
+
+# --------------------------------------------------------------------------- #
+# Valid arguments: a closed unit box seen from the front
+# --------------------------------------------------------------------------- #
+def _box():
+    v = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], np.float32)
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    f = np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))], np.int32)
+    return v, f
+
+
+V, F = _box()
+CAM = Camera((0.5, 0.5, 3.0), (0.5, 0.5, 0.5))
+BVH = build_bvh(V, F)
+N = 16
+ORG = np.tile(np.float32([[0.5, 0.5, 3.0]]), (N, 1))
+DIR = np.tile(np.float32([[0.0, 0.0, -1.0]]), (N, 1))
+TMAX = np.full(N, 10.0, np.float32)
+PTS = np.tile(np.float32([[0.5, 0.5, 1.5]]), (N, 1))
+
+
+def scene_kwargs() -> dict:
+    return dict(name="box", vertices=V, faces=F, camera=CAM, lights=[Light((0.5, 2.0, 2.0), (5.0, 5.0, 5.0))],
+                materials=[Material("m", "diffuse", (0.5, 0.5, 0.5))], material_ids=np.zeros(len(F), np.int32),
+                mesh_triangles=len(F), path=None, description="", default_material=0)
+
+
+SCENE = Scene(**scene_kwargs())
+
+#: name -> (callable, valid keyword arguments); every parameter is listed.
+CALLS = {
+    "trace": (trace, lambda: dict(bvh=BVH, origins=ORG, directions=DIR, tmax=None, any_hit=False, tmin=None,
+                                  optimizations="pet", device="cpu")),
+    "trace_camera": (trace_camera, lambda: dict(bvh=BVH, camera=CAM, width=4, height=4, tile=4, threads=1,
+                                                device="cpu")),
+    "trace_shadows": (trace_shadows, lambda: dict(bvh=BVH, points=PTS, light=(0.5, 2.0, 2.0), width=4, height=4,
+                                                  tile=4, occ=True, threads=1, device="cpu")),
+    "trace_shadow_strands": (trace_shadow_strands, lambda: dict(bvh=BVH, origins=ORG, directions=DIR, tmax=TMAX,
+                                                                optimizations="thesis", strand=None, threads=1,
+                                                                device="cpu")),
+    "build_bvh": (build_bvh, lambda: dict(vertices=V, faces=F, leaf_size=4, bins=32, config=None, threads=1)),
+    "BuildConfig": (BuildConfig, lambda: dict(leaf_size=4, bins=32, traversal_cost=1.0, intersection_cost=1.0)),
+    "Camera": (Camera, lambda: dict(eye=(0.0, 0.0, 3.0), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0), fov=45.0)),
+    "Light": (Light, lambda: dict(position=(0.0, 1.0, 0.0), intensity=(1.0, 1.0, 1.0))),
+    "Material": (Material, lambda: dict(name="m", kind="diffuse", color=(0.5, 0.5, 0.5), specular=0.2,
+                                        shininess=32.0, reflectivity=0.0, ior=1.0)),
+    "Optimizations": (Optimizations, lambda: dict(pet=True, seed=False, occ=False, set=False, packet=False,
+                                                  wide=False)),
+    "Optimizations.parse": (Optimizations.parse, lambda: dict(value="pet", name="optimizations")),
+    "Scene": (Scene, scene_kwargs),
+    "coherence_map": (coherence_map, lambda: dict(scene=SCENE, width=4, height=4, order="scanline", strand=None,
+                                                  camera=None, threads=1, optimizations="pet,seed", tile=8,
+                                                  device="cpu")),
+    "render": (render, lambda: dict(scene=SCENE, width=4, height=4, order="hilbert", optimizations="all",
+                                    max_depth=2, strand=None, threads=1, camera=None, tile=8, packet_tile=8,
+                                    background=(0.1, 0.1, 0.1), ambient=0.08, device="cpu")),
+    "pixel_order": (pixel_order, lambda: dict(kind="hilbert", width=4, height=4, tile=8)),
+    "load_scene": (load_scene, lambda: dict(name_or_path="bunny")),
+    "Frame.of": (Frame.of, lambda: dict(scene=SCENE, width=4, height=4, order="hilbert", camera=None, tile=8)),
+}
+
+#: Callables in wtrace.__all__ with no argument to get wrong, or plain result containers.
+NOT_IN_TABLE = {
+    "list_scenes": "takes no arguments",
+    "SceneError": "an exception class",
+    "Bvh": "the flat tree container build_bvh returns (hand-made trees: test_bvh_container_checks_its_fields)",
+    "Hits": "a result container that trace() fills",
+    "Shadows": "a result container that trace_shadows() fills",
+    "RenderResult": "a result container that render() fills",
+    "CoherenceResult": "a result container that coherence_map() fills",
+}
+
+
+# --------------------------------------------------------------------------- #
+# Wrong values, by what the parameter expects
+# --------------------------------------------------------------------------- #
+class Obj:
+    def __repr__(self) -> str:
+        return "Obj()"
+
+
+INT = [None, "4", 4.0, 2.5, True, False, np.float64(4.0), [4], Obj()]
+FLOAT = [None, "1.0", True, [1.0, None], Obj(), b"1"]
+BOOL = [None, "yes", 1, 0, 1.0, np.float64(1.0), [True]]
+ARRAY = [None, "x", 1.0, True, [[1.0, 2.0]], np.array([["a", "b", "c"]]), np.array([[True, False, True]]), Obj()]
+VEC3 = [None, "x", 1.0, True, (1.0, 2.0), ("a", "b", "c"), Obj()]
+NAME = [None, 1, 2.5, True, b"hilbert", Obj()]
+OBJECT = [None, 1, 2.5, True, Obj()]
+
+
+def no_none(values):
+    return [x for x in values if x is not None]
+
+
+#: (call, argument) -> (wrong values, what the message must name; default the argument).
+SPEC: dict[tuple[str, str], tuple[list, str | None]] = {}
+
+
+def spec(call: str, kinds: dict) -> None:
+    for arg, (values, *name) in kinds.items():
+        SPEC[(call, arg)] = (values, name[0] if name else None)
+
+
+spec("trace", {"bvh": (OBJECT + ["x"],), "origins": (ARRAY,), "directions": (ARRAY,),
+               "tmax": (no_none(FLOAT) + [np.array(["1"] * N)],), "any_hit": (BOOL,),
+               "tmin": (no_none(FLOAT) + [np.ones(N, bool)],), "optimizations": (NAME,), "device": (NAME + [["cpu"]],)})
+spec("trace_camera", {"bvh": (OBJECT,), "camera": (OBJECT + ["x"],), "width": (INT,), "height": (INT,),
+                      "tile": (INT,), "threads": (no_none(INT),), "device": (NAME,)})
+spec("trace_shadows", {"bvh": (OBJECT,), "points": (ARRAY,), "light": (VEC3,), "width": (INT,), "height": (INT,),
+                       "tile": (INT,), "occ": (BOOL,), "threads": (no_none(INT),), "device": (NAME,)})
+spec("trace_shadow_strands", {"bvh": (OBJECT,), "origins": (ARRAY,), "directions": (ARRAY,),
+                              "tmax": ([None, "x", np.array(["1"] * N), np.ones(N, bool), Obj()],),
+                              "optimizations": (NAME,), "strand": (no_none(INT),), "threads": (no_none(INT),),
+                              "device": (NAME,)})
+spec("build_bvh", {"vertices": (ARRAY,), "faces": (ARRAY + [np.full((1, 3), 0.5)],), "leaf_size": (INT,),
+                   "bins": (INT,), "config": (no_none(OBJECT) + ["x"],), "threads": (no_none(INT),)})
+spec("BuildConfig", {"leaf_size": (INT,), "bins": (INT,), "traversal_cost": (FLOAT,),
+                     "intersection_cost": (FLOAT,)})
+spec("Camera", {"eye": (VEC3,), "target": (VEC3,), "up": (VEC3,), "fov": (FLOAT,)})
+spec("Light", {"position": (VEC3,), "intensity": (VEC3,)})
+spec("Material", {"name": (OBJECT + [b"m"],), "kind": (NAME,), "color": (VEC3,), "specular": (FLOAT,),
+                  "shininess": (FLOAT,), "reflectivity": (FLOAT,), "ior": (FLOAT,)})
+spec("Optimizations", {k: (BOOL,) for k in ("pet", "seed", "occ", "set", "packet", "wide")})
+spec("Optimizations.parse", {"value": (NAME + [[1, 2]], "optimizations"), "name": (OBJECT,)})
+spec("Scene", {"name": (OBJECT,), "vertices": (ARRAY,), "faces": (ARRAY,), "camera": (OBJECT + ["x"],),
+               "lights": (OBJECT + ["x", [1]],), "materials": (OBJECT + ["x", [1]],),
+               "material_ids": (ARRAY[:2] + [Obj(), np.full(len(F), 0.5)],), "mesh_triangles": (INT,),
+               "path": ([1, 2.5, True, Obj()],), "description": ([None, 1, Obj()],),
+               "default_material": (INT,)})
+spec("coherence_map", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,),
+                       "strand": (no_none(INT),), "camera": (no_none(OBJECT) + ["x"],),
+                       "threads": (no_none(INT),), "optimizations": (NAME,), "tile": (INT,), "device": (NAME,)})
+spec("render", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,), "optimizations": (NAME,),
+                "max_depth": (INT,), "strand": (no_none(INT),), "threads": (no_none(INT),),
+                "camera": (no_none(OBJECT) + ["x"],), "tile": (INT,), "packet_tile": (INT,),
+                "background": (VEC3 + [b"abc"],), "ambient": (FLOAT,), "device": (NAME,)})
+spec("pixel_order", {"kind": (NAME,), "width": (INT,), "height": (INT,), "tile": (INT,)})
+spec("load_scene", {"name_or_path": (OBJECT + [b"bunny", ["bunny"]],)})
+spec("Frame.of", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,),
+                  "camera": (no_none(OBJECT) + ["x"],), "tile": (INT,)})
+
+#: Parameters taking ints / floats: numpy scalars of the right kind must be accepted.
+INT_ARGS = {("trace_camera", a) for a in ("width", "height", "tile", "threads")} | {
+    ("trace_shadows", a) for a in ("width", "height", "tile", "threads")} | {
+    ("trace_shadow_strands", "strand"), ("trace_shadow_strands", "threads"),
+    ("build_bvh", "leaf_size"), ("build_bvh", "bins"), ("build_bvh", "threads"),
+    ("BuildConfig", "leaf_size"), ("BuildConfig", "bins"),
+    ("Scene", "mesh_triangles"), ("Scene", "default_material"),
+    ("coherence_map", "width"), ("coherence_map", "height"), ("coherence_map", "strand"),
+    ("coherence_map", "threads"), ("coherence_map", "tile"),
+    ("render", "width"), ("render", "height"), ("render", "max_depth"), ("render", "strand"),
+    ("render", "threads"), ("render", "tile"), ("render", "packet_tile"),
+    ("pixel_order", "width"), ("pixel_order", "height"), ("pixel_order", "tile"),
+    ("Frame.of", "width"), ("Frame.of", "height"), ("Frame.of", "tile")}
+FLOAT_ARGS = {("trace", "tmax"), ("trace", "tmin"), ("BuildConfig", "traversal_cost"),
+              ("BuildConfig", "intersection_cost"), ("Camera", "fov"),
+              ("render", "ambient")} | {("Material", k) for k in ("specular", "shininess", "reflectivity", "ior")}
+
+ALL = None  # every wrong value of that argument
+#: Known gaps in modules outside this suite's remit: (call, argument) -> (what happens, the values it happens for).
+KNOWN_GAPS: dict[tuple[str, str], tuple[str, list | None]] = {
+    ("Camera", "fov"): ("camera.py: float(fov) accepts a numeric str, bytes and bools (fov=True is 1 degree)",
+                        ["'1.0'", "True", "b'1'"]),
+    ("Optimizations.parse", "name"): ("optimizations.py: the label used in messages is never checked", ALL),
+    ("Scene", "vertices"): ("scene.py: Scene.__setattr__ casts with np.array(..., float32): numpy's own "
+                            "'could not convert string to float'", ["'x'", "array([['a', 'b', 'c']], dt...", "Obj()"]),
+    ("Scene", "faces"): ("scene.py: cast with np.array(..., int32) (numpy's message; a bool array becomes 0/1 and "
+                         "fails later on mesh_triangles)",
+                        ["None", "'x'", "array([['a', 'b', 'c']], dt...", "array([[ True, False,  True]])", "Obj()"]),
+    ("Scene", "material_ids"): ("scene.py: cast with np.array(..., int32): numpy's message, and floats truncate "
+                                "silently (0.5 -> 0)", ALL),
+    ("Scene", "lights"): ("scene.py: len(lights) on a non-list (bare TypeError); a str or [1] gives 'at most 8 "
+                          "Light objects, got 1' without naming lights", ALL),
+    ("Scene", "materials"): ("scene.py: iterating a number: bare 'object is not iterable'", ["1", "2.5", "True", "Obj()"]),
+    ("Scene", "mesh_triangles"): ("scene.py: '0 <= mesh_triangles <= F' compares anything: bare TypeError, and "
+                                  "floats and bools pass", ALL),
+    ("Scene", "default_material"): ("scene.py: '0 <= default_material < n' compares anything: bare TypeError, "
+                                    "False passes", ["None", "'4'", "False", "[4]", "Obj()"]),
+    ("Scene", "path"): ("scene.py: path is never checked (any object is kept)", ALL),
+    ("Scene", "description"): ("scene.py: description is never checked", ALL),
+    ("coherence_map", "device"): ("coherence.py: device passed to Warp unchecked ('Invalid device identifier' from "
+                                  "warp/_src/context.py; None silently means Warp's default device); "
+                                  "wtrace.tracing.check_device does the check", ALL),
+    ("render", "device"): ("renderer.py: as coherence_map; call wtrace.tracing.check_device(device)", ALL),
+    ("render", "ambient"): ("renderer.py shading_struct: float(ambient) accepts a numeric str, bytes and bools",
+                            ["'1.0'", "True", "b'1'"]),
+    ("render", "background"): ("renderer.py shading_struct: float(c) over bytes b'abc' reads (97, 98, 99)",
+                               ["b'abc'"]),
+    ("render", "packet_tile"): ("renderer.py calls check_tile(packet_tile): the message says 'tile' (render also "
+                                "has a tile argument); fix: check_tile(packet_tile, 'packet_tile')", ALL),
+}
+
+
+def _value_id(x) -> str:
+    r = repr(x)
+    return r if len(r) <= 30 else r[:27] + "..."
+
+
+def _gaps() -> dict[tuple[str, str, str], str]:
+    out = {}
+    for (call, arg), (reason, values) in KNOWN_GAPS.items():
+        ids = [_value_id(x) for x in SPEC[(call, arg)][0]] if values is ALL else values
+        out.update({(call, arg, v): reason for v in ids})
+    return out
+
+
+def _rows():
+    GAPS = _gaps()
+    rows = []
+    for (call, arg), (values, name) in SPEC.items():
+        for x in values:
+            key = (call, arg, _value_id(x))
+            marks = [pytest.mark.xfail(reason=GAPS[key], strict=True)] if key in GAPS else []
+            rows.append(pytest.param(call, arg, x, name or arg, id=f"{call}-{arg}={_value_id(x)}", marks=marks))
+    return rows
+
+
+# --------------------------------------------------------------------------- #
+# Tests
+# --------------------------------------------------------------------------- #
+def test_the_table_covers_every_public_callable_and_parameter() -> None:
+    public = {n for n in wtrace.__all__ if callable(getattr(wtrace, n))}
+    assert public - set(CALLS) - set(NOT_IN_TABLE) == set(), "a public callable is missing from the table"
+    for call, (fn, kwargs) in CALLS.items():
+        params = [p for p in inspect.signature(fn).parameters.values()
+                  if not p.name.startswith("_") and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+        assert sorted(kwargs()) == sorted(p.name for p in params), f"{call}: valid arguments cover every parameter"
+        missing = [p.name for p in params if (call, p.name) not in SPEC]
+        assert not missing, f"{call}: no wrong values for {missing}"
+    assert not set(_gaps()) - {(c, a, _value_id(x)) for (c, a), (vs, _) in SPEC.items() for x in vs}, "stale GAPS"
+
+
+@pytest.mark.parametrize("call", sorted(CALLS))
+def test_valid_arguments_are_accepted(call: str) -> None:
+    fn, kwargs = CALLS[call]
+    fn(**kwargs())
+
+
+@pytest.mark.parametrize("call, arg, value, name", _rows())
+def test_wrong_type_is_refused_naming_the_argument(call: str, arg: str, value, name: str) -> None:
+    fn, kwargs = CALLS[call]
+    kw = kwargs()
+    kw[arg] = value
+    with pytest.raises((TypeError, ValueError)) as exc:
+        fn(**kw)
+    msg = str(exc.value)
+    assert name in msg or name.replace("_", " ") in msg, f"{call}({arg}={value!r}): message does not name {name!r}: {msg}"
+    inner = Path(str(exc.traceback[-1].path)).resolve()
+    assert WTRACE_DIR in inner.parents, f"{call}({arg}={value!r}) raised inside {inner}, not wtrace: {msg}"
+
+
+@pytest.mark.parametrize("call, arg", sorted(INT_ARGS | FLOAT_ARGS))
+def test_numpy_scalars_are_accepted(call: str, arg: str) -> None:
+    fn, kwargs = CALLS[call]
+    kw = kwargs()
+    good = kw[arg]
+    if good is None:  # an optional int: a value that works
+        good = 1
+    types = (np.int64, np.int32, np.uint8) if (call, arg) in INT_ARGS else (np.float64, np.float32)
+    for t in types:
+        kw[arg] = t(good)
+        fn(**kw)
+
+
+def _bvh_fields(**change) -> dict:
+    kw = dict(node_lo=BVH.node_lo, node_hi=BVH.node_hi, node_first=BVH.node_first, node_count=BVH.node_count,
+              prim_idx=BVH.prim_idx, vertices=V, faces=F, config=BuildConfig(), build_seconds=0.0)
+    kw.update(change)
+    return kw
+
+
+@pytest.mark.parametrize("field", ["node_lo", "node_first", "prim_idx", "vertices", "faces", "config"])
+@pytest.mark.xfail(strict=True, reason="bvh.py: Bvh(...) casts its arrays with np.array(..., dtype) and never checks "
+                   "config: None / 'x' / an object give numpy's bare TypeError or ValueError, or are accepted "
+                   "(node_lo=None becomes nan, config=None is kept); Bvh.validate() is the only check")
+def test_bvh_container_checks_its_fields(field: str) -> None:
+    for bad in (None, "x", Obj()):
+        with pytest.raises((TypeError, ValueError)) as exc:
+            Bvh(**_bvh_fields(**{field: bad}))
+        assert field in str(exc.value)
