@@ -282,12 +282,42 @@ def test_any_hit_matches_brute_force_occlusion_for_every_set(mesh, seed):
     np.testing.assert_array_equal(ref.hit, closest.hit, err_msg="any-hit vs closest-hit")
 
 
+#: Found by test_closest_hits_match_brute_force_for_every_set (a collinear triangle whose float32
+#: rounding leaves an area of 3.8e-9): rays passing within ~1 ulp of this sliver are ambiguous
+#: (hit or miss), but wtrace reports a hit at t = 0.99665 where the ray meets the sliver at
+#: t = 1.0000 (float64), a hit point 3.8e-3 (0.3 % of the mesh size) off the triangle; such a
+#: wrong t can hide the true closest triangle behind it. Embree misses these rays. The
+#: watertight test divides by a determinant that is rounding noise here (kernels/intersect.py).
+SLIVER = (
+    np.array([[0.8574042916297913, 0.033585574477910995, 0.7296554446220398],
+              [0.17565561830997467, 0.8631789088249207, 0.5414612293243408],
+              [0.5692378282546997, 0.38424408435821533, 0.6501081585884094]], np.float32),
+    np.array([[0, 1, 2]], np.int32),
+    np.array([[-0.14070890843868256, 0.9127998948097229, -0.621336042881012],
+              [0.07420983910560608, 1.146611213684082, -0.6034063100814819]], np.float32),
+    np.array([[0.678756058216095, -0.490601122379303, 1.2628341913223267],
+              [0.4423201084136963, -0.6982289552688599, 1.2389646768569946]], np.float32),
+)
+
+
+@pytest.mark.xfail(strict=True, reason="kernel: t of a hit on a rounding-level sliver is off by 0.3 % (see SLIVER)")
+def test_a_hit_on_a_sliver_lies_on_the_sliver():
+    v, f, o, d = SLIVER
+    for opts in TRACE_SETS:
+        h = wtrace.trace(wtrace.build_bvh(v, f), o, d, optimizations=opts)
+        p = o[h.hit].astype(np.float64) + h.t[h.hit, None].astype(np.float64) * d[h.hit]
+        dist = O.point_triangle_distance(v, f, p, h.triangle[h.hit])
+        assert np.all(dist <= 1e-5 * O._pos_scale(o[h.hit], d[h.hit], h.t[h.hit])), (opts, h.t, dist)
+
+
 # --------------------------------------------------------------------------- #
 # Tiny and zero directions
 # --------------------------------------------------------------------------- #
 @given(mesh=meshes(), seed=st.integers(0, 2**32 - 1), exponent=st.integers(-126, -30))
 @example(mesh=(np.array([[-1, -1, 1], [1, -1, 1], [0, 1, 1]], np.float32), np.array([[0, 1, 2]], np.int32)),
          seed=0, exponent=-100)  # 1e-30
+@example(mesh=(np.array([[-1, -1, 1], [1, -1, 1], [0, 1, 1]], np.float32), np.array([[0, 1, 2]], np.int32)),
+         seed=0, exponent=-126)  # float32's smallest normal scale: strands lost these hits
 def test_tiny_directions_hit_and_zero_directions_miss(mesh, seed, exponent):
     v, f = mesh
     bvh = wtrace.build_bvh(v, f)
@@ -312,10 +342,17 @@ def test_tiny_directions_hit_and_zero_directions_miss(mesh, seed, exponent):
         h = wtrace.trace(bvh, o[ok], small[ok], optimizations=opts)
         assert h.hit.all(), f"{opts}: a tiny direction (2**{exponent}) missed"
         np.testing.assert_array_equal(h.triangle, unit.triangle[ok], err_msg=opts)
-        # t is in units of the direction's length: 2**-exponent times the unit direction's.
-        np.testing.assert_allclose(h.t.astype(np.float64) * 2.0**exponent, unit.t[ok], rtol=1e-6)
+        # t is in units of the direction's length: 2**-exponent times the unit direction's (exactly
+        # so up to rounding where no component went subnormal; a subnormal one moves the line a little).
+        normal = np.all((small[ok] == 0) | (np.abs(small[ok]) >= np.finfo(np.float32).tiny), axis=1)
+        scaled = h.t.astype(np.float64) * 2.0**exponent
+        np.testing.assert_allclose(scaled[normal], unit.t[ok][normal], rtol=1e-6)
+        np.testing.assert_allclose(scaled, unit.t[ok], rtol=1e-3)
         a = wtrace.trace(bvh, o[ok], small[ok], any_hit=True, optimizations=opts)
         assert a.hit.all(), f"{opts}: a tiny direction (2**{exponent}) is not occluded"
+        reach = np.full(ok.sum(), 2.0 * 2.0**-exponent, np.float32)  # twice the distance to the hit
+        a = wtrace.trace(bvh, o[ok], small[ok], reach, any_hit=True, optimizations=opts)
+        assert a.hit.all(), f"{opts}: a tiny direction (2**{exponent}) is not occluded within tmax"
         # Below 2**-126 the hit's t (2**-exponent) would exceed float32 (T_FAR = 3e38): those
         # may miss, but never report a hit without a finite t.
         tinier = (small[ok].astype(np.float64) * 2.0**-24).astype(np.float32)
@@ -325,6 +362,11 @@ def test_tiny_directions_hit_and_zero_directions_miss(mesh, seed, exponent):
         assert not z.hit.any() and np.isinf(z.t).all(), f"{opts}: a zero direction hit"
         za = wtrace.trace(bvh, o, np.zeros_like(d), any_hit=True, optimizations=opts)
         assert not za.hit.any(), f"{opts}: a zero direction is occluded"
+    for opts in STRAND_SETS:
+        s = trace_shadow_strands(bvh, o[ok], small[ok], reach, optimizations=opts)
+        assert s.blocked.all(), f"strands {opts}: a tiny direction (2**{exponent}) is not blocked"
+        z = trace_shadow_strands(bvh, o, np.zeros_like(d), np.full(len(o), 1e30, np.float32), optimizations=opts)
+        assert not z.blocked.any(), f"strands {opts}: a zero direction is blocked"
 
 
 # --------------------------------------------------------------------------- #

@@ -19,7 +19,7 @@ from .kernels import render as rk
 from .kernels.shadows import shadow_strand_kernel
 from .optimizations import Optimizations, OptimizationsLike
 from .parallel import check_strand, launch_strands, resolve_threads
-from .tracing import Hits, as_numbers, as_rays, check_bvh, check_device
+from .tracing import Hits, _rescale_tiny, as_numbers, as_rays, check_bvh, check_device
 
 __all__ = ["ShadowStrands", "shadow_rays", "trace_shadow_strands"]
 
@@ -115,6 +115,9 @@ def trace_shadow_strands(bvh: Bvh, origins: np.ndarray, directions: np.ndarray, 
     n = len(o)
     if t.shape != (n,):
         raise ValueError(f"origins, directions (N, 3) and tmax (N,) must agree, got {o.shape}, {d.shape}, {t.shape}")
+    d, scale = _rescale_tiny(d)  # as trace(): tiny directions traced along the same line, scaled by 2**k
+    if scale is not None:
+        t = (t.astype(np.float64) / scale).astype(np.float32)
     blocked = wp.zeros(n, dtype=wp.int32, device=device)
     counters = wp.zeros(n, dtype=wp.vec4i, device=device)
     if n:
