@@ -341,13 +341,17 @@ def test_tiny_directions_hit_and_zero_directions_miss(mesh, seed, exponent):
     for opts in TRACE_SETS:
         h = wtrace.trace(bvh, o[ok], small[ok], optimizations=opts)
         assert h.hit.all(), f"{opts}: a tiny direction (2**{exponent}) missed"
-        np.testing.assert_array_equal(h.triangle, unit.triangle[ok], err_msg=opts)
-        # t is in units of the direction's length: 2**-exponent times the unit direction's (exactly
-        # so up to rounding where no component went subnormal; a subnormal one moves the line a little).
+        # Where no component went subnormal the traced line is the unit ray's scaled by a power of
+        # two: the same triangle, u, v, and t scaled exactly (t is in units of the direction's length).
         normal = np.all((small[ok] == 0) | (np.abs(small[ok]) >= np.finfo(np.float32).tiny), axis=1)
-        scaled = h.t.astype(np.float64) * 2.0**exponent
-        np.testing.assert_allclose(scaled[normal], unit.t[ok][normal], rtol=1e-6)
-        np.testing.assert_allclose(scaled, unit.t[ok], rtol=1e-3)
+        np.testing.assert_array_equal(h.triangle[normal], unit.triangle[ok][normal], err_msg=opts)
+        np.testing.assert_array_equal(bits(h.u[normal]), bits(unit.u[ok][normal]), err_msg=opts)
+        scaled = (h.t.astype(np.float64) * 2.0**exponent).astype(np.float32)
+        np.testing.assert_array_equal(bits(scaled[normal]), bits(unit.t[ok][normal]), err_msg=opts)
+        # A subnormal component moves the line a little: the float64 brute force on the tiny rays decides.
+        ref_t, ref_id = O.brute_force(v, f, o[ok], small[ok])
+        O.assert_hits_match(h.t, h.triangle, ref_t, ref_id, v, f, o[ok], small[ok], max_ambiguous_frac=0.0,
+                            what=f"tiny {opts}")
         a = wtrace.trace(bvh, o[ok], small[ok], any_hit=True, optimizations=opts)
         assert a.hit.all(), f"{opts}: a tiny direction (2**{exponent}) is not occluded"
         reach = np.full(ok.sum(), 2.0 * 2.0**-exponent, np.float32)  # twice the distance to the hit
