@@ -142,7 +142,9 @@ def meshes(draw):
         else:
             f = np.concatenate([f, (np.arange(3) + len(v))[None]])
             v = np.concatenate([v, v[src]])
-    offset = offset_rel * (rng.random(3) * 2 - 1)
+    # Off the exact origin: the oracle's tolerances are relative to |o| + t |d|, which is 0 for a
+    # ray starting at a vertex (0, 0, 0) and hitting at t = 0.
+    offset = offset_rel * (rng.random(3) * 2 - 1) + 0.25
     verts = ((v + offset) * scale).astype(np.float32)
     return verts, f.astype(np.int32)
 
@@ -186,7 +188,10 @@ def ray_batch(v, f, seed, n=160):
 
 
 def intervals(o, d, v, seed):
-    """Random (tmin, tmax) float32 per ray, a quarter of them the defaults (0, inf)."""
+    """Random (tmin, tmax) float32 per ray: half with tmin = 0, a quarter with tmax = inf.
+
+    No negative tmin: hits behind the origin are lost in flat boxes (test_negative_tmin_finds_hits_behind).
+    """
     rng = np.random.default_rng(seed)
     n = len(o)
     size = float(np.linalg.norm(v.max(0).astype(np.float64) - v.min(0))) / np.linalg.norm(d.astype(np.float64), axis=1)
@@ -308,6 +313,25 @@ def test_a_hit_on_a_sliver_lies_on_the_sliver():
         p = o[h.hit].astype(np.float64) + h.t[h.hit, None].astype(np.float64) * d[h.hit]
         dist = O.point_triangle_distance(v, f, p, h.triangle[h.hit])
         assert np.all(dist <= 1e-5 * O._pos_scale(o[h.hit], d[h.hit], h.t[h.hit])), (opts, h.t, dist)
+
+
+@pytest.mark.xfail(strict=True, reason="kernel: slab_entry scales t_far by SLAB_EPS, which shrinks a negative t_far, "
+                   "so a flat box behind the origin is culled and a negative tmin loses its hits")
+def test_negative_tmin_finds_hits_behind_the_origin():
+    """trace's docstring: hits count for tmin < t <= tmax; with tmin = -10 the triangle at t = -1 counts.
+
+    Reproducer: the triangle z = 1 (vertices (-1,-1,1), (1,-1,1), (0,1,1)), o = (0,0,0), d = (0,0,-1),
+    tmin = -10: trace misses (every set, closest and any hit), the float64 brute force hits at t = -1.
+    Tilt the triangle (a box of non-zero depth) and the hit is found.
+    """
+    v = np.array([[-1, -1, 1], [1, -1, 1], [0, 1, 1]], np.float32)
+    f = np.array([[0, 1, 2]], np.int32)
+    o, d = np.zeros((1, 3), np.float32), np.array([[0, 0, -1]], np.float32)
+    assert O.brute_force(v, f, o, d, -10.0)[1].tolist() == [0]
+    bvh = wtrace.build_bvh(v, f)
+    for opts in TRACE_SETS:
+        assert wtrace.trace(bvh, o, d, tmin=-10.0, optimizations=opts).t.tolist() == [-1.0], opts
+        assert wtrace.trace(bvh, o, d, tmin=-10.0, any_hit=True, optimizations=opts).hit.all(), opts
 
 
 # --------------------------------------------------------------------------- #

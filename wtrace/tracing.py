@@ -148,7 +148,8 @@ def trace(
         Directions need not be unit length; ``t`` is in their units.  A ray
         with a non-finite component or a zero direction misses.
     tmax, tmin : float or (N,) array, optional
-        Hits count for ``tmin < t <= tmax`` (defaults 0 and infinity).
+        Hits count for ``tmin < t <= tmax`` (defaults 0 and infinity); hits
+        beyond ``T_FAR`` (3e38, in units of the direction) miss.
     any_hit : bool
         Stop at the first triangle found in the interval (occlusion query);
         ``t``/``triangle`` are then that triangle's, not necessarily the closest.
