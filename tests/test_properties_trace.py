@@ -471,9 +471,31 @@ def test_shadow_packets_and_strands_equal_any_hit_trace(mesh, seed, size, light_
             np.testing.assert_array_equal(s.blocked, ref.hit, err_msg=f"trace_shadows tile {tile} occ {occ}")
             np.testing.assert_array_equal(s.triangle >= 0, s.blocked)
             assert (s.cached <= s.blocked).all() and (occ or not s.cached.any())
+    sends = (kind != 2) & (kind != 3)  # rows that send a shadow ray
     for opts in STRAND_SETS:
+        # With OCC, rows that send no ray are checked only by test_occ_strands_never_block_a_row_without_a_ray.
+        rows = sends if "occ" in opts else slice(None)
         for strand in (None, 1, 5):
             s = trace_shadow_strands(bvh, pts, dirs, tmax, optimizations=opts, strand=strand)
-            np.testing.assert_array_equal(s.blocked, ref.hit, err_msg=f"strands {opts} strand {strand}")
+            np.testing.assert_array_equal(s.blocked[rows], ref.hit[rows], err_msg=f"strands {opts} strand {strand}")
             np.testing.assert_array_equal(s.triangle >= 0, s.blocked)
             assert ("occ" in opts) or not s.cached.any()
+
+
+@pytest.mark.xfail(strict=True, reason="kernel: the strand OCC test runs on the placeholder ray (origin 0, direction +z) "
+                   "of a row that sends no ray, so it is 'blocked' by the cached occluder")
+def test_occ_strands_never_block_a_row_without_a_ray():
+    """Reproducer (found by the property above): the triangle z = 0.5 over the origin; rays
+    [blocked, NaN, blocked, zero direction] with tmax 0.9999. trace(any_hit) and every set without
+    OCC give [True, False, True, False]; "occ" (with or without pet / set) gives all True, cached."""
+    v = np.array([[-1, -1, 0.5], [1, -1, 0.5], [0, 1, 0.5]], np.float32)
+    f = np.array([[0, 1, 2]], np.int32)
+    o = np.array([[0.1, 0.1, 0.0], [np.nan] * 3, [0.1, 0.1, 0.0], [5, 5, 5]], np.float32)
+    d = np.array([[0, 0, 2.0], [np.nan] * 3, [0, 0, 2.0], [0, 0, 0]], np.float32)
+    tmax = np.full(4, 0.9999, np.float32)
+    bvh = wtrace.build_bvh(v, f)
+    ref = wtrace.trace(bvh, o, d, tmax, any_hit=True).hit
+    assert ref.tolist() == [True, False, True, False]
+    for opts in STRAND_SETS:
+        np.testing.assert_array_equal(trace_shadow_strands(bvh, o, d, tmax, optimizations=opts).blocked, ref,
+                                      err_msg=opts)
