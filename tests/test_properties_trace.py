@@ -20,6 +20,13 @@ edges and centres, axis-aligned, with random ``tmin``/``tmax``):
 * tiny non-zero directions (down to float32 subnormals) hit what the unit
   direction hits, zero directions miss.
 
+Kernel bugs these properties found are pinned as strict xfails with their
+reproducers (kernels are outside this suite's remit): ``SLIVER`` (t of a hit on
+a rounding-level sliver), ``test_negative_tmin_finds_hits_behind_the_origin``,
+``test_occ_strands_never_block_a_row_without_a_ray``.  The generators avoid
+those cases elsewhere (degenerate triangles are exactly degenerate, tmin >= 0,
+OCC strands compared on rows that send a ray).
+
 Profiles: ``ci`` (default, conftest.py) and ``--hypothesis-profile=long``.
 """
 
@@ -433,6 +440,10 @@ def test_trace_camera_equals_trace_bit_for_bit(data, mesh, size):
     for tile in TILE_SIZES:
         got = trace_camera(bvh, cam, w, h, tile=tile)
         assert_bit_identical(got, ref, f"{w}x{h} tile {tile} {cam}")
+    two = trace_camera(bvh, cam, w, h, tile=4, threads=2)  # threads change nothing, counters included
+    one = trace_camera(bvh, cam, w, h, tile=4)
+    for k in ("t", "triangle", "u", "v", "nodes", "leaves", "tests"):
+        np.testing.assert_array_equal(getattr(two, k), getattr(one, k), err_msg=f"threads=2: {k}")
 
 
 # --------------------------------------------------------------------------- #

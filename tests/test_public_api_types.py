@@ -120,6 +120,7 @@ ARRAY = [None, "x", 1.0, True, [[1.0, 2.0]], np.array([["a", "b", "c"]]), np.arr
 VEC3 = [None, "x", 1.0, True, (1.0, 2.0), ("a", "b", "c"), Obj()]
 NAME = [None, 1, 2.5, True, b"hilbert", Obj()]
 OBJECT = [None, 1, 2.5, True, Obj()]
+DEVICE = NAME + ["gpu", ["cpu"]]  # "gpu" names no Warp device
 
 
 def no_none(values):
@@ -137,15 +138,15 @@ def spec(call: str, kinds: dict) -> None:
 
 spec("trace", {"bvh": (OBJECT + ["x"],), "origins": (ARRAY,), "directions": (ARRAY,),
                "tmax": (no_none(FLOAT) + [np.array(["1"] * N)],), "any_hit": (BOOL,),
-               "tmin": (no_none(FLOAT) + [np.ones(N, bool)],), "optimizations": (NAME,), "device": (NAME + [["cpu"]],)})
+               "tmin": (no_none(FLOAT) + [np.ones(N, bool)],), "optimizations": (NAME,), "device": (DEVICE,)})
 spec("trace_camera", {"bvh": (OBJECT,), "camera": (OBJECT + ["x"],), "width": (INT,), "height": (INT,),
-                      "tile": (INT,), "threads": (no_none(INT),), "device": (NAME,)})
+                      "tile": (INT,), "threads": (no_none(INT),), "device": (DEVICE,)})
 spec("trace_shadows", {"bvh": (OBJECT,), "points": (ARRAY,), "light": (VEC3,), "width": (INT,), "height": (INT,),
-                       "tile": (INT,), "occ": (BOOL,), "threads": (no_none(INT),), "device": (NAME,)})
+                       "tile": (INT,), "occ": (BOOL,), "threads": (no_none(INT),), "device": (DEVICE,)})
 spec("trace_shadow_strands", {"bvh": (OBJECT,), "origins": (ARRAY,), "directions": (ARRAY,),
                               "tmax": ([None, "x", np.array(["1"] * N), np.ones(N, bool), Obj()],),
                               "optimizations": (NAME,), "strand": (no_none(INT),), "threads": (no_none(INT),),
-                              "device": (NAME,)})
+                              "device": (DEVICE,)})
 spec("build_bvh", {"vertices": (ARRAY,), "faces": (ARRAY + [np.full((1, 3), 0.5)],), "leaf_size": (INT,),
                    "bins": (INT,), "config": (no_none(OBJECT) + ["x"],), "threads": (no_none(INT),)})
 spec("BuildConfig", {"leaf_size": (INT,), "bins": (INT,), "traversal_cost": (FLOAT,),
@@ -163,11 +164,11 @@ spec("Scene", {"name": (OBJECT,), "vertices": (ARRAY,), "faces": (ARRAY,), "came
                "default_material": (INT,)})
 spec("coherence_map", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,),
                        "strand": (no_none(INT),), "camera": (no_none(OBJECT) + ["x"],),
-                       "threads": (no_none(INT),), "optimizations": (NAME,), "tile": (INT,), "device": (NAME,)})
+                       "threads": (no_none(INT),), "optimizations": (NAME,), "tile": (INT,), "device": (DEVICE,)})
 spec("render", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,), "optimizations": (NAME,),
                 "max_depth": (INT,), "strand": (no_none(INT),), "threads": (no_none(INT),),
                 "camera": (no_none(OBJECT) + ["x"],), "tile": (INT,), "packet_tile": (INT,),
-                "background": (VEC3 + [b"abc"],), "ambient": (FLOAT,), "device": (NAME,)})
+                "background": (VEC3 + [b"abc"],), "ambient": (FLOAT,), "device": (DEVICE,)})
 spec("pixel_order", {"kind": (NAME,), "width": (INT,), "height": (INT,), "tile": (INT,)})
 spec("load_scene", {"name_or_path": (OBJECT + [b"bunny", ["bunny"]],)})
 spec("Frame.of", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,),
