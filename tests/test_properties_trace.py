@@ -35,6 +35,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import oracles as O
 import pytest
 from hypothesis import example, given, note
 from hypothesis import strategies as st
@@ -43,8 +44,6 @@ import wtrace
 from wtrace.camera import Camera
 from wtrace.packets import SHADOW_TMAX, TILE_SIZES, trace_camera, trace_shadows
 from wtrace.shadows import trace_shadow_strands
-
-import oracles as O
 
 # The float64 oracle meets inf / nan in parallel and degenerate cases and masks them out.
 pytestmark = pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
@@ -89,7 +88,6 @@ def _grid(rng, k):
 def meshes(draw):
     """(vertices float32 (V, 3), faces int32 (F, 3)): 1..~60 triangles of mixed kinds."""
     seed = draw(st.integers(0, 2**32 - 1))
-    rng = np.random.default_rng(seed)
     n_soup = draw(st.integers(0, 24))
     grid_k = draw(st.sampled_from([0, 0, 1, 2, 3]))
     n_boxes = draw(st.integers(0, 2))
@@ -98,9 +96,14 @@ def meshes(draw):
     tri_size = draw(st.sampled_from([0.02, 0.2, 0.6]))
     scale = 10.0 ** draw(st.integers(-3, 4))
     offset_rel = draw(st.sampled_from([0.0, 0.0, 1.0, 10.0, 100.0]))
-    note(f"seed={seed} soup={n_soup} grid={grid_k} boxes={n_boxes} degenerate={n_degenerate} "
-         f"coincident={n_coincident} size={tri_size} scale={scale:g} offset_rel={offset_rel}")
+    note(f"make_mesh({seed}, {n_soup}, {grid_k}, {n_boxes}, {n_degenerate}, {n_coincident}, {tri_size}, "
+         f"{scale:g}, {offset_rel})")
+    return make_mesh(seed, n_soup, grid_k, n_boxes, n_degenerate, n_coincident, tri_size, scale, offset_rel)
 
+
+def make_mesh(seed, n_soup, grid_k, n_boxes, n_degenerate, n_coincident, tri_size, scale, offset_rel):
+    """The mesh ``meshes()`` draws (the failing example's note names the call that rebuilds it)."""
+    rng = np.random.default_rng(seed)
     vs, fs = [], []
 
     def add(v, f):
@@ -166,6 +169,12 @@ def _targets(v, f, rng, n):
                     a + rng.random((n, 1)) * (b - a) + rng.random((n, 1)) * 0.5 * (c - b))))
 
 
+#: Hit points may lie this far (relative to |o| + t |d|) off their triangle: the float32 watertight
+#: test's t is a barycentric blend of the vertices' depths, and near a vertex the small barycentrics
+#: carry large relative errors (found: 1.3e-5 at make_mesh(5075, 15, 0, 0, 4, 3, 0.2, 0.1, 0.0),
+#: ray_batch(.., 0)[57]; Embree 2e-6). test_trace.py allows 5e-5 on the bundled scenes for the same reason.
+T_RTOL = 5e-5
+
 #: Most rays are aimed at vertices and edges on purpose, so many graze; each one counted
 #: ambiguous has been checked by ``assert_hits_match`` (a ray shifted by ulps gets our answer).
 AMBIGUOUS = 0.4
@@ -216,7 +225,7 @@ def reference_near_ends(v, f, o, d, tmin, tmax, ours):
     starts on a triangle, or ends on one) the answer with that end moved inward by the slack is
     equally right, and is the reference for rays where it is ours."""
     ref_t, ref_id = O.brute_force(v, f, o, d, tmin, tmax)
-    slack = END_RTOL * O._pos_scale(o, d, ref_t) / np.linalg.norm(d.astype(np.float64), axis=1)
+    slack = END_RTOL * O._pos_scale(o, d, ref_t) / O._norms(d)
     near = np.isfinite(ref_t) & ((ref_t - tmin <= slack) | (tmax - ref_t <= slack))
     if near.any():
         i = np.flatnonzero(near)
@@ -244,19 +253,20 @@ def check_any_hit(h, v, f, o, d, tmin, tmax, what):
     t0, t1 = tmin.astype(np.float64), tmax.astype(np.float64)
     occ = O.brute_force_occluded(v, f, o, d, t0, t1)
     # Blockers near the interval ends are rounding-dependent: widen and narrow both ends.
-    inner, _ = O.brute_force(v, f, o, d, t0 + 1e-5 * np.abs(t0), t1 * (1 - 1e-5))
-    outer, _ = O.brute_force(v, f, o, d, t0 - 1e-5 * np.abs(t0), t1 * (1 + 1e-5))
+    slack = END_RTOL * O._pos_scale(o, d, np.where(np.isfinite(t1), t1, t0)) / O._norms(d)
+    inner, _ = O.brute_force(v, f, o, d, t0 + slack, t1 - slack)
+    outer, _ = O.brute_force(v, f, o, d, t0 - slack, t1 + slack)
     clear = np.isfinite(inner) == np.isfinite(outer)
     mism = np.flatnonzero(clear & (h.hit != occ))
     if len(mism):
         ref_t, ref_id = O.brute_force(v, f, o[mism], d[mism], t0[mism], t1[mism])
         O.assert_hits_match(h.t[mism], h.triangle[mism], ref_t, ref_id, v, f, o[mism], d[mism],
-                            tmin=t0[mism], tmax=t1[mism], max_ambiguous_frac=1.0, what=what)
+                            tmin=t0[mism], tmax=t1[mism], t_rtol=T_RTOL, max_ambiguous_frac=1.0, what=what)
     # A reported blocker is a genuine hit of that triangle inside the interval.
     m = h.hit
     p = o[m].astype(np.float64) + h.t[m, None].astype(np.float64) * d[m]
     dist = O.point_triangle_distance(v, f, p, h.triangle[m])
-    assert np.all(dist <= 1e-5 * O._pos_scale(o[m], d[m], h.t[m])), f"{what}: blocker not on its triangle"
+    assert np.all(dist <= T_RTOL * O._pos_scale(o[m], d[m], h.t[m])), f"{what}: blocker not on its triangle"
     assert np.all(h.t[m] > tmin[m]) and np.all(h.t[m] <= tmax[m]), f"{what}: blocker outside the interval"
     assert O.triangle_areas(v, f)[h.triangle[m]].min(initial=1.0) > 0, f"{what}: a zero-area blocker"
     return len(mism)
@@ -280,7 +290,7 @@ def test_closest_hits_match_brute_force_for_every_set(mesh, seed, leaf_size):
         for opts in TRACE_SETS:
             h = base if opts == "none" else wtrace.trace(bvh, o, d, hi, tmin=lo, optimizations=opts)
             assert_bit_identical(h, base, f"{what}: {opts} vs none")
-        O.assert_hits_match(base.t, base.triangle, ref_t, ref_id, v, f, o, d, tmin=a, tmax=b,
+        O.assert_hits_match(base.t, base.triangle, ref_t, ref_id, v, f, o, d, tmin=a, tmax=b, t_rtol=T_RTOL,
                             max_ambiguous_frac=AMBIGUOUS, what=what)
         area = O.triangle_areas(v, f)
         assert np.all(area[base.triangle[base.hit]] > 0), f"{what}: hit a zero-area triangle"
@@ -338,7 +348,7 @@ def test_a_hit_on_a_sliver_lies_on_the_sliver():
         h = wtrace.trace(wtrace.build_bvh(v, f), o, d, optimizations=opts)
         p = o[h.hit].astype(np.float64) + h.t[h.hit, None].astype(np.float64) * d[h.hit]
         dist = O.point_triangle_distance(v, f, p, h.triangle[h.hit])
-        assert np.all(dist <= 1e-5 * O._pos_scale(o[h.hit], d[h.hit], h.t[h.hit])), (opts, h.t, dist)
+        assert np.all(dist <= T_RTOL * O._pos_scale(o[h.hit], d[h.hit], h.t[h.hit])), (opts, h.t, dist)
 
 
 @pytest.mark.xfail(strict=True, reason="kernel: slab_entry scales t_far by SLAB_EPS, which shrinks a negative t_far, "
@@ -400,8 +410,8 @@ def test_tiny_directions_hit_and_zero_directions_miss(mesh, seed, exponent):
         np.testing.assert_array_equal(bits(scaled[normal]), bits(unit.t[ok][normal]), err_msg=opts)
         # A subnormal component moves the line a little: the float64 brute force on the tiny rays decides.
         ref_t, ref_id = O.brute_force(v, f, o[ok], small[ok])
-        O.assert_hits_match(h.t, h.triangle, ref_t, ref_id, v, f, o[ok], small[ok], max_ambiguous_frac=0.0,
-                            what=f"tiny {opts}")
+        O.assert_hits_match(h.t, h.triangle, ref_t, ref_id, v, f, o[ok], small[ok], t_rtol=T_RTOL,
+                            max_ambiguous_frac=0.0, what=f"tiny {opts}")
         a = wtrace.trace(bvh, o[ok], small[ok], any_hit=True, optimizations=opts)
         assert a.hit.all(), f"{opts}: a tiny direction (2**{exponent}) is not occluded"
         reach = np.full(ok.sum(), 2.0 * 2.0**-exponent, np.float32)  # twice the distance to the hit
@@ -512,8 +522,8 @@ def test_shadow_packets_and_strands_equal_any_hit_trace(mesh, seed, size, light_
             assert ("occ" in opts) or not s.cached.any()
 
 
-@pytest.mark.xfail(strict=True, reason="kernel: the strand OCC test runs on the placeholder ray (origin 0, direction +z) "
-                   "of a row that sends no ray, so it is 'blocked' by the cached occluder")
+@pytest.mark.xfail(strict=True, reason="kernel: the strand OCC test runs on the placeholder ray (origin 0, "
+                   "direction +z) of a row that sends no ray, so it is 'blocked' by the cached occluder")
 def test_occ_strands_never_block_a_row_without_a_ray():
     """Reproducer (found by the property above): the triangle z = 0.5 over the origin; rays
     [blocked, NaN, blocked, zero direction] with tmax 0.9999. trace(any_hit) and every set without

@@ -25,8 +25,23 @@ import numpy as np
 import pytest
 
 import wtrace
-from wtrace import (BuildConfig, Bvh, Camera, Light, Material, Optimizations, Scene, build_bvh, coherence_map,
-                    load_scene, pixel_order, render, trace, trace_camera, trace_shadows)
+from wtrace import (
+    BuildConfig,
+    Bvh,
+    Camera,
+    Light,
+    Material,
+    Optimizations,
+    Scene,
+    build_bvh,
+    coherence_map,
+    load_scene,
+    pixel_order,
+    render,
+    trace,
+    trace_camera,
+    trace_shadows,
+)
 from wtrace.frame import Frame
 from wtrace.shadows import trace_shadow_strands
 
@@ -206,7 +221,8 @@ KNOWN_GAPS: dict[tuple[str, str], tuple[str, list | None]] = {
                                 "silently (0.5 -> 0)", ALL),
     ("Scene", "lights"): ("scene.py: len(lights) on a non-list (bare TypeError); a str or [1] gives 'at most 8 "
                           "Light objects, got 1' without naming lights", ALL),
-    ("Scene", "materials"): ("scene.py: iterating a number: bare 'object is not iterable'", ["1", "2.5", "True", "Obj()"]),
+    ("Scene", "materials"): ("scene.py: iterating a number: bare 'object is not iterable'",
+                             ["1", "2.5", "True", "Obj()"]),
     ("Scene", "mesh_triangles"): ("scene.py: '0 <= mesh_triangles <= F' compares anything: bare TypeError, and "
                                   "floats and bools pass", ALL),
     ("Scene", "default_material"): ("scene.py: '0 <= default_material < n' compares anything: bare TypeError, "
@@ -279,7 +295,7 @@ def test_wrong_type_is_refused_naming_the_argument(call: str, arg: str, value, n
     with pytest.raises((TypeError, ValueError)) as exc:
         fn(**kw)
     msg = str(exc.value)
-    assert name in msg or name.replace("_", " ") in msg, f"{call}({arg}={value!r}): message does not name {name!r}: {msg}"
+    assert name in msg or name.replace("_", " ") in msg, f"{call}({arg}={value!r}): no {name!r} in the message: {msg}"
     inner = Path(str(exc.traceback[-1].path)).resolve()
     assert WTRACE_DIR in inner.parents, f"{call}({arg}={value!r}) raised inside {inner}, not wtrace: {msg}"
 
