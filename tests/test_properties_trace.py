@@ -384,10 +384,15 @@ def test_tiny_directions_hit_and_zero_directions_miss(mesh, seed, exponent):
     rng = np.random.default_rng(seed)
     area = O.triangle_areas(v, f)
     good = np.flatnonzero(area > 1e-3 * area.max())
-    # Rays from outside the bounds at the centroids of proper triangles: a robust hit each.
+    # Rays from outside the bounds at the centroids of proper triangles, within ~40 degrees of
+    # the normal (not grazing): a robust hit each.
     tri = good[rng.integers(0, len(good), 32)]
-    c = v.astype(np.float64)[f[tri]].mean(1)
+    p = v.astype(np.float64)[f[tri]]
+    c = p.mean(1)
+    nrm = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
     u = rng.normal(size=(32, 3))
+    u = nrm * rng.choice([-1.0, 1.0], (32, 1)) + 0.5 * u / np.linalg.norm(u, axis=1, keepdims=True)
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     lo, hi = v.min(0).astype(np.float64), v.max(0).astype(np.float64)
     o = (c - u * 2.0 * max(float(np.linalg.norm(hi - lo)), 1e-30)).astype(np.float32)
