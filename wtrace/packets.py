@@ -21,7 +21,7 @@ from .limits import T_FAR
 from .orders import check_image_size
 from .parallel import launch_chunked, resolve_threads
 from .shadows import Shadows
-from .tracing import Hits, check_bvh
+from .tracing import Hits, check_bvh, check_device
 
 __all__ = ["Shadows", "trace_camera", "trace_shadows", "TILE_SIZES", "SHADOW_TMAX"]
 
@@ -29,9 +29,10 @@ __all__ = ["Shadows", "trace_camera", "trace_shadows", "TILE_SIZES", "SHADOW_TMA
 SHADOW_TMAX = float(np.float32(1.0 - 1.0e-4))
 
 
-def check_tile(tile) -> int:
+def check_tile(tile, name: str = "tile") -> int:
+    """``tile`` as an int if it is one of :data:`TILE_SIZES`; ``ValueError`` naming ``name`` otherwise."""
     if isinstance(tile, bool) or not isinstance(tile, (int, np.integer)) or int(tile) not in TILE_SIZES:
-        raise ValueError(f"tile must be one of {TILE_SIZES}, got {tile!r}")
+        raise ValueError(f"{name} must be one of {TILE_SIZES}, got {tile!r}")
     return int(tile)
 
 
@@ -133,6 +134,7 @@ def trace_camera(bvh: Bvh, camera: Camera, width: int, height: int, *, tile: int
         ``leaves`` its leaf box tests, ``tests`` its triangle tests.
     """
     check_bvh(bvh)
+    check_device(device)
     if not isinstance(camera, Camera):
         raise TypeError(f"camera must be a wtrace.Camera, got {type(camera).__name__}")
     width = check_image_size("width", width)
@@ -180,6 +182,7 @@ def trace_shadows(bvh: Bvh, points: np.ndarray, light, width: int, height: int, 
         the answers of ``trace(bvh, points, light - points, SHADOW_TMAX, any_hit=True)``.
     """
     check_bvh(bvh)
+    check_device(device)
     width = check_image_size("width", width)
     height = check_image_size("height", height)
     tile = check_tile(tile)

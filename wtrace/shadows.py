@@ -24,7 +24,7 @@ from .kernels.strands import OCC_CACHES
 from .orders import hilbert_xy2d
 from .optimizations import Optimizations, OptimizationsLike
 from .parallel import check_strand, launch_strands, resolve_threads
-from .tracing import Hits, check_bvh
+from .tracing import Hits, _rescale_tiny, as_numbers, as_rays, check_bvh, check_device
 
 __all__ = ["OCC_CACHES", "SHADOW_ORDERS", "Shadows", "check_occ_cache", "check_shadow_order",
            "light_space_key", "light_space_order", "octahedral", "shadow_rays", "trace_shadow_strands"]
@@ -197,16 +197,19 @@ def trace_shadow_strands(bvh: Bvh, origins: np.ndarray, directions: np.ndarray, 
     the order given.
     """
     check_bvh(bvh)
+    check_device(device)
     opts = Optimizations.parse(optimizations)
     threads = resolve_threads(threads)
     check_occ_cache(occ_cache)
     check_shadow_order(shadow_order)
-    o = np.ascontiguousarray(origins, np.float32)
-    d = np.ascontiguousarray(directions, np.float32)
-    t = np.ascontiguousarray(tmax, np.float32)
+    o, d = as_rays(origins, directions)
+    t = np.ascontiguousarray(as_numbers(tmax, "tmax"), np.float32)
     n = len(o)
-    if d.shape != o.shape or t.shape != (n,) or o.ndim != 2 or (n and o.shape[1] != 3):
+    if t.shape != (n,):
         raise ValueError(f"origins, directions (N, 3) and tmax (N,) must agree, got {o.shape}, {d.shape}, {t.shape}")
+    d, scale = _rescale_tiny(d)  # as trace(): tiny directions traced along the same line, scaled by 2**k
+    if scale is not None:
+        t = (t.astype(np.float64) / scale).astype(np.float32)
     kernel = shadow_kernel(occ_cache)
     wp.load_module(kernel.module, device=device)  # compile outside the timing
     if shadow_order == "light":
