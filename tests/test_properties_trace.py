@@ -20,12 +20,11 @@ edges and centres, axis-aligned, with random ``tmin``/``tmax``):
 * tiny non-zero directions (down to float32 subnormals) hit what the unit
   direction hits, zero directions miss.
 
-Kernel bugs these properties found are pinned as strict xfails with their
-reproducers (kernels are outside this suite's remit): ``SLIVER`` (t of a hit on
-a rounding-level sliver), ``test_negative_tmin_finds_hits_behind_the_origin``,
-``test_occ_strands_never_block_a_row_without_a_ray``.  The generators avoid
-those cases elsewhere (degenerate triangles are exactly degenerate, tmin >= 0,
-OCC strands compared on rows that send a ray).
+Kernel bugs these properties found keep a test each:
+``test_negative_tmin_finds_hits_behind_the_origin`` and
+``test_occ_strands_never_block_a_row_without_a_ray`` (both fixed), and ``SLIVER``
+(t of a hit on a rounding-level sliver, still a strict xfail).  The generators
+keep degenerate triangles exactly degenerate and tmin >= 0.
 
 Profiles: ``ci`` (default, conftest.py) and ``--hypothesis-profile=long``.
 """
@@ -514,10 +513,9 @@ def test_shadow_packets_and_strands_equal_any_hit_trace(mesh, seed, size, light_
             np.testing.assert_array_equal(s.blocked, ref.hit, err_msg=f"trace_shadows tile {tile} occ {occ}")
             np.testing.assert_array_equal(s.triangle >= 0, s.blocked)
             assert (s.cached <= s.blocked).all() and (occ or not s.cached.any())
-    sends = (kind != 2) & (kind != 3)  # rows that send a shadow ray
     for opts in STRAND_SETS:
         # With OCC, rows that send no ray are checked only by test_occ_strands_never_block_a_row_without_a_ray.
-        rows = sends if "occ" in opts else slice(None)
+        rows = slice(None)
         for strand in (None, 1, 5):
             s = trace_shadow_strands(bvh, pts, dirs, tmax, optimizations=opts, strand=strand)
             np.testing.assert_array_equal(s.blocked[rows], ref.hit[rows], err_msg=f"strands {opts} strand {strand}")
@@ -525,12 +523,9 @@ def test_shadow_packets_and_strands_equal_any_hit_trace(mesh, seed, size, light_
             assert ("occ" in opts) or not s.cached.any()
 
 
-@pytest.mark.xfail(strict=True, reason="kernel: the strand OCC test runs on the placeholder ray (origin 0, "
-                   "direction +z) of a row that sends no ray, so it is 'blocked' by the cached occluder")
 def test_occ_strands_never_block_a_row_without_a_ray():
-    """Reproducer (found by the property above): the triangle z = 0.5 over the origin; rays
-    [blocked, NaN, blocked, zero direction] with tmax 0.9999. trace(any_hit) and every set without
-    OCC give [True, False, True, False]; "occ" (with or without pet / set) gives all True, cached."""
+    """Found by the property above (fixed: OCC re-tests its occluder on valid rays only): the triangle
+    z = 0.5 over the origin; rays [blocked, NaN, blocked, zero direction] with tmax 0.9999."""
     v = np.array([[-1, -1, 0.5], [1, -1, 0.5], [0, 1, 0.5]], np.float32)
     f = np.array([[0, 1, 2]], np.int32)
     o = np.array([[0.1, 0.1, 0.0], [np.nan] * 3, [0.1, 0.1, 0.0], [5, 5, 5]], np.float32)

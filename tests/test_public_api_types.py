@@ -86,6 +86,7 @@ CALLS = {
                                                   tile=4, occ=True, threads=1, device="cpu")),
     "trace_shadow_strands": (trace_shadow_strands, lambda: dict(bvh=BVH, origins=ORG, directions=DIR, tmax=TMAX,
                                                                 optimizations="thesis", strand=None, threads=1,
+                                                                occ_cache="triangle", shadow_order="pixel",
                                                                 device="cpu")),
     "build_bvh": (build_bvh, lambda: dict(vertices=V, faces=F, leaf_size=4, bins=32, config=None, threads=1)),
     "BuildConfig": (BuildConfig, lambda: dict(leaf_size=4, bins=32, traversal_cost=1.0, intersection_cost=1.0)),
@@ -102,7 +103,10 @@ CALLS = {
                                                   device="cpu")),
     "render": (render, lambda: dict(scene=SCENE, width=4, height=4, order="hilbert", optimizations="all",
                                     max_depth=2, strand=None, threads=1, camera=None, tile=8, packet_tile=8,
-                                    background=(0.1, 0.1, 0.1), ambient=0.08, device="cpu")),
+                                    background=(0.1, 0.1, 0.1), ambient=0.08, occ_cache="triangle", device="cpu")),
+    "shadow_coherence_map": (wtrace.shadow_coherence_map, lambda: dict(
+        scene=SCENE, width=4, height=4, order="hilbert", light=0, strand=None, optimizations="thesis", camera=None,
+        threads=1, occ_cache="triangle", shadow_order="pixel", tile=8, device="cpu")),
     "pixel_order": (pixel_order, lambda: dict(kind="hilbert", width=4, height=4, tile=8)),
     "load_scene": (load_scene, lambda: dict(name_or_path="bunny")),
     "Frame.of": (Frame.of, lambda: dict(scene=SCENE, width=4, height=4, order="hilbert", camera=None, tile=8)),
@@ -117,6 +121,7 @@ NOT_IN_TABLE = {
     "Shadows": "a result container that trace_shadows() fills",
     "RenderResult": "a result container that render() fills",
     "CoherenceResult": "a result container that coherence_map() fills",
+    "ShadowCoherenceResult": "a result container that shadow_coherence_map() fills",
 }
 
 
@@ -161,7 +166,7 @@ spec("trace_shadows", {"bvh": (OBJECT,), "points": (ARRAY,), "light": (VEC3,), "
 spec("trace_shadow_strands", {"bvh": (OBJECT,), "origins": (ARRAY,), "directions": (ARRAY,),
                               "tmax": ([None, "x", np.array(["1"] * N), np.ones(N, bool), Obj()],),
                               "optimizations": (NAME,), "strand": (no_none(INT),), "threads": (no_none(INT),),
-                              "device": (DEVICE,)})
+                              "occ_cache": (NAME,), "shadow_order": (NAME,), "device": (DEVICE,)})
 spec("build_bvh", {"vertices": (ARRAY,), "faces": (ARRAY + [np.full((1, 3), 0.5)],), "leaf_size": (INT,),
                    "bins": (INT,), "config": (no_none(OBJECT) + ["x"],), "threads": (no_none(INT),)})
 spec("BuildConfig", {"leaf_size": (INT,), "bins": (INT,), "traversal_cost": (FLOAT,),
@@ -183,7 +188,11 @@ spec("coherence_map", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "o
 spec("render", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,), "optimizations": (NAME,),
                 "max_depth": (INT,), "strand": (no_none(INT),), "threads": (no_none(INT),),
                 "camera": (no_none(OBJECT) + ["x"],), "tile": (INT,), "packet_tile": (INT,),
-                "background": (VEC3 + [b"abc"],), "ambient": (FLOAT,), "device": (DEVICE,)})
+                "background": (VEC3 + [b"abc"],), "ambient": (FLOAT,), "occ_cache": (NAME,), "device": (DEVICE,)})
+spec("shadow_coherence_map", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,),
+                              "light": (INT,), "strand": (no_none(INT),), "optimizations": (NAME,),
+                              "camera": (no_none(OBJECT) + ["x"],), "threads": (no_none(INT),),
+                              "occ_cache": (NAME,), "shadow_order": (NAME,), "tile": (INT,), "device": (DEVICE,)})
 spec("pixel_order", {"kind": (NAME,), "width": (INT,), "height": (INT,), "tile": (INT,)})
 spec("load_scene", {"name_or_path": (OBJECT + [b"bunny", ["bunny"]],)})
 spec("Frame.of", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,),
@@ -229,16 +238,6 @@ KNOWN_GAPS: dict[tuple[str, str], tuple[str, list | None]] = {
                                     "False passes", ["None", "'4'", "False", "[4]", "Obj()"]),
     ("Scene", "path"): ("scene.py: path is never checked (any object is kept)", ALL),
     ("Scene", "description"): ("scene.py: description is never checked", ALL),
-    ("coherence_map", "device"): ("coherence.py: device passed to Warp unchecked ('Invalid device identifier' from "
-                                  "warp/_src/context.py; None silently means Warp's default device); "
-                                  "wtrace.tracing.check_device does the check", ALL),
-    ("render", "device"): ("renderer.py: as coherence_map; call wtrace.tracing.check_device(device)", ALL),
-    ("render", "ambient"): ("renderer.py shading_struct: float(ambient) accepts a numeric str, bytes and bools",
-                            ["'1.0'", "True", "b'1'"]),
-    ("render", "background"): ("renderer.py shading_struct: float(c) over bytes b'abc' reads (97, 98, 99)",
-                               ["b'abc'"]),
-    ("render", "packet_tile"): ("renderer.py calls check_tile(packet_tile): the message says 'tile' (render also "
-                                "has a tile argument); fix: check_tile(packet_tile, 'packet_tile')", ALL),
 }
 
 

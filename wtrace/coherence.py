@@ -15,6 +15,7 @@ from .memory import COHERENCE_BYTES_PER_PIXEL, check_fits
 from .optimizations import Optimizations, OptimizationsLike
 from .orders import check_image_size
 from .parallel import check_strand, launch_strands, resolve_threads
+from .tracing import check_device
 
 
 @dataclass(repr=False)
@@ -151,6 +152,7 @@ def coherence_map(
     CoherenceResult
     """
     opts = Optimizations.parse(optimizations)
+    check_device(device)
     check_fits("coherence_map", check_image_size("width", width), check_image_size("height", height),
                COHERENCE_BYTES_PER_PIXEL)
     frame = Frame.of(scene, width, height, order, camera=camera, tile=tile)

@@ -18,6 +18,7 @@ from .packets import check_tile, run_packets
 from .parallel import check_strand, launch_strands, resolve_threads
 from .optimizations import Optimizations, OptimizationsLike
 from .scene import as_scene
+from .tracing import as_numbers, check_device
 from .shadows import check_occ_cache
 
 #: Default number of strands: enough to balance two cores (128 per thread measured
@@ -134,12 +135,11 @@ def scene_structs(scene, bvh, device: str = "cpu"):
 def shading_struct(scene, max_depth: int = 4, ambient: float = 0.08,
                    background: tuple[float, float, float] = (0.05, 0.06, 0.08)) -> "rk.Shading":
     """Shading parameters; the surface offset of secondary and shadow rays is 1e-4 of the scene's diagonal."""
-    try:
-        values = [float(ambient), *(float(c) for c in background)]
-    except (TypeError, ValueError):
-        values = []
-    if len(values) != 4 or not all(np.isfinite(v) and v >= 0 for v in values):
-        raise ValueError(f"ambient and background must be finite and >= 0, got {ambient!r}, {background!r}")
+    for name, value, shape in (("ambient", ambient, ()), ("background", background, (3,))):
+        a = as_numbers(value, name)
+        if a.shape != shape or not np.all(np.isfinite(a)) or np.any(a < 0):
+            raise ValueError(f"{name} must be {'a number' if not shape else '3 numbers'}, finite and >= 0, got {value!r}")
+    values = [float(ambient), *(float(c) for c in background)]
     lo, hi = scene.bounds
     shading = rk.Shading()
     shading.max_depth = int(max_depth)
@@ -214,7 +214,8 @@ def render(
     if len(scene.lights) > MAX_LIGHTS:
         raise ValueError(f"at most {MAX_LIGHTS} lights are supported, scene has {len(scene.lights)}")
     threads = resolve_threads(threads)
-    packet_tile = check_tile(packet_tile)
+    packet_tile = check_tile(packet_tile, "packet_tile")
+    check_device(device)
     width = check_image_size("width", width)
     height = check_image_size("height", height)
     check_fits("render", width, height, RENDER_BYTES_PER_PIXEL)
