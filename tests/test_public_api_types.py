@@ -218,9 +218,6 @@ FLOAT_ARGS = {("trace", "tmax"), ("trace", "tmin"), ("BuildConfig", "traversal_c
 ALL = None  # every wrong value of that argument
 #: Known gaps in modules outside this suite's remit: (call, argument) -> (what happens, the values it happens for).
 KNOWN_GAPS: dict[tuple[str, str], tuple[str, list | None]] = {
-    ("Camera", "fov"): ("camera.py: float(fov) accepts a numeric str, bytes and bools (fov=True is 1 degree)",
-                        ["'1.0'", "True", "b'1'"]),
-    ("Optimizations.parse", "name"): ("optimizations.py: the label used in messages is never checked", ALL),
     ("Scene", "vertices"): ("scene.py: Scene.__setattr__ casts with np.array(..., float32): numpy's own "
                             "'could not convert string to float'", ["'x'", "array([['a', 'b', 'c']], dt...", "Obj()"]),
     ("Scene", "faces"): ("scene.py: cast with np.array(..., int32) (numpy's message; a bool array becomes 0/1 and "

@@ -78,10 +78,9 @@ class Camera:
         eye = _vec3(self.eye, "eye")
         target = _vec3(self.target, "target")
         up = _vec3(self.up, "up")
-        try:
-            fov = float(self.fov)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"fov must be a number, got {self.fov!r}") from exc
+        if isinstance(self.fov, (bool, np.bool_)) or not isinstance(self.fov, (numbers.Real, np.floating, np.integer)):
+            raise ValueError(f"fov must be a number, got {self.fov!r}")
+        fov = float(self.fov)
         if not math.isfinite(fov) or not 0.0 < fov < 180.0:
             raise ValueError(f"fov must be in (0, 180) degrees, got {self.fov!r}")
         d = np.subtract(target, eye)

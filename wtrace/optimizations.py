@@ -67,6 +67,8 @@ class Optimizations:
         ValueError
             On an unknown switch name or an empty list such as ``","``.
         """
+        if not isinstance(name, str):
+            raise TypeError(f"name must be a str (the argument's name in messages), got {name!r}")
         if isinstance(value, Optimizations):
             return value
         if isinstance(value, str):
