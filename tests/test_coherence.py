@@ -37,7 +37,7 @@ def opts(seed: bool, pet: bool) -> str:
     return ",".join(n for n, on in (("seed", seed), ("pet", pet)) if on) or "none"
 
 
-def cmap(name: str, size: int, order: str = "scanline", strand=None, seed=True, pet=True, threads=1):
+def cmap(name: str, size: int, order: str = "hilbert", strand=None, seed=True, pet=True, threads=1):
     return coherence_map(scene(name), size, size, order, strand, threads=threads, optimizations=opts(seed, pet))
 
 

@@ -296,7 +296,7 @@ def build_bvh(
     leaf_size: int = 4,
     bins: int = 32,
     config: BuildConfig | None = None,
-    threads: int | None = None,
+    threads: int | None = 1,
 ) -> Bvh:
     """Build a binned-SAH BVH over a triangle mesh.
 
@@ -308,7 +308,7 @@ def build_bvh(
     leaf_size, bins :
         Shorthand for ``BuildConfig(leaf_size, bins)``; ignored if ``config`` is given.
     threads : int or None
-        CPU threads (None: all cores).  From ``PARALLEL_BUILD_MIN`` triangles
+        CPU threads (default 1, as every wtrace function; None: all cores).  From ``PARALLEL_BUILD_MIN`` triangles
         the root's two subtrees build concurrently; the tree is the same.
 
     Returns

@@ -113,7 +113,7 @@ def coherence_map(
     scene,
     width: int = 256,
     height: int = 256,
-    order: str = "scanline",
+    order: str = "hilbert",
     strand: int | None = None,
     *,
     camera=None,
@@ -131,7 +131,7 @@ def coherence_map(
     width, height : int
         Image size, 1..16384.
     order : str
-        One of :data:`wtrace.ORDERS`.
+        One of :data:`wtrace.ORDERS` (default "hilbert", as `render`).
     strand : int, optional
         Consecutive rays per Warp thread; default the whole image (one strand:
         exactly the sequential coherence test).

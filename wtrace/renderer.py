@@ -157,7 +157,7 @@ def render(
     optimizations: OptimizationsLike = "all",
     max_depth: int = 4,
     strand: int | None = None,
-    threads: int | None = None,
+    threads: int | None = 1,
     *,
     camera: Camera | None = None,
     tile: int = 8,
@@ -191,7 +191,7 @@ def render(
         never depend on it).  Seed and occluder state is carried along each
         strand.
     threads : int or None
-        CPU threads (None: all cores).
+        CPU threads (default 1, as every wtrace function; None: all cores).
     camera : Camera, optional
         Overrides the scene's camera.
     tile : int

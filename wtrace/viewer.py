@@ -288,7 +288,7 @@ class ViewerState:
         *,
         panel: str = "image",
         max_depth: int = 4,
-        threads: int | None = None,
+        threads: int | None = 1,
     ) -> None:
         from wtrace.optimizations import Optimizations
         from wtrace.scene import as_scene
