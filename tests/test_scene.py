@@ -732,3 +732,27 @@ def test_unresolvable_scene_names_and_paths_are_scene_errors(name: str) -> None:
         load_scene(name)
     with pytest.raises(SceneError):
         load_scene(name + ".ply")
+
+
+def test_obj_mtl_and_gltf_colours_become_materials(tmp_path) -> None:
+    """A bare OBJ + MTL keeps each material's diffuse colour; a glTF its base colour; plain meshes stay grey."""
+    import trimesh
+
+    (tmp_path / "two.mtl").write_text("newmtl red\nKd 0.9 0.1 0.1\nnewmtl green\nKd 0.1 0.8 0.2\n")
+    (tmp_path / "two.obj").write_text(
+        "mtllib two.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nv 2 0 0\nv 2 1 0\n"
+        "usemtl red\nf 1 2 3\nf 2 4 3\nusemtl green\nf 2 5 4\nf 5 6 4\n")
+    sc = load_scene(tmp_path / "two.obj")
+    assert len(sc.materials) == 2
+    for f in range(4):
+        x = sc.vertices[sc.faces[f]][:, 0].mean()  # the red quad is x in [0, 1], the green one x in [1, 2]
+        expect = (0.9, 0.1, 0.1) if x < 1 else (0.1, 0.8, 0.2)
+        np.testing.assert_allclose(sc.materials[sc.material_ids[f]].color, expect, atol=0.01)
+    box = trimesh.creation.box()
+    box.visual = trimesh.visual.TextureVisuals(
+        material=trimesh.visual.material.PBRMaterial(baseColorFactor=[0.2, 0.4, 0.9, 1.0]))
+    box.export(tmp_path / "box.glb")
+    gl = load_scene(tmp_path / "box.glb")
+    np.testing.assert_allclose(gl.materials[0].color, (0.2, 0.4, 0.9), atol=0.01)
+    (tmp_path / "plain.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    assert [m.name for m in load_scene(tmp_path / "plain.obj").materials] == ["default"]

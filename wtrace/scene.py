@@ -394,6 +394,8 @@ def read_bounded(p: Path, limit: int, what: str) -> bytes:
 def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """Read a triangle mesh, keeping the file's vertex and face order.
 
+    (:func:`load_mesh_colored` also returns the file's material colours.)
+
     Parameters
     ----------
     path : str or Path
@@ -416,6 +418,16 @@ def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         non-finite vertices or vertices overflowing float32; face indices out
         of range.
     """
+    verts, faces, _ = load_mesh_colored(path)
+    return verts, faces
+
+
+def load_mesh_colored(path: str | Path) -> tuple[np.ndarray, np.ndarray, list]:
+    """:func:`load_mesh` plus the diffuse colour of each part: a list of ``(rgb or None, faces)``.
+
+    OBJ + MTL diffuse colours and glTF base colours come through trimesh's
+    materials; parts without one give ``None``.
+    """
     import trimesh  # deferred: trimesh import is slowish
 
     from .meshfile import check_mesh_file
@@ -434,7 +446,7 @@ def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     except Exception as exc:  # trimesh raises many exception types on bad input
         raise SceneError(f"{p}: cannot read mesh ({type(exc).__name__}: {exc})") from exc
 
-    verts, faces = _geometry_arrays(loaded, p)
+    verts, faces, colors = _geometry_arrays(loaded, p)
     if faces.size == 0 or faces.shape[0] == 0:
         raise SceneError(f"{p}: mesh has no faces")
     if verts.ndim != 2 or verts.shape[1] != 3:
@@ -455,12 +467,28 @@ def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         v32 = verts.astype(np.float32)
     if not np.isfinite(v32).all():
         raise SceneError(f"{p}: vertex coordinates overflow float32")
-    return np.ascontiguousarray(v32), np.ascontiguousarray(faces.astype(np.int32))
+    return np.ascontiguousarray(v32), np.ascontiguousarray(faces.astype(np.int32)), colors
 
 
 
-def _geometry_arrays(loaded: Any, p: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (float64) and faces (int64) from a trimesh object or scene."""
+def _part_color(g: Any) -> tuple[float, float, float] | None:
+    """The diffuse (OBJ + MTL) or base (glTF) colour of a trimesh geometry, in [0, 1], if it has one."""
+    material = getattr(getattr(g, "visual", None), "material", None)
+    for attr in ("baseColorFactor", "diffuse", "main_color"):
+        c = getattr(material, attr, None) if material is not None else None
+        if c is None:
+            continue
+        c = np.asarray(c, np.float64).reshape(-1)[:3]
+        if c.size != 3 or not np.all(np.isfinite(c)):
+            continue
+        if c.max() > 1.0:  # uint8 colours
+            c = c / 255.0
+        return tuple(float(x) for x in np.clip(c, 0.0, 1.0))
+    return None
+
+
+def _geometry_arrays(loaded: Any, p: Path) -> tuple[np.ndarray, np.ndarray, list]:
+    """Vertices (float64), faces (int64) and per-part ``(colour, faces)`` from a trimesh object or scene."""
     import trimesh
 
     if isinstance(loaded, trimesh.Scene):
@@ -468,13 +496,17 @@ def _geometry_arrays(loaded: Any, p: Path) -> tuple[np.ndarray, np.ndarray]:
             dumped = loaded.dump(concatenate=False)
         except Exception as exc:
             raise SceneError(f"{p}: cannot read mesh ({type(exc).__name__}: {exc})") from exc
-        parts = [_part_arrays(g, p) for g in dumped if isinstance(g, trimesh.Trimesh)]
+        geoms = [g for g in dumped if isinstance(g, trimesh.Trimesh)]
+        parts = [_part_arrays(g, p) for g in geoms]
         if not parts:
             raise SceneError(f"{p}: mesh has no faces (no triangle geometry in file)")
         offsets = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])
-        return np.concatenate([v for v, _ in parts]), np.concatenate([f + o for (_, f), o in zip(parts, offsets)])
+        colors = [(_part_color(g), len(f)) for g, (_, f) in zip(geoms, parts)]
+        return (np.concatenate([v for v, _ in parts]), np.concatenate([f + o for (_, f), o in zip(parts, offsets)]),
+                colors)
     if isinstance(loaded, trimesh.Trimesh):
-        return _part_arrays(loaded, p)
+        v, f = _part_arrays(loaded, p)
+        return v, f, [(_part_color(loaded), len(f))]
     raise SceneError(f"{p}: mesh has no faces (file holds {type(loaded).__name__}, not triangles)")
 
 
@@ -598,8 +630,25 @@ def load_scene(name_or_path: str | Path) -> Scene:
     return _bare_mesh_scene(p)
 
 
+def _file_materials(colors: list, n_faces: int) -> tuple[list, np.ndarray]:
+    """One diffuse material per distinct file colour (``default`` where a part has none) and the face ids."""
+    default = tuple(MATERIAL_DEFAULTS["diffuse"]["color"])
+    palette: list = []
+    ids = np.zeros(n_faces, np.int32)
+    start = 0
+    for color, count in colors:
+        c = default if color is None else color
+        if c not in palette:
+            palette.append(c)
+        ids[start:start + count] = palette.index(c)
+        start += count
+    names = ["default" if c == default else f"file{k}" for k, c in enumerate(palette)]
+    return [Material(name=n, kind="diffuse", color=c) for n, c in zip(names, palette)], ids
+
+
 def _bare_mesh_scene(p: Path) -> Scene:
-    verts, faces = load_mesh(p)
+    verts, faces, colors = load_mesh_colored(p)
+    materials, material_ids = _file_materials(colors, faces.shape[0])
     used = verts[faces.reshape(-1)]
     lo, hi = used.min(axis=0).astype(np.float64), used.max(axis=0).astype(np.float64)
     problem = scale_problem(lo, hi)
@@ -615,15 +664,14 @@ def _bare_mesh_scene(p: Path) -> Scene:
         to_eye /= np.linalg.norm(to_eye) or 1.0
         pos = centre + size * (0.6 * to_eye + np.array([0.0, 0.8, 0.0]))
         light = Light(position=pos, intensity=np.full(3, size * size))
-        mat = Material(name="default", kind="diffuse", color=MATERIAL_DEFAULTS["diffuse"]["color"])
         return Scene(
             name=safe_scene_name(p.stem),
             vertices=verts,
             faces=faces,
             camera=cam,
             lights=[light],
-            materials=[mat],
-            material_ids=np.zeros(faces.shape[0], dtype=np.int32),
+            materials=materials,
+            material_ids=material_ids,
             mesh_triangles=int(faces.shape[0]),
             path=p,
             description=f"bare mesh {p.name}",
