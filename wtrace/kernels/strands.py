@@ -28,13 +28,16 @@ class ShadowAnswer:
 
 
 @wp.func
-def occluded(bvh: BvhArrays, ray: Ray, t_max: float, occluder: int, sw: Switches) -> ShadowAnswer:
-    """Is anything in (0, t_max] along ``ray``?
+def occluded_among(
+    bvh: BvhArrays, ray: Ray, t_max: float, occluder: int, first: int, count: int, sw: Switches
+) -> ShadowAnswer:
+    """Is anything in (0, t_max] along ``ray``?  OCC re-tests ``occluder``, then slots ``[first, first + count)``.
 
-    OCC (``sw.occ``): first re-test the last occluder of this light (none
-    when the last shadow ray to it was unblocked).  Otherwise traverse:
-    any-hit with SET (``sw.set``), closest-hit without, culled by PET
-    (``sw.pet``); the blocker found becomes the light's occluder.
+    OCC (``sw.occ``): first re-test the light's last occluder (none when the
+    last shadow ray to it was unblocked), then the other given slots, in
+    order, stopping at the first blocker.  Otherwise traverse: any-hit with
+    SET (``sw.set``), closest-hit without, culled by PET (``sw.pet``); the
+    blocker found becomes the light's occluder.  One traversal call site.
     """
     a = ShadowAnswer()
     a.blocked = 0
@@ -44,12 +47,21 @@ def occluded(bvh: BvhArrays, ray: Ray, t_max: float, occluder: int, sw: Switches
     a.leaves = 0
     a.tests = 0
     if sw.occ != 0 and occluder >= 0 and ray.valid != 0:  # an invalid ray (NaN, zero) is never blocked
-        a.tests = 1
-        r = triangle_hit(ray, bvh.tri_a[occluder], bvh.tri_b[occluder], bvh.tri_c[occluder], 0.0, t_max)
-        if r[0] < T_FAR:
-            a.blocked = 1
-            a.cached = 1
-            return a
+        k = int(-1)  # -1: the occluder itself, then the other given slots
+        while k < count:
+            i = occluder
+            if k >= 0:
+                i = first + k
+            k += 1
+            if k > 0 and i == occluder:
+                continue
+            a.tests += 1
+            r = triangle_hit(ray, bvh.tri_a[i], bvh.tri_b[i], bvh.tri_c[i], 0.0, t_max)
+            if r[0] < T_FAR:
+                a.blocked = 1
+                a.cached = 1
+                a.occluder = i
+                return a
     h = traverse(bvh, ray, 0.0, t_max, MISS, sw.pet, sw.set)
     a.nodes = h.nodes
     a.leaves = h.leaves
@@ -58,6 +70,12 @@ def occluded(bvh: BvhArrays, ray: Ray, t_max: float, occluder: int, sw: Switches
     if h.slot >= 0:
         a.blocked = 1
     return a
+
+
+@wp.func
+def occluded(bvh: BvhArrays, ray: Ray, t_max: float, occluder: int, sw: Switches) -> ShadowAnswer:
+    """The thesis's OCC / SET shadow query: the cache holds the last occluder's triangle only."""
+    return occluded_among(bvh, ray, t_max, occluder, 0, 0, sw)
 
 
 #: Granularities of the occluder cache: the last occluder's triangle (the thesis) or its whole BVH leaf.
@@ -77,44 +95,13 @@ def occluded_by_leaf(bvh: BvhArrays, leaf_range: wp.array(dtype=wp.vec2i), ray: 
     """:func:`occluded` whose OCC re-tests the whole leaf of the last occluder.
 
     ``leaf_range[slot]`` is (first slot, count) of the leaf holding
-    ``slot``.  The last occluder is tested first, then the rest of its leaf
-    in slot order, stopping at the first blocker, which becomes the
-    light's occluder.  The answer (blocked or not) is the same as with the
-    triangle cache; only the work and the occluder kept differ.  (One
-    traversal call site, as in :func:`occluded`.)
+    ``slot``.  The answer (blocked or not) is the same as with the triangle
+    cache; only the work and the occluder kept differ.
     """
-    a = ShadowAnswer()
-    a.blocked = 0
-    a.occluder = occluder
-    a.cached = 0
-    a.nodes = 0
-    a.leaves = 0
-    a.tests = 0
-    if sw.occ != 0 and occluder >= 0 and ray.valid != 0:  # an invalid ray (NaN, zero) is never blocked
+    rng = wp.vec2i(0, 0)
+    if occluder >= 0:
         rng = leaf_range[occluder]
-        k = int(-1)  # -1: the occluder itself, then the other slots of its leaf
-        while k < rng[1]:
-            i = occluder
-            if k >= 0:
-                i = rng[0] + k
-            k += 1
-            if k > 0 and i == occluder:
-                continue
-            a.tests += 1
-            r = triangle_hit(ray, bvh.tri_a[i], bvh.tri_b[i], bvh.tri_c[i], 0.0, t_max)
-            if r[0] < T_FAR:
-                a.blocked = 1
-                a.cached = 1
-                a.occluder = i
-                return a
-    h = traverse(bvh, ray, 0.0, t_max, MISS, sw.pet, sw.set)
-    a.nodes = h.nodes
-    a.leaves = h.leaves
-    a.tests += h.tests
-    a.occluder = h.slot
-    if h.slot >= 0:
-        a.blocked = 1
-    return a
+    return occluded_among(bvh, ray, t_max, occluder, rng[0], rng[1], sw)
 
 
 def occlusion_query(occ_cache: str):
