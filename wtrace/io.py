@@ -298,23 +298,15 @@ def write_coherence(result: Any, out_dir: PathLike, *, camera: Any = None, png: 
     list of Path
         The files written.
     """
-    import warnings
+    stem = f"{safe_stem(result.scene)}_{safe_stem(result.order)}"
+    arrays = coherence_arrays(result, camera=camera, optimizations=optimizations)
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    stem = out / f"{safe_stem(result.scene)}_{safe_stem(result.order)}"
-    written = [save_npz(stem.with_suffix(".npz"), coherence_arrays(result, camera=camera, optimizations=optimizations))]
-    if png:
-        from .gl import RenderingUnavailable
+    def draw(path: Path) -> None:
+        from .viz import coherence_plot
 
-        try:
-            from .viz import coherence_plot
+        coherence_plot(result, screenshot=path).close()
 
-            coherence_plot(result, screenshot=stem.with_suffix(".png")).close()
-            written.append(stem.with_suffix(".png"))
-        except RenderingUnavailable as e:
-            warnings.warn(f"coherence map PNG skipped: {e}", stacklevel=2)
-    return written
+    return _write_npz_and_map(out_dir, stem, arrays, draw if png else None, "coherence map")
 
 
 def shadow_coherence_arrays(result: Any, *, camera: Any = None) -> dict[str, np.ndarray]:
@@ -335,20 +327,34 @@ def write_shadow_coherence(result: Any, out_dir: PathLike, *, camera: Any = None
     list of Path
         The files written.
     """
+    stem = f"{safe_stem(result.scene)}_{safe_stem(result.order)}_shadow{int(result.light)}"
+
+    def draw(path: Path) -> None:
+        from .viz import shadow_coherence_plot
+
+        shadow_coherence_plot(result, "both", screenshot=path).close()
+
+    return _write_npz_and_map(out_dir, stem, shadow_coherence_arrays(result, camera=camera), draw if png else None,
+                              "shadow coherence map")
+
+
+def _write_npz_and_map(out_dir: PathLike, stem: str, arrays: dict, draw, what: str) -> list[Path]:
+    """``<stem>.npz`` in ``out_dir``, then ``draw(<stem>.png)`` unless ``draw`` is None.
+
+    A machine without a GL library gets the ``.npz`` and a warning instead of a crash.
+    """
     import warnings
+
+    from .gl import RenderingUnavailable
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    stem = out / f"{safe_stem(result.scene)}_{safe_stem(result.order)}_shadow{int(result.light)}"
-    written = [save_npz(stem.with_suffix(".npz"), shadow_coherence_arrays(result, camera=camera))]
-    if png:
-        from .gl import RenderingUnavailable
-
+    written = [save_npz((out / stem).with_suffix(".npz"), arrays)]
+    if draw is not None:
+        png = (out / stem).with_suffix(".png")
         try:
-            from .viz import shadow_coherence_plot
-
-            shadow_coherence_plot(result, "both", screenshot=stem.with_suffix(".png")).close()
-            written.append(stem.with_suffix(".png"))
+            draw(png)
+            written.append(png)
         except RenderingUnavailable as e:
-            warnings.warn(f"shadow coherence map PNG skipped: {e}", stacklevel=2)
+            warnings.warn(f"{what} PNG skipped: {e}", stacklevel=3)
     return written
