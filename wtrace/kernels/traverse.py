@@ -48,6 +48,15 @@ def test_triangle(bvh: BvhArrays, ray: Ray, slot: int, t_min: float, h: Hit) -> 
     return h
 
 
+@wp.func
+def test_leaf(bvh: BvhArrays, ray: Ray, first: int, count: int, t_min: float, h: Hit) -> Hit:
+    """Visit a leaf: test its slots ``[first, first + count)`` in order."""
+    h.leaves += 1
+    for i in range(first, first + count):
+        h = test_triangle(bvh, ray, i, t_min, h)
+    return h
+
+
 #: Relative slack of a culling bound: far above float32 rounding of t and box entries.
 CULL_REL = wp.constant(1.00001)
 
@@ -122,10 +131,7 @@ def traverse(
         first = link[0]
         count = link[1]
         if count > 0:
-            # Leaf: test its triangles.
-            h.leaves += 1
-            for i in range(first, first + count):
-                h = test_triangle(bvh, ray, i, t_min, h)
+            h = test_leaf(bvh, ray, first, count, t_min, h)
             if any_hit != 0 and h.slot >= 0:
                 return h
             if pet != 0:

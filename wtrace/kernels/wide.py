@@ -11,7 +11,7 @@ are those of ``traverse.py``: the same hit, in fewer, wider steps.
 import warp as wp
 
 from .intersect import slab_entry
-from .traverse import start_walk, test_triangle, widen
+from .traverse import start_walk, test_leaf, widen
 from .types import T_FAR, BvhArrays, DistStack, Hit, NodeStack, Ray
 
 wp.config.enable_backward = False
@@ -56,11 +56,8 @@ def traverse_wide(
     node = wide.root
     while node != NO_CHILD:
         if node < NO_CHILD:
-            # Leaf: test its triangles.
-            h.leaves += 1
             link = wide.leaf[-node - 2]
-            for i in range(link[0], link[0] + link[1]):
-                h = test_triangle(bvh, ray, i, t_min, h)
+            h = test_leaf(bvh, ray, link[0], link[1], t_min, h)
             if any_hit != 0 and h.slot >= 0:
                 return h
             if pet != 0:
