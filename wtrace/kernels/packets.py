@@ -181,15 +181,12 @@ def compact_bits(v: int) -> int:
 
 
 @wp.func
-def tile_pixel(i: int, morton: bool, x0: int, y0: int, nx: int, ny: int, width: int) -> int:
+def tile_pixel(i: int, x0: int, y0: int, nx: int, ny: int, width: int) -> int:
     """Flat pixel of the tile's ``i``-th ray (Morton order inside the tile), -1 past the image edge."""
-    tx = i % nx
-    ty = i // nx
-    if morton:
-        tx = compact_bits(i)
-        ty = compact_bits(i >> 1)
-        if tx >= nx or ty >= ny:
-            return -1
+    tx = compact_bits(i)
+    ty = compact_bits(i >> 1)
+    if tx >= nx or ty >= ny:
+        return -1
     return (y0 + ty) * width + x0 + tx
 
 
@@ -198,6 +195,48 @@ def near_first(boxes: ChildBoxes, d: wp.vec3) -> bool:
     """True when the left child lies first along the tile's direction."""
     gap = (boxes[2] + boxes[3]) - (boxes[0] + boxes[1])
     return wp.dot(gap, d) >= 0.0
+
+
+@wp.func
+def first_active(
+    rays: wp.array(dtype=Ray),
+    bound: wp.array(dtype=float),
+    work: wp.array(dtype=wp.vec3i),
+    base: int,
+    start: int,
+    n: int,
+    lo: wp.vec3,
+    hi: wp.vec3,
+) -> int:
+    """The first ray from ``start`` on that enters box [lo, hi] within its bound, or -1."""
+    for i in range(start, n):
+        b = bound[base + i]
+        if b >= 0.0:
+            work[base + i] = work[base + i] + wp.vec3i(1, 0, 0)
+            if slab_entry(rays[base + i], lo, hi, 0.0, b) < T_FAR:
+                return i
+    return -1
+
+
+@wp.func
+def first_active_shared(
+    inv: wp.array(dtype=wp.vec3),
+    bound: wp.array(dtype=float),
+    work: wp.array(dtype=wp.vec3i),
+    base: int,
+    start: int,
+    n: int,
+    a: wp.vec3,
+    b: wp.vec3,
+) -> int:
+    """``first_active`` for rays sharing one origin (camera tiles): ``a = lo - org``, ``b = hi - org``."""
+    for i in range(start, n):
+        bd = bound[base + i]
+        if bd >= 0.0:
+            work[base + i] = work[base + i] + wp.vec3i(1, 0, 0)
+            if slab_shared(a, b, inv[base + i], 0.0, bd):
+                return i
+    return -1
 
 
 @functools.lru_cache(maxsize=None)
@@ -214,62 +253,13 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
     TPS = TILES_PER_STRAND
 
     @wp.func
-    def first_active(
-        rays: wp.array(dtype=Ray),
-        bound: wp.array(dtype=float),
-        work: wp.array(dtype=wp.vec3i),
-        base: int,
-        start: int,
-        stop: int,
-        step: int,
-        lo: wp.vec3,
-        hi: wp.vec3,
-        t_min: float,
-    ) -> int:
-        """The first ray of ``range(start, stop, step)`` that enters box [lo, hi] within its bound, or -1."""
-        for i in range(start, stop, step):
-            b = bound[base + i]
-            if b >= 0.0:
-                work[base + i] = work[base + i] + wp.vec3i(1, 0, 0)
-                if slab_entry(rays[base + i], lo, hi, t_min, b) < T_FAR:
-                    return i
-        return -1
-
-    @wp.func
-    def first_active_shared(
-        inv: wp.array(dtype=wp.vec3),
-        bound: wp.array(dtype=float),
-        work: wp.array(dtype=wp.vec3i),
-        base: int,
-        start: int,
-        stop: int,
-        step: int,
-        a: wp.vec3,
-        b: wp.vec3,
-    ) -> int:
-        """``first_active`` for rays sharing one origin (camera tiles): ``a = lo - org``, ``b = hi - org``."""
-        for i in range(start, stop, step):
-            bd = bound[base + i]
-            if bd >= 0.0:
-                work[base + i] = work[base + i] + wp.vec3i(1, 0, 0)
-                if slab_shared(a, b, inv[base + i], 0.0, bd):
-                    return i
-        return -1
-
-    @wp.func
     def find(rays: wp.array(dtype=Ray), inv: wp.array(dtype=wp.vec3), bound: wp.array(dtype=float),
-             work: wp.array(dtype=wp.vec3i), base: int, start: int, stop: int, step: int, lo: wp.vec3, hi: wp.vec3,
+             work: wp.array(dtype=wp.vec3i), base: int, start: int, n: int, lo: wp.vec3, hi: wp.vec3,
              eye: wp.vec3) -> int:
+        """The first active ray of box [lo, hi] from ``start`` on, or -1 (camera tiles share the eye)."""
         if wp.static(camera):
-            return first_active_shared(inv, bound, work, base, start, stop, step, lo - eye, hi - eye)
-        return first_active(rays, bound, work, base, start, stop, step, lo, hi, 0.0)
-
-    @wp.func
-    def find_range(rays: wp.array(dtype=Ray), inv: wp.array(dtype=wp.vec3), bound: wp.array(dtype=float),
-                   work: wp.array(dtype=wp.vec3i), base: int, first: int, last: int, lo: wp.vec3, hi: wp.vec3,
-                   eye: wp.vec3) -> wp.vec2i:
-        """(first active ray of box [lo, hi] within [first, last] or -1, last)."""
-        return wp.vec2i(find(rays, inv, bound, work, base, first, last + 1, 1, lo, hi, eye), last)
+            return first_active_shared(inv, bound, work, base, start, n, lo - eye, hi - eye)
+        return first_active(rays, bound, work, base, start, n, lo, hi)
 
     def kernel(
         # In:
@@ -329,7 +319,7 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
             hull = empty_hull()
             alive = int(0)
             for i in range(n):
-                px = tile_pixel(i, True, x0, y0, nx, ny, width)
+                px = tile_pixel(i, x0, y0, nx, ny, width)
                 tmax = float(T_FAR)
                 ray = Ray()
                 if px < 0:
@@ -381,7 +371,7 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
                                     if r[0] < T_FAR:
                                         slot[base + i] = s
                                         bound[base + i] = RETIRED
-                                        cached_out[tile_pixel(i, True, x0, y0, nx, ny, width)] = 1
+                                        cached_out[tile_pixel(i, x0, y0, nx, ny, width)] = 1
                                         alive -= 1
 
             # Traversal.
@@ -391,15 +381,11 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
             stale = int(0)
             node_stack = NodeStack()
             first_stack = NodeStack()
-            last_stack = NodeStack()
             sp = int(0)
             node = int(-1)
             first = int(0)
-            last = n - 1
             if alive > 0 and not hull_misses(hull, bvh.root_lo, bvh.root_hi, 0.0):
-                fl = find_range(rays, inv, bound, work, base, 0, n - 1, bvh.root_lo, bvh.root_hi, cam.eye)
-                first = fl[0]
-                last = fl[1]
+                first = find(rays, inv, bound, work, base, 0, n, bvh.root_lo, bvh.root_hi, cam.eye)
                 node = wp.where(first >= 0, 0, -1)
             while node >= 0:
                 link = bvh.node_link[node]
@@ -419,7 +405,7 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
                     if keep != 0:
                         lo = node_lo[node]
                         hi = node_hi[node]
-                        for i in range(first, last + 1):
+                        for i in range(first, n):
                             b = bound[base + i]
                             if b < 0.0:
                                 continue
@@ -467,59 +453,52 @@ def packet_kernel(tile: int, camera: bool, any_hit: bool, pet: bool, occ: bool, 
                 else:
                     # Interior: each child's first active ray; nearer child next, the other pushed.
                     visits += 1
-                    active += last + 1 - first
+                    active += n - first
                     boxes = bvh.child_box[node]
-                    r_left = wp.vec2i(-1, -1)
-                    r_right = wp.vec2i(-1, -1)
+                    f_left = int(-1)
+                    f_right = int(-1)
                     if not hull_misses(hull, boxes[0], boxes[1], 0.0):
-                        r_left = find_range(rays, inv, bound, work, base, first, last, boxes[0], boxes[1], cam.eye)
+                        f_left = find(rays, inv, bound, work, base, first, n, boxes[0], boxes[1], cam.eye)
                     if not hull_misses(hull, boxes[2], boxes[3], 0.0):
-                        r_right = find_range(rays, inv, bound, work, base, first, last, boxes[2], boxes[3], cam.eye)
+                        f_right = find(rays, inv, bound, work, base, first, n, boxes[2], boxes[3], cam.eye)
                     left = node + 1
                     right = link[0]
                     node = -1
-                    if r_left[0] >= 0 and r_right[0] >= 0:
+                    if f_left >= 0 and f_right >= 0:
                         if near_first(boxes, d_rep):
                             node_stack[sp] = right
-                            first_stack[sp] = r_right[0]
-                            last_stack[sp] = r_right[1]
+                            first_stack[sp] = f_right
                             node = left
-                            first = r_left[0]
-                            last = r_left[1]
+                            first = f_left
                         else:
                             node_stack[sp] = left
-                            first_stack[sp] = r_left[0]
-                            last_stack[sp] = r_left[1]
+                            first_stack[sp] = f_left
                             node = right
-                            first = r_right[0]
-                            last = r_right[1]
+                            first = f_right
                         sp += 1
-                    elif r_left[0] >= 0:
+                    elif f_left >= 0:
                         node = left
-                        first = r_left[0]
-                        last = r_left[1]
-                    elif r_right[0] >= 0:
+                        first = f_left
+                    elif f_right >= 0:
                         node = right
-                        first = r_right[0]
-                        last = r_right[1]
+                        first = f_right
                 # Pop; re-check the node's box with the bounds as they are now.
                 while node < 0 and sp > 0:
                     sp -= 1
                     cand = node_stack[sp]
-                    fl = wp.vec2i(first_stack[sp], last_stack[sp])
+                    f = first_stack[sp]
                     if wp.static(pet or any_hit):
                         if hull_misses(hull, node_lo[cand], node_hi[cand], 0.0):
-                            fl = wp.vec2i(-1, -1)
+                            f = -1
                         else:
-                            fl = find_range(rays, inv, bound, work, base, fl[0], fl[1], node_lo[cand], node_hi[cand], cam.eye)
-                    if fl[0] >= 0:
+                            f = find(rays, inv, bound, work, base, f, n, node_lo[cand], node_hi[cand], cam.eye)
+                    if f >= 0:
                         node = cand
-                        first = fl[0]
-                        last = fl[1]
+                        first = f
 
             # Results, and this tile's blockers into the cache.
             for i in range(n):
-                px = tile_pixel(i, True, x0, y0, nx, ny, width)
+                px = tile_pixel(i, x0, y0, nx, ny, width)
                 if px < 0:
                     continue
                 s = slot[base + i]
