@@ -21,6 +21,7 @@ import numpy as np
 
 import wtrace
 import wtrace.coherence
+from wtrace.bench.rows import median_seconds
 from wtrace.device import scene_bvh
 from wtrace.packets import TILE_SIZES, run_packets
 from wtrace.shadows import shadow_rays
@@ -28,14 +29,13 @@ from wtrace.shadows import shadow_rays
 SCENES = ("bunny", "conference", "office", "sibenik", "sponza")
 
 
-def median_seconds(fn, repeat: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+def shadow_frame(name: str, size: int):
+    """A scene, its BVH, camera rays, and the shadow rays a render sends from their hits to light 0 (NaN: none)."""
+    sc = wtrace.load_scene(name)
+    bvh = scene_bvh(sc)
+    o, d = sc.camera.rays(size, size)
+    so, sd, st = shadow_rays(sc, d, wtrace.trace(bvh, o, d), 0)
+    return sc, bvh, o, d, so, sd, st, np.asarray(sc.lights[0].position, np.float32)
 
 
 def interleaved_best(fns: dict, rounds: int) -> dict:
@@ -65,13 +65,8 @@ def speed_rows(names, size: int, rounds: int) -> list[str]:
     out = ["| scene | rays | " + " | ".join(head) + " | packet8 / Embree | best packet / Embree |",
            "|---|---|" + "---:|" * (len(head) + 2)]
     for name in names:
-        sc = wtrace.load_scene(name)
-        bvh = scene_bvh(sc)
-        o, d = sc.camera.rays(size, size)
-        hits = wtrace.trace(bvh, o, d)
-        so, sd, st = shadow_rays(sc, d, hits, 0)
+        sc, bvh, o, d, so, sd, st, lp = shadow_frame(name, size)
         ok = ~np.isnan(so).any(axis=1)
-        lp = np.asarray(sc.lights[0].position, np.float32)
         emb, wpm = EmbreePeer(sc.vertices, sc.faces), WarpMeshPeer(sc.vertices, sc.faces)
         cam = sc.camera
         prim = {
@@ -104,12 +99,7 @@ def efficiency_rows(names, size: int) -> list[str]:
     out = ["| scene | rays | tile | active rays / visit | visits / tile | visits / ray | steps / ray |",
            "|---|---|---:|---:|---:|---:|---:|"]
     for name in names:
-        sc = wtrace.load_scene(name)
-        bvh = scene_bvh(sc)
-        o, d = sc.camera.rays(size, size)
-        hits = wtrace.trace(bvh, o, d)
-        so, sd, st = shadow_rays(sc, d, hits, 0)
-        lp = np.asarray(sc.lights[0].position, np.float32)
+        sc, bvh, o, d, so, sd, st, lp = shadow_frame(name, size)
         for tile in TILE_SIZES:
             for kind, kw in (("camera", dict(camera=sc.camera)),
                              ("shadow", dict(origins=so, directions=sd, t_max=st, light=lp, any_hit=True, occ=True))):
@@ -149,8 +139,8 @@ def wide_rows(names, size: int, repeat: int) -> list[str]:
         a = wtrace.trace(bvh, o, d)
         b = wtrace.trace(bvh, o, d, optimizations="pet,wide")
         assert np.array_equal(a.triangle, b.triangle)
-        tb = median_seconds(lambda: wtrace.trace(bvh, o, d), repeat)
-        tw = median_seconds(lambda: wtrace.trace(bvh, o, d, optimizations="pet,wide"), repeat)
+        tb, _ = median_seconds(lambda: wtrace.trace(bvh, o, d), repeat)
+        tw, _ = median_seconds(lambda: wtrace.trace(bvh, o, d, optimizations="pet,wide"), repeat)
         out.append(f"| {name} | {len(o):,} | {len(o) / tb / 1e6:.2f} | {len(o) / tw / 1e6:.2f} | {tb / tw:.2f}x "
                    f"| {a.steps.mean():.1f} / {b.steps.mean():.1f} |")
     return out
