@@ -29,7 +29,7 @@ MAX_IMAGE_SIZE: int = MAX_SIZE
 Vec3 = tuple[float, float, float]
 
 
-def _vec3(value: Sequence[float] | np.ndarray, name: str) -> Vec3:
+def as_vec3(value: Sequence[float] | np.ndarray, name: str) -> Vec3:
     """Convert ``value`` to a finite 3-tuple of floats or raise ``ValueError``."""
     try:
         arr = np.asarray(value, dtype=np.float64)
@@ -75,9 +75,9 @@ class Camera:
     fov: float = 45.0
 
     def __post_init__(self) -> None:
-        eye = _vec3(self.eye, "eye")
-        target = _vec3(self.target, "target")
-        up = _vec3(self.up, "up")
+        eye = as_vec3(self.eye, "eye")
+        target = as_vec3(self.target, "target")
+        up = as_vec3(self.up, "up")
         if isinstance(self.fov, (bool, np.bool_)) or not isinstance(self.fov, (numbers.Real, np.floating, np.integer)):
             raise ValueError(f"fov must be a number, got {self.fov!r}")
         fov = float(self.fov)
@@ -212,11 +212,11 @@ class Camera:
         -------
         Camera
         """
-        lo_v = np.asarray(_vec3(lo, "lo"))
-        hi_v = np.asarray(_vec3(hi, "hi"))
+        lo_v = np.asarray(as_vec3(lo, "lo"))
+        hi_v = np.asarray(as_vec3(hi, "hi"))
         if np.any(lo_v > hi_v):
             raise ValueError(f"lo {lo_v.tolist()} must be <= hi {hi_v.tolist()}")
-        up_v = np.asarray(_vec3(up, "up"))
+        up_v = np.asarray(as_vec3(up, "up"))
         if np.linalg.norm(up_v) == 0.0:
             raise ValueError("up must be a non-zero vector")
         fov_f = float(fov)

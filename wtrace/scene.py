@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from . import limits
-from .camera import Camera
+from .camera import Camera, as_vec3
 from .limits import MATERIAL_KINDS
 
 __all__ = [
@@ -83,13 +83,8 @@ def check_range(name: str, value: Any, lo: float | None, hi: float | None) -> No
 
 
 def _vec3_f32(name: str, value: Any, lo: float | None = None, hi: float | None = None) -> np.ndarray:
-    """``value`` as a read-only (3,) float32 array, checked after the cast."""
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be 3 numbers, got {value!r}") from exc
-    if arr.shape != (3,):
-        raise ValueError(f"{name} must be 3 numbers, got shape {arr.shape}")
+    """``value`` as a read-only (3,) float32 array (the camera's 3-number check), checked after the cast."""
+    arr = np.asarray(as_vec3(value, name), dtype=np.float64)
     check_range(name, arr, lo, hi)
     out = arr.astype(np.float32)
     out.flags.writeable = False
