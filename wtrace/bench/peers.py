@@ -77,6 +77,15 @@ class WarpMeshPeer:
         self.mesh = wp.Mesh(points=points, indices=indices, bvh_constructor=constructor)
         self.build_seconds = time.perf_counter() - start
 
+    def _inputs(self, origins: np.ndarray, directions: np.ndarray, tmax) -> list:
+        """The mesh and the ray arrays, as both query kernels take them."""
+        return [
+            self.mesh.id,
+            wp.array(np.ascontiguousarray(origins, np.float32), dtype=wp.vec3, device=DEVICE),
+            wp.array(np.ascontiguousarray(directions, np.float32), dtype=wp.vec3, device=DEVICE),
+            wp.array(_tmax(tmax, len(origins)), dtype=float, device=DEVICE),
+        ]
+
     def closest(self, origins: np.ndarray, directions: np.ndarray, tmax=None) -> tuple[np.ndarray, np.ndarray]:
         """(t, face) per ray; t = inf and face = -1 on a miss."""
         n = len(origins)
@@ -85,12 +94,7 @@ class WarpMeshPeer:
         wp.launch(
             closest_kernel,
             dim=n,
-            inputs=[
-                self.mesh.id,
-                wp.array(np.ascontiguousarray(origins, np.float32), dtype=wp.vec3, device=DEVICE),
-                wp.array(np.ascontiguousarray(directions, np.float32), dtype=wp.vec3, device=DEVICE),
-                wp.array(_tmax(tmax, n), dtype=float, device=DEVICE),
-            ],
+            inputs=self._inputs(origins, directions, tmax),
             outputs=[t, face],
             device=DEVICE,
         )
@@ -103,12 +107,7 @@ class WarpMeshPeer:
         wp.launch(
             anyhit_kernel,
             dim=n,
-            inputs=[
-                self.mesh.id,
-                wp.array(np.ascontiguousarray(origins, np.float32), dtype=wp.vec3, device=DEVICE),
-                wp.array(np.ascontiguousarray(directions, np.float32), dtype=wp.vec3, device=DEVICE),
-                wp.array(_tmax(tmax, n), dtype=float, device=DEVICE),
-            ],
+            inputs=self._inputs(origins, directions, tmax),
             outputs=[hit],
             device=DEVICE,
         )
