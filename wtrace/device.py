@@ -11,6 +11,23 @@ from .kernels.wide import WideArrays
 
 
 
+def padded_boxes(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
+    """Every node's box grown by one float32 ulp outward: the boxes every kernel tests.
+
+    A ray lying in a box face's plane, with a zero direction component there,
+    gets ``(hi - o) * 1e30 = 0`` from the slab test: the box would end at t = 0
+    and the ray would miss the triangles whose edges it runs along.  One ulp
+    out puts such a ray strictly inside the slab.  Boxes only grow, so no hit
+    is lost; the ``Bvh`` keeps its exact boxes.
+    """
+    cached = bvh._device_cache.get("padded")
+    if cached is None:
+        lo = np.nextafter(bvh.node_lo, np.float32(-np.inf)).astype(np.float32)
+        hi = np.nextafter(bvh.node_hi, np.float32(np.inf)).astype(np.float32)
+        cached = bvh._device_cache["padded"] = (lo, hi)
+    return cached
+
+
 def bvh_arrays(bvh: Bvh, device: str = "cpu") -> BvhArrays:
     """Return the Warp struct of ``bvh``'s arrays on ``device`` (uploaded once)."""
     cached = bvh._device_cache.get(device)
@@ -18,14 +35,15 @@ def bvh_arrays(bvh: Bvh, device: str = "cpu") -> BvhArrays:
         return cached
     tri = bvh.vertices[bvh.faces[bvh.prim_idx]]  # (P, 3, 3) in leaf order
     n = bvh.node_count_total
+    lo, hi = padded_boxes(bvh)
     interior = np.flatnonzero(~bvh.leaf_mask)
     boxes = np.zeros((n, 4, 3), np.float32)
     for row, child in enumerate((interior + 1, bvh.node_first[interior])):
-        boxes[interior, 2 * row] = bvh.node_lo[child]
-        boxes[interior, 2 * row + 1] = bvh.node_hi[child]
+        boxes[interior, 2 * row] = lo[child]
+        boxes[interior, 2 * row + 1] = hi[child]
     s = BvhArrays()
-    s.root_lo = wp.vec3(*bvh.node_lo[0].tolist())
-    s.root_hi = wp.vec3(*bvh.node_hi[0].tolist())
+    s.root_lo = wp.vec3(*lo[0].tolist())
+    s.root_hi = wp.vec3(*hi[0].tolist())
     s.node_link = wp.array(np.stack([bvh.node_first, bvh.node_count], axis=1), dtype=wp.vec2i, device=device)
     s.child_box = wp.array(boxes, dtype=ChildBoxes, device=device)
     s.tri_a = wp.array(np.ascontiguousarray(tri[:, 0]), dtype=wp.vec3, device=device)
@@ -59,10 +77,8 @@ def node_boxes(bvh: Bvh, device: str = "cpu") -> tuple[wp.array, wp.array]:
     key = (device, "node_boxes")
     cached = bvh._device_cache.get(key)
     if cached is None:
-        cached = (
-            wp.array(np.ascontiguousarray(bvh.node_lo, np.float32), dtype=wp.vec3, device=device),
-            wp.array(np.ascontiguousarray(bvh.node_hi, np.float32), dtype=wp.vec3, device=device),
-        )
+        lo, hi = padded_boxes(bvh)
+        cached = (wp.array(lo, dtype=wp.vec3, device=device), wp.array(hi, dtype=wp.vec3, device=device))
         bvh._device_cache[key] = cached
     return cached
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .bvh import Bvh, _half_area
+from .device import padded_boxes
 
 __all__ = ["WideBvh", "collapse"]
 
@@ -64,7 +65,7 @@ def collapse(bvh: Bvh) -> WideBvh:
         return WideBvh(-2, np.zeros((0, 6, 4), np.float32), np.zeros((0, 4), np.int32), leaf)
     area = _half_area(bvh.node_lo.astype(np.float64), bvh.node_hi.astype(np.float64))
     first = bvh.node_first
-    lo, hi = bvh.node_lo, bvh.node_hi
+    lo, hi = padded_boxes(bvh)  # the boxes the binary walk tests
 
     binary_of = [0]  # binary node of each wide node, in creation order
     children: list[list[int]] = []

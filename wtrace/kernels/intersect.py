@@ -99,42 +99,47 @@ def permute(v: wp.vec3, kx: int, ky: int, kz: int) -> wp.vec3:
 
 
 @wp.func
+def sheared(ray: Ray, p: wp.vec3) -> wp.vec3:
+    """Vertex ``p`` in the ray's watertight frame: (x, y) sheared onto the ray, z scaled by Sz."""
+    q = permute(p - ray.org, ray.kx, ray.ky, ray.kz)
+    return wp.vec3(q[0] - ray.shear[0] * q[2], q[1] - ray.shear[1] * q[2], ray.shear[2] * q[2])
+
+
+@wp.func
+def edge_functions(A: wp.vec3, B: wp.vec3, C: wp.vec3) -> wp.vec3:
+    """(U, V, W) of sheared vertices: a shared edge gives neighbours the same value, negated."""
+    U = C[0] * B[1] - C[1] * B[0]
+    V = A[0] * C[1] - A[1] * C[0]
+    W = B[0] * A[1] - B[1] * A[0]
+    if U == 0.0 or V == 0.0 or W == 0.0:
+        # Fall back to double precision on edges so shared edges are watertight.
+        U = float(wp.float64(C[0]) * wp.float64(B[1]) - wp.float64(C[1]) * wp.float64(B[0]))
+        V = float(wp.float64(A[0]) * wp.float64(C[1]) - wp.float64(A[1]) * wp.float64(C[0]))
+        W = float(wp.float64(B[0]) * wp.float64(A[1]) - wp.float64(B[1]) * wp.float64(A[0]))
+    return wp.vec3(U, V, W)
+
+
+@wp.func
 def triangle_hit(ray: Ray, a: wp.vec3, b: wp.vec3, c: wp.vec3, t_min: float, t_max: float) -> wp.vec3:
     """Watertight test: (t, u, v) of a hit with t_min < t <= t_max, else t = T_FAR.
 
     u, v weight vertices b and c (hit = (1 - u - v) a + u b + v c).  A
     zero-area or edge-on triangle has det = 0 and is never hit.
     """
-    A = permute(a - ray.org, ray.kx, ray.ky, ray.kz)
-    B = permute(b - ray.org, ray.kx, ray.ky, ray.kz)
-    C = permute(c - ray.org, ray.kx, ray.ky, ray.kz)
-    sx = ray.shear[0]
-    sy = ray.shear[1]
-    sz = ray.shear[2]
-    ax = A[0] - sx * A[2]
-    ay = A[1] - sy * A[2]
-    bx = B[0] - sx * B[2]
-    by = B[1] - sy * B[2]
-    cx = C[0] - sx * C[2]
-    cy = C[1] - sy * C[2]
-    U = cx * by - cy * bx
-    V = ax * cy - ay * cx
-    W = bx * ay - by * ax
-    if U == 0.0 or V == 0.0 or W == 0.0:
-        # Fall back to double precision on edges so shared edges are watertight.
-        U = float(wp.float64(cx) * wp.float64(by) - wp.float64(cy) * wp.float64(bx))
-        V = float(wp.float64(ax) * wp.float64(cy) - wp.float64(ay) * wp.float64(cx))
-        W = float(wp.float64(bx) * wp.float64(ay) - wp.float64(by) * wp.float64(ax))
+    A = sheared(ray, a)
+    B = sheared(ray, b)
+    C = sheared(ray, c)
+    e = edge_functions(A, B, C)
+    U = e[0]
+    V = e[1]
+    W = e[2]
     miss = wp.vec3(T_FAR, 0.0, 0.0)
     if (U < 0.0 or V < 0.0 or W < 0.0) and (U > 0.0 or V > 0.0 or W > 0.0):
         return miss
     det = U + V + W
     if det == 0.0:
         return miss
-    az = sz * A[2]
-    bz = sz * B[2]
-    cz = sz * C[2]
-    T = U * az + V * bz + W * cz
+    T = U * A[2] + V * B[2] + W * C[2]
     inv_det = 1.0 / det
     t = T * inv_det
     if not (t > t_min and t <= t_max):
