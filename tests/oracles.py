@@ -410,3 +410,36 @@ def point_triangle_distance(vertices, faces, points, ids) -> np.ndarray:
 
 def _norms(d) -> np.ndarray:
     return np.maximum(np.linalg.norm(np.asarray(d, np.float64).reshape(-1, 3), axis=1), 1e-300)
+
+
+def brute_force_all(vertices, faces, origins, dirs, margin: float = 1e-4, chunk=None):
+    """Every hit of every ray in float64 (t >= 0, nearest first) and which rays are clear-cut.
+
+    Returns ``(hits, clear)``: ``hits[r]`` is the list of triangle ids ray ``r``
+    crosses, sorted by (t, id); ``clear[r]`` is True when no triangle's
+    decision is within ``margin`` (barycentric) of its edges and no two hits
+    lie within ``margin`` (relative) in t, so a float32 tracer must agree exactly.
+    """
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    o = np.asarray(origins, np.float64)
+    d = np.asarray(dirs, np.float64)
+    keep = np.flatnonzero(triangle_areas(v, f) > 0)
+    a, b, c = v[f[keep, 0]], v[f[keep, 1]], v[f[keep, 2]]
+    e1, e2 = b - a, c - a
+    if chunk is None:
+        chunk = max(1, 2_000_000 // max(len(keep), 1))
+    hits, clear = [], np.zeros(len(o), bool)
+    for s in range(0, len(o), chunk):
+        t, uu, vv = _mt(o[s:s + chunk], d[s:s + chunk], a, e1, e2)
+        w = np.minimum(np.minimum(uu, vv), 1 - uu - vv)
+        ok = (w >= 0) & (t >= 0)
+        near = np.isfinite(t) & (np.abs(w) < margin) & (t > -margin * np.abs(t).max(initial=1))
+        for r in range(len(t)):
+            j = np.flatnonzero(ok[r])
+            order = np.lexsort((keep[j], t[r, j]))
+            tr = t[r, j][order]
+            hits.append(keep[j][order].tolist())
+            gaps = np.diff(tr) > margin * np.maximum(np.abs(tr[1:]), 1e-30) if len(tr) > 1 else np.ones(0, bool)
+            clear[s + r] = not near[r].any() and bool(np.all(gaps))
+    return hits, clear
