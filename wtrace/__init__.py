@@ -2,7 +2,8 @@
 
 The top-level verbs: :func:`load_scene`, :func:`build_bvh`, :func:`trace`,
 :func:`pixel_order`, :func:`coherence_map`, :func:`render`, and the
-tile-packet tracers :func:`trace_camera` and :func:`trace_shadows`.
+tile-packet tracers :func:`trace_camera` and :func:`trace_shadows`; :func:`trace_all`
+(multi-hit) and :class:`RayMeshIntersector`, a trimesh ray engine.
 """
 
 import warp as _wp
@@ -25,6 +26,8 @@ from .scene import Light, Material, Scene, SceneError, list_scenes, load_scene  
 from .tracing import Hits, trace  # noqa: E402
 from .packets import Shadows, trace_camera, trace_shadows  # noqa: E402
 from .shadow_coherence import ShadowCoherenceResult, shadow_coherence_map  # noqa: E402
+from .multihit import AllHits, trace_all  # noqa: E402
+from .ray_mesh import RayMeshIntersector  # noqa: E402
 
 try:
     from importlib.metadata import PackageNotFoundError as _NotFound, version as _version
@@ -36,6 +39,7 @@ except _NotFound:  # a source tree on sys.path, never installed
 __all__ = [
     "ORDERS",
     "OPTIMIZATIONS",
+    "AllHits",
     "BuildConfig",
     "Bvh",
     "Camera",
@@ -44,6 +48,7 @@ __all__ = [
     "Light",
     "Material",
     "Optimizations",
+    "RayMeshIntersector",
     "RenderResult",
     "Scene",
     "SceneError",
@@ -57,6 +62,7 @@ __all__ = [
     "render",
     "shadow_coherence_map",
     "trace",
+    "trace_all",
     "trace_camera",
     "trace_shadows",
     "__version__",

@@ -1,0 +1,266 @@
+"""``RayMeshIntersector``: wtrace as a trimesh ray engine (``mesh.ray = wtrace.RayMeshIntersector(mesh)``).
+
+Same names, arguments, defaults and return conventions as trimesh's
+``trimesh.ray.ray_pyembree.RayMeshIntersector``.  What differs, on purpose:
+
+* Multiple hits come from one multi-hit traversal per ray (``wtrace.trace_all``),
+  not from casting again just past each hit, so no ray loops on one face or
+  steps over a thin wall at large coordinates.
+* A ray through a shared edge or vertex reports **one hit per surface
+  crossing** (the first of the triangles meeting there in (t, id) order); a ray
+  that only touches a ridge reports both faces (it enters and leaves).
+* Hits at ``t >= 0`` count: a ray starting on the surface reports that surface.
+* The mesh is traced in a local frame (centred on its bounding box, scaled by a
+  power of two to unit size), so coordinates far from the origin keep float32's
+  full precision.  ``scale_to_box`` is accepted for compatibility; the frame is
+  always used, because it only ever helps.
+* Results are grouped by ray, nearest first (trimesh's embree engine groups
+  them by hit depth); ids are int64, locations float64.
+
+The tree is built on first use and rebuilt when the mesh's geometry changes
+(trimesh's own cache key, ``mesh.__hash__()``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .bvh import build_bvh
+from .multihit import AllHits, trace_all
+from .parallel import resolve_threads
+from .tracing import trace
+
+#: Smallest positive float32: the kernels count hits with t > tmin, and t = 0 must count.
+_T_ZERO = -np.float32(1.4e-45)
+
+#: Fixed probe directions of ``contains_points`` (trimesh's first one, then two others), for repeatable answers.
+_PROBES = np.array([
+    [0.4395064455, 0.617598629942, 0.652231566745],
+    [-0.7745966692, 0.3872983346, 0.5],
+    [0.2672612419, -0.5345224838, 0.8017837257],
+])
+
+
+class RayMeshIntersector:
+    """Ray queries on a trimesh ``Trimesh`` with wtrace's BVH and watertight kernels.
+
+    Parameters
+    ----------
+    geometry : trimesh.Trimesh
+        The mesh; its current vertices and faces are used at each query.
+    scale_to_box : bool
+        Accepted for trimesh compatibility; the local frame is always used.
+    threads : int or None
+        CPU threads per query (default 1, as every wtrace function; None: all cores).
+        Results do not depend on it.
+    """
+
+    def __init__(self, geometry, scale_to_box: bool = True, threads: int | None = 1):
+        if not hasattr(geometry, "vertices") or not hasattr(geometry, "faces"):
+            raise TypeError(f"geometry must be a trimesh.Trimesh, got {type(geometry).__name__}")
+        self.mesh = geometry
+        self._scale_to_box = bool(scale_to_box)
+        self.threads = resolve_threads(threads)
+        self._key = None
+        self._frame = None
+
+    def __repr__(self) -> str:
+        return f"wtrace.RayMeshIntersector(faces={len(self.mesh.faces)}, threads={self.threads})"
+
+    # ------------------------------------------------------------ geometry
+    def _local(self) -> _Frame:
+        """The mesh's local frame and tree, rebuilt when the geometry changed."""
+        key = self.mesh.__hash__()
+        if self._frame is None or key != self._key:
+            self._frame = _Frame(self.mesh)
+            self._key = key
+        return self._frame
+
+    def _rays(self, ray_origins, ray_directions, dtype=np.float64):
+        o = np.array(ray_origins, dtype=dtype)
+        d = np.array(ray_directions, dtype=dtype)
+        if o.size == 0 and d.size == 0:
+            return np.zeros((0, 3)), np.zeros((0, 3))
+        if o.shape != d.shape:
+            raise ValueError("Ray origin and direction don't match!")
+        if o.ndim != 2 or o.shape[1] != 3:
+            raise ValueError(f"rays must have shape (n, 3), got {o.shape}")
+        d = d.astype(np.float64)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            norm = np.linalg.norm(d, axis=1)
+            d = np.where(norm[:, None] > 0, d / norm[:, None], 0.0)  # zero directions stay zero: they miss
+        return o.astype(np.float64), d
+
+    # ------------------------------------------------------------ queries
+    def intersects_id(
+        self,
+        ray_origins,
+        ray_directions,
+        multiple_hits: bool = True,
+        max_hits: int = 100,
+        return_locations: bool = False,
+    ):
+        """Triangles hit by each ray: ``(index_tri, index_ray[, locations])``.
+
+        Parameters
+        ----------
+        ray_origins, ray_directions : (n, 3) float
+        multiple_hits : bool
+            Every surface crossing along the ray (up to ``max_hits``, nearest
+            first) or only the first hit.
+        max_hits : int
+            Most hits reported per ray.
+        return_locations : bool
+            Also return the (m, 3) float64 hit points.
+
+        Returns
+        -------
+        index_tri : (m,) int64, indexes of ``mesh.faces``.
+        index_ray : (m,) int64, indexes of the rays, grouped by ray, nearest first.
+        locations : (m, 3) float64, only if ``return_locations``.
+        """
+        o, d = self._rays(ray_origins, ray_directions)
+        frame = self._local()
+        if multiple_hits:
+            hits = frame.all_hits(o, d, max_hits, self.threads)
+            tri, ray, t = hits.triangle, hits.ray, hits.t
+        else:
+            first, t_first = frame.first(o, d)
+            ray = np.flatnonzero(first >= 0)
+            tri, t = first[ray], t_first[ray]
+        if return_locations:
+            return tri, ray, frame.locations(o[ray], d[ray], tri, t)
+        return tri, ray
+
+    def intersects_location(self, ray_origins, ray_directions, multiple_hits: bool = True):
+        """Where rays hit the surface: ``(locations, index_ray, index_tri)``; see :meth:`intersects_id`."""
+        tri, ray, loc = self.intersects_id(ray_origins, ray_directions, multiple_hits=multiple_hits,
+                                           return_locations=True)
+        return loc, ray, tri
+
+    def intersects_first(self, ray_origins, ray_directions) -> np.ndarray:
+        """(n,) int64 index of the first triangle each ray hits, -1 where it hits nothing."""
+        o, d = self._rays(ray_origins, ray_directions)
+        return self._local().first(o, d)[0]
+
+    def intersects_any(self, ray_origins, ray_directions) -> np.ndarray:
+        """(n,) bool: does each ray hit the surface (an any-hit query, which stops at the first triangle found)."""
+        o, d = self._rays(ray_origins, ray_directions)
+        return self._local().any(o, d)
+
+    def contains_points(self, points) -> np.ndarray:
+        """(n,) bool: is each point inside the mesh, by the parity of surface crossings along a ray.
+
+        Each point inside the bounding box casts a ray both ways along a fixed
+        direction; the crossings are counted with the one-per-crossing rule, so
+        rays through edges and vertices count right.  If the two parities agree
+        that is the answer; if one way escapes with no hit the point is outside;
+        otherwise two more fixed directions vote.  On a mesh that is not
+        watertight the answer is this same vote (as trimesh's engines give it):
+        meaningful where the probes do not pass through a hole.  Points on the
+        surface are undefined, as in trimesh.
+        """
+        p = np.asanyarray(points, dtype=np.float64)
+        if p.size == 0:
+            return np.zeros(0, bool)
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise ValueError("points must be (n,3)")
+        contains = np.zeros(len(p), bool)
+        bounds = np.asarray(self.mesh.bounds, np.float64) if len(self.mesh.faces) else None
+        if bounds is None:
+            return contains
+        inside = np.all((p >= bounds[0]) & (p <= bounds[1]), axis=1)
+        todo = np.flatnonzero(inside)
+        votes = np.zeros(len(p), np.int64)
+        frame = self._local()
+        for k, probe in enumerate(_PROBES):
+            if not len(todo):
+                break
+            q = p[todo]
+            d = np.tile(probe / np.linalg.norm(probe), (len(q), 1))
+            counts = frame.crossings(np.vstack([q, q]), np.vstack([d, -d]), self.threads).reshape(2, -1)
+            odd = counts % 2 == 1
+            votes[todo] += odd.sum(axis=0)
+            agree = odd[0] == odd[1]
+            escape = (counts == 0).any(axis=0) & ~agree
+            contains[todo[agree]] = odd[0][agree]
+            contains[todo[escape]] = False
+            if k == len(_PROBES) - 1:
+                rest = ~agree & ~escape  # six rays cast; the majority decides
+                contains[todo[rest]] = votes[todo[rest]] > len(_PROBES)
+            todo = todo[~agree & ~escape]
+        return contains
+
+    # ------------------------------------------------------------ copies
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_frame"] = None  # the tree holds Warp arrays; it is rebuilt on first use
+        state["_key"] = None
+        return state
+
+    def __copy__(self):
+        return RayMeshIntersector(self.mesh, scale_to_box=self._scale_to_box, threads=self.threads)
+
+    def __deepcopy__(self, memo):
+        return self.__copy__()
+
+
+class _Frame:
+    """A mesh in its local frame: ``x_local = (x - center) * scale`` with ``scale`` a power of two."""
+
+    def __init__(self, mesh):
+        v = np.asarray(mesh.vertices, np.float64).reshape(-1, 3)
+        f = np.asarray(mesh.faces, np.int64).reshape(-1, 3)
+        self.vertices = v
+        self.faces = f
+        self.bvh = None
+        if len(f) == 0:  # an empty mesh: every ray misses
+            self.center, self.scale = np.zeros(3), 1.0
+            return
+        if not np.all(np.isfinite(v)):
+            raise ValueError("mesh vertices contain NaN or infinite values")
+        lo, hi = v.min(axis=0), v.max(axis=0)
+        self.center = 0.5 * (lo + hi)
+        extent = float((hi - lo).max())
+        self.scale = float(np.ldexp(1.0, -int(np.frexp(extent)[1]))) if extent > 0 else 1.0
+        self.bvh = build_bvh((v - self.center) * self.scale, f)
+
+    def _local(self, o: np.ndarray) -> np.ndarray:
+        return (o - self.center) * self.scale
+
+    def first(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(id, t) of the closest hit per ray; id -1 and t inf on a miss."""
+        if self.bvh is None or not len(o):
+            return np.full(len(o), -1, np.int64), np.full(len(o), np.inf)
+        h = trace(self.bvh, self._local(o), d, tmin=_T_ZERO, optimizations="pet,wide")
+        return h.triangle.astype(np.int64), h.t.astype(np.float64) / self.scale
+
+    def any(self, o: np.ndarray, d: np.ndarray) -> np.ndarray:
+        if self.bvh is None or not len(o):
+            return np.zeros(len(o), bool)
+        return trace(self.bvh, self._local(o), d, any_hit=True, tmin=_T_ZERO, optimizations="pet,wide").hit
+
+    def all_hits(self, o: np.ndarray, d: np.ndarray, max_hits, threads: int) -> AllHits:
+        if self.bvh is None or not len(o):
+            z = np.zeros(0, np.int64)
+            return AllHits(z, z.copy(), np.zeros(0, np.float32), np.zeros(len(o), np.int64), np.zeros(len(o), bool))
+        hits = trace_all(self.bvh, self._local(o), d, max_hits, tmin=_T_ZERO, threads=threads)
+        hits.t = hits.t.astype(np.float64) / self.scale
+        return hits
+
+    def crossings(self, o: np.ndarray, d: np.ndarray, threads: int) -> np.ndarray:
+        """Surface crossings along each ray (every one of them)."""
+        return self.all_hits(o, d, None, threads).counts
+
+    def locations(self, o: np.ndarray, d: np.ndarray, tri: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Hit points in float64: on the triangle's plane (as trimesh computes them), else at ``o + t d``."""
+        if not len(tri):
+            return np.zeros((0, 3))
+        a, b, c = (self.vertices[self.faces[tri, k]] for k in range(3))
+        n = np.cross(b - a, c - a)
+        denom = np.einsum("ij,ij->i", n, d)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t_plane = np.einsum("ij,ij->i", n, a - o) / denom
+        ok = np.isfinite(t_plane) & (np.abs(denom) > 1e-12 * np.linalg.norm(n, axis=1))
+        t64 = np.where(ok, t_plane, t)
+        return o + d * t64[:, None]
