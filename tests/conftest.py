@@ -16,6 +16,10 @@ import pyvista  # noqa: E402
 
 pyvista.OFF_SCREEN = True
 
+# trimesh_upstream/ holds the conftest and generic shim that test_trimesh_upstream.py copies next to
+# trimesh's ray tests; its conftest swaps trimesh's ray engines, so our own session never loads it.
+collect_ignore = ["trimesh_upstream"]
+
 try:
     from hypothesis import HealthCheck, settings
 except ModuleNotFoundError:  # the test extra is missing: only the property tests need it (and fail to import)
