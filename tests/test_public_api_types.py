@@ -82,6 +82,8 @@ CALLS = {
                                   optimizations="pet", device="cpu")),
     "trace_camera": (trace_camera, lambda: dict(bvh=BVH, camera=CAM, width=4, height=4, tile=4, threads=1,
                                                 device="cpu")),
+    "trace_all": (wtrace.trace_all, lambda: dict(bvh=BVH, origins=ORG, directions=DIR, max_hits=100, tmin=None,
+                                                 tmax=None, threads=1, device="cpu")),
     "trace_shadows": (trace_shadows, lambda: dict(bvh=BVH, points=PTS, light=(0.5, 2.0, 2.0), width=4, height=4,
                                                   tile=4, occ=True, threads=1, device="cpu")),
     "trace_shadow_strands": (trace_shadow_strands, lambda: dict(bvh=BVH, origins=ORG, directions=DIR, tmax=TMAX,
@@ -119,6 +121,9 @@ NOT_IN_TABLE = {
     "Bvh": "the flat tree container build_bvh returns (hand-made trees: test_bvh_container_checks_its_fields)",
     "Hits": "a result container that trace() fills",
     "Shadows": "a result container that trace_shadows() fills",
+    "AllHits": "a result container that trace_all() fills",
+    "RayMeshIntersector": "trimesh's engine contract: trimesh builds it before the mesh has geometry, so the mesh "
+                          "is checked at the first query (tests/test_ray_mesh.py)",
     "RenderResult": "a result container that render() fills",
     "CoherenceResult": "a result container that coherence_map() fills",
     "ShadowCoherenceResult": "a result container that shadow_coherence_map() fills",
@@ -159,6 +164,9 @@ def spec(call: str, kinds: dict) -> None:
 spec("trace", {"bvh": (OBJECT + ["x"],), "origins": (ARRAY,), "directions": (ARRAY,),
                "tmax": (no_none(FLOAT) + [np.array(["1"] * N)],), "any_hit": (BOOL,),
                "tmin": (no_none(FLOAT) + [np.ones(N, bool)],), "optimizations": (NAME,), "device": (DEVICE,)})
+spec("trace_all", {"bvh": (OBJECT + ["x"],), "origins": (ARRAY,), "directions": (ARRAY,),
+                   "max_hits": (no_none(INT),), "tmin": (no_none(FLOAT),), "tmax": (no_none(FLOAT),),
+                   "threads": (no_none(INT),), "device": (DEVICE,)})
 spec("trace_camera", {"bvh": (OBJECT,), "camera": (OBJECT + ["x"],), "width": (INT,), "height": (INT,),
                       "tile": (INT,), "threads": (no_none(INT),), "device": (DEVICE,)})
 spec("trace_shadows", {"bvh": (OBJECT,), "points": (ARRAY,), "light": (VEC3,), "width": (INT,), "height": (INT,),
@@ -200,6 +208,7 @@ spec("Frame.of", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order"
 
 #: Parameters taking ints / floats: numpy scalars of the right kind must be accepted.
 INT_ARGS = {("trace_camera", a) for a in ("width", "height", "tile", "threads")} | {
+    ("trace_all", "max_hits"), ("trace_all", "threads")} | {
     ("trace_shadows", a) for a in ("width", "height", "tile", "threads")} | {
     ("trace_shadow_strands", "strand"), ("trace_shadow_strands", "threads"),
     ("build_bvh", "leaf_size"), ("build_bvh", "bins"), ("build_bvh", "threads"),
@@ -211,7 +220,7 @@ INT_ARGS = {("trace_camera", a) for a in ("width", "height", "tile", "threads")}
     ("render", "threads"), ("render", "tile"), ("render", "packet_tile"),
     ("pixel_order", "width"), ("pixel_order", "height"), ("pixel_order", "tile"),
     ("Frame.of", "width"), ("Frame.of", "height"), ("Frame.of", "tile")}
-FLOAT_ARGS = {("trace", "tmax"), ("trace", "tmin"), ("BuildConfig", "traversal_cost"),
+FLOAT_ARGS = {("trace", "tmax"), ("trace", "tmin"), ("trace_all", "tmax"), ("trace_all", "tmin"), ("BuildConfig", "traversal_cost"),
               ("BuildConfig", "intersection_cost"), ("Camera", "fov"),
               ("render", "ambient")} | {("Material", k) for k in ("specular", "shininess", "reflectivity", "ior")}
 

@@ -353,4 +353,4 @@ def test_empty_and_degenerate_meshes_miss():
         assert m.ray.intersects_id([[0.5, 0.5, -1]], [Z])[0].shape == (0,)
         assert m.ray.contains_points([[0.5, 0.5, 0.5]]).tolist() == [False]
     with pytest.raises(TypeError, match="Trimesh"):
-        RayMeshIntersector(np.zeros((3, 3)))
+        RayMeshIntersector(np.zeros((3, 3))).intersects_any([[0, 0, 0]], [Z])

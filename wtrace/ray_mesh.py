@@ -56,8 +56,8 @@ class RayMeshIntersector:
     """
 
     def __init__(self, geometry, scale_to_box: bool = True, threads: int | None = 1):
-        if not hasattr(geometry, "vertices") or not hasattr(geometry, "faces"):
-            raise TypeError(f"geometry must be a trimesh.Trimesh, got {type(geometry).__name__}")
+        # trimesh builds its engine inside Trimesh.__init__, before the mesh has
+        # geometry: the mesh is checked at the first query, not here.
         self.mesh = geometry
         self._scale_to_box = bool(scale_to_box)
         self.threads = resolve_threads(threads)
@@ -65,11 +65,14 @@ class RayMeshIntersector:
         self._frame = None
 
     def __repr__(self) -> str:
-        return f"wtrace.RayMeshIntersector(faces={len(self.mesh.faces)}, threads={self.threads})"
+        faces = getattr(self.mesh, "faces", None)
+        return f"wtrace.RayMeshIntersector(faces={len(faces) if faces is not None else 0}, threads={self.threads})"
 
     # ------------------------------------------------------------ geometry
     def _local(self) -> _Frame:
         """The mesh's local frame and tree, rebuilt when the geometry changed."""
+        if not hasattr(self.mesh, "vertices") or not hasattr(self.mesh, "faces"):
+            raise TypeError(f"geometry must be a trimesh.Trimesh, got {type(self.mesh).__name__}")
         key = self.mesh.__hash__()
         if self._frame is None or key != self._key:
             self._frame = _Frame(self.mesh)
