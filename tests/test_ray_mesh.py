@@ -354,3 +354,19 @@ def test_empty_and_degenerate_meshes_miss():
         assert m.ray.contains_points([[0.5, 0.5, 0.5]]).tolist() == [False]
     with pytest.raises(TypeError, match="Trimesh"):
         RayMeshIntersector(np.zeros((3, 3))).intersects_any([[0, 0, 0]], [Z])
+
+
+def test_threads_do_not_change_answers(bundled_scene):
+    s = bundled_scene("conference")
+    mesh = trimesh.Trimesh(np.asarray(s.vertices, np.float64), s.faces, process=False)
+    o, d = general_rays(s.vertices, 5000, np.random.default_rng(8))
+    one, two = RayMeshIntersector(mesh), RayMeshIntersector(mesh, threads=2)
+    for q in ("intersects_first", "intersects_any"):
+        np.testing.assert_array_equal(getattr(one, q)(o, d), getattr(two, q)(o, d))
+    for multiple in (True, False):
+        for a, b in zip(one.intersects_id(o, d, multiple, return_locations=True),
+                        two.intersects_id(o, d, multiple, return_locations=True)):
+            np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(one.contains_points(o), two.contains_points(o))
+    with pytest.raises(ValueError, match="threads"):
+        RayMeshIntersector(mesh, threads=0)

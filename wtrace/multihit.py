@@ -17,7 +17,7 @@ import numpy as np
 import warp as wp
 
 from .bvh import Bvh
-from .device import bvh_arrays
+from .device import bvh_arrays, wide_arrays
 from .kernels.multihit import multi_hit_kernel
 from .limits import T_FAR
 from .parallel import resolve_threads
@@ -106,6 +106,7 @@ def trace_all(
     if n:
         inputs = [
             bvh_arrays(bvh, device),
+            wide_arrays(bvh, device),
             _faces(bvh, device),
             wp.array(o, dtype=wp.vec3, device=device),
             wp.array(d, dtype=wp.vec3, device=device),

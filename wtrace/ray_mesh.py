@@ -23,6 +23,8 @@ The tree is built on first use and rebuilt when the mesh's geometry changes
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from .bvh import build_bvh
@@ -128,7 +130,8 @@ class RayMeshIntersector:
             hits = frame.all_hits(o, d, max_hits, self.threads)
             tri, ray, t = hits.triangle, hits.ray, hits.t
         else:
-            first, t_first = frame.first(o, d)
+            first = _in_slices(lambda a, b: np.stack(frame.first(a, b)), o, d, self.threads)
+            first, t_first = first[0].astype(np.int64), first[1]
             ray = np.flatnonzero(first >= 0)
             tri, t = first[ray], t_first[ray]
         if return_locations:
@@ -144,12 +147,13 @@ class RayMeshIntersector:
     def intersects_first(self, ray_origins, ray_directions) -> np.ndarray:
         """(n,) int64 index of the first triangle each ray hits, -1 where it hits nothing."""
         o, d = self._rays(ray_origins, ray_directions)
-        return self._local().first(o, d)[0]
+        frame = self._local()
+        return _in_slices(lambda a, b: frame.first(a, b)[0], o, d, self.threads)
 
     def intersects_any(self, ray_origins, ray_directions) -> np.ndarray:
         """(n,) bool: does each ray hit the surface (an any-hit query, which stops at the first triangle found)."""
         o, d = self._rays(ray_origins, ray_directions)
-        return self._local().any(o, d)
+        return _in_slices(self._local().any, o, d, self.threads)
 
     def contains_points(self, points) -> np.ndarray:
         """(n,) bool: is each point inside the mesh, by the parity of surface crossings along a ray.
@@ -206,6 +210,17 @@ class RayMeshIntersector:
 
     def __deepcopy__(self, memo):
         return self.__copy__()
+
+
+def _in_slices(fn, o: np.ndarray, d: np.ndarray, threads: int) -> np.ndarray:
+    """``fn(o, d)`` on ``threads`` contiguous slices at once (Warp releases the GIL while it traces)."""
+    if threads == 1 or len(o) < 1024 * threads:
+        return fn(o, d)
+    fn(o[:1], d[:1])  # compile before the threads start
+    cuts = np.linspace(0, len(o), threads + 1).astype(int)
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        parts = list(pool.map(lambda j: fn(o[cuts[j]:cuts[j + 1]], d[cuts[j]:cuts[j + 1]]), range(threads)))
+    return np.concatenate(parts, axis=-1)
 
 
 class _Frame:

@@ -1,6 +1,6 @@
 """Multi-hit traversal (Gribble, Naveros, Kerzner, JCGT 3(1), 2014): every triangle a ray crosses, nearest first.
 
-One walk of the tree per ray fills a buffer of the ``capacity`` nearest hits
+One walk of the 4-wide tree per ray fills a buffer of the ``capacity`` nearest hits
 kept sorted by (t, triangle id).  Once the buffer is full its last entry bounds
 the walk exactly as a closest hit bounds PET: a box that starts beyond it
 cannot hold one of the nearest ``capacity`` hits.  A ray that fills its buffer
@@ -24,6 +24,7 @@ import warp as wp
 from .intersect import edge_functions, make_ray, sheared, slab_entry, triangle_hit
 from .traverse import rounding_slack, widen
 from .types import T_FAR, BvhArrays, DistStack, NodeStack, Ray
+from .wide import NO_CHILD, WideArrays, children_by_entry
 
 wp.config.enable_backward = False
 
@@ -75,10 +76,66 @@ def precedes(t0: float, p0: int, t1: float, p1: int) -> bool:
     return t0 < t1 or (t0 == t1 and p0 < p1)
 
 
+@wp.func
+def buffer_leaf(
+    bvh: BvhArrays, faces: wp.array(dtype=wp.vec3i), ray: Ray, first: int, count: int, lo: float, hi: float,
+    rel_tol: float, t_eps: float, k: int, t_buf: wp.array2d(dtype=float), id_buf: wp.array2d(dtype=wp.int32),
+    flag_buf: wp.array2d(dtype=wp.int32), n: int,
+) -> int:
+    """Test a leaf's slots and merge their hits into buffer row ``k`` (``n`` entries); return the new count."""
+    cap = t_buf.shape[1]
+    for slot in range(first, first + count):
+        # Full buffer: only hits up to its last entry (inclusive, for ties) can enter.
+        limit = hi
+        if n == cap:
+            limit = t_buf[k, n - 1]
+        r = triangle_hit(ray, bvh.tri_a[slot], bvh.tri_b[slot], bvh.tri_c[slot], lo, limit)
+        if r[0] < T_FAR:
+            t = r[0]
+            prim = bvh.prim_id[slot]
+            fl = hit_flags(ray, bvh.tri_a[slot], bvh.tri_b[slot], bvh.tri_c[slot])
+            tol = rel_tol * wp.abs(t) + t_eps
+            # A second report of a crossing already buffered: keep the first in (t, id) order.
+            twin = int(-1)
+            j = int(0)
+            while j < n and twin < 0:
+                if same_crossing(faces, t, prim, fl, t_buf[k, j], id_buf[k, j], flag_buf[k, j], tol):
+                    twin = j
+                j += 1
+            keep = int(1)
+            if twin >= 0:
+                if precedes(t, prim, t_buf[k, twin], id_buf[k, twin]):
+                    for m in range(twin, n - 1):
+                        t_buf[k, m] = t_buf[k, m + 1]
+                        id_buf[k, m] = id_buf[k, m + 1]
+                        flag_buf[k, m] = flag_buf[k, m + 1]
+                    n -= 1
+                else:
+                    keep = 0
+            if keep == 1 and n == cap:
+                if precedes(t, prim, t_buf[k, n - 1], id_buf[k, n - 1]):
+                    n -= 1  # the farthest entry makes room
+                else:
+                    keep = 0
+            if keep == 1:
+                m = n
+                while m > 0 and precedes(t, prim, t_buf[k, m - 1], id_buf[k, m - 1]):
+                    t_buf[k, m] = t_buf[k, m - 1]
+                    id_buf[k, m] = id_buf[k, m - 1]
+                    flag_buf[k, m] = flag_buf[k, m - 1]
+                    m -= 1
+                t_buf[k, m] = t
+                id_buf[k, m] = prim
+                flag_buf[k, m] = fl
+                n += 1
+    return n
+
+
 @wp.kernel(enable_backward=False)
 def multi_hit_kernel(
     # In:
     bvh: BvhArrays,
+    wide: WideArrays,
     faces: wp.array(dtype=wp.vec3i),
     origins: wp.array(dtype=wp.vec3),
     directions: wp.array(dtype=wp.vec3),
@@ -92,7 +149,7 @@ def multi_hit_kernel(
     flag_buf: wp.array2d(dtype=wp.int32),
     count_out: wp.array(dtype=wp.int32),
 ):
-    """Buffer row ``k`` receives the nearest hits of ray ``rows[k]``."""
+    """Buffer row ``k`` receives the nearest hits of ray ``rows[k]``, walking the 4-wide tree."""
     k = wp.tid()
     i = rows[k]
     cap = t_buf.shape[1]
@@ -106,85 +163,28 @@ def multi_hit_kernel(
         node_stack = NodeStack()
         dist_stack = DistStack()
         sp = int(0)
-        node = int(-1)
+        node = int(NO_CHILD)
         if slab_entry(ray, bvh.root_lo, bvh.root_hi, lo, bound) < T_FAR:
-            node = 0
-        while node >= 0:
-            link = bvh.node_link[node]
-            first = link[0]
-            count = link[1]
-            if count > 0:
-                for slot in range(first, first + count):
-                    # Full buffer: only hits up to its last entry (inclusive, for ties) can enter.
-                    limit = hi
-                    if n == cap:
-                        limit = t_buf[k, n - 1]
-                    r = triangle_hit(ray, bvh.tri_a[slot], bvh.tri_b[slot], bvh.tri_c[slot], lo, limit)
-                    if r[0] < T_FAR:
-                        t = r[0]
-                        prim = bvh.prim_id[slot]
-                        fl = hit_flags(ray, bvh.tri_a[slot], bvh.tri_b[slot], bvh.tri_c[slot])
-                        tol = rel_tol * wp.abs(t) + t_eps
-                        # A second report of a crossing already buffered: keep the first in (t, id) order.
-                        twin = int(-1)
-                        j = int(0)
-                        while j < n and twin < 0:
-                            if same_crossing(faces, t, prim, fl, t_buf[k, j], id_buf[k, j], flag_buf[k, j], tol):
-                                twin = j
-                            j += 1
-                        keep = int(1)
-                        if twin >= 0:
-                            if precedes(t, prim, t_buf[k, twin], id_buf[k, twin]):
-                                for m in range(twin, n - 1):
-                                    t_buf[k, m] = t_buf[k, m + 1]
-                                    id_buf[k, m] = id_buf[k, m + 1]
-                                    flag_buf[k, m] = flag_buf[k, m + 1]
-                                n -= 1
-                            else:
-                                keep = 0
-                        if keep == 1 and n == cap:
-                            if precedes(t, prim, t_buf[k, n - 1], id_buf[k, n - 1]):
-                                n -= 1  # the farthest entry makes room
-                            else:
-                                keep = 0
-                        if keep == 1:
-                            m = n
-                            while m > 0 and precedes(t, prim, t_buf[k, m - 1], id_buf[k, m - 1]):
-                                t_buf[k, m] = t_buf[k, m - 1]
-                                id_buf[k, m] = id_buf[k, m - 1]
-                                flag_buf[k, m] = flag_buf[k, m - 1]
-                                m -= 1
-                            t_buf[k, m] = t
-                            id_buf[k, m] = prim
-                            flag_buf[k, m] = fl
-                            n += 1
-                            if n == cap:
-                                bound = widen(t_buf[k, n - 1], t_eps)
-                node = -1
+            node = wide.root
+        while node != NO_CHILD:
+            if node < NO_CHILD:
+                link = wide.leaf[-node - 2]
+                n = buffer_leaf(bvh, faces, ray, link[0], link[1], lo, hi, rel_tol, t_eps, k,
+                                t_buf, id_buf, flag_buf, n)
+                if n == cap:
+                    bound = widen(t_buf[k, n - 1], t_eps)
+                node = NO_CHILD
             else:
-                # Interior: nearer child first, the farther pushed with its entry distance.
-                left = node + 1
-                right = first
-                boxes = bvh.child_box[node]
-                t_left = slab_entry(ray, boxes[0], boxes[1], lo, bound)
-                t_right = slab_entry(ray, boxes[2], boxes[3], lo, bound)
-                if t_left < T_FAR and t_right < T_FAR:
-                    if t_right < t_left:
-                        node_stack[sp] = left
-                        dist_stack[sp] = t_left
-                        node = right
-                    else:
-                        node_stack[sp] = right
-                        dist_stack[sp] = t_right
-                        node = left
-                    sp += 1
-                elif t_left < T_FAR:
-                    node = left
-                elif t_right < T_FAR:
-                    node = right
-                else:
-                    node = -1
-            while node < 0 and sp > 0:
+                o = children_by_entry(ray, wide.boxes[node], wide.child[node], lo, bound)
+                node = NO_CHILD
+                if o.t[0] < T_FAR:
+                    node = o.ref[0]
+                    for j in range(3, 0, -1):
+                        if o.t[j] < T_FAR:
+                            node_stack[sp] = o.ref[j]
+                            dist_stack[sp] = o.t[j]
+                            sp += 1
+            while node == NO_CHILD and sp > 0:
                 sp -= 1
                 if dist_stack[sp] <= bound:
                     node = node_stack[sp]

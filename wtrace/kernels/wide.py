@@ -39,6 +39,66 @@ def child_entry(ray: Ray, b: WideBoxes, j: int, ref: int, t_min: float, bound: f
     return slab_entry(ray, wp.vec3(b[0, j], b[1, j], b[2, j]), wp.vec3(b[3, j], b[4, j], b[5, j]), t_min, bound)
 
 
+@wp.struct
+class ChildOrder:
+    """A wide node's children hit by the ray, nearest first (entry T_FAR where missed)."""
+
+    t: wp.vec4
+    ref: wp.vec4i
+
+
+@wp.func
+def children_by_entry(ray: Ray, b: WideBoxes, c: wp.vec4i, t_min: float, bound: float) -> ChildOrder:
+    """Four slab tests, then a five-swap sorting network on the entry distances."""
+    r0 = c[0]
+    r1 = c[1]
+    r2 = c[2]
+    r3 = c[3]
+    t0 = child_entry(ray, b, 0, r0, t_min, bound)
+    t1 = child_entry(ray, b, 1, r1, t_min, bound)
+    t2 = child_entry(ray, b, 2, r2, t_min, bound)
+    t3 = child_entry(ray, b, 3, r3, t_min, bound)
+    if t1 < t0:
+        tt = t0
+        t0 = t1
+        t1 = tt
+        rr = r0
+        r0 = r1
+        r1 = rr
+    if t3 < t2:
+        tt = t2
+        t2 = t3
+        t3 = tt
+        rr = r2
+        r2 = r3
+        r3 = rr
+    if t2 < t0:
+        tt = t0
+        t0 = t2
+        t2 = tt
+        rr = r0
+        r0 = r2
+        r2 = rr
+    if t3 < t1:
+        tt = t1
+        t1 = t3
+        t3 = tt
+        rr = r1
+        r1 = r3
+        r3 = rr
+    if t2 < t1:
+        tt = t1
+        t1 = t2
+        t2 = tt
+        rr = r1
+        r1 = r2
+        r2 = rr
+    o = ChildOrder()
+    o.t = wp.vec4(t0, t1, t2, t3)
+    o.ref = wp.vec4i(r0, r1, r2, r3)
+    return o
+
+
 @wp.func
 def traverse_wide(
     bvh: BvhArrays, wide: WideArrays, ray: Ray, t_min: float, t_max: float, seed_slot: int, pet: int, any_hit: int
@@ -64,68 +124,17 @@ def traverse_wide(
                 bound = widen(h.t, t_eps)
             node = NO_CHILD
         else:
-            # Wide node: four box tests, sort the hits by entry, go to the nearest, push the rest.
+            # Wide node: go to the nearest child hit, push the others farthest first.
             h.nodes += 1
-            b = wide.boxes[node]
-            c = wide.child[node]
-            r0 = c[0]
-            r1 = c[1]
-            r2 = c[2]
-            r3 = c[3]
-            t0 = child_entry(ray, b, 0, r0, t_min, bound)
-            t1 = child_entry(ray, b, 1, r1, t_min, bound)
-            t2 = child_entry(ray, b, 2, r2, t_min, bound)
-            t3 = child_entry(ray, b, 3, r3, t_min, bound)
-            if t1 < t0:
-                tt = t0
-                t0 = t1
-                t1 = tt
-                rr = r0
-                r0 = r1
-                r1 = rr
-            if t3 < t2:
-                tt = t2
-                t2 = t3
-                t3 = tt
-                rr = r2
-                r2 = r3
-                r3 = rr
-            if t2 < t0:
-                tt = t0
-                t0 = t2
-                t2 = tt
-                rr = r0
-                r0 = r2
-                r2 = rr
-            if t3 < t1:
-                tt = t1
-                t1 = t3
-                t3 = tt
-                rr = r1
-                r1 = r3
-                r3 = rr
-            if t2 < t1:
-                tt = t1
-                t1 = t2
-                t2 = tt
-                rr = r1
-                r1 = r2
-                r2 = rr
+            o = children_by_entry(ray, wide.boxes[node], wide.child[node], t_min, bound)
             node = NO_CHILD
-            if t0 < T_FAR:
-                node = r0
-                if t3 < T_FAR:
-                    node_stack[sp] = r3
-                    dist_stack[sp] = t3
-                    sp += 1
-                if t2 < T_FAR:
-                    node_stack[sp] = r2
-                    dist_stack[sp] = t2
-                    sp += 1
-                if t1 < T_FAR:
-                    node_stack[sp] = r1
-                    dist_stack[sp] = t1
-                    sp += 1
+            if o.t[0] < T_FAR:
+                node = o.ref[0]
+                for j in range(3, 0, -1):
+                    if o.t[j] < T_FAR:
+                        node_stack[sp] = o.ref[j]
+                        dist_stack[sp] = o.t[j]
+                        sp += 1
         # Pop; with PET, drop entries whose box starts beyond the current hit.
         while node == NO_CHILD and sp > 0:
             sp -= 1
