@@ -314,8 +314,9 @@ def test_returns_numpy_arrays_of_trimesh_dtypes_for_lists_and_empty_input():
 def test_unnormalised_float32_int_directions_and_bad_rays():
     m = engine(trimesh.creation.box())
     o = np.array([[0, 0, -5], [0, 0, -5], [0, 0, -5], [np.nan, 0, -5], [0, 0, -5]], np.float32)
-    d = np.array([[0, 0, 1], [0, 0, 7], [0, 0, 300], [0, 0, 1], [0, 0, 0]])
-    first = m.ray.intersects_first(o, d.astype(np.int64))
+    d = np.array([[0, 0, 1], [0, 0, 7], [0, 0, 1e300], [0, 0, 1], [0, 0, 0]])
+    first = m.ray.intersects_first(o, d)
+    assert np.array_equal(m.ray.intersects_first(o[:2], d[:2].astype(np.int64)), first[:2])
     assert (first[:3] >= 0).all() and first[3] == -1 and first[4] == -1
     loc, ray, _ = m.ray.intersects_location(o, d, multiple_hits=False)
     assert ray.tolist() == [0, 1, 2]

@@ -81,20 +81,22 @@ class RayMeshIntersector:
             self._key = key
         return self._frame
 
-    def _rays(self, ray_origins, ray_directions, dtype=np.float64):
-        o = np.array(ray_origins, dtype=dtype)
-        d = np.array(ray_directions, dtype=dtype)
+    def _rays(self, ray_origins, ray_directions):
+        """float64 (n, 3) origins and unit directions (trimesh's checks and message)."""
+        o = np.array(ray_origins, dtype=np.float64)
+        d = np.array(ray_directions, dtype=np.float64)
         if o.size == 0 and d.size == 0:
             return np.zeros((0, 3)), np.zeros((0, 3))
         if o.shape != d.shape:
             raise ValueError("Ray origin and direction don't match!")
         if o.ndim != 2 or o.shape[1] != 3:
             raise ValueError(f"rays must have shape (n, 3), got {o.shape}")
-        d = d.astype(np.float64)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            norm = np.linalg.norm(d, axis=1)
-            d = np.where(norm[:, None] > 0, d / norm[:, None], 0.0)  # zero directions stay zero: they miss
-        return o.astype(np.float64), d
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            big = np.abs(d).max(axis=1, keepdims=True)
+            d = np.where(big > 0, d / big, 0.0)  # first to [-1, 1]: 1e300 components must not overflow the norm
+            norm = np.linalg.norm(d, axis=1, keepdims=True)
+            d = np.where(norm > 0, d / norm, 0.0)  # zero (and non-finite) directions miss
+        return o, d
 
     # ------------------------------------------------------------ queries
     def intersects_id(
@@ -130,6 +132,7 @@ class RayMeshIntersector:
             hits = frame.all_hits(o, d, max_hits, self.threads)
             tri, ray, t = hits.triangle, hits.ray, hits.t
         else:
+            # ids and distances travel together through the slices (ids are exact in float64)
             first = _in_slices(lambda a, b: np.stack(frame.first(a, b)), o, d, self.threads)
             first, t_first = first[0].astype(np.int64), first[1]
             ray = np.flatnonzero(first >= 0)
