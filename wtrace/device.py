@@ -54,6 +54,16 @@ def bvh_arrays(bvh: Bvh, device: str = "cpu") -> BvhArrays:
     return s
 
 
+def face_indices(bvh: Bvh, device: str = "cpu") -> wp.array:
+    """(F,) ``vec3i`` vertex indices of every original triangle (the multi-hit kernel compares them), uploaded once."""
+    key = (device, "faces")
+    cached = bvh._device_cache.get(key)
+    if cached is None:
+        cached = bvh._device_cache[key] = wp.array(np.ascontiguousarray(bvh.faces, np.int32), dtype=wp.vec3i,
+                                                   device=device)
+    return cached
+
+
 def slot_of_triangle(bvh: Bvh) -> np.ndarray:
     """(F,) int32 leaf slot of every original triangle id, -1 where not indexed."""
     slots = np.full(bvh.triangle_count, -1, np.int32)

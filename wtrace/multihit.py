@@ -10,18 +10,16 @@ with a doubled buffer until no ray fills it.  Memory is the buffer, not rays x
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
 
 from .bvh import Bvh
-from .device import bvh_arrays, wide_arrays
+from .device import bvh_arrays, face_indices, wide_arrays
 from .kernels.multihit import multi_hit_kernel
-from .limits import T_FAR
-from .parallel import resolve_threads
-from .tracing import _interval, _rescale_tiny, as_rays, check_bvh, check_device
+from .parallel import map_slices, resolve_threads
+from .tracing import check_bvh, check_device, ray_batch
 
 #: Buffer entries per ray in the first pass.
 FIRST_PASS_HITS = 16
@@ -92,14 +90,8 @@ def trace_all(
     check_device(device)
     limit = _check_max_hits(max_hits)
     workers = resolve_threads(threads)
-    o, d = as_rays(origins, directions)
+    o, d, t0, t1, scale = ray_batch(origins, directions, tmin, tmax)
     n = len(o)
-    t0 = _interval(tmin, n, "tmin", 0.0)
-    t1 = _interval(tmax, n, "tmax", T_FAR)
-    d, scale = _rescale_tiny(d)
-    if scale is not None:
-        t0 = (t0.astype(np.float64) / scale).astype(np.float32)
-        t1 = (t1.astype(np.float64) / scale).astype(np.float32)
     counts = np.zeros(n, np.int64)
     truncated = np.zeros(n, bool)
     parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # rows, counts, id and t buffers
@@ -107,7 +99,7 @@ def trace_all(
         inputs = [
             bvh_arrays(bvh, device),
             wide_arrays(bvh, device),
-            _faces(bvh, device),
+            face_indices(bvh, device),
             wp.array(o, dtype=wp.vec3, device=device),
             wp.array(d, dtype=wp.vec3, device=device),
             wp.array(t0, dtype=float, device=device),
@@ -131,14 +123,6 @@ def trace_all(
     return AllHits(ray=ray, triangle=tri, t=t, counts=counts, truncated=truncated)
 
 
-def _faces(bvh: Bvh, device: str) -> wp.array:
-    key = ("faces", device)
-    cached = bvh._device_cache.get(key)
-    if cached is None:
-        cached = bvh._device_cache[key] = wp.array(np.ascontiguousarray(bvh.faces, np.int32), dtype=wp.vec3i, device=device)
-    return cached
-
-
 def _pass(inputs: list, rows: np.ndarray, cap: int, workers: int, device: str):
     """One launch (per thread) of the kernel over ``rows`` with ``cap`` buffer entries each."""
     m = len(rows)
@@ -147,11 +131,8 @@ def _pass(inputs: list, rows: np.ndarray, cap: int, workers: int, device: str):
     id_buf = wp.empty((m, cap), dtype=wp.int32, device=device)
     flag_buf = wp.empty((m, cap), dtype=wp.int32, device=device)
     count = wp.empty(m, dtype=wp.int32, device=device)
-    slices = min(workers, m) if str(device).startswith("cpu") else 1
-    bounds = np.linspace(0, m, slices + 1).astype(int)
 
-    def run(j: int) -> None:
-        a, b = int(bounds[j]), int(bounds[j + 1])
+    def run(a: int, b: int) -> None:
         if b > a:
             wp.launch(
                 multi_hit_kernel, dim=b - a,
@@ -160,12 +141,8 @@ def _pass(inputs: list, rows: np.ndarray, cap: int, workers: int, device: str):
                 device=device,
             )
 
-    wp.load_module(multi_hit_kernel.module, device=device)
-    if slices == 1:
-        run(0)
-    else:
-        with ThreadPoolExecutor(max_workers=slices) as pool:
-            list(pool.map(run, range(slices)))
+    wp.load_module(multi_hit_kernel.module, device=device)  # compile before threads start
+    map_slices(run, m, workers, device)
     return count.numpy().astype(np.int64), id_buf.numpy(), t_buf.numpy()
 
 

@@ -23,13 +23,11 @@ The tree is built on first use and rebuilt when the mesh's geometry changes
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
 
 from .bvh import build_bvh
 from .multihit import AllHits, trace_all
-from .parallel import resolve_threads
+from .parallel import map_slices, resolve_threads
 from .tracing import trace
 
 #: Smallest positive float32: the kernels count hits with t > tmin, and t = 0 must count.
@@ -132,9 +130,9 @@ class RayMeshIntersector:
             hits = frame.all_hits(o, d, max_hits, self.threads)
             tri, ray, t = hits.triangle, hits.ray, hits.t
         else:
-            # ids and distances travel together through the slices (ids are exact in float64)
-            first = _in_slices(lambda a, b: np.stack(frame.first(a, b)), o, d, self.threads)
-            first, t_first = first[0].astype(np.int64), first[1]
+            parts = _in_slices(frame.first, o, d, self.threads)
+            first = np.concatenate([p[0] for p in parts])
+            t_first = np.concatenate([p[1] for p in parts])
             ray = np.flatnonzero(first >= 0)
             tri, t = first[ray], t_first[ray]
         if return_locations:
@@ -151,12 +149,12 @@ class RayMeshIntersector:
         """(n,) int64 index of the first triangle each ray hits, -1 where it hits nothing."""
         o, d = self._rays(ray_origins, ray_directions)
         frame = self._local()
-        return _in_slices(lambda a, b: frame.first(a, b)[0], o, d, self.threads)
+        return np.concatenate(_in_slices(lambda a, b: frame.first(a, b)[0], o, d, self.threads))
 
     def intersects_any(self, ray_origins, ray_directions) -> np.ndarray:
         """(n,) bool: does each ray hit the surface (an any-hit query, which stops at the first triangle found)."""
         o, d = self._rays(ray_origins, ray_directions)
-        return _in_slices(self._local().any, o, d, self.threads)
+        return np.concatenate(_in_slices(self._local().any, o, d, self.threads))
 
     def contains_points(self, points) -> np.ndarray:
         """(n,) bool: is each point inside the mesh, by the parity of surface crossings along a ray.
@@ -176,9 +174,9 @@ class RayMeshIntersector:
         if p.ndim != 2 or p.shape[1] != 3:
             raise ValueError("points must be (n,3)")
         contains = np.zeros(len(p), bool)
-        bounds = np.asarray(self.mesh.bounds, np.float64) if len(self.mesh.faces) else None
-        if bounds is None:
+        if not len(self.mesh.faces):
             return contains
+        bounds = np.asarray(self.mesh.bounds, np.float64)
         inside = np.all((p >= bounds[0]) & (p <= bounds[1]), axis=1)
         todo = np.flatnonzero(inside)
         votes = np.zeros(len(p), np.int64)
@@ -215,15 +213,13 @@ class RayMeshIntersector:
         return self.__copy__()
 
 
-def _in_slices(fn, o: np.ndarray, d: np.ndarray, threads: int) -> np.ndarray:
-    """``fn(o, d)`` on ``threads`` contiguous slices at once (Warp releases the GIL while it traces)."""
-    if threads == 1 or len(o) < 1024 * threads:
-        return fn(o, d)
-    fn(o[:1], d[:1])  # compile before the threads start
-    cuts = np.linspace(0, len(o), threads + 1).astype(int)
-    with ThreadPoolExecutor(max_workers=threads) as pool:
-        parts = list(pool.map(lambda j: fn(o[cuts[j]:cuts[j + 1]], d[cuts[j]:cuts[j + 1]]), range(threads)))
-    return np.concatenate(parts, axis=-1)
+def _in_slices(fn, o: np.ndarray, d: np.ndarray, threads: int) -> list:
+    """``fn`` on ``threads`` contiguous slices of the rays at once (Warp releases the GIL while it traces)."""
+    if threads > 1 and len(o) >= 1024 * threads:
+        fn(o[:1], d[:1])  # compile before the threads start
+    else:
+        threads = 1
+    return map_slices(lambda a, b: fn(o[a:b], d[a:b]), len(o), threads)
 
 
 class _Frame:

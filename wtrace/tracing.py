@@ -128,6 +128,23 @@ def _interval(value, n: int, name: str, default: float) -> np.ndarray:
     return np.minimum(a, T_FAR).astype(np.float32)
 
 
+def ray_batch(origins, directions, tmin, tmax):
+    """Checked float32 rays and [tmin, tmax] intervals, tiny directions rescaled: ``(o, d, t0, t1, scale)``.
+
+    ``scale`` is None unless some direction was rescaled; then a kernel's ``t``
+    along the rescaled direction times ``scale`` is the caller's ``t``, exactly.
+    """
+    o, d = as_rays(origins, directions)
+    n = len(o)
+    t0 = _interval(tmin, n, "tmin", 0.0)
+    t1 = _interval(tmax, n, "tmax", T_FAR)
+    d, scale = _rescale_tiny(d)
+    if scale is not None:  # t along the rescaled direction is t / scale, exactly
+        t0 = (t0.astype(np.float64) / scale).astype(np.float32)
+        t1 = (t1.astype(np.float64) / scale).astype(np.float32)
+    return o, d, t0, t1, scale
+
+
 def trace(
     bvh: Bvh,
     origins: np.ndarray,
@@ -170,14 +187,8 @@ def trace(
     opts = Optimizations.parse(optimizations)
     if not isinstance(any_hit, (bool, np.bool_)):
         raise TypeError(f"any_hit must be a bool, got {any_hit!r}")
-    o, d = as_rays(origins, directions)
+    o, d, t0, t1, scale = ray_batch(origins, directions, tmin, tmax)
     n = len(o)
-    t0 = _interval(tmin, n, "tmin", 0.0)
-    t1 = _interval(tmax, n, "tmax", T_FAR)
-    d, scale = _rescale_tiny(d)
-    if scale is not None:  # t along the rescaled direction is t / scale, exactly
-        t0 = (t0.astype(np.float64) / scale).astype(np.float32)
-        t1 = (t1.astype(np.float64) / scale).astype(np.float32)
     arrays = bvh_arrays(bvh, device)
     outs = [wp.empty(n, dtype=dt, device=device) for dt in (float, wp.int32, float, float, wp.int32, wp.int32, wp.int32)]
     if n:
