@@ -128,11 +128,16 @@ def cmd_coherence(args: argparse.Namespace) -> int:
           f"{r.hit_count} counting only hits ({100 * r.hit_fraction:.1f}%), "
           f"{r.steps.mean():.1f} steps/ray, {r.seconds:.3f} s")
     if args.out is not None:
-        with _warnings_as_lines():
-            written = write_coherence(r, args.out, camera=scene.camera)
-        for p in written:
-            print(f"wrote {p}")
+        _write_listed(lambda: write_coherence(r, args.out, camera=scene.camera))
     return 0
+
+
+def _write_listed(write) -> None:
+    """Run a writer of map files (its warnings as one-line notes) and print each path it wrote."""
+    with _warnings_as_lines():
+        written = write()
+    for p in written:
+        print(f"wrote {p}")
 
 
 def _shadow_coherence(args: argparse.Namespace, scene) -> int:
@@ -151,10 +156,7 @@ def _shadow_coherence(args: argparse.Namespace, scene) -> int:
           f"missed {r.miss_after_unblocked} after an unblocked ray and {r.miss_changed} where the occluder changed; "
           f"{r.steps_per_ray:.1f} steps/ray, {r.seconds:.3f} s")
     if args.out is not None:
-        with _warnings_as_lines():
-            written = write_shadow_coherence(r, args.out, camera=scene.camera)
-        for p in written:
-            print(f"wrote {p}")
+        _write_listed(lambda: write_shadow_coherence(r, args.out, camera=scene.camera))
     return 0
 
 
