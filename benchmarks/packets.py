@@ -23,7 +23,7 @@ import wtrace
 import wtrace.coherence
 from wtrace.bench.rows import median_seconds
 from wtrace.device import scene_bvh
-from wtrace.packets import TILE_SIZES, run_packets
+from wtrace.packets import TILE_SIZES, camera_packets, shadow_packets
 from wtrace.shadows import shadow_rays
 
 SCENES = ("bunny", "conference", "office", "sibenik", "sponza")
@@ -101,9 +101,10 @@ def efficiency_rows(names, size: int) -> list[str]:
     for name in names:
         sc, bvh, o, d, so, sd, st, lp = shadow_frame(name, size)
         for tile in TILE_SIZES:
-            for kind, kw in (("camera", dict(camera=sc.camera)),
-                             ("shadow", dict(origins=so, directions=sd, t_max=st, light=lp, any_hit=True, occ=True))):
-                _, _, _, _, work, _, tiles = run_packets(bvh, size, size, tile, **kw)
+            for kind, run in (("camera", lambda: camera_packets(bvh, sc.camera, size, size, tile)),
+                              ("shadow", lambda: shadow_packets(bvh, so, sd, st, lp, size, size, tile, occ=True))):
+                out = run()
+                work, tiles = out["work"].numpy(), out["tiles"].numpy()
                 rays = int((~np.isnan(so).any(axis=1)).sum()) if kind == "shadow" else size * size
                 visits, active = tiles[:, 0].sum(), tiles[:, 1].sum()
                 out.append(f"| {name} | {kind} | {tile} | {active / max(visits, 1):.1f} | {visits / len(tiles):.1f} "

@@ -37,7 +37,7 @@ def heatmap(folder: Path = DOCS) -> Path:
     from wtrace.renderer import render
 
     out = Path(folder) / "heatmap_sponza_primary.png"
-    results = [render("sponza", 256, 256, "hilbert", opt, threads=1) for opt in ("none", "all")]
+    results = [render("sponza", 256, 256, "hilbert", opt, threads=1, stats=True) for opt in ("none", "all")]
     viz.comparison_grid(results, kind="primary", screenshot=out).close()
     return out
 

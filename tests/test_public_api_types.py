@@ -81,11 +81,11 @@ CALLS = {
     "trace": (trace, lambda: dict(bvh=BVH, origins=ORG, directions=DIR, tmax=None, any_hit=False, tmin=None,
                                   optimizations="pet", device="cpu")),
     "trace_camera": (trace_camera, lambda: dict(bvh=BVH, camera=CAM, width=4, height=4, tile=4, threads=1,
-                                                device="cpu")),
+                                                counters=True, device="cpu")),
     "trace_all": (wtrace.trace_all, lambda: dict(bvh=BVH, origins=ORG, directions=DIR, max_hits=100, tmin=None,
                                                  tmax=None, threads=1, device="cpu")),
     "trace_shadows": (trace_shadows, lambda: dict(bvh=BVH, points=PTS, light=(0.5, 2.0, 2.0), width=4, height=4,
-                                                  tile=4, occ=True, threads=1, device="cpu")),
+                                                  tile=4, occ=True, threads=1, counters=False, device="cpu")),
     "trace_shadow_strands": (trace_shadow_strands, lambda: dict(bvh=BVH, origins=ORG, directions=DIR, tmax=TMAX,
                                                                 optimizations="thesis", strand=None, threads=1,
                                                                 occ_cache="triangle", shadow_order="pixel",
@@ -105,7 +105,8 @@ CALLS = {
                                                   device="cpu")),
     "render": (render, lambda: dict(scene=SCENE, width=4, height=4, order="hilbert", optimizations="all",
                                     max_depth=2, strand=None, threads=1, camera=None, tile=8, packet_tile=8,
-                                    background=(0.1, 0.1, 0.1), ambient=0.08, occ_cache="triangle", device="cpu")),
+                                    background=(0.1, 0.1, 0.1), ambient=0.08, occ_cache="triangle", stats=True,
+                                    device="cpu")),
     "shadow_coherence_map": (wtrace.shadow_coherence_map, lambda: dict(
         scene=SCENE, width=4, height=4, order="hilbert", light=0, strand=None, optimizations="thesis", camera=None,
         threads=1, occ_cache="triangle", shadow_order="pixel", tile=8, device="cpu")),
@@ -168,9 +169,10 @@ spec("trace_all", {"bvh": (OBJECT + ["x"],), "origins": (ARRAY,), "directions": 
                    "max_hits": (no_none(INT),), "tmin": (no_none(FLOAT),), "tmax": (no_none(FLOAT),),
                    "threads": (no_none(INT),), "device": (DEVICE,)})
 spec("trace_camera", {"bvh": (OBJECT,), "camera": (OBJECT + ["x"],), "width": (INT,), "height": (INT,),
-                      "tile": (INT,), "threads": (no_none(INT),), "device": (DEVICE,)})
+                      "tile": (INT,), "threads": (no_none(INT),), "counters": (BOOL,), "device": (DEVICE,)})
 spec("trace_shadows", {"bvh": (OBJECT,), "points": (ARRAY,), "light": (VEC3,), "width": (INT,), "height": (INT,),
-                       "tile": (INT,), "occ": (BOOL,), "threads": (no_none(INT),), "device": (DEVICE,)})
+                       "tile": (INT,), "occ": (BOOL,), "threads": (no_none(INT),), "counters": (BOOL,),
+                       "device": (DEVICE,)})
 spec("trace_shadow_strands", {"bvh": (OBJECT,), "origins": (ARRAY,), "directions": (ARRAY,),
                               "tmax": ([None, "x", np.array(["1"] * N), np.ones(N, bool), Obj()],),
                               "optimizations": (NAME,), "strand": (no_none(INT),), "threads": (no_none(INT),),
@@ -196,7 +198,8 @@ spec("coherence_map", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "o
 spec("render", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,), "optimizations": (NAME,),
                 "max_depth": (INT,), "strand": (no_none(INT),), "threads": (no_none(INT),),
                 "camera": (no_none(OBJECT) + ["x"],), "tile": (INT,), "packet_tile": (INT,),
-                "background": (VEC3 + [b"abc"],), "ambient": (FLOAT,), "occ_cache": (NAME,), "device": (DEVICE,)})
+                "background": (VEC3 + [b"abc"],), "ambient": (FLOAT,), "occ_cache": (NAME,), "stats": (BOOL,),
+                "device": (DEVICE,)})
 spec("shadow_coherence_map", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,),
                               "light": (INT,), "strand": (no_none(INT),), "optimizations": (NAME,),
                               "camera": (no_none(OBJECT) + ["x"],), "threads": (no_none(INT),),

@@ -165,7 +165,8 @@ def test_packets_render_the_same_image_at_every_tile_and_odd_size(tile: int) -> 
 
 
 def test_result_fields_and_stats() -> None:
-    r = render(scene("office"), 20, 12, order="morton", optimizations="all", threads=1)
+    r = render(scene("office"), 20, 12, order="morton", optimizations="all", threads=1, stats=True)
+    assert r.counted
     h, w = 12, 20
     assert r.image.shape == (h, w, 3) and r.image.dtype == np.float32
     assert r.triangle.shape == (h, w)
@@ -189,6 +190,25 @@ def test_result_fields_and_stats() -> None:
     np.testing.assert_array_equal(r.triangle.reshape(-1), wtrace.trace(scene_bvh(scene("office")), o, d).triangle)
     # Each pixel has at most (lights) shadow rays per diffuse/mirror hit in its tree.
     assert (r.shadow_rays <= len(scene("office").lights) * (1 + r.secondary_rays)).all()
+
+
+def test_uncounted_packet_render_says_so_and_draws_the_same() -> None:
+    """Without stats the packet passes run uncounted: same image and rays, and no counters pretend otherwise."""
+    sc = scene("sibenik")
+    counted = render(sc, 40, 24, optimizations="all", threads=1, stats=True)
+    fast = render(sc, 40, 24, optimizations="all", threads=1)
+    assert counted.counted and not fast.counted
+    assert_same_image(fast, counted, "stats on/off")
+    np.testing.assert_array_equal(fast.secondary, counted.secondary)
+    assert fast.stats["primary_steps"] is None and fast.stats["shadow_steps"] is None
+    assert fast.stats["secondary_steps"] == counted.stats["secondary_steps"] > 0
+    assert fast.stats["rays"] == counted.stats["rays"]
+    for kind in ("primary", "shadow", "total"):
+        with pytest.raises(ValueError, match="stats=True"):
+            fast.step_map(kind)
+    np.testing.assert_array_equal(fast.step_map("secondary"), counted.step_map("secondary"))
+    # Without packets every ray is traced one at a time, and counted, whatever stats says.
+    assert render(sc, 8, 8, optimizations="thesis", threads=1).counted
 
 
 @pytest.mark.parametrize("name", SCENE_NAMES)

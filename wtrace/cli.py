@@ -196,7 +196,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
     _warm("build", "render")
     r = render(scene, w, h, order=args.order, optimizations=args.opt, max_depth=args.max_depth,
-               strand=args.strand, threads=args.threads)
+               strand=args.strand, threads=args.threads, stats=True)
     s = r.stats
     print(f"{r.scene} {w}x{h} order={r.order} opt={r.optimizations} threads={r.threads}: "
           f"{s['seconds']:.3f} s, {s['mrays_per_s']:.2f} Mrays/s, OCC hit rate {100 * s['occ_hit_rate']:.1f}%")

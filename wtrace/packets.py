@@ -13,13 +13,14 @@ import warp as wp
 
 from .bvh import Bvh
 from .camera import Camera
-from .device import bvh_arrays, node_boxes
+from .device import bvh_arrays, padded_boxes
 from .kernels.camera import PinholeCamera
-from .kernels.packets import LIGHT_PAD_REL, TILE_SIZES, TILES_PER_STRAND, packet_kernel
-from .kernels.types import Ray
+from .kernels.packets import camera_kernel
+from .kernels.shadow_packets import LIGHT_PAD_REL, TILES_PER_STRAND, shadow_kernel
+from .kernels.tile import TILE_SIZES, PacketNode
 from .limits import T_FAR
 from .orders import check_image_size
-from .parallel import launch_chunked, resolve_threads
+from .parallel import launch_strands, resolve_threads
 from .shadows import Shadows
 from .tracing import Hits, check_bvh, check_device
 
@@ -27,6 +28,13 @@ __all__ = ["Shadows", "trace_camera", "trace_shadows", "TILE_SIZES", "SHADOW_TMA
 
 #: Shadow rays end short of the light: hits count for t in (0, SHADOW_TMAX].
 SHADOW_TMAX = float(np.float32(1.0 - 1.0e-4))
+
+
+def check_flag(value, name: str) -> bool:
+    """``value`` as a bool if it is one (numpy's too); ``TypeError`` naming ``name`` otherwise."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be a bool, got {value!r}")
+    return bool(value)
 
 
 def check_tile(tile, name: str = "tile") -> int:
@@ -55,61 +63,89 @@ def pinhole(camera: Camera, width: int, height: int, device: str = "cpu") -> Pin
     return c
 
 
-def _no_camera(device: str) -> PinholeCamera:
-    c = PinholeCamera()
-    c.u = wp.empty(0, dtype=wp.float64, device=device)
-    c.v = wp.empty(0, dtype=wp.float64, device=device)
-    return c
+def packet_nodes(bvh: Bvh, device: str = "cpu") -> wp.array:
+    """The tree as the packet kernels read it: one 48-byte ``PacketNode`` per node (uploaded once)."""
+    key = (device, "packet_nodes")
+    cached = bvh._device_cache.get(key)
+    if cached is None:
+        lo, hi = padded_boxes(bvh)
+        gap = np.zeros_like(lo)
+        interior = np.flatnonzero(~bvh.leaf_mask)
+        left, right = interior + 1, bvh.node_first[interior]
+        gap[interior] = (lo[right] + hi[right]) - (lo[left] + hi[left])
+        host = np.zeros(bvh.node_count_total, PacketNode.numpy_dtype())
+        host["lo"], host["hi"], host["gap"] = lo, hi, gap
+        host["link"] = np.stack([bvh.node_first, bvh.node_count], axis=1)
+        cached = bvh._device_cache[key] = wp.array(host, dtype=PacketNode, device=device)
+    return cached
 
 
-def run_packets(bvh: Bvh, width: int, height: int, tile: int, *, camera: Camera | None = None,
-                origins=None, directions=None, t_max=None, light=None, any_hit: bool = False, pet: bool = True,
-                occ: bool = False, threads: int = 1, device: str = "cpu"):
-    """Launch the packet kernel over every tile; returns (t, slot, u, v, work, cached, tile) numpy arrays."""
+def _tile_count(width: int, height: int, tile: int) -> int:
+    return -(-width // tile) * -(-height // tile)
+
+
+def camera_packets(bvh: Bvh, camera: Camera, width: int, height: int, tile: int, *, counters: bool = True,
+                   threads: int = 1, device: str = "cpu") -> dict[str, wp.array]:
+    """Launch the camera-packet kernel over every tile; Warp arrays ``t``, ``slot``, ``u``, ``v``, ``work``, ``tiles``.
+
+    ``work`` (per pixel) and ``tiles`` (per tile) hold counters only when
+    ``counters`` is true (else they are empty).
+    """
     n = width * height
-    tiles = -(-width // tile) * -(-height // tile)
-    strands = -(-tiles // TILES_PER_STRAND)
-    kernel = packet_kernel(tile, camera is not None, bool(any_hit), bool(pet), bool(occ), light is not None)
-    cam = pinhole(camera, width, height, device) if camera is not None else _no_camera(device)
-    empty3 = wp.empty(0, dtype=wp.vec3, device=device)
-    if camera is None:
-        if not isinstance(origins, wp.array):
-            origins = wp.array(origins, dtype=wp.vec3, device=device)
-            directions = wp.array(directions, dtype=wp.vec3, device=device)
-            t_max = wp.array(t_max, dtype=float, device=device)
-    else:
-        origins, directions, t_max = empty3, empty3, wp.empty(0, dtype=float, device=device)
-    lo, hi = node_boxes(bvh, device)
-    pad = 0.0
-    if light is not None:
-        scale = max(float(np.abs(bvh.node_lo[0]).max()), float(np.abs(bvh.node_hi[0]).max()), float(np.abs(light).max()))
-        pad = LIGHT_PAD_REL * scale
-    lw = wp.vec3(*np.asarray(light if light is not None else (0.0, 0.0, 0.0), np.float32).tolist())
-    inputs = [bvh_arrays(bvh, device), lo, hi, cam, origins, directions, t_max, lw, float(pad), int(width), int(height)]
-    outs = [
-        wp.empty(n, dtype=float, device=device),
-        wp.empty(n, dtype=wp.int32, device=device),
-        wp.empty(n, dtype=float, device=device),
-        wp.empty(n, dtype=float, device=device),
-        wp.empty(n, dtype=wp.vec3i, device=device),
-        wp.empty(n, dtype=wp.int32, device=device),
-        wp.empty(tiles, dtype=wp.vec2i, device=device),
-    ]
-    tt = tile * tile
+    tiles = _tile_count(width, height, tile)
+    kernel = camera_kernel(tile, bool(counters))
+    out = {
+        "t": wp.empty(n, dtype=float, device=device),
+        "slot": wp.empty(n, dtype=wp.int32, device=device),
+        "u": wp.empty(n, dtype=float, device=device),
+        "v": wp.empty(n, dtype=float, device=device),
+        "work": wp.empty(n if counters else 0, dtype=wp.vec3i, device=device),
+        "tiles": wp.empty(tiles if counters else 0, dtype=wp.vec2i, device=device),
+    }
+    inputs = [packet_nodes(bvh, device), bvh_arrays(bvh, device), pinhole(camera, width, height, device)]
+    wp.load_module(kernel.module, device=device)
+    launch_strands(kernel, tiles, inputs, list(out.values()), threads, device)
+    return out
 
-    def scratch(dim: int) -> list:
-        m = dim * tt
-        return [wp.empty(m, dtype=Ray, device=device), wp.empty(m, dtype=float, device=device),
-                wp.empty(m, dtype=wp.int32, device=device), wp.empty(m, dtype=float, device=device),
-                wp.empty(m, dtype=float, device=device), wp.empty(m, dtype=wp.vec3i, device=device),
-                wp.empty(m, dtype=wp.vec3, device=device), wp.empty(m, dtype=wp.vec2, device=device)]
 
-    launch_chunked(kernel, strands, scratch, inputs, outs, threads, device=device)
-    return [a.numpy() for a in outs]
+def light_pad(bvh: Bvh, light) -> float:
+    """Growth of the boxes tested from ``light``: LIGHT_PAD_REL of the largest |coordinate| of the scene and light."""
+    scale = max(float(np.abs(bvh.node_lo[0]).max()), float(np.abs(bvh.node_hi[0]).max()),
+                float(np.abs(np.asarray(light, np.float64)).max()))
+    return LIGHT_PAD_REL * scale
+
+
+def shadow_packets(bvh: Bvh, origins, directions, t_max, light, width: int, height: int, tile: int, *,
+                   occ: bool = True, counters: bool = True, threads: int = 1,
+                   device: str = "cpu") -> dict[str, wp.array]:
+    """Launch the shadow-packet kernel; Warp arrays ``slot``, ``cached``, ``work``, ``tiles``.
+
+    ``origins``, ``directions`` (N, 3) and ``t_max`` (N,) are numpy or Warp
+    arrays laid out as the image (row-major); every ray ends at ``light``.
+    """
+    n = width * height
+    tiles = _tile_count(width, height, tile)
+    kernel = shadow_kernel(tile, bool(occ), bool(counters))
+    if not isinstance(origins, wp.array):
+        origins = wp.array(np.ascontiguousarray(origins, np.float32), dtype=wp.vec3, device=device)
+        directions = wp.array(np.ascontiguousarray(directions, np.float32), dtype=wp.vec3, device=device)
+        t_max = wp.array(np.ascontiguousarray(t_max, np.float32), dtype=float, device=device)
+    out = {
+        "slot": wp.empty(n, dtype=wp.int32, device=device),
+        "cached": wp.empty(n, dtype=wp.int32, device=device),
+        "work": wp.empty(n if counters else 0, dtype=wp.vec3i, device=device),
+        "tiles": wp.zeros(tiles if counters else 0, dtype=wp.vec2i, device=device),
+    }
+    lp = np.asarray(light, np.float32)
+    inputs = [packet_nodes(bvh, device), bvh_arrays(bvh, device), origins, directions, t_max,
+              wp.vec3(*lp.tolist()), float(light_pad(bvh, lp)), int(width), int(height)]
+    wp.load_module(kernel.module, device=device)
+    launch_strands(kernel, -(-tiles // TILES_PER_STRAND), inputs, list(out.values()), threads, device)
+    return out
 
 
 def trace_camera(bvh: Bvh, camera: Camera, width: int, height: int, *, tile: int = 8,
-                 threads: int | None = 1, device: str = "cpu") -> Hits:
+                 threads: int | None = 1, counters: bool = True, device: str = "cpu") -> Hits:
     """Closest hits of the camera's primary rays, traced a ``tile x tile`` packet at a time.
 
     Parameters
@@ -122,6 +158,9 @@ def trace_camera(bvh: Bvh, camera: Camera, width: int, height: int, *, tile: int
         Rays per tile side, one of :data:`TILE_SIZES`.
     threads : int or None
         CPU threads (None: all cores); results do not depend on it.
+    counters : bool
+        Count the work per ray (the counted kernel variant, about 3-5 %
+        slower); with False the counters are all zero.
     device : str
         Warp device.
 
@@ -129,9 +168,11 @@ def trace_camera(bvh: Bvh, camera: Camera, width: int, height: int, *, tile: int
     -------
     Hits
         Exactly ``trace(bvh, *camera.rays(width, height))``'s ``t``,
-        ``triangle``, ``u``, ``v`` (row-major, (H*W,)); the counters are the
-        packet's work per ray: ``nodes`` box tests made with that ray,
-        ``leaves`` its leaf box tests, ``tests`` its triangle tests.
+        ``triangle``, ``u``, ``v`` (row-major, (H*W,)), whatever ``counters``;
+        the counters are the packet's work per ray: ``nodes`` interior box
+        tests made with that ray, ``leaves`` its leaf box tests, ``tests``
+        its triangle tests (a first-active search counts one test for every
+        live ray it tried).
     """
     check_bvh(bvh)
     check_device(device)
@@ -140,22 +181,39 @@ def trace_camera(bvh: Bvh, camera: Camera, width: int, height: int, *, tile: int
     width = check_image_size("width", width)
     height = check_image_size("height", height)
     tile = check_tile(tile)
+    counters = check_flag(counters, "counters")
     threads = resolve_threads(threads)
-    t, slot, u, v, work, _, _ = run_packets(bvh, width, height, tile, camera=camera, threads=threads, device=device)
-    return hits_from_slots(bvh, t, slot, u, v, work)
+    out = camera_packets(bvh, camera, width, height, tile, counters=counters, threads=threads, device=device)
+    return hits_from_slots(bvh, out)
 
 
-def hits_from_slots(bvh: Bvh, t, slot, u, v, work) -> Hits:
-    """``Hits`` from leaf slots (ids mapped back to the mesh's triangle ids)."""
-    hit = slot >= 0
-    tri = np.where(hit, bvh.prim_idx[np.maximum(slot, 0)] if len(bvh.prim_idx) else -1, -1).astype(np.int32)
-    return Hits(t=np.where(hit, t, np.inf).astype(np.float32), triangle=tri, u=u, v=v,
-                nodes=np.ascontiguousarray(work[:, 0]), leaves=np.ascontiguousarray(work[:, 1]),
-                tests=np.ascontiguousarray(work[:, 2]))
+def triangle_ids(bvh: Bvh, slot: np.ndarray) -> np.ndarray:
+    """(N,) int32 original triangle ids of leaf slots, -1 where ``slot`` is -1."""
+    if len(bvh.prim_idx) == 0:
+        return np.full(len(slot), -1, np.int32)
+    return np.where(slot >= 0, bvh.prim_idx[np.maximum(slot, 0)], -1).astype(np.int32)
+
+
+def split_work(work: wp.array, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(nodes, leaves, tests) int32 columns of a kernel's counters, zeros when it kept none."""
+    if work.shape[0] == 0:
+        zero = np.zeros(n, np.int32)
+        return zero, zero.copy(), zero.copy()
+    w = work.numpy()
+    return np.ascontiguousarray(w[:, 0]), np.ascontiguousarray(w[:, 1]), np.ascontiguousarray(w[:, 2])
+
+
+def hits_from_slots(bvh: Bvh, out: dict) -> Hits:
+    """``Hits`` of a camera-packet launch (leaf slots mapped back to the mesh's triangle ids)."""
+    slot = out["slot"].numpy()
+    t = out["t"].numpy()
+    nodes, leaves, tests = split_work(out["work"], len(slot))
+    return Hits(t=np.where(slot >= 0, t, np.inf).astype(np.float32), triangle=triangle_ids(bvh, slot),
+                u=out["u"].numpy(), v=out["v"].numpy(), nodes=nodes, leaves=leaves, tests=tests)
 
 
 def trace_shadows(bvh: Bvh, points: np.ndarray, light, width: int, height: int, *, tile: int = 8,
-                  occ: bool = True, threads: int | None = 1, device: str = "cpu") -> Shadows:
+                  occ: bool = True, threads: int | None = 1, counters: bool = True, device: str = "cpu") -> Shadows:
     """Is each surface point in shadow from a point light?  Traced a ``tile x tile`` packet at a time.
 
     Parameters
@@ -173,6 +231,12 @@ def trace_shadows(bvh: Bvh, points: np.ndarray, light, width: int, height: int, 
         Test each strand of tiles' last occluders first (answers unchanged).
     threads : int or None
         CPU threads (None: all cores); results do not depend on it.
+    counters : bool
+        Count the work per ray and per tile (the counted kernel variant,
+        3-7 % slower); with False ``nodes``, ``leaves``, ``tests`` are zero
+        and ``tile_visits``, ``tile_active`` are None.
+    device : str
+        Warp device.
 
     Returns
     -------
@@ -180,14 +244,17 @@ def trace_shadows(bvh: Bvh, points: np.ndarray, light, width: int, height: int, 
         Pixel ``i`` is blocked when a triangle lies at ``t`` in
         ``(0, SHADOW_TMAX]`` along ``points[i] + t * (light - points[i])``:
         the answers of ``trace(bvh, points, light - points, SHADOW_TMAX, any_hit=True)``.
+        Counters: ``nodes`` and ``leaves`` box tests made with the ray (of
+        interior nodes, of leaves), ``tests`` its triangle tests, occluder
+        cache tests included.
     """
     check_bvh(bvh)
     check_device(device)
     width = check_image_size("width", width)
     height = check_image_size("height", height)
     tile = check_tile(tile)
-    if isinstance(occ, (bool, np.bool_)) is False:
-        raise TypeError(f"occ must be a bool, got {occ!r}")
+    occ = check_flag(occ, "occ")
+    counters = check_flag(counters, "counters")
     threads = resolve_threads(threads)
     try:
         lp = np.asarray(light, dtype=np.float64)
@@ -203,17 +270,19 @@ def trace_shadows(bvh: Bvh, points: np.ndarray, light, width: int, height: int, 
     pts = np.ascontiguousarray(pts, np.float32)
     dirs = lp.astype(np.float32)[None, :] - pts
     tmax = np.full(len(pts), SHADOW_TMAX, np.float32)
-    return shadows_of(bvh, pts, dirs, tmax, lp.astype(np.float32), width, height, tile, occ, threads, device)
+    return shadows_of(bvh, pts, dirs, tmax, lp.astype(np.float32), width, height, tile, occ, threads, device,
+                      counters=counters)
 
 
-def shadows_of(bvh, origins, directions, tmax, light, width, height, tile, occ, threads, device="cpu") -> Shadows:
+def shadows_of(bvh, origins, directions, tmax, light, width, height, tile, occ, threads, device="cpu", *,
+               counters: bool = True) -> Shadows:
     """Packet any-hit of shadow rays toward ``light``, laid out as an image (NaN rows send nothing)."""
-    t, slot, _, _, work, cached, tiles = run_packets(
-        bvh, width, height, tile, origins=origins, directions=directions, t_max=tmax, light=light,
-        any_hit=True, occ=occ, threads=threads, device=device)
-    blocked = slot >= 0
-    tri = np.where(blocked, bvh.prim_idx[np.maximum(slot, 0)] if len(bvh.prim_idx) else -1, -1).astype(np.int32)
-    return Shadows(blocked=blocked, triangle=tri, cached=cached.astype(bool),
-                   nodes=np.ascontiguousarray(work[:, 0]), leaves=np.ascontiguousarray(work[:, 1]),
-                   tests=np.ascontiguousarray(work[:, 2]), tile_visits=np.ascontiguousarray(tiles[:, 0]),
-                   tile_active=np.ascontiguousarray(tiles[:, 1]))
+    out = shadow_packets(bvh, origins, directions, tmax, light, width, height, tile, occ=occ, counters=counters,
+                         threads=threads, device=device)
+    slot = out["slot"].numpy()
+    nodes, leaves, tests = split_work(out["work"], len(slot))
+    tiles = out["tiles"].numpy() if counters else None
+    return Shadows(blocked=slot >= 0, triangle=triangle_ids(bvh, slot), cached=out["cached"].numpy().astype(bool),
+                   nodes=nodes, leaves=leaves, tests=tests,
+                   tile_visits=None if tiles is None else np.ascontiguousarray(tiles[:, 0]),
+                   tile_active=None if tiles is None else np.ascontiguousarray(tiles[:, 1]))

@@ -14,7 +14,7 @@ from .kernels import render as rk
 from .limits import MATERIAL_KINDS, MAX_DEPTH, MAX_LIGHTS
 from .memory import RENDER_BYTES_PER_PIXEL, check_fits
 from .orders import check_image_size, order_index, pixel_order
-from .packets import check_tile, run_packets
+from .packets import camera_packets, check_flag, check_tile, shadow_packets
 from .parallel import check_strand, launch_strands, resolve_threads
 from .optimizations import Optimizations, OptimizationsLike
 from .scene import as_scene
@@ -43,7 +43,11 @@ class RenderResult:
     seconds : wall time of every pass (packets, strands), compile time excluded.
     threads, strand : CPU threads used; pixels per strand.
     t : (H, W) float32 primary hit distance, ``inf`` on a miss.
-    stats : totals per ray kind (:func:`render` fills it).
+    stats : totals per ray kind (:func:`render` fills it); ``None`` for the
+        primary and shadow counters when they were not counted.
+    counted : False when packet-traced rays ran without counters
+        (``render(..., stats=False)`` with ``packet``): ``primary`` and
+        ``shadow`` then hold only the rays traced one at a time.
     """
 
     scene: str
@@ -64,18 +68,25 @@ class RenderResult:
     strand: int = 0
     t: np.ndarray | None = None
     stats: dict = field(default_factory=dict)
+    counted: bool = True
 
     def __repr__(self) -> str:
         return (f"RenderResult({self.scene!r}, {self.width}x{self.height}, order={self.order!r}, "
                 f"optimizations={self.optimizations!r}, rays={self.stats.get('rays', '?')}, seconds={self.seconds:.3f})")
 
+    def _counted(self, kind: str) -> None:
+        if not self.counted:
+            raise ValueError(f"this render did not count its packet-traced rays; render(..., stats=True) for {kind} steps")
+
     @property
     def primary_steps(self) -> np.ndarray:
         """(H, W) int32 nodes + leaves + tests of the primary ray."""
+        self._counted("primary")
         return self.primary.sum(axis=2)
 
     @property
     def shadow_steps(self) -> np.ndarray:
+        self._counted("shadow")
         return self.shadow.sum(axis=2)
 
     @property
@@ -88,12 +99,11 @@ class RenderResult:
 
     def step_map(self, kind: str = "primary") -> np.ndarray:
         """(H, W) int32 steps of one ray kind: "primary", "shadow", "secondary" or "total"."""
-        maps = {"primary": self.primary, "shadow": self.shadow, "secondary": self.secondary}
-        if kind == "total":
-            return self.total_steps
+        maps = {"primary": "primary_steps", "shadow": "shadow_steps", "secondary": "secondary_steps",
+                "total": "total_steps"}
         if kind not in maps:
             raise ValueError(f"unknown steps kind {kind!r}; valid: primary, shadow, secondary, total")
-        return maps[kind].sum(axis=2)
+        return getattr(self, maps[kind])
 
 
 def _stats(r: RenderResult) -> dict:
@@ -103,9 +113,10 @@ def _stats(r: RenderResult) -> dict:
     for kind, counters in (("primary", r.primary), ("shadow", r.shadow), ("secondary", r.secondary)):
         totals = counters.reshape(-1, 3).sum(axis=0)
         out[f"{kind}_rays"] = rays[kind]
+        known = r.counted or kind == "secondary"
         for name, value in zip(("nodes", "leaves", "tests"), totals):
-            out[f"{kind}_{name}"] = int(value)
-        out[f"{kind}_steps"] = int(totals.sum())
+            out[f"{kind}_{name}"] = int(value) if known else None
+        out[f"{kind}_steps"] = int(totals.sum()) if known else None
     out["rays"] = sum(rays.values())
     out["occ_hits"] = int(r.occ_hits.sum())
     out["occ_hit_rate"] = out["occ_hits"] / rays["shadow"] if rays["shadow"] else 0.0
@@ -165,6 +176,7 @@ def render(
     background: tuple[float, float, float] = (0.05, 0.06, 0.08),
     ambient: float = 0.08,
     occ_cache: str = "triangle",
+    stats: bool = False,
     device: str = "cpu",
 ) -> RenderResult:
     """Render ``scene`` with Whitted ray tracing.
@@ -202,6 +214,12 @@ def render(
         Colour of rays that miss, and the ambient term.
     occ_cache : {"triangle", "leaf"}
         OCC re-tests the light's last occluder, or its whole BVH leaf (same image).
+    stats : bool
+        Count the work of packet-traced rays too (the packet kernels' counted
+        variant, 3-7 % slower).  Rays traced one at a time are always
+        counted.  Without it, a render with ``packet`` carries no primary or
+        shadow counters (``RenderResult.counted`` is False and
+        ``step_map`` refuses those kinds); the image is the same either way.
 
     Returns
     -------
@@ -209,6 +227,7 @@ def render(
     """
     scene = as_scene(scene)
     opts = Optimizations.parse(optimizations)
+    stats = check_flag(stats, "stats")
     if isinstance(max_depth, bool) or not isinstance(max_depth, (int, np.integer)) or not 0 <= max_depth <= MAX_DEPTH:
         raise ValueError(f"max_depth must be an int in 0..{MAX_DEPTH}, got {max_depth!r}")
     if len(scene.lights) > MAX_LIGHTS:
@@ -237,7 +256,9 @@ def render(
     wide = wide_arrays(bvh, device) if opts.wide else no_wide(device)  # collapsed once per BVH, not timed
 
     start = time.perf_counter()
-    passes = _packet_passes(scene, bvh, cam, width, height, packet_tile, opts, mats, shading, directions,
+    w_dirs = wp.array(directions, dtype=wp.vec3, device=device)
+    counted = bool(stats) or not opts.packet
+    passes = _packet_passes(scene, bvh, cam, width, height, packet_tile, opts, mats, shading, w_dirs, counted,
                             threads, device) if opts.packet else _no_packet_passes(device)
     outs = [
         wp.zeros(n, dtype=wp.vec3, device=device),
@@ -285,6 +306,7 @@ def render(
         threads=threads,
         strand=strand,
         t=np.where(tri >= 0, t, np.inf).astype(np.float32).reshape(shape),
+        counted=counted,
     )
     result.stats = _stats(result)
     return result
@@ -294,44 +316,46 @@ def _no_packet_passes(device: str) -> list:
     """Empty packet inputs for the strand-only kernel."""
     return [
         wp.empty(0, dtype=wp.int32, device=device),
-        wp.empty(0, dtype=wp.vec3, device=device),
+        wp.empty(0, dtype=float, device=device),
+        wp.empty(0, dtype=float, device=device),
+        wp.empty(0, dtype=float, device=device),
         wp.empty(0, dtype=wp.vec3i, device=device),
+        wp.empty((0, 0), dtype=wp.int32, device=device),
         wp.empty((0, 0), dtype=wp.int32, device=device),
         wp.empty((0, 0), dtype=wp.vec3i, device=device),
     ]
 
 
-def _packet_passes(scene, bvh, cam, width, height, tile, opts, mats, shading, directions, threads, device) -> list:
-    """Primary rays, then each light's shadow rays from their hits, as tile packets (inputs of the packet kernel)."""
+def _packet_passes(scene, bvh, cam, width, height, tile, opts, mats, shading, directions, counters, threads,
+                   device) -> list:
+    """Primary rays, then each light's shadow rays from their hits, as tile packets (inputs of the render kernel).
+
+    Everything stays in Warp arrays: the shadow rays are made from the
+    primary hits by a kernel, and each light's answers land in its row of
+    the (light, pixel) arrays the render kernel reads.
+    """
     n = width * height
-    t, slot, u, v, work, _, _ = run_packets(bvh, width, height, tile, camera=cam, pet=True, threads=threads, device=device)
-    w_slot = wp.array(slot, dtype=wp.int32, device=device)
-    w_u = wp.array(u, dtype=float, device=device)
-    w_v = wp.array(v, dtype=float, device=device)
-    w_dir = wp.array(directions, dtype=wp.vec3, device=device)
-    n_lights = len(scene.lights)
-    blocked = np.zeros((max(n_lights, 1), n), np.int32)
-    s_work = np.zeros((max(n_lights, 1), n, 3), np.int32)
+    prim = camera_packets(bvh, cam, width, height, tile, counters=counters, threads=threads, device=device)
+    n_lights = max(len(scene.lights), 1)
+    s_slot = wp.empty((n_lights, n), dtype=wp.int32, device=device)
+    s_cached = wp.empty((n_lights, n), dtype=wp.int32, device=device)
+    s_work = wp.empty((n_lights, n if counters else 0), dtype=wp.vec3i, device=device)
+    org = wp.empty(n, dtype=wp.vec3, device=device)
+    dirs = wp.empty(n, dtype=wp.vec3, device=device)
+    t_max = wp.empty(n, dtype=float, device=device)
     for l, light in enumerate(scene.lights):
-        org = wp.empty(n, dtype=wp.vec3, device=device)
-        dirs = wp.empty(n, dtype=wp.vec3, device=device)
-        t_max = wp.empty(n, dtype=float, device=device)
         lp = np.asarray(light.position, np.float32)
         wp.launch(rk.primary_shadow_rays_kernel, dim=n, device=device,
-                  inputs=[bvh_arrays(bvh, device), mats, shading, wp.vec3(*lp.tolist()), w_dir, w_slot, w_u, w_v],
+                  inputs=[bvh_arrays(bvh, device), mats, shading, wp.vec3(*lp.tolist()), directions,
+                          prim["slot"], prim["u"], prim["v"]],
                   outputs=[org, dirs, t_max])
-        _, s_slot, _, _, sw, cached, _ = run_packets(bvh, width, height, tile, origins=org, directions=dirs,
-                                                     t_max=t_max, light=lp, any_hit=True, occ=opts.occ,
-                                                     threads=threads, device=device)
-        blocked[l] = np.where(s_slot >= 0, np.where(cached != 0, 2, 1), 0)
-        s_work[l] = sw
-    return [
-        w_slot,
-        wp.array(np.stack([t, u, v], axis=1), dtype=wp.vec3, device=device),
-        wp.array(work, dtype=wp.vec3i, device=device),
-        wp.array(blocked, dtype=wp.int32, device=device),
-        wp.array(s_work, dtype=wp.vec3i, device=device),
-    ]
+        out = shadow_packets(bvh, org, dirs, t_max, lp, width, height, tile, occ=opts.occ, counters=counters,
+                             threads=threads, device=device)
+        wp.copy(s_slot, out["slot"], dest_offset=l * n, count=n)
+        wp.copy(s_cached, out["cached"], dest_offset=l * n, count=n)
+        if counters:
+            wp.copy(s_work, out["work"], dest_offset=l * n, count=n)
+    return [prim["slot"], prim["t"], prim["u"], prim["v"], prim["work"], s_slot, s_cached, s_work]
 
 
 def optics(d: np.ndarray, n: np.ndarray, eta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

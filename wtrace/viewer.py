@@ -345,7 +345,7 @@ class ViewerState:
         from wtrace.renderer import render
 
         w, h = self.size
-        self.result = render(self.scene, w, h, self.order, self.opts, max_depth=self.max_depth, threads=self.threads)
+        self.result = render(self.scene, w, h, self.order, self.opts, max_depth=self.max_depth, threads=self.threads, stats=True)
         self.renders += 1
         xy = pixel_order(self.order, w, h)
         self.coherence = derive_coherence(self.result, xy)

@@ -175,11 +175,11 @@ def _render_row(run: Run) -> dict:
     sc = _scene(run.scene)
     bvh = scene_bvh(sc)
     if (run.scene, run.threads) not in _WARM:  # compile, upload, first launch: not timed
-        render(sc, run.warm_size, run.warm_size, run.order, run.optimizations, run.max_depth, threads=run.threads)
+        render(sc, run.warm_size, run.warm_size, run.order, run.optimizations, run.max_depth, threads=run.threads, stats=True)
         _WARM.add((run.scene, run.threads))
     times = []
     for _ in range(max(1, run.repeat)):
-        r = render(sc, run.size, run.size, run.order, run.optimizations, run.max_depth, threads=run.threads)
+        r = render(sc, run.size, run.size, run.order, run.optimizations, run.max_depth, threads=run.threads, stats=True)
         times.append(r.seconds)
     st = r.stats
     key = (run.scene, run.order, run.size)

@@ -3,7 +3,7 @@
 
 def warm_list(job: str) -> list:
     """The kernels a job ("build", "coherence", "render", "shadows", "trace") runs with its default switches."""
-    from . import batch, build, coherence, packets, render, shadows
+    from . import batch, build, coherence, packets, render, shadow_packets, shadows
 
     table = {
         "build": lambda: [build.build_kernel, build.triangle_boxes_kernel],
@@ -12,8 +12,8 @@ def warm_list(job: str) -> list:
             render.render_kernel(False),
             render.render_kernel(True),
             render.primary_shadow_rays_kernel,
-            packets.packet_kernel(8, True, False, True, False, False),
-            packets.packet_kernel(8, False, True, True, True, True),
+            packets.camera_kernel(8, True),
+            shadow_packets.shadow_kernel(8, True, True),
         ],
         "trace": lambda: [batch.trace_kernel(False), batch.trace_kernel(True)],
         "shadows": lambda: [render.primary_shadow_rays_kernel, shadows.shadow_kernel("triangle"), shadows.shadow_kernel("leaf")],

@@ -298,10 +298,13 @@ def render_kernel(packet: bool, occ_cache: str = "triangle"):
         pixel: wp.array(dtype=wp.int32),  # flat pixel index of each ray
         # In (packet variant, per pixel): primary hits and work, primary shadow answers and work per light
         p_slot: wp.array(dtype=wp.int32),
-        p_tuv: wp.array(dtype=wp.vec3),  # t, u, v
-        p_work: wp.array(dtype=wp.vec3i),
-        s_blocked: wp.array2d(dtype=wp.int32),  # (light, pixel): 1 blocked, 2 blocked and answered by OCC
-        s_work: wp.array2d(dtype=wp.vec3i),
+        p_t: wp.array(dtype=float),
+        p_u: wp.array(dtype=float),
+        p_v: wp.array(dtype=float),
+        p_work: wp.array(dtype=wp.vec3i),  # empty when the packets kept no counters
+        s_slot: wp.array2d(dtype=wp.int32),  # (light, pixel): the blocker's slot, -1 when unblocked
+        s_cached: wp.array2d(dtype=wp.int32),  # (light, pixel): 1 when answered by OCC
+        s_work: wp.array2d(dtype=wp.vec3i),  # (light, pixel), or (light, 0) without counters
         strand: int,
         strand_offset: int,  # this launch runs strands offset, offset + stride, ...
         strand_stride: int,
@@ -355,14 +358,14 @@ def render_kernel(packet: bool, occ_cache: str = "triangle"):
                 h = Hit()
                 if wp.static(packet) and depth == 0:
                     h.slot = p_slot[px]
-                    tuv = p_tuv[px]
-                    h.t = tuv[0]
-                    h.u = tuv[1]
-                    h.v = tuv[2]
-                    w = p_work[px]
-                    h.nodes = w[0]
-                    h.leaves = w[1]
-                    h.tests = w[2]
+                    h.t = p_t[px]
+                    h.u = p_u[px]
+                    h.v = p_v[px]
+                    if p_work.shape[0] > 0:
+                        w = p_work[px]
+                        h.nodes = w[0]
+                        h.leaves = w[1]
+                        h.tests = w[2]
                 else:
                     seed_slot = int(MISS)
                     if sw.seed != 0:
@@ -399,11 +402,13 @@ def render_kernel(packet: bool, occ_cache: str = "triangle"):
                             continue
                         blocked = int(0)
                         if wp.static(packet) and depth == 0:
-                            code = s_blocked[l, px]
-                            blocked = wp.where(code != 0, 1, 0)
-                            occ_hits += wp.where(code == 2, 1, 0)
-                            sw_work = s_work[l, px]
-                            shad_c = count(shad_c, sw_work[0], sw_work[1], sw_work[2])
+                            blocked = wp.where(s_slot[l, px] >= 0, 1, 0)
+                            occ_hits += s_cached[l, px]
+                            if s_work.shape[1] > 0:
+                                sw_work = s_work[l, px]
+                                shad_c = count(shad_c, sw_work[0], sw_work[1], sw_work[2])
+                            else:
+                                shad_c = count(shad_c, 0, 0, 0)
                         else:
                             ans = wp.static(occlusion_query(occ_cache))(bvh, leaf_range, make_ray(r.org, r.dir), r.t_max, occluder[l], sw)
                             occluder[l] = ans.occluder
