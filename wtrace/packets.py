@@ -116,12 +116,14 @@ def light_pad(bvh: Bvh, light) -> float:
 
 
 def shadow_packets(bvh: Bvh, origins, directions, t_max, light, width: int, height: int, tile: int, *,
-                   occ: bool = True, counters: bool = True, threads: int = 1,
-                   device: str = "cpu") -> dict[str, wp.array]:
+                   occ: bool = True, counters: bool = True, threads: int = 1, device: str = "cpu",
+                   out: dict[str, wp.array] | None = None) -> dict[str, wp.array]:
     """Launch the shadow-packet kernel; Warp arrays ``slot``, ``cached``, ``work``, ``tiles``.
 
     ``origins``, ``directions`` (N, 3) and ``t_max`` (N,) are numpy or Warp
     arrays laid out as the image (row-major); every ray ends at ``light``.
+    ``out`` may hold preallocated (N,) ``slot``, ``cached`` and ``work``
+    arrays (views into a caller's per-light rows) to write into.
     """
     n = width * height
     tiles = _tile_count(width, height, tile)
@@ -130,12 +132,14 @@ def shadow_packets(bvh: Bvh, origins, directions, t_max, light, width: int, heig
         origins = wp.array(np.ascontiguousarray(origins, np.float32), dtype=wp.vec3, device=device)
         directions = wp.array(np.ascontiguousarray(directions, np.float32), dtype=wp.vec3, device=device)
         t_max = wp.array(np.ascontiguousarray(t_max, np.float32), dtype=float, device=device)
-    out = {
-        "slot": wp.empty(n, dtype=wp.int32, device=device),
-        "cached": wp.empty(n, dtype=wp.int32, device=device),
-        "work": wp.empty(n if counters else 0, dtype=wp.vec3i, device=device),
-        "tiles": wp.zeros(tiles if counters else 0, dtype=wp.vec2i, device=device),
+    given = out or {}
+    fresh = {
+        "slot": lambda: wp.empty(n, dtype=wp.int32, device=device),
+        "cached": lambda: wp.empty(n, dtype=wp.int32, device=device),
+        "work": lambda: wp.empty(n if counters else 0, dtype=wp.vec3i, device=device),
+        "tiles": lambda: wp.empty(tiles if counters else 0, dtype=wp.vec2i, device=device),
     }
+    out = {k: given[k] if given.get(k) is not None else make() for k, make in fresh.items()}
     lp = np.asarray(light, np.float32)
     inputs = [packet_nodes(bvh, device), bvh_arrays(bvh, device), origins, directions, t_max,
               wp.vec3(*lp.tolist()), float(light_pad(bvh, lp)), int(width), int(height)]

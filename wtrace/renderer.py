@@ -11,10 +11,11 @@ import warp as wp
 from .camera import Camera
 from .device import bvh_arrays, leaf_ranges, no_wide, scene_bvh, switches, wide_arrays
 from .kernels import render as rk
+from .kernels.camera import camera_rays_kernel
 from .limits import MATERIAL_KINDS, MAX_DEPTH, MAX_LIGHTS
 from .memory import RENDER_BYTES_PER_PIXEL, check_fits
 from .orders import check_image_size, order_index, pixel_order
-from .packets import camera_packets, check_flag, check_tile, shadow_packets
+from .packets import camera_packets, check_flag, check_tile, pinhole, shadow_packets
 from .parallel import check_strand, launch_strands, resolve_threads
 from .optimizations import Optimizations, OptimizationsLike
 from .scene import as_scene
@@ -125,7 +126,17 @@ def _stats(r: RenderResult) -> dict:
 
 
 def scene_structs(scene, bvh, device: str = "cpu"):
-    """The kernels' ``Materials`` (per leaf slot) and ``Lights`` of a scene."""
+    """The kernels' ``Materials`` (per leaf slot) and ``Lights`` of a scene (uploaded once per scene and tree)."""
+    key = (device, "render_structs")
+    cached = bvh._device_cache.get(key)
+    if cached is not None and cached[0] is scene:
+        return cached[1], cached[2]
+    mats, lights = _upload_scene_structs(scene, bvh, device)
+    bvh._device_cache[key] = (scene, mats, lights)
+    return mats, lights
+
+
+def _upload_scene_structs(scene, bvh, device: str):
     mats = rk.Materials()
     mats.kind = wp.array(np.array([MATERIAL_KINDS.index(m.kind) for m in scene.materials], np.int32), dtype=wp.int32, device=device)
     mats.color = wp.array(np.array([m.color for m in scene.materials], np.float32), dtype=wp.vec3, device=device)
@@ -143,6 +154,15 @@ def scene_structs(scene, bvh, device: str = "cpu"):
     return mats, lights
 
 
+def scene_bounds(scene) -> tuple[np.ndarray, np.ndarray]:
+    """``scene.bounds``, computed once per scene (a pass over every vertex: milliseconds on big meshes)."""
+    cached = getattr(scene, "_bounds", None)
+    if cached is None:
+        cached = scene.bounds
+        object.__setattr__(scene, "_bounds", cached)
+    return cached
+
+
 def shading_struct(scene, max_depth: int = 4, ambient: float = 0.08,
                    background: tuple[float, float, float] = (0.05, 0.06, 0.08)) -> "rk.Shading":
     """Shading parameters; the surface offset of secondary and shadow rays is 1e-4 of the scene's diagonal."""
@@ -151,7 +171,7 @@ def shading_struct(scene, max_depth: int = 4, ambient: float = 0.08,
         if a.shape != shape or not np.all(np.isfinite(a)) or np.any(a < 0):
             raise ValueError(f"{name} must be {'a number' if not shape else '3 numbers'}, finite and >= 0, got {value!r}")
     values = [float(ambient), *(float(c) for c in background)]
-    lo, hi = scene.bounds
+    lo, hi = scene_bounds(scene)
     shading = rk.Shading()
     shading.max_depth = int(max_depth)
     shading.eps = float(1e-4 * max(np.linalg.norm(np.asarray(hi, np.float64) - lo), 1e-6))
@@ -246,7 +266,6 @@ def render(
     cam = camera if camera is not None else scene.camera
     if not isinstance(cam, Camera):
         raise TypeError(f"camera must be a wtrace.Camera, got {type(cam).__name__}")
-    origins, directions = cam.rays(width, height)
     flat = order_index(xy, width)
     bvh = scene_bvh(scene)
     mats, lights = scene_structs(scene, bvh, device)
@@ -256,9 +275,9 @@ def render(
     wide = wide_arrays(bvh, device) if opts.wide else no_wide(device)  # collapsed once per BVH, not timed
 
     start = time.perf_counter()
-    w_dirs = wp.array(directions, dtype=wp.vec3, device=device)
+    pin = pinhole(cam, width, height, device)
     counted = bool(stats) or not opts.packet
-    passes = _packet_passes(scene, bvh, cam, width, height, packet_tile, opts, mats, shading, w_dirs, counted,
+    passes = _packet_passes(scene, bvh, cam, pin, width, height, packet_tile, opts, mats, shading, counted,
                             threads, device) if opts.packet else _no_packet_passes(device)
     outs = [
         wp.zeros(n, dtype=wp.vec3, device=device),
@@ -277,8 +296,7 @@ def render(
         switches(opts),
         leaf_ranges(bvh, device),
         shading,
-        wp.array(origins[flat], dtype=wp.vec3, device=device),
-        wp.array(directions[flat], dtype=wp.vec3, device=device),
+        pin,
         wp.array(flat, dtype=wp.int32, device=device),
         *passes,
         strand,
@@ -326,7 +344,7 @@ def _no_packet_passes(device: str) -> list:
     ]
 
 
-def _packet_passes(scene, bvh, cam, width, height, tile, opts, mats, shading, directions, counters, threads,
+def _packet_passes(scene, bvh, cam, pin, width, height, tile, opts, mats, shading, counters, threads,
                    device) -> list:
     """Primary rays, then each light's shadow rays from their hits, as tile packets (inputs of the render kernel).
 
@@ -336,6 +354,8 @@ def _packet_passes(scene, bvh, cam, width, height, tile, opts, mats, shading, di
     """
     n = width * height
     prim = camera_packets(bvh, cam, width, height, tile, counters=counters, threads=threads, device=device)
+    directions = wp.empty(n, dtype=wp.vec3, device=device)
+    wp.launch(camera_rays_kernel, dim=n, inputs=[pin], outputs=[directions], device=device)
     n_lights = max(len(scene.lights), 1)
     s_slot = wp.empty((n_lights, n), dtype=wp.int32, device=device)
     s_cached = wp.empty((n_lights, n), dtype=wp.int32, device=device)
@@ -349,12 +369,9 @@ def _packet_passes(scene, bvh, cam, width, height, tile, opts, mats, shading, di
                   inputs=[bvh_arrays(bvh, device), mats, shading, wp.vec3(*lp.tolist()), directions,
                           prim["slot"], prim["u"], prim["v"]],
                   outputs=[org, dirs, t_max])
-        out = shadow_packets(bvh, org, dirs, t_max, lp, width, height, tile, occ=opts.occ, counters=counters,
-                             threads=threads, device=device)
-        wp.copy(s_slot, out["slot"], dest_offset=l * n, count=n)
-        wp.copy(s_cached, out["cached"], dest_offset=l * n, count=n)
-        if counters:
-            wp.copy(s_work, out["work"], dest_offset=l * n, count=n)
+        rows = {"slot": s_slot[l], "cached": s_cached[l], "work": s_work[l] if counters else None}
+        shadow_packets(bvh, org, dirs, t_max, lp, width, height, tile, occ=opts.occ, counters=counters,
+                       threads=threads, device=device, out=rows)
     return [prim["slot"], prim["t"], prim["u"], prim["v"], prim["work"], s_slot, s_cached, s_work]
 
 

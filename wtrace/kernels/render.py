@@ -16,6 +16,7 @@ import functools
 import warp as wp
 
 from .. import limits
+from .camera import PinholeCamera, camera_direction
 from .intersect import make_ray
 from .strands import occlusion_query, strand_range
 from .traverse import traverse
@@ -293,9 +294,8 @@ def render_kernel(packet: bool, occ_cache: str = "triangle"):
         sw: Switches,
         leaf_range: wp.array(dtype=wp.vec2i),  # (first slot, count) of each slot's leaf (occ_cache "leaf")
         shading: Shading,
-        origins: wp.array(dtype=wp.vec3),  # primary rays in traversal order
-        directions: wp.array(dtype=wp.vec3),
-        pixel: wp.array(dtype=wp.int32),  # flat pixel index of each ray
+        cam: PinholeCamera,  # primary rays are made here, bit for bit as Camera.rays
+        pixel: wp.array(dtype=wp.int32),  # flat pixel index of each ray, in traversal order
         # In (packet variant, per pixel): primary hits and work, primary shadow answers and work per light
         p_slot: wp.array(dtype=wp.int32),
         p_t: wp.array(dtype=float),
@@ -317,7 +317,7 @@ def render_kernel(packet: bool, occ_cache: str = "triangle"):
         occ_out: wp.array(dtype=wp.int32),
         t_out: wp.array(dtype=float),  # primary hit distance, T_FAR on a miss
     ):
-        rays = strand_range(wp.tid(), strand, strand_offset, strand_stride, origins.shape[0])
+        rays = strand_range(wp.tid(), strand, strand_offset, strand_stride, pixel.shape[0])
         n_lights = wp.min(lights.position.shape[0], MAX_LIGHTS)
 
         prev_primary = int(MISS)
@@ -343,8 +343,8 @@ def render_kernel(packet: bool, occ_cache: str = "triangle"):
             st_dir = Vec3Stack()
             st_w = Vec3Stack()
             st_depth = IntStack()
-            st_org[0] = origins[k]
-            st_dir[0] = directions[k]
+            st_org[0] = cam.eye
+            st_dir[0] = camera_direction(cam, px % cam.width, px // cam.width)
             st_w[0] = wp.vec3(1.0)
             st_depth[0] = 0
             sp = int(1)
