@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import os
+import re
 import struct
 import subprocess
 import sys
@@ -11,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 import wtrace
 from wtrace import io as wio
@@ -335,13 +338,36 @@ def test_scene_name_cannot_escape_out(capsys, tmp_path, name) -> None:
 
 
 def test_safe_stem() -> None:
-    assert wio.safe_stem("../../x") == "x"
-    assert wio.safe_stem("/etc/passwd") == "etc_passwd"
-    assert wio.safe_stem("..") == "scene"
-    assert wio.safe_stem("") == "scene"
-    assert wio.safe_stem("a/../../b") == "a_.._.._b"
-    assert wio.safe_stem("sponza") == "sponza" and wio.safe_stem("my scene-2") == "my_scene-2"
-    assert "/" not in wio.safe_stem("x" * 500 + "/y") and len(wio.safe_stem("x" * 500)) == 100
+    for name in ("../../x", "/etc/passwd", "..", "", "a/../../b", "my scene-2", "x" * 500 + "/y", "網格", ".hidden"):
+        stem = wio.safe_stem(name)
+        assert re.fullmatch(r"[A-Za-z0-9_+-][A-Za-z0-9._+-]*", stem) and len(stem) <= 100, (name, stem)
+        assert "/" not in stem and stem not in (".", "..")
+    assert wio.safe_stem("sponza") == "sponza" and wio.safe_stem("my_scene-2") == "my_scene-2"  # safe names kept
+    assert wio.safe_stem("..").startswith("scene-") and wio.safe_stem("網格").startswith("scene-")
+    assert wio.safe_stem("/etc/passwd").startswith("_etc_passwd-") and len(wio.safe_stem("x" * 500)) == 100
+
+
+@given(st.lists(st.text(max_size=12), min_size=2, max_size=6, unique=True))
+def test_distinct_names_get_distinct_stems(names) -> None:
+    stems = [wio.safe_stem(n) for n in names]
+    assert len(set(stems)) == len(stems), dict(zip(names, stems))
+
+
+def test_colliding_mesh_names_write_distinct_files(capsys, tmp_path) -> None:
+    """``網格.obj`` and ``модель.obj`` (and ``_x`` / ``x``) no longer sanitise to one stem; ``info`` shows it."""
+    quad = "v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nf 1 2 3\nf 1 3 4\n"
+    out = tmp_path / "out"
+    stems = []
+    for name in ("網格", "модель", "_x", "x"):
+        mesh = tmp_path / f"{name}.obj"
+        mesh.write_text(quad)
+        assert main(["info", str(mesh)]) == 0
+        line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("output files"))
+        stems.append(line.split()[2].split("_<order>")[0])
+        assert main(["coherence", str(mesh), "--size", "4", "--out", str(out)]) == 0
+        capsys.readouterr()
+    assert len(set(stems)) == 4
+    assert sorted(p.name for p in out.iterdir() if p.suffix == ".npz") == sorted(f"{s}_scanline.npz" for s in stems)
 
 
 # --------------------------------------------------------------------------- #

@@ -634,7 +634,10 @@ def test_unsafe_descriptor_name_is_refused(tmp_path: Path, name: str) -> None:
 
 def test_bare_mesh_name_is_sanitised(tmp_path: Path) -> None:
     p = _write_ply(tmp_path / "..my mesh (v2)..b.ply", QUAD, [(0, 1, 2)])
-    assert load_scene(p).name == "my_mesh__v2__b"  # an output file stem: no spaces, '(' or '..'
+    name = load_scene(p).name  # an output file stem: no spaces, '(' or '..'; a hash keeps it distinct
+    assert re.fullmatch(r"my_mesh__v2__b-[0-9a-f]{8}", name), name
+    q = _write_ply(tmp_path / "..my mesh [v2]..b.ply", QUAD, [(0, 1, 2)])  # sanitises to the same characters
+    assert load_scene(q).name != name
 
 
 

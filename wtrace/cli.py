@@ -74,6 +74,13 @@ def _scene_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("scene", help="bundled scene name (bunny, conference, office, sibenik, sponza), a .toml descriptor or a mesh file")
 
 
+def _locked(out: Path | None):
+    """Hold ``out``'s folder lock (:func:`wtrace.outdir.folder_lock`) for a command; nothing for no ``--out``."""
+    from .outdir import folder_lock
+
+    return contextlib.nullcontext() if out is None else folder_lock(out)
+
+
 def _warm(*jobs: str) -> None:
     """Load (on a cold cache: compile, with a one-line notice) the kernel modules a command needs, before timing."""
     from . import warp_init
@@ -87,6 +94,7 @@ def _warm(*jobs: str) -> None:
 # --------------------------------------------------------------------------- #
 def cmd_info(args: argparse.Namespace) -> int:
     from .device import scene_bvh
+    from .io import safe_stem
     from .scene import load_scene
 
     t0 = time.perf_counter()
@@ -105,12 +113,13 @@ def cmd_info(args: argparse.Namespace) -> int:
     print(f"BVH build    {st['build_seconds']:.3f} s (binned SAH, {bvh.config.bins} bins, leaf <= {bvh.config.leaf_size})")
     print(f"BVH nodes    {st['nodes']:,} ({st['leaves']:,} leaves), depth {st['depth']}, SAH cost {st['sah_cost']:.2f}")
     print(f"leaf sizes   {st['leaf_sizes']}")
+    stem = safe_stem(scene.name)
+    print(f"output files {stem}_<order>.npz and .png (coherence), {stem}_<order>_shadow<L>.npz, {stem}_table1.png")
     return 0
 
 
 def cmd_coherence(args: argparse.Namespace) -> int:
-    from .coherence import coherence_map
-    from .io import check_out_dir, write_coherence
+    from .io import check_out_dir
     from .scene import load_scene
 
     if args.threads != 1 and args.strand is None:
@@ -119,9 +128,18 @@ def cmd_coherence(args: argparse.Namespace) -> int:
         raise ValueError("--occ-cache and --shadow-order need --shadow LIGHT")
     if args.out is not None:
         check_out_dir(args.out)
-    scene = load_scene(args.scene)
-    if args.shadow is not None:
-        return _shadow_coherence(args, scene)
+    with _locked(args.out):
+        scene = load_scene(args.scene)
+        if args.shadow is not None:
+            return _shadow_coherence(args, scene)
+        return _coherence(args, scene)
+
+
+def _coherence(args: argparse.Namespace, scene) -> int:
+    """``coherence``: the primary-ray coherence map (the folder is locked by the caller)."""
+    from .coherence import coherence_map
+    from .io import write_coherence
+
     _warm("build", "coherence")
     r = coherence_map(scene, args.size, args.size, args.order, strand=args.strand, threads=args.threads)
     print(f"{r.scene} {r.order} {r.width}x{r.height}: {r.count} / {r.pixels} coherent ({100 * r.fraction:.1f}%), "
@@ -136,6 +154,7 @@ def _write_listed(write) -> None:
     """Run a writer of map files (its warnings as one-line notes) and print each path it wrote."""
     with _warnings_as_lines():
         written = write()
+    _WROTE.append(True)
     for p in written:
         print(f"wrote {p}")
 
@@ -162,10 +181,17 @@ def _shadow_coherence(args: argparse.Namespace, scene) -> int:
 
 def cmd_table1(args: argparse.Namespace) -> int:
     from .io import check_out_dir
-    from .table1 import markdown, table1, write
 
     if args.out is not None:
         check_out_dir(args.out)
+    with _locked(args.out):
+        return _table1(args)
+
+
+def _table1(args: argparse.Namespace) -> int:
+    """``table1`` (the folder is locked by the caller)."""
+    from .table1 import markdown, table1, write
+
     _warm("build", "coherence")
     t0 = time.perf_counter()
     if args.workers is not None or args.scheduler:
@@ -180,6 +206,7 @@ def cmd_table1(args: argparse.Namespace) -> int:
     if args.out is not None:
         with _warnings_as_lines():
             written = write(rows, args.out)
+        _WROTE.append(True)
         print(f"wrote {len(written)} files to {args.out}")
     print(f"({time.perf_counter() - t0:.1f} s)")
     return 0
@@ -334,11 +361,12 @@ def main(argv: list[str] | None = None) -> int:
     Usage errors exit through ``SystemExit(2)`` with one line on stderr;
     every other error returns 2 after one ``wtrace: error: ...`` line.
     """
+    args = None
     try:
         args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
-        print("wtrace: interrupted", file=sys.stderr)
+        print(f"wtrace: interrupted{_interrupted_out(args)}", file=sys.stderr)
         return 130
     except SystemExit:
         raise
@@ -350,6 +378,22 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"wtrace: error: {_error_text(e)}", file=sys.stderr)
         return 2
+
+
+#: Set when a command has moved its files into its --out folder (what an interrupt then reports).
+_WROTE: list[bool] = []
+
+
+def _interrupted_out(args) -> str:
+    """What an interrupt left in the command's ``--out`` folder, for the one-line message."""
+    from .outdir import PARTIAL_MARKER
+
+    out = getattr(args, "out", None)
+    if out is None or getattr(args, "command", None) not in ("coherence", "table1"):
+        return ""
+    if (Path(out) / PARTIAL_MARKER).exists():
+        return f"; {out} mixes two runs' files (see {Path(out) / PARTIAL_MARKER})"
+    return f"; its files are in {out}" if _WROTE else f"; nothing in {out} was changed"
 
 
 def _error_text(e: BaseException) -> str:

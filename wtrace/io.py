@@ -14,6 +14,8 @@ costs one line and exit status 2, not a traceback after the work.
 from __future__ import annotations
 
 import contextlib
+import errno
+import hashlib
 import os
 import re
 import tempfile
@@ -25,6 +27,7 @@ import numpy as np
 
 __all__ = [
     "OutputError",
+    "WriteError",
     "atomic_write",
     "check_out_dir",
     "check_out_file",
@@ -40,6 +43,32 @@ PathLike = str | os.PathLike
 
 class OutputError(ValueError):
     """An output destination cannot be written; the message names the path and the reason."""
+
+
+class WriteError(OSError):
+    """Writing a file failed (a full disk, an I/O error); ``filename`` is the file, ``strerror`` what was left undone.
+
+    ``reason`` is the bare cause ("No space left on device").
+    """
+
+    def __init__(self, code: int, message: str, filename: str, reason: str | None = None):
+        super().__init__(code, message, filename)
+        self.reason = reason or message
+
+
+def _write_failed(exc: OSError, path: Path) -> WriteError:
+    """``exc`` (raised while writing ``path``'s temporary file) as a :class:`WriteError` naming ``path``.
+
+    numpy reports a short write without an errno ("12288 requested and 992
+    written"): that is a full disk as far as the user can act on it.
+    """
+    if isinstance(exc, WriteError):
+        return exc
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    if exc.errno is None and "requested and" in reason:
+        reason = f"No space left on device? ({reason})"
+    code = exc.errno or errno.ENOSPC
+    return WriteError(code, f"{reason}; the file was not written (an earlier one is kept)", str(path), reason)
 
 
 def _umask() -> int:
@@ -70,7 +99,10 @@ def atomic_write(path: PathLike, mode: str = "wb", **open_kwargs: Any) -> Iterat
     if mode not in ("wb", "w"):
         raise ValueError(f"mode must be 'wb' or 'w', got {mode!r}")
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise _write_failed(exc, path) from None
     try:
         with open(fd, mode, **open_kwargs) as fh:
             yield fh
@@ -78,6 +110,10 @@ def atomic_write(path: PathLike, mode: str = "wb", **open_kwargs: Any) -> Iterat
             os.fsync(fh.fileno())
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600; give the usual mode
         os.replace(tmp, path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise _write_failed(exc, path) from None
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
@@ -172,21 +208,34 @@ _UNSAFE = re.compile(r"[^A-Za-z0-9._+-]+")
 
 
 def safe_stem(name: str, default: str = "scene", max_length: int = 100) -> str:
-    """A file-name stem made from a scene's ``name`` that cannot leave its folder.
+    """A file-name stem made from a scene's ``name`` that cannot leave its folder, distinct for distinct names.
 
-    Path separators and any character outside ``[A-Za-z0-9._+-]`` become
-    ``_``; leading dots and underscores are dropped (no ``..``, no hidden
-    files); an empty result becomes ``default``.
+    A name that is already a safe stem (letters, digits, ``_ . + -``, not
+    starting with a dot, at most ``max_length`` characters, as every loaded
+    scene's name is) is its own stem.  Any other name has path separators
+    and characters outside ``[A-Za-z0-9._+-]`` replaced by ``_``, leading
+    dots dropped (no ``..``, no hidden files), and a hash of the full name
+    appended, so two names never share a stem: ``網格`` and ``модель`` do not
+    both become ``scene``.
 
     Examples
     --------
+    >>> safe_stem("sponza")
+    'sponza'
     >>> safe_stem("../../x")
-    'x'
-    >>> safe_stem("/etc/passwd")
-    'etc_passwd'
+    '_.._x-9bdbf20b'
+    >>> safe_stem("網格")
+    'scene-524cf932'
     """
-    stem = _UNSAFE.sub("_", str(name)).lstrip("._")[:max_length].rstrip("._")
-    return stem or default
+    name = str(name)
+    stem = _UNSAFE.sub("_", name).lstrip(".")
+    if stem == name and 0 < len(stem) <= max_length:
+        return stem
+    digest = hashlib.sha1(name.encode("utf-8", "surrogatepass")).hexdigest()[:8]
+    stem = stem[: max_length - 9].rstrip(".")
+    if not re.search(r"[A-Za-z0-9]", stem):
+        stem = default
+    return f"{stem}-{digest}"
 
 
 # --------------------------------------------------------------------------- #
@@ -339,22 +388,25 @@ def write_shadow_coherence(result: Any, out_dir: PathLike, *, camera: Any = None
 
 
 def _write_npz_and_map(out_dir: PathLike, stem: str, arrays: dict, draw, what: str) -> list[Path]:
-    """``<stem>.npz`` in ``out_dir``, then ``draw(<stem>.png)`` unless ``draw`` is None.
+    """``<stem>.npz`` in ``out_dir``, then ``draw(<stem>.png)`` unless ``draw`` is None; the pair moves in together.
 
-    A machine without a GL library gets the ``.npz`` and a warning instead of a crash.
+    Both files are written aside (:func:`wtrace.outdir.staged`), so an
+    interrupted or failed write never leaves one run's ``.npz`` beside another
+    run's ``.png``.  A machine without a GL library gets the ``.npz`` and a
+    warning instead of a crash.
     """
     import warnings
 
     from .gl import RenderingUnavailable
+    from .outdir import staged
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = [save_npz((out / stem).with_suffix(".npz"), arrays)]
-    if draw is not None:
-        png = (out / stem).with_suffix(".png")
-        try:
-            draw(png)
-            written.append(png)
-        except RenderingUnavailable as e:
-            warnings.warn(f"{what} PNG skipped: {e}", stacklevel=3)
-    return written
+    with staged(out_dir, f"the {what} ({stem}.npz, .png)") as st:
+        written = [save_npz(st.dir / f"{stem}.npz", arrays)]
+        if draw is not None:
+            png = st.dir / f"{stem}.png"
+            try:
+                draw(png)
+                written.append(png)
+            except RenderingUnavailable as e:
+                warnings.warn(f"{what} PNG skipped: {e}", stacklevel=3)
+    return [st.final(p) for p in written]

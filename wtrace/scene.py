@@ -173,9 +173,21 @@ def check_scene_name(name: Any) -> str:
 
 
 def safe_scene_name(stem: str) -> str:
-    """A file stem made safe for :func:`check_scene_name` (other characters become ``_``)."""
+    """A file stem made safe for :func:`check_scene_name`, distinct for distinct stems.
+
+    A stem that is already safe is kept.  Otherwise other characters become
+    ``_`` and a hash of the stem is appended, so ``網格.stl`` and ``模型.stl``
+    do not share a name (nor their output files); a stem with no letter or
+    digit left becomes ``mesh-<hash>``.
+    """
+    import hashlib
+
     name = re.sub(r"[^A-Za-z0-9_.+-]", "_", stem)[:100].lstrip(".").replace("..", "_")
-    return name or "mesh"
+    if name == stem and name:
+        return name
+    digest = hashlib.sha1(stem.encode("utf-8", "surrogatepass")).hexdigest()[:8]
+    base = name[:91].rstrip(".") if re.search(r"[A-Za-z0-9]", name) else "mesh"
+    return f"{base}-{digest}"
 
 
 @dataclass(eq=False)

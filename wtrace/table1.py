@@ -310,26 +310,48 @@ def markdown(rows: list[Row]) -> str:
 
 
 def write(rows: list[Row], out: Path, *, figures: bool = True) -> list[Path]:
-    """Write Table 1's files into ``out`` (each atomically).
+    """Write Table 1's files into ``out``, all of them or none.
 
     ``table1.md``, ``table1.csv`` (columns in docs/formats.md), per map
     ``<scene>_<order>.npz`` and ``.png``, and with ``figures`` the thesis-style
     figures: ``<scene>_table1.png`` (scanline and Hilbert side by side, with
     counts) per scene and ``table1_grid.png`` (all scenes).  PNGs are skipped
-    with a warning where off-screen rendering is unavailable.
+    with a warning where off-screen rendering is unavailable.  The files are
+    written aside and moved in together (:func:`wtrace.outdir.staged`): an
+    interrupted or failed write leaves ``out`` as it was, never the new CSV
+    beside an older run's maps.
 
     Returns
     -------
     list of Path
         The files written.
+
+    Raises
+    ------
+    ValueError
+        Two scenes of ``rows`` would write the same file names.
     """
+    from .io import safe_stem
+    from .outdir import staged
+
+    stems = [safe_stem(r.scene) for r in rows]
+    twice = sorted({s for s in stems if stems.count(s) > 1})
+    if twice:
+        raise ValueError(f"two Table 1 scenes have the same name ({', '.join(twice)}): their files would overwrite "
+                         "each other; give them distinct names")
+    with staged(out, "Table 1") as st:
+        written = _write_files(rows, st.dir, figures)
+    return [st.final(p) for p in written]
+
+
+def _write_files(rows: list[Row], out: Path, figures: bool) -> list[Path]:
+    """Table 1's files in ``out`` (the staging folder of :func:`write`)."""
     import io
     import warnings
 
     from .gl import RenderingUnavailable
-    from .io import check_out_dir, write_coherence, write_text
+    from .io import write_coherence, write_text
 
-    out = check_out_dir(out)
     written = [write_text(out / "table1.md", markdown(rows) + "\n")]
     dicts = [r.as_dict() for r in rows]
     keys = list(dict.fromkeys(k for d in dicts for k in d))
@@ -346,12 +368,12 @@ def write(rows: list[Row], out: Path, *, figures: bool = True) -> list[Path]:
                 written += write_coherence(res, out, camera=r.camera, png=png)
             if caught:  # no off-screen rendering: stop trying PNGs
                 png = False
-                warnings.warn(str(caught[0].message), stacklevel=2)
+                warnings.warn(str(caught[0].message), stacklevel=3)
     if figures and png:
         try:
             written += write_figures(rows, out)
         except RenderingUnavailable as e:  # pragma: no cover - probed above
-            warnings.warn(f"Table 1 figures skipped: {e}", stacklevel=2)
+            warnings.warn(f"Table 1 figures skipped: {e}", stacklevel=3)
     return written
 
 
