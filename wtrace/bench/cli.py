@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .rows import BenchError, read_rows
+from .rows import BenchError, count_rows, read_rows
 
 __all__ = ["add_arguments", "main", "run", "run_sweep_config"]
 
@@ -37,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run them on an existing Dask cluster, e.g. tcp://head:8786")
     parser.add_argument("--resume", action="store_true",
                         help="keep the rows already in OUT/results.csv and measure only the missing ones")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the results already in OUT, once the new sweep is complete (without it, "
+                             "a folder holding results is refused)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -68,15 +71,20 @@ def _validate(args) -> None:
 
 
 def run_sweep_config(name: str | None, overrides: dict | None = None, *, workers=None, scheduler=None,
-                     resume: bool = False, progress: bool = True, plots: bool = False, on_row=None):
+                     resume: bool = False, progress: bool = True, plots: bool = False, on_row=None,
+                     overwrite: bool = False):
     """Run the predefined sweep ``name`` (None: the custom cross product) with ``overrides`` of its defaults.
 
     Writes ``results.csv`` (rows as they arrive) and ``report.md`` into the
-    config's ``out`` folder.  Returns (rows, sweep's own Markdown sections, report path).
+    config's ``out`` folder, which is locked for the sweep
+    (:func:`wtrace.outdir.folder_lock`).  Results already there are never
+    destroyed: ``resume`` continues them; ``overwrite`` measures the new sweep
+    aside and replaces them when it is complete; neither is refused.  While
+    rows are appended in place, ``OUT/wtrace-partial.txt`` says the sweep is
+    unfinished.  Returns (rows, sweep's own Markdown sections, report path).
     """
+    from ..outdir import PARTIAL_MARKER, clear_partial, folder_lock, mark_partial, staged
     from . import peers
-    from .report import write_report
-    from .runner import run_plan
     from .sweeps import config, get_sweep
 
     sweep = get_sweep(name)
@@ -88,7 +96,56 @@ def run_sweep_config(name: str | None, overrides: dict | None = None, *, workers
             import distributed  # noqa: F401
         except ImportError:
             raise BenchError("--workers / --scheduler need Dask: pip install 'dask[distributed]' (or 'wtrace[dist]')") from None
+    if resume and overwrite:
+        raise BenchError("give --resume (continue the sweep in OUT) or --overwrite (replace it), not both")
     out = Path(cfg["out"])
+    with folder_lock(out):
+        if not resume and not overwrite:
+            _refuse_earlier_results(out)
+        appended: list[dict] = []
+
+        def arrived(row: dict) -> None:
+            appended.append(row)
+            if on_row is not None:
+                on_row(row)
+
+        measure = dict(sweep=sweep, cfg=cfg, workers=workers, scheduler=scheduler, resume=resume,
+                       progress=progress, plots=plots, on_row=arrived)
+        if overwrite:
+            with staged(out, "the new sweep's results.csv and report.md") as st:
+                rows, sections, path = _measure(st.dir, **measure)
+            return rows, sections, st.final(path)
+        marked_before = (out / PARTIAL_MARKER).exists()
+        mark_partial(out, f"the {sweep.name} sweep writing results.csv here has not finished (report.md, if any, "
+                          "is older); if no wtrace bench is running, it was interrupted: add --resume to finish it")
+        try:
+            result = _measure(out, **measure)
+        except BenchError:
+            if not appended and not marked_before:  # refused before any row (a damaged file): as it was
+                clear_partial(out)
+            raise
+        clear_partial(out)
+        return result
+
+
+def _refuse_earlier_results(out: Path) -> None:
+    """Refuse to start a new sweep on a folder holding an earlier one's results (nothing is changed)."""
+    held = []
+    n = count_rows(out / "results.csv")
+    if n:
+        held.append(f"{n} rows in results.csv")
+    if (out / "report.md").exists():
+        held.append("report.md")
+    if held:
+        raise BenchError(f"{out} holds an earlier sweep's results ({', '.join(held)}); add --resume to continue "
+                         "that sweep, --overwrite to replace it once the new one is complete, or use another --out")
+
+
+def _measure(out: Path, *, sweep, cfg, workers, scheduler, resume, progress, plots, on_row):
+    """Measure the plan into ``out/results.csv`` and write ``out/report.md``."""
+    from .report import write_report
+    from .runner import run_plan
+
     rows = run_plan(sweep.plan(cfg), out / "results.csv", workers=workers, scheduler=scheduler, resume=resume,
                     progress=progress, on_row=on_row)
     sections = sweep.sections(rows, cfg)
@@ -107,28 +164,47 @@ def run(args) -> int:
     if args.no_big:
         overrides["big"] = False
     out = Path(args.out or get_sweep(name).defaults["out"])
+    new = []
     try:
         _validate(args)
         rows, sections, path = run_sweep_config(
             name, overrides, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-            progress=not args.no_progress, plots=args.plots,
+            progress=not args.no_progress, plots=args.plots, on_row=new.append, overwrite=args.overwrite,
         )
-    except ValueError as exc:  # BenchError, bad switch names, SceneError-free user errors
-        print(f"wtrace bench: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}", file=sys.stderr)
+    except (ValueError, OSError) as exc:  # BenchError, bad switch names, a locked folder, a full disk
+        print(f"wtrace bench: {_error_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        csv_path = out / "results.csv"
-        n = len(read_rows(csv_path)) if csv_path.exists() else 0
-        print(f"wtrace bench: interrupted; {n} rows are in {csv_path}; add --resume to finish the sweep",
-              file=sys.stderr)
+        print(f"wtrace bench: interrupted; {_interrupted(out, args.overwrite)}", file=sys.stderr)
         return 130
     if get_sweep(name).print_report:
         print(path.read_text())
     else:
         print("\n".join(sections))
-    sid = f" (sweep id {rows[0]['sweep_id']})" if rows else ""
-    print(f"\nwrote {len(rows)} rows{sid} to {out / 'results.csv'} and {path}")
+    sid = f" of sweep {rows[0]['sweep_id']}" if rows else ""
+    print(f"\n{out / 'results.csv'} holds {len(rows)} rows{sid} ({len(new)} measured now); wrote {path}")
     return 0
+
+
+def _error_line(exc: BaseException) -> str:
+    """One line: an OSError names its file."""
+    if isinstance(exc, OSError) and exc.filename:
+        return f"{exc.filename}: {' '.join(str(exc.strerror).split())}"
+    text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return text
+
+
+def _interrupted(out: Path, overwrite: bool) -> str:
+    """What an interrupted sweep left in ``out``."""
+    if overwrite:
+        return f"{out} is as before (the new sweep's rows were discarded)"
+    csv_path = out / "results.csv"
+    try:
+        n = len(read_rows(csv_path)) if csv_path.exists() else 0
+    except BenchError:
+        n = count_rows(csv_path)
+    return (f"{n} rows are in {csv_path} (the folder is marked unfinished by wtrace-partial.txt); "
+            "add --resume to finish the sweep")
 
 
 def main(argv: list[str] | None = None) -> int:

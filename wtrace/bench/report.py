@@ -260,10 +260,15 @@ def charts(rows: list[dict], out: Path, title: str) -> list[str]:
     """Write :func:`chart_figures` as PNGs into ``out``; the file names."""
     import matplotlib.pyplot as plt
 
+    from ..io import atomic_write
+
     made = []
     for name, fig in chart_figures(rows, title).items():
-        fig.savefig(Path(out) / name, dpi=120)
-        plt.close(fig)
+        try:
+            with atomic_write(Path(out) / name) as fh:
+                fig.savefig(fh, format="png", dpi=120)
+        finally:
+            plt.close(fig)
         made.append(name)
     return made
 
@@ -308,8 +313,6 @@ def write_report(rows: list[dict], out_dir, *, title: str = "wtrace benchmark sw
     if plots and rr:
         made = charts(rr, out, title)
         parts += ["## Charts", ""] + [f"![{m}]({m})" for m in made] + [""]
-    path = out / "report.md"
-    tmp = path.with_name("report.md.tmp")
-    tmp.write_text("\n".join(parts))
-    tmp.replace(path)
-    return path
+    from ..io import write_text
+
+    return write_text(out / "report.md", "\n".join(parts))

@@ -12,8 +12,11 @@ row keys already present.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime as _dt
+import errno
+import io
 import os
 import platform
 import socket
@@ -24,8 +27,10 @@ from typing import Callable, Iterable
 
 import numpy as np
 
+from ..io import WriteError, write_text
+
 __all__ = [
-    "COUNTERS", "KINDS", "META_COLUMNS", "RENDER_COLUMNS", "ResultsFile", "BenchError", "cpu_model", "is_timing",
+    "COUNTERS", "KINDS", "META_COLUMNS", "RENDER_COLUMNS", "ResultsFile", "BenchError", "count_rows", "cpu_model", "is_timing",
     "machine_info", "machine_kind", "median_seconds", "mrays", "read_rows", "row_machine", "time_build", "write_csv",
 ]
 
@@ -175,14 +180,53 @@ def _value(text: str):
         return text
 
 
+def _text(path: Path) -> str:
+    """The file's text; a byte that is not UTF-8 is a damaged file, named with its line."""
+    data = path.read_bytes()
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise BenchError(f"{path}, line {line}: not UTF-8 text (a damaged results file)") from None
+
+
 def read_rows(path) -> list[dict]:
-    """The rows of a results CSV, cells typed back (int, float or str); an incomplete last line is dropped."""
+    """The rows of a results CSV, cells typed back (int, float or str); an incomplete last line is dropped.
+
+    Raises
+    ------
+    BenchError
+        One line naming the file and the line: a NUL byte, a row with more or
+        fewer cells than the header, a file that is not UTF-8 text.
+    """
     path = Path(path)
-    text = path.read_text()
+    text = _text(path)
     if text and not text.endswith("\n"):
-        text = text[: text.rfind("\n") + 1]
-    rows = list(csv.DictReader(text.splitlines()))
+        text = text[: text.rfind("\n") + 1]  # a torn last line: the write of a killed sweep
+    lines = text.splitlines(keepends=True)
+    for number, line in enumerate(lines, 1):
+        if "\0" in line:
+            raise BenchError(f"{path}, line {number}: a NUL byte (a damaged results file); move it aside or fix the line")
+    reader = csv.reader(lines, strict=True)
+    try:
+        header = next(reader, None)
+        rows = []
+        for cells in reader:
+            if len(cells) != len(header):
+                raise BenchError(f"{path}, line {reader.line_num}: {len(cells)} cells where the header has "
+                                 f"{len(header)} (a damaged results file); move it aside or fix the line")
+            rows.append(dict(zip(header, cells)))
+    except csv.Error as exc:
+        raise BenchError(f"{path}, line {reader.line_num}: {exc} (a damaged results file)") from None
     return [{k: _value(v) for k, v in r.items()} for r in rows]
+
+
+def _csv_text(rows: list[dict], columns: list[str]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=columns, restval="", extrasaction="raise")
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
 
 
 def write_csv(rows: Iterable[dict], path, columns: list[str] | None = None) -> None:
@@ -191,13 +235,17 @@ def write_csv(rows: Iterable[dict], path, columns: list[str] | None = None) -> N
     cols = list(columns or [])
     for r in rows:
         cols += [k for k in r if k not in cols]
+    write_text(path, _csv_text(rows, cols), newline="")
+
+
+def count_rows(path) -> int:
+    """Complete rows in a results CSV (0 for a missing, empty or header-only file; damaged lines count too)."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=cols, restval="")
-        w.writeheader()
-        w.writerows(rows)
-    os.replace(tmp, path)
+    if not path.exists():
+        return 0
+    with open(path, "rb") as fh:
+        lines = fh.read().count(b"\n")
+    return max(0, lines - 1)
 
 
 class ResultsFile:
@@ -208,50 +256,79 @@ class ResultsFile:
     path : the CSV file.
     columns : its header; a row with a key outside it is an error (no silent loss).
     resume : keep the rows already in ``path`` (their ``row_key`` s are in :attr:`done`);
-        otherwise start a new file.
+        otherwise start a new file, which must not hold rows already: results on
+        disk are never destroyed (pass another path, or replace the file
+        once the new sweep is complete, as ``wtrace bench --overwrite`` does).
+
+    Raises
+    ------
+    BenchError
+        ``path`` holds rows and ``resume`` is False; with ``resume``, a header
+        of another sweep or a damaged line (the message names file and line;
+        the file is untouched).
     """
 
     def __init__(self, path, columns: list[str], resume: bool = False):
         self.path = Path(path)
         self.columns = list(columns)
         self.done: set[str] = set()
+        self.appended = 0
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if resume and self.path.exists() and self.path.stat().st_size:
             self._reopen()
-        else:
-            self._fh = open(self.path, "w", newline="")
-            self._writer = csv.DictWriter(self._fh, fieldnames=self.columns, restval="", extrasaction="raise")
-            self._writer.writeheader()
-            self._fh.flush()
+            return
+        if count_rows(self.path):
+            raise BenchError(f"{self.path} already holds {count_rows(self.path)} rows of an earlier sweep; "
+                             "resume it, or write the new sweep elsewhere (nothing was changed)")
+        write_text(self.path, _csv_text([], self.columns), newline="")  # the header, complete or not at all
+        self._open()
+
+    def _open(self) -> None:
+        self._fh = open(self.path, "a", newline="")
+        self._writer = csv.DictWriter(self._fh, fieldnames=self.columns, restval="", extrasaction="raise")
 
     def _reopen(self) -> None:
+        rows = read_rows(self.path)  # a damaged line stops here, the file untouched
         with open(self.path, newline="") as fh:
             header = next(csv.reader(fh), [])
         if header != self.columns:
             missing = [c for c in self.columns if c not in header]
             raise BenchError(
                 f"{self.path} was written by another sweep (columns differ: {', '.join(missing[:3]) or 'order'}); "
-                "use another --out or drop --resume"
+                "use another --out, or --overwrite to replace it once the new sweep is complete"
             )
-        rows = read_rows(self.path)
-        # Rewrite without a torn last line, keeping one row per key.
         unique: dict[str, dict] = {}
         for r in rows:
             unique.setdefault(str(r["row_key"]), r)
-        write_csv(unique.values(), self.path, self.columns)
+        if len(unique) != len(rows) or not _text(self.path).endswith("\n"):
+            write_csv(unique.values(), self.path, self.columns)  # without the torn last line or repeated keys
         self.done = set(unique)
-        self._fh = open(self.path, "a", newline="")
-        self._writer = csv.DictWriter(self._fh, fieldnames=self.columns, restval="", extrasaction="raise")
+        self._open()
 
     def append(self, row: dict) -> bool:
-        """Write ``row`` (flushed to disk) unless its ``row_key`` is already there; True if written."""
+        """Write ``row`` (flushed to disk) unless its ``row_key`` is already there; True if written.
+
+        Raises
+        ------
+        WriteError
+            The disk is full (or another write error): names the file and how many rows it holds.
+        """
         key = str(row["row_key"])
         if key in self.done:
             return False
-        self._writer.writerow(row)
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+        line = _csv_text([row], self.columns).split("\r\n", 1)[1]  # validates the keys before writing
+        try:
+            self._fh.write(line)
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
+        except OSError as exc:
+            self._fh = _closed(self._fh)
+            reason = exc.strerror or str(exc)
+            raise WriteError(exc.errno or errno.EIO, f"{reason}; it holds {len(self.done)} complete rows, the "
+                             "row being written and the rest of the sweep were not written", str(self.path),
+                             reason) from None
         self.done.add(key)
+        self.appended += 1
         return True
 
     def close(self) -> None:
@@ -263,3 +340,10 @@ class ResultsFile:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _closed(fh):
+    """``fh`` closed, dropping what it could not write (a full disk)."""
+    with contextlib.suppress(OSError):
+        fh.close()
+    return fh
