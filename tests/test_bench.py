@@ -265,3 +265,21 @@ def test_benchmark_scripts_are_thin_wrappers(tmp_path, capsys):
     (row,) = read_rows(tmp_path / "t" / "results.csv")
     assert (row["scene"], row["size"], row["order"], row["run_kind"]) == ("office", 8, "morton", "frame")
     assert row["wtrace_primary_agree"] == 1.0 and row["primary_rays"] == 64
+
+
+def test_each_variant_is_warmed_by_its_own_work_before_it_is_timed():
+    """The first timed row of a variant carries no one-off cost: an untimed render of exactly that work comes first."""
+    from probes import timed_render_probe
+
+    from wtrace.bench import runs
+
+    runs.clear_caches()
+    plan = sweeps.cross_product("custom", dict(orders=["scanline", "hilbert"], opts=["none", "all", "pet+packet"],
+                                               sizes=[8], threads=[1], repeat=2), scenes=["bunny"])
+    for run, seen in zip(plan, timed_render_probe(plan)):
+        calls = seen["calls"]
+        assert len(calls) == run.repeat + 1, run.key  # one warm-up, then the timed renders
+        assert all(c == calls[0] for c in calls), run.key  # the warm-up is the timed work itself
+        assert calls[0][0][:3] == (8, 8, run.order) and seen["timed_loads"] == [], (run.key, seen["timed_loads"])
+    again = timed_render_probe(plan[:1])[0]  # the same variant once more: already warm in this process
+    assert len(again["calls"]) == plan[0].repeat

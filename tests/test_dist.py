@@ -178,3 +178,20 @@ def test_table1_poses_on_the_cluster_equal_the_serial_study(cluster):
     assert [r.poses for r in rows] == [r.poses for r in serial] and all(len(r.poses) == 4 for r in rows)
     assert rows[0].rejected_poses > 0 and rows[0].rejected_poses == serial[0].rejected_poses
     assert rows[0].maps["hilbert"].count == serial[0].maps["hilbert"].count
+
+
+def test_each_variant_is_warmed_on_a_fresh_worker_before_it_is_timed():
+    """On a new worker process (nothing loaded yet) no timed render loads a Warp module: each variant is warmed first."""
+    import cloudpickle
+    import probes
+    from distributed import Client, LocalCluster
+
+    cloudpickle.register_pickle_by_value(probes)  # the worker cannot import tests/
+    plan = cross_product("custom", dict(orders=["scanline"], opts=["none", "all", "pet+packet"], sizes=[8],
+                                        threads=[1], repeat=2), scenes=["bunny"])
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=40) as c, Client(c) as client:
+        seen = client.submit(probes.timed_render_probe, plan, pure=False).result(timeout=300)
+    assert sum(len(s["loads"]) for s in seen) > 0  # a cold process: the warm-ups did load kernels
+    for run, s in zip(plan, seen):
+        assert len(s["calls"]) == run.repeat + 1 and s["timed_loads"] == [], (run.key, s)

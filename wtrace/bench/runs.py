@@ -2,9 +2,11 @@
 
 :func:`execute` measures a run in the calling process -- the sweep's own
 process or a Dask worker -- and returns one result row.  It loads the scene
-and builds its BVH on first use, and warms the Warp kernels (compile or cache
-load, BVH build kernel, first launch) once per process and scene, so no
-timing includes them.  Caches live for the life of the process.
+and builds its BVH on first use, and warms each variant (scene, order,
+switches, size, threads, depth) with one untimed render of exactly the timed
+work, once per process: compile or cache load of its kernels, uploads and
+first launches never land in a timed render, on a Dask worker as in the
+sweep's own process.  Caches live for the life of the process.
 
 Run kinds:
 
@@ -68,7 +70,6 @@ class Run:
     repeat: int = 3
     max_depth: int = 4
     peers: bool = False
-    warm_size: int = 16
     group: str = ""
 
     @property
@@ -174,12 +175,17 @@ def _render_row(run: Run) -> dict:
 
     sc = _scene(run.scene)
     bvh = scene_bvh(sc)
-    if (run.scene, run.threads) not in _WARM:  # compile, upload, first launch: not timed
-        render(sc, run.warm_size, run.warm_size, run.order, run.optimizations, run.max_depth, threads=run.threads)
-        _WARM.add((run.scene, run.threads))
+
+    def once():
+        return render(sc, run.size, run.size, run.order, run.optimizations, run.max_depth, threads=run.threads)
+
+    variant = ("render", run.scene, run.order, run.optimizations, run.size, run.threads, run.max_depth)
+    if variant not in _WARM:  # this variant's kernels (compile or cache load), uploads, first launch: not timed
+        once()
+        _WARM.add(variant)
     times = []
     for _ in range(max(1, run.repeat)):
-        r = render(sc, run.size, run.size, run.order, run.optimizations, run.max_depth, threads=run.threads)
+        r = once()
         times.append(r.seconds)
     st = r.stats
     key = (run.scene, run.order, run.size)

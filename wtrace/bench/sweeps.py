@@ -59,11 +59,11 @@ def cross_product(sweep: str, cfg: dict, scenes=None, orders=None, opts=None, si
     """Render runs of scenes x sizes x threads x orders x switch sets (defaults from ``cfg``)."""
     scenes = scenes if scenes is not None else (cfg.get("scenes") or _all_scenes())
     sizes = [int(s) for s in (sizes or cfg["sizes"])]
-    warm = min(sizes)
     opt_names = [str(Optimizations.parse(o)) for o in (opts or cfg["opts"])]
     return [
         Run(sweep, "render", sc if isinstance(sc, SceneSpec) else SceneSpec(str(sc)), order, o, size, int(th),
-            int(repeat or cfg["repeat"]), int(cfg.get("max_depth", 4)), bool(cfg.get("peers", False)), warm, group)
+            int(repeat or cfg["repeat"]), int(cfg.get("max_depth", 4)), bool(cfg.get("peers", False)),
+            group=group)
         for sc in scenes for size in sizes for th in (threads or cfg["threads"])
         for order in (orders or cfg["orders"]) for o in opt_names
     ]
