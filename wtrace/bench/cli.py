@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 from pathlib import Path
 
+from ..io import WriteError
 from .rows import BenchError, count_rows, read_rows
 
 __all__ = ["add_arguments", "main", "run", "run_sweep_config"]
@@ -116,8 +118,12 @@ def run_sweep_config(name: str | None, overrides: dict | None = None, *, workers
                 rows, sections, path = _measure(st.dir, **measure)
             return rows, sections, st.final(path)
         marked_before = (out / PARTIAL_MARKER).exists()
-        mark_partial(out, f"the {sweep.name} sweep writing results.csv here has not finished (report.md, if any, "
-                          "is older); if no wtrace bench is running, it was interrupted: add --resume to finish it")
+        try:
+            mark_partial(out, f"the {sweep.name} sweep writing results.csv here has not finished (report.md, if "
+                              "any, is older); if no wtrace bench is running, it was interrupted: add --resume")
+        except OSError as exc:
+            raise WriteError(exc.errno or errno.EIO, f"{getattr(exc, 'reason', exc.strerror)}; the sweep was not "
+                             f"started, nothing in {out} was changed", exc.filename) from None
         try:
             result = _measure(out, **measure)
         except BenchError:

@@ -325,7 +325,8 @@ class ResultsFile:
             self._fh = _closed(self._fh)
             reason = exc.strerror or str(exc)
             raise WriteError(exc.errno or errno.EIO, f"{reason}; it holds {len(self.done)} complete rows, the "
-                             "row being written and the rest of the sweep were not written", str(self.path),
+                             "row being written and the rest of the sweep were not written (free space, then "
+                             "--resume)", str(self.path),
                              reason) from None
         self.done.add(key)
         self.appended += 1
