@@ -271,3 +271,59 @@ def test_a_full_disk_names_the_file_and_leaves_no_debris(tmp_path, command, leav
             assert "not written" in line, line
             assert snapshot(out) == before  # nothing half-written beside the earlier result
         no_leftovers(out)
+
+
+# ------------------------------------------------------- staged commits
+def _staged_pair(out: Path, replace=None, monkeypatch=None):
+    """Stage a.txt and b.txt into ``out``; ``replace`` stands in for ``os.replace`` while they move in."""
+    import wtrace.outdir as outdir
+    from wtrace.io import write_text
+
+    with outdir.staged(out, "a pair") as st:
+        write_text(st.dir / "a.txt", "new a")
+        write_text(st.dir / "b.txt", "new b")
+        if replace is not None:
+            monkeypatch.setattr(outdir.os, "replace", replace)
+    return st.committed
+
+
+def test_ctrl_c_while_files_move_in_is_held_until_all_have_moved(tmp_path, monkeypatch):
+    import wtrace.outdir as outdir
+
+    real = os.replace
+    with pytest.raises(KeyboardInterrupt) as info:
+        _staged_pair(tmp_path, lambda a, b: (os.kill(os.getpid(), signal.SIGINT), real(a, b)), monkeypatch)
+    assert info.value.args == (outdir.AFTER_COMMIT,)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "b.txt"]  # both moved, marker and staging gone
+    assert (tmp_path / "b.txt").read_text() == "new b"
+
+
+def test_a_commit_that_fails_midway_leaves_the_folder_marked(tmp_path, monkeypatch):
+    import errno
+
+    (tmp_path / "a.txt").write_text("old a")
+    (tmp_path / "b.txt").write_text("old b")
+    real, calls = os.replace, []
+
+    def second_fails(a, b):
+        calls.append(b)
+        if len(calls) == 3:  # the marker, a.txt, then b.txt
+            raise OSError(errno.EIO, "Input/output error")
+        return real(a, b)
+
+    with pytest.raises(OSError, match=f"1 of 2 files of a pair were moved in.*mixes two runs.*{PARTIAL_MARKER}"):
+        _staged_pair(tmp_path, second_fails, monkeypatch)
+    assert (tmp_path / PARTIAL_MARKER).exists() and (tmp_path / "a.txt").read_text() == "new a"
+
+
+def test_a_failed_or_interrupted_staged_write_changes_nothing(tmp_path):
+    from wtrace.io import write_text
+    from wtrace.outdir import staged
+
+    (tmp_path / "a.txt").write_text("old a")
+    for exc in (KeyboardInterrupt, ValueError):
+        with pytest.raises(exc):
+            with staged(tmp_path, "a pair") as st:
+                write_text(st.dir / "a.txt", "new a")
+                raise exc
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"] and (tmp_path / "a.txt").read_text() == "old a"

@@ -365,7 +365,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        from .outdir import AFTER_COMMIT
+
+        if exc.args == (AFTER_COMMIT,):
+            _WROTE.append(True)
         print(f"wtrace: interrupted{_interrupted_out(args)}", file=sys.stderr)
         return 130
     except SystemExit:

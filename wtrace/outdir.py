@@ -31,7 +31,7 @@ from pathlib import Path
 
 from .io import OutputError, WriteError, check_out_dir, write_text
 
-__all__ = ["LOCK_NAME", "PARTIAL_MARKER", "FolderBusy", "Staging", "clear_partial", "folder_lock", "mark_partial",
+__all__ = ["AFTER_COMMIT", "LOCK_NAME", "PARTIAL_MARKER", "FolderBusy", "Staging", "clear_partial", "folder_lock", "mark_partial",
            "staged"]
 
 #: The lock file of a folder being written.
@@ -127,9 +127,14 @@ def clear_partial(out: Path) -> None:
         os.unlink(Path(out) / PARTIAL_MARKER)
 
 
+#: The argument of the ``KeyboardInterrupt`` raised for a Ctrl-C held off while a commit moved files in:
+#: the run's files are in place (an interrupt message must not say otherwise).
+AFTER_COMMIT = "interrupted after the files were moved in"
+
+
 @contextlib.contextmanager
 def _sigint_held() -> Iterator[None]:
-    """Hold off Ctrl-C (SIGINT) for the block, then raise ``KeyboardInterrupt`` if one came."""
+    """Hold off Ctrl-C (SIGINT) for the block, then raise ``KeyboardInterrupt(AFTER_COMMIT)`` if one came."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -140,7 +145,7 @@ def _sigint_held() -> Iterator[None]:
     finally:
         signal.signal(signal.SIGINT, previous)
     if caught:
-        raise KeyboardInterrupt
+        raise KeyboardInterrupt(AFTER_COMMIT)
 
 
 class Staging:
@@ -181,7 +186,12 @@ class Staging:
                 raise WriteError(exc.errno or errno.EIO, f"{_reason(exc)}; nothing in {self.out} was changed",
                                  str(self.out / PARTIAL_MARKER)) from None
             for name in names:
-                os.replace(self.dir / name, self.out / name)
+                try:
+                    os.replace(self.dir / name, self.out / name)
+                except OSError as exc:
+                    raise WriteError(exc.errno or errno.EIO, f"{_reason(exc)}; {len(moved)} of {len(names)} files "
+                                     f"of {self.what} were moved in, so {self.out} mixes two runs (see "
+                                     f"{PARTIAL_MARKER})", str(self.out / name)) from None
                 moved.append(self.out / name)
             clear_partial(self.out)
             self.discard()

@@ -180,8 +180,11 @@ def run(args) -> int:
     except (ValueError, OSError) as exc:  # BenchError, bad switch names, a locked folder, a full disk
         print(f"wtrace bench: {_error_line(exc)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"wtrace bench: interrupted; {_interrupted(out, args.overwrite)}", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        from ..outdir import AFTER_COMMIT
+
+        committed = exc.args == (AFTER_COMMIT,)
+        print(f"wtrace bench: interrupted; {_interrupted(out, args.overwrite, committed)}", file=sys.stderr)
         return 130
     if get_sweep(name).print_report:
         print(path.read_text())
@@ -200,8 +203,10 @@ def _error_line(exc: BaseException) -> str:
     return text
 
 
-def _interrupted(out: Path, overwrite: bool) -> str:
+def _interrupted(out: Path, overwrite: bool, committed: bool) -> str:
     """What an interrupted sweep left in ``out``."""
+    if committed:
+        return f"after the sweep's files were moved into {out}: the sweep is complete"
     if overwrite:
         return f"{out} is as before (the new sweep's rows were discarded)"
     csv_path = out / "results.csv"
