@@ -347,11 +347,13 @@ def test_non_finite_vertices(bad):
         build_bvh(v, f)
 
 
-def test_non_finite_unreferenced_vertex_rejected():
+def test_non_finite_unreferenced_vertex_takes_no_part():
+    """A vertex no face uses can never be hit: it is not checked and the tree is the same (issue 20)."""
     v, f = _tri()
-    v = np.concatenate([v, [[np.nan, 0, 0]]]).astype(np.float32)
-    with pytest.raises(ValueError, match="vertices"):
-        build_bvh(v, f)
+    plain = build_bvh(v, f)
+    padded = build_bvh(np.concatenate([v, [[np.nan, 0, 0]]]).astype(np.float32), f)
+    for name in ("node_lo", "node_hi", "node_first", "node_count", "prim_idx"):
+        np.testing.assert_array_equal(getattr(plain, name), getattr(padded, name))
 
 
 @pytest.mark.parametrize("faces", [[[0, 1, 3]], [[0, 1, -1]], [[0, 1, 2], [0, 1, 100]]])

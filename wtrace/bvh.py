@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .limits import MAX_COORDINATE, MIN_EXTENT_RATIO
 from .limits import STACK_SIZE  # the kernels' traversal stack; trees must be shallower
 
 __all__ = ["BuildConfig", "Bvh", "BvhError", "build_bvh", "check_mesh", "STACK_SIZE"]
@@ -264,6 +265,8 @@ def _triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 def check_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Validate and convert a mesh to (float32 (V, 3), int32 (F, 3)); raise ``ValueError`` naming the argument.
 
+    Only the vertices that faces reference are checked (a vertex no face uses
+    can never be hit, so a NaN or a far-away point there changes nothing).
     Values are checked after the cast: float64 vertices beyond float32's range
     would become inf and their triangles would silently vanish.
     """
@@ -279,15 +282,46 @@ def check_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.
         raise ValueError(f"faces must be integers, got dtype {faces.dtype}")
     if len(faces) == 0:
         raise ValueError("faces is empty: a BVH needs at least one triangle")
-    if not np.all(np.isfinite(vertices)):
-        raise ValueError("vertices contain NaN or infinite values")
-    with np.errstate(over="ignore"):
-        v32 = np.ascontiguousarray(vertices, np.float32)
-    if not np.all(np.isfinite(v32)):
-        raise ValueError("vertices overflow float32 (|coordinate| > 3.4e38)")
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise ValueError(f"faces index vertices out of range 0..{len(vertices) - 1}")
+    used = referenced(len(vertices), faces)
+    if not np.all(np.isfinite(vertices[used])):
+        raise ValueError("vertices that faces use contain NaN or infinite values")
+    with np.errstate(over="ignore", invalid="ignore"):
+        v32 = np.ascontiguousarray(vertices, np.float32)
+    if not np.all(np.isfinite(v32[used])):
+        raise ValueError("vertices overflow float32 (|coordinate| > 3.4e38)")
+    problem = range_problem(v32[used])
+    if problem:
+        raise ValueError(f"vertices out of the traceable range: {problem}")
     return v32, np.ascontiguousarray(faces, np.int32)
+
+
+def referenced(n_vertices: int, faces: np.ndarray) -> np.ndarray:
+    """(V,) bool mask of the vertices that ``faces`` use (a mask, not a gather of 3F rows)."""
+    used = np.zeros(n_vertices, bool)
+    used[np.asarray(faces).reshape(-1)] = True
+    return used
+
+
+def range_problem(points: np.ndarray) -> str | None:
+    """Why the float32 tracer would lose hits on a mesh with these (finite) vertices, or None.
+
+    The tracer's rule, measured in :mod:`wtrace.limits`: |coordinates| up to
+    ``MAX_COORDINATE`` and an extent of at least ``MIN_EXTENT_RATIO`` times
+    the largest |coordinate|.  A mesh of extent 0 passes: all its triangles
+    have zero area and are never hit anyway.
+    """
+    p = np.asarray(points, np.float64)
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    extent, biggest = float((hi - lo).max()), float(np.abs(p).max())
+    if biggest <= MAX_COORDINATE and (extent == 0.0 or extent >= MIN_EXTENT_RATIO * biggest):
+        return None
+    return (
+        f"extent {extent:.3g}, largest |coordinate| {biggest:.3g}; the tracer keeps every hit only for "
+        f"|coordinates| <= {MAX_COORDINATE:g} and extent >= {MIN_EXTENT_RATIO:g} x the largest |coordinate|: "
+        "recentre or rescale the mesh (wtrace.RayMeshIntersector traces in such a local frame)"
+    )
 
 
 def build_bvh(
@@ -322,7 +356,9 @@ def build_bvh(
     ValueError
         Naming the argument: bad shapes, non-real or complex vertices, values
         that are not finite in float32, non-integer or out-of-range faces, a
-        bool or out-of-range ``leaf_size`` / ``bins``.
+        bool or out-of-range ``leaf_size`` / ``bins``; vertices outside the
+        range the float32 tracer keeps every hit in (see :func:`range_problem`).
+        Only vertices that faces reference are checked; others are ignored.
     """
     start = time.perf_counter()
     if config is not None and not isinstance(config, BuildConfig):

@@ -85,12 +85,17 @@ def trace_all(
     threads : int or None
         CPU threads (default 1; None: all cores); the result does not depend on it.
     device : str
+
+    Warns
+    -----
+    RuntimeWarning
+        Origins outside the traceable range, as :func:`wtrace.trace`.
     """
     check_bvh(bvh)
     check_device(device)
     limit = _check_max_hits(max_hits)
     workers = resolve_threads(threads)
-    o, d, t0, t1, scale = ray_batch(origins, directions, tmin, tmax)
+    o, d, t0, t1, scale = ray_batch(origins, directions, tmin, tmax, bvh)
     n = len(o)
     counts = np.zeros(n, np.int64)
     truncated = np.zeros(n, bool)

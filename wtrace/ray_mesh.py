@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .bvh import build_bvh
+from .bvh import build_bvh, referenced
 from .multihit import AllHits, trace_all
 from .parallel import map_slices, resolve_threads
 from .tracing import trace
@@ -234,13 +234,18 @@ class _Frame:
         if len(f) == 0:  # an empty mesh: every ray misses
             self.center, self.scale = np.zeros(3), 1.0
             return
-        if not np.all(np.isfinite(v)):
-            raise ValueError("mesh vertices contain NaN or infinite values")
-        lo, hi = v.min(axis=0), v.max(axis=0)
+        if f.min() < 0 or f.max() >= len(v):
+            raise ValueError(f"mesh faces index vertices out of range 0..{len(v) - 1}")
+        # Only vertices that faces use take part (process=False and update_faces keep the others).
+        used = v[referenced(len(v), f)]
+        if not np.all(np.isfinite(used)):
+            raise ValueError("mesh vertices that faces use contain NaN or infinite values")
+        lo, hi = used.min(axis=0), used.max(axis=0)
         self.center = 0.5 * (lo + hi)
         extent = float((hi - lo).max())
         self.scale = float(np.ldexp(1.0, -int(np.frexp(extent)[1]))) if extent > 0 else 1.0
-        self.bvh = build_bvh((v - self.center) * self.scale, f)
+        with np.errstate(invalid="ignore", over="ignore"):  # unused NaN / inf vertices stay what they are
+            self.bvh = build_bvh((v - self.center) * self.scale, f)
 
     def _local(self, o: np.ndarray) -> np.ndarray:
         return (o - self.center) * self.scale

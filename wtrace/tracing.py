@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -10,7 +11,7 @@ import warp as wp
 from .bvh import Bvh
 from .device import bvh_arrays, no_wide, wide_arrays
 from .kernels.batch import trace_kernel
-from .limits import STACK_SIZE, T_FAR
+from .limits import MAX_COORDINATE, MIN_EXTENT_RATIO, STACK_SIZE, T_FAR
 from .optimizations import Optimizations, OptimizationsLike
 
 
@@ -128,13 +129,40 @@ def _interval(value, n: int, name: str, default: float) -> np.ndarray:
     return np.minimum(a, T_FAR).astype(np.float32)
 
 
-def ray_batch(origins, directions, tmin, tmax):
+def far_origins(o: np.ndarray, bvh: Bvh | None = None) -> str | None:
+    """Why finite ray origins ``o`` lie outside the range the tracer keeps hits in, or None.
+
+    The vertices' rule (:func:`wtrace.bvh.range_problem`) applied to the
+    origins: |coordinates| up to ``MAX_COORDINATE`` and, with a tree, the
+    mesh's extent at least ``MIN_EXTENT_RATIO`` times the largest |coordinate|
+    (float32 origins further away cannot resolve the mesh).
+    """
+    if not len(o):
+        return None
+    a = np.abs(o)
+    biggest = float(np.where(np.isfinite(a), a, 0.0).max())
+    extent = float((bvh.node_hi[0] - bvh.node_lo[0]).max()) if bvh is not None else 0.0
+    if biggest <= MAX_COORDINATE and (extent == 0.0 or extent >= MIN_EXTENT_RATIO * biggest):
+        return None
+    return (
+        f"ray origins reach |coordinate| {biggest:.3g} (mesh extent {extent:.3g}); the tracer keeps every hit "
+        f"only for |coordinates| <= {MAX_COORDINATE:g} and a mesh extent >= {MIN_EXTENT_RATIO:g} x the largest "
+        "|coordinate|: rays from further away may miss or hit a neighbouring triangle (recentre the rays and the mesh)"
+    )
+
+
+def ray_batch(origins, directions, tmin, tmax, bvh: Bvh | None = None):
     """Checked float32 rays and [tmin, tmax] intervals, tiny directions rescaled: ``(o, d, t0, t1, scale)``.
+
+    A ``RuntimeWarning`` says when origins lie outside the traceable range (:func:`far_origins`).
 
     ``scale`` is None unless some direction was rescaled; then a kernel's ``t``
     along the rescaled direction times ``scale`` is the caller's ``t``, exactly.
     """
     o, d = as_rays(origins, directions)
+    problem = far_origins(o, bvh)
+    if problem:
+        warnings.warn(problem, RuntimeWarning, stacklevel=3)
     n = len(o)
     t0 = _interval(tmin, n, "tmin", 0.0)
     t1 = _interval(tmax, n, "tmax", T_FAR)
@@ -181,13 +209,20 @@ def trace(
     -------
     Hits
         Per ray, in input order.
+
+    Warns
+    -----
+    RuntimeWarning
+        When finite origins lie outside the range the float32 tracer keeps
+        every hit in (:func:`far_origins`: beyond ``MAX_COORDINATE``, or more
+        than ``1 / MIN_EXTENT_RATIO`` mesh extents from the coordinate origin).
     """
     check_bvh(bvh)
     check_device(device)
     opts = Optimizations.parse(optimizations)
     if not isinstance(any_hit, (bool, np.bool_)):
         raise TypeError(f"any_hit must be a bool, got {any_hit!r}")
-    o, d, t0, t1, scale = ray_batch(origins, directions, tmin, tmax)
+    o, d, t0, t1, scale = ray_batch(origins, directions, tmin, tmax, bvh)
     n = len(o)
     arrays = bvh_arrays(bvh, device)
     outs = [wp.empty(n, dtype=dt, device=device) for dt in (float, wp.int32, float, float, wp.int32, wp.int32, wp.int32)]
