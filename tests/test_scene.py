@@ -704,11 +704,16 @@ def test_scene_repr_summarises() -> None:
     assert "clay:diffuse" in r and len(r) < 400 and "array" not in r
 
 
-def test_obj_vertex_split_by_a_carriage_return_is_refused(tmp_path: Path) -> None:
-    """Found by the property tests: trimesh returned 3k+1 coordinates and the reshape raised a bare ValueError."""
+def test_obj_vertex_split_by_a_carriage_return_has_a_defined_result(tmp_path: Path) -> None:
+    """Found by the property tests (trimesh returned 3k+1 coordinates and a reshape raised a bare ValueError).
+
+    wtrace reads OBJ itself: a lone CR ends a line (classic Mac line ends), so "5" is a statement of
+    its own, ignored like any unknown one, and the file holds four vertices and two triangles.
+    """
     p = tmp_path / "cr.obj"
     p.write_bytes(b"v 0 0 0\nv 1 0 0\nv 1 1 -2\r5\nv 0 1 0\nf 1 2 3\nf 1 3 4\n")
-    _assert_scene_error(p, "vertices have shape|cannot read mesh|out of range")
+    verts, faces = load_mesh(p)
+    assert verts.tolist() == [[0, 0, 0], [1, 0, 0], [1, 1, -2], [0, 1, 0]] and faces.tolist() == [[0, 1, 2], [0, 2, 3]]
 
 
 def test_load_scene_refuses_non_path_arguments() -> None:

@@ -32,6 +32,7 @@ from .scene import (
     icosphere,
     load_mesh,
     read_bounded,
+    safe_scene_name,
 )
 
 __all__ = ["load_descriptor"]
@@ -233,7 +234,8 @@ def load_descriptor(p: Path) -> Scene:
     """Load the scene a ``.toml`` descriptor describes; ``SceneError`` naming the file on any problem."""
     doc = _read(p)
     _Table(p, "top level", doc, _TOP_KEYS)
-    name = doc.get("name", p.stem)
+    # A file name becomes a safe stem as a bare mesh's does; a name the descriptor states must be safe as written.
+    name = doc.get("name", safe_scene_name(p.stem))
     try:
         check_scene_name(name)
     except SceneError as exc:

@@ -18,6 +18,7 @@ cached on first use, so an in-place edit would be silently ignored.
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import re
@@ -373,9 +374,13 @@ def read_bounded(p: Path, limit: int, what: str) -> bytes:
         raise SceneError(f"{p}: cannot read {what} ({exc.strerror})") from None
     except ValueError:  # os.open refuses a NUL byte in the path
         raise SceneError(f"{str(p)!r}: {what} path contains a NUL byte") from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):  # before fdopen, which raises IsADirectoryError on a folder
+        os.close(fd)
+        if stat.S_ISDIR(mode):
+            raise SceneError(f"{p}: {what} is a folder (name a mesh file or a .toml descriptor)")
+        raise SceneError(f"{p}: {what} is not a regular file")
     with os.fdopen(fd, "rb") as fh:
-        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
-            raise SceneError(f"{p}: {what} is not a regular file")
         try:
             data = fh.read(limit + 1)
         except OSError as exc:
@@ -418,30 +423,18 @@ def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def load_mesh_colored(path: str | Path) -> tuple[np.ndarray, np.ndarray, list]:
-    """:func:`load_mesh` plus the diffuse colour of each part: a list of ``(rgb or None, faces)``.
+    """:func:`load_mesh` plus the diffuse colour of each stretch of faces: a list of ``(rgb or None, faces)``.
 
-    OBJ + MTL diffuse colours and glTF base colours come through trimesh's
-    materials; parts without one give ``None``.
+    OBJ files are read here (``meshfile.read_obj``: trimesh would regroup the
+    faces by material), with their MTL ``Kd`` colours; other formats through
+    trimesh, with glTF base colours.  Faces without a colour give ``None``.
     """
-    import trimesh  # deferred: trimesh import is slowish
-
-    from .meshfile import check_mesh_file
-
     p = Path(path)
     data = read_bounded(p, limits.MAX_MESH_BYTES, "mesh file")
-    try:
-        check_mesh_file(data, p.suffix)
-    except (ValueError, OverflowError, IndexError) as exc:  # numbers in a header that make no sense
-        raise SceneError(f"{p}: cannot read mesh: {exc}") from None
-    try:
-        # validate=False / process=False keep faces exactly as in the file.
-        loaded = trimesh.load(p, process=False, validate=False, maintain_order=True)
-    except IndexError as exc:  # e.g. an OBJ face referencing a missing vertex
-        raise SceneError(f"{p}: face indices out of range ({exc})") from exc
-    except Exception as exc:  # trimesh raises many exception types on bad input
-        raise SceneError(f"{p}: cannot read mesh ({type(exc).__name__}: {exc})") from exc
-
-    verts, faces, colors = _geometry_arrays(loaded, p)
+    if p.suffix.lower() == ".obj":
+        verts, faces, colors = _obj_arrays(data, p)
+    else:
+        verts, faces, colors = _trimesh_arrays(data, p)
     if faces.size == 0 or faces.shape[0] == 0:
         raise SceneError(f"{p}: mesh has no faces")
     if verts.ndim != 2 or verts.shape[1] != 3:
@@ -466,6 +459,48 @@ def load_mesh_colored(path: str | Path) -> tuple[np.ndarray, np.ndarray, list]:
 
 
 
+def _obj_arrays(data: bytes, p: Path) -> tuple[np.ndarray, np.ndarray, list]:
+    """An OBJ file's vertices, faces in file order and ``(Kd or None, faces)`` runs."""
+    from .meshfile import read_mtl_colors, read_obj
+
+    try:
+        verts, faces, libs, runs = read_obj(data)
+    except ValueError as exc:
+        raise SceneError(f"{p}: cannot read mesh: {exc}") from None
+    palette: dict = {}
+    for lib in libs:  # as trimesh: a library that cannot be read gives no colours
+        try:
+            palette.update(read_mtl_colors(read_bounded(p.parent / lib, limits.MAX_DESCRIPTOR_BYTES, "material file")))
+        except (SceneError, OSError, ValueError):
+            continue
+    return verts, faces, [(palette.get(name) if name else None, n) for name, n in runs]
+
+
+def _trimesh_arrays(data: bytes, p: Path) -> tuple[np.ndarray, np.ndarray, list]:
+    """Any other format through trimesh, after the structure checks of :mod:`wtrace.meshfile`."""
+    import trimesh  # deferred: trimesh import is slowish
+
+    from .meshfile import check_mesh_file, ply_without_edges
+
+    try:
+        check_mesh_file(data, p.suffix)
+    except (ValueError, OverflowError, IndexError) as exc:  # numbers in a header that make no sense
+        raise SceneError(f"{p}: cannot read mesh: {exc}") from None
+    try:
+        # validate=False / process=False keep faces exactly as in the file.
+        opts = {"process": False, "validate": False, "maintain_order": True}
+        edgeless = ply_without_edges(data) if p.suffix.lower() == ".ply" else None
+        if edgeless is None:
+            loaded = trimesh.load(p, **opts)
+        else:  # a PLY with edges: trimesh would build a path of them (and need scipy)
+            loaded = trimesh.load(io.BytesIO(edgeless), file_type="ply", **opts)
+    except IndexError as exc:  # e.g. a face referencing a missing vertex
+        raise SceneError(f"{p}: face indices out of range ({exc})") from exc
+    except Exception as exc:  # trimesh raises many exception types on bad input
+        raise SceneError(f"{p}: cannot read mesh ({type(exc).__name__}: {exc})") from exc
+    return _geometry_arrays(loaded, p)
+
+
 def _part_color(g: Any) -> tuple[float, float, float] | None:
     """The diffuse (OBJ + MTL) or base (glTF) colour of a trimesh geometry, in [0, 1], if it has one."""
     material = getattr(getattr(g, "visual", None), "material", None)
@@ -473,11 +508,11 @@ def _part_color(g: Any) -> tuple[float, float, float] | None:
         c = getattr(material, attr, None) if material is not None else None
         if c is None:
             continue
-        c = np.asarray(c, np.float64).reshape(-1)[:3]
+        raw = np.asarray(c)
+        # By dtype: trimesh hands over uint8 (1 means 1/255, not 1.0); floats are in [0, 1] already.
+        c = raw.astype(np.float64).reshape(-1)[:3] / (255.0 if raw.dtype.kind in "ui" else 1.0)
         if c.size != 3 or not np.all(np.isfinite(c)):
             continue
-        if c.max() > 1.0:  # uint8 colours
-            c = c / 255.0
         return tuple(float(x) for x in np.clip(c, 0.0, 1.0))
     return None
 
@@ -618,6 +653,8 @@ def load_scene(name_or_path: str | Path) -> Scene:
             f"{', '.join(str(d) for d in scene_dirs())}; set WTRACE_SCENES to a folder of .toml "
             "descriptors to add it)"
         )
+    if _stat_is(p, stat.S_ISDIR):
+        raise SceneError(f"{p}: is a folder, not a scene (name a mesh file, a .toml descriptor or a scene name)")
     if p.suffix.lower() == ".toml":  # both loaders report a missing or unreadable file
         from .descriptor import load_descriptor
 
