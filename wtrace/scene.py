@@ -526,7 +526,10 @@ def _geometry_arrays(loaded: Any, p: Path) -> tuple[np.ndarray, np.ndarray, list
             dumped = loaded.dump(concatenate=False)
         except Exception as exc:
             raise SceneError(f"{p}: cannot read mesh ({type(exc).__name__}: {exc})") from exc
-        geoms = [g for g in dumped if isinstance(g, trimesh.Trimesh)]
+        # dump() walks the nodes sorted by name; the file's order is that of its meshes (geometry's keys).
+        rank = {name: k for k, name in enumerate(loaded.geometry)}
+        geoms = sorted((g for g in dumped if isinstance(g, trimesh.Trimesh)),
+                       key=lambda g: rank.get(g.metadata.get("name"), len(rank)))
         parts = [_part_arrays(g, p) for g in geoms]
         if not parts:
             raise SceneError(f"{p}: mesh has no faces (no triangle geometry in file)")
