@@ -159,3 +159,47 @@ def test_trace_warns_when_origins_lie_beyond_the_range(distance, warns):
     assert len(messages) == 2 and all(f"<= {MAX_COORDINATE:g}" in s and "origins reach" in s for s in messages)
     if distance >= 1e6:  # what the warning is about: answers really are lost (at 1e5 one ray in 200 differs)
         assert np.mean(hits.triangle == ids) < 0.95
+
+
+# ------------------------------------------------------ rays starting on a face
+def _on_box_faces(m: trimesh.Trimesh, n: int, rng: np.random.Generator):
+    """Origins exactly on the face planes of box ``m`` (axis, side per ray) and isotropic unit directions."""
+    lo, hi = m.bounds
+    o = rng.uniform(lo, hi, (n, 3))
+    axis, side = rng.integers(0, 3, n), rng.integers(0, 2, n)
+    o[np.arange(n), axis] = np.where(side == 1, hi[axis], lo[axis])
+    d = rng.normal(size=(n, 3))
+    return o, d / np.linalg.norm(d, axis=1, keepdims=True), axis, side
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.3, 1e4])
+def test_origin_exactly_on_a_face_follows_the_documented_rule(offset):
+    """The true rule (README, trimesh ray engine): t = 0 is exact, so reported, when the face is perpendicular
+    to the ray's largest direction component; otherwise the origin's face is reported or, if t rounded below 0,
+    the next surface along the ray: never any other triangle (float64 brute force decides the next one)."""
+    from oracles import brute_force
+
+    m = trimesh.creation.box(extents=(1.0, 2.0, 0.5)).apply_translation([offset, -offset, 0.5 * offset])
+    o, d, axis, side = _on_box_faces(m, 3000, np.random.default_rng(7))
+    v, f = np.asarray(m.vertices), np.asarray(m.faces)
+    lo, hi = m.bounds
+    plane = np.where(side == 1, hi[axis], lo[axis])
+    on_face = np.stack([np.all(v[f][:, :, a] == p, axis=1) for a, p in zip(axis, plane)])  # (rays, faces)
+    ri = RayMeshIntersector(m)
+    first = ri.intersects_first(o, d)
+    tri, ray, loc = ri.intersects_id(o, d, multiple_hits=False, return_locations=True)
+    dominant = np.abs(d).argmax(axis=1) == axis
+    rows = np.arange(len(o))
+    assert np.all(on_face[rows[dominant], first[dominant]]), "a ray along the face normal lost its own face"
+    hit_here = np.isin(rows, ray)
+    assert np.all(first[hit_here] >= 0)
+    at = {r: k for k, r in enumerate(ray)}
+    np.testing.assert_allclose([loc[at[r], axis[r]] for r in rows[dominant]], plane[dominant], rtol=0, atol=0)
+    # Every other answer is the origin's face or the next surface the float64 brute force finds.
+    margin = 1e-6 * float(np.linalg.norm(hi - lo))
+    next_t, next_id = brute_force(v, f, o, d, tmin=margin)
+    own = on_face[rows, np.maximum(first, 0)] & (first >= 0)
+    assert np.all(own | (first == next_id)), "a ray from a face reported a triangle that is neither"
+    note(f"own face {own.mean():.3f}, next surface {np.mean(~own & (first >= 0)):.3f}, none {np.mean(first < 0):.3f}")
+    assert own.mean() > 0.6  # most report their own face (75 %: all along the normal, 63 % of the others)
+    assert np.array_equal(ri.intersects_any(o, d), first >= 0)

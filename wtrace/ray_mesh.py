@@ -9,7 +9,14 @@ Same names, arguments, defaults and return conventions as trimesh's
 * A ray through a shared edge or vertex reports **one hit per surface
   crossing** (the first of the triangles meeting there in (t, id) order); a ray
   that only touches a ridge reports both faces (it enters and leaves).
-* Hits at ``t >= 0`` count: a ray starting on the surface reports that surface.
+* Hits at a computed ``t >= 0`` count.  A ray starting exactly on a face has
+  ``t = 0`` exactly, and reports that face, when the face is perpendicular to
+  the direction's largest component (every term of ``t`` is then zero);
+  otherwise float32 rounding puts ``t`` a hair either side of 0, and a ray
+  whose ``t`` rounded below 0 reports the next surface along it (or nothing).
+  Start a ray a little behind the surface to be sure of reporting it.
+* Only vertices that faces use take part (frame, checks): unused NaN or
+  far-away vertices change no answer.
 * The mesh is traced in a local frame (centred on its bounding box, scaled by a
   power of two to unit size), so coordinates far from the origin keep float32's
   full precision.  ``scale_to_box`` is accepted for compatibility; the frame is
