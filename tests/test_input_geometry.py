@@ -200,6 +200,6 @@ def test_origin_exactly_on_a_face_follows_the_documented_rule(offset):
     next_t, next_id = brute_force(v, f, o, d, tmin=margin)
     own = on_face[rows, np.maximum(first, 0)] & (first >= 0)
     assert np.all(own | (first == next_id)), "a ray from a face reported a triangle that is neither"
-    note(f"own face {own.mean():.3f}, next surface {np.mean(~own & (first >= 0)):.3f}, none {np.mean(first < 0):.3f}")
-    assert own.mean() > 0.6  # most report their own face (75 %: all along the normal, 63 % of the others)
+    shares = f"own face {own.mean():.3f}, next surface {np.mean(~own & (first >= 0)):.3f}, none {np.mean(first < 0):.3f}"
+    assert own.mean() > 0.6, shares  # most report their own face (75 %: all along the normal, 63 % of the others)
     assert np.array_equal(ri.intersects_any(o, d), first >= 0)
