@@ -9,7 +9,6 @@ tile-packet tracers :func:`trace_camera` and :func:`trace_shadows`; :func:`trace
 import warp as _wp
 
 _wp.config.enable_backward = False  # never differentiated; compiles a third faster
-_wp.config.quiet = True
 _wp.config.log_level = getattr(_wp, "LOG_WARNING", 30)  # no start-up banner or per-module load lines
 
 from . import warp_init as _warp_init  # noqa: E402

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numbers
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -32,12 +33,12 @@ class BvhError(ValueError):
 
 
 def _check_int(name: str, value: object, lo: int, hi: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not lo <= value <= hi:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not lo <= int(value) <= hi:
         raise ValueError(f"{name} must be an int in {lo}..{hi}, got {value!r}")
 
 
 def _check_cost(name: str, value: object) -> None:
-    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and np.isfinite(value) and value > 0
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and np.isfinite(float(value)) and float(value) > 0
     if not ok:
         raise ValueError(f"{name} must be a positive finite number, got {value!r}")
 
@@ -176,7 +177,7 @@ class Bvh:
             cost = np.array([self.node_count[0] * cfg.intersection_cost])
         return float(np.sum(area / root * cost))
 
-    def stats(self) -> dict[str, object]:
+    def stats(self) -> dict[str, Any]:
         """Summary numbers: nodes, leaves, depth, SAH cost, leaf histogram."""
         return {
             "triangles": self.triangle_count,
@@ -426,7 +427,7 @@ def _build_sequential(vertices: np.ndarray, faces: np.ndarray, cfg: BuildConfig,
     if m == 0:
         return None, keep
     lo_np, hi_np = lo.numpy()[keep], hi.numpy()[keep]
-    order = wp.array(keep, dtype=wp.int32, device=dev)
+    order: wp.array = wp.array(keep, dtype=wp.int32, device=dev)
     shared = [order, wp.array(lo_np, dtype=wp.vec3, device=dev), wp.array(hi_np, dtype=wp.vec3, device=dev)]
     root = _Job(0, m, 0, _root_bounds(lo_np, hi_np), cfg, dev)
     if threads <= 1 or m < PARALLEL_BUILD_MIN:

@@ -197,7 +197,8 @@ def _apply_regions(p: Path, doc: dict, materials: list, verts: np.ndarray, faces
 
 def _parse_spheres(p: Path, doc: dict, materials: list, first_vertex: int) -> list[tuple[np.ndarray, ...]]:
     """(vertices float32, faces int32, material ids) of each sphere, indexed after ``first_vertex``."""
-    parts, nv = [], first_vertex
+    parts: list[tuple[np.ndarray, ...]] = []
+    nv = first_vertex
     for i, st in enumerate(_array_of_tables(p, doc, "spheres")):
         where = f"spheres[{i}]"
         t = _Table(p, where, st, _SPHERE_KEYS)

@@ -95,7 +95,7 @@ def configure_headless() -> bool:
         os.environ.setdefault(key, value)
     pv = sys.modules.get("pyvista")
     if pv is not None:
-        pv.OFF_SCREEN = True
+        setattr(pv, "OFF_SCREEN", True)  # pyvista's module-level switch (not in its type stubs)
     return True
 
 

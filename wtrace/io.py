@@ -101,7 +101,8 @@ def write_text(path: PathLike, text: str, *, newline: str | None = None) -> Path
 def save_npz(path: PathLike, arrays: Mapping[str, Any]) -> Path:
     """``numpy.savez_compressed`` of ``arrays`` to exactly ``path`` (no ``.npz`` appended), atomically."""
     with atomic_write(path, "wb") as fh:
-        np.savez_compressed(fh, **{k: np.asarray(v) for k, v in arrays.items()})
+        named: dict[str, Any] = {k: np.asarray(v) for k, v in arrays.items()}
+        np.savez_compressed(fh, **named)
     return Path(path)
 
 
@@ -219,7 +220,7 @@ def metadata(result: Any, *, kind: str, camera: Any = None, optimizations: str |
     opt = optimizations if optimizations is not None else str(result.optimizations)
     if strand is None:
         strand = int(result.strand) if hasattr(result, "strand") else -1
-    meta: dict[str, np.ndarray] = {
+    meta: dict[str, Any] = {
         "kind": np.str_(kind),
         "scene": np.str_(result.scene),
         "order": np.str_(result.order),

@@ -46,7 +46,7 @@ def _ply_header(data: bytes) -> tuple[str, list[tuple[str, int, list[tuple]]], i
         raise ValueError("not a PLY file (no 'ply' magic or no end_header in the first 64 KiB)")
     nl = data.find(b"\n", end)
     body = len(data) if nl < 0 else nl + 1
-    fmt, elements = "", []
+    fmt, elements = "", []  # type: str, list[tuple[str, int, list]]
     for raw in data[:end].decode("ascii", "replace").splitlines()[1:]:
         words = raw.split()
         if not words or words[0] in ("comment", "obj_info"):

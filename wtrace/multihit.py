@@ -111,7 +111,7 @@ def trace_all(
         while len(rows):
             c, ids, t = _pass(inputs, rows, cap, workers, device)
             final = (c < cap) | (cap == room)  # a ray that filled a buffer smaller than needed runs again
-            if room is not None and cap == room:
+            if limit is not None and cap == room:  # (room is None exactly when limit is)
                 truncated[rows[c > limit]] = True
                 c = np.minimum(c, limit)
             parts.append((rows[final], c[final], ids[final], t[final]))
@@ -126,7 +126,7 @@ def trace_all(
 def _pass(inputs: list, rows: np.ndarray, cap: int, workers: int, device: str):
     """One launch (per thread) of the kernel over ``rows`` with ``cap`` buffer entries each."""
     m = len(rows)
-    rows_wp = wp.array(rows, dtype=wp.int32, device=device)
+    rows_wp: wp.array = wp.array(rows, dtype=wp.int32, device=device)
     t_buf = wp.empty((m, cap), dtype=float, device=device)
     id_buf = wp.empty((m, cap), dtype=wp.int32, device=device)
     flag_buf = wp.empty((m, cap), dtype=wp.int32, device=device)

@@ -31,7 +31,7 @@ from .parallel import map_slices, resolve_threads
 from .tracing import trace
 
 #: Smallest positive float32: the kernels count hits with t > tmin, and t = 0 must count.
-_T_ZERO = -np.float32(1.4e-45)
+_T_ZERO = float(-np.float32(1.4e-45))
 
 #: Fixed probe directions of ``contains_points`` (trimesh's first one, then two others), for repeatable answers.
 _PROBES = np.array([
@@ -62,7 +62,7 @@ class RayMeshIntersector:
         self._scale_to_box = bool(scale_to_box)
         self.threads = resolve_threads(threads)
         self._key = None
-        self._frame = None
+        self._frame: _Frame | None = None
 
     def __repr__(self) -> str:
         faces = getattr(self.mesh, "faces", None)

@@ -478,7 +478,8 @@ def _part_color(g: Any) -> tuple[float, float, float] | None:
             continue
         if c.max() > 1.0:  # uint8 colours
             c = c / 255.0
-        return tuple(float(x) for x in np.clip(c, 0.0, 1.0))
+        r, g, b = (float(x) for x in np.clip(c, 0.0, 1.0))
+        return r, g, b
     return None
 
 

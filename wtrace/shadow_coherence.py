@@ -18,6 +18,7 @@ unblocked, or the strand had just begun) or to the occluder having changed.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -303,6 +304,6 @@ def shadow_coherence_map(
         sends=sends_flat.reshape(frame.height, frame.width), same=image(same, False),
         occluder=image(closest.astype(np.int32), -1), blocked=image(closest >= 0, False),
         occ=image(code, np.int8(NO_RAY)), nodes=image(s.nodes, 0), leaves=image(s.leaves, 0),
-        tests=image(s.tests, 0), order_xy=frame.order_xy, sequence=seq, trace_order=s.order,
+        tests=image(s.tests, 0), order_xy=frame.order_xy, sequence=seq, trace_order=cast(np.ndarray, s.order),  # strands always set it
         seconds=s.seconds,
     )

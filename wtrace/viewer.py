@@ -188,7 +188,7 @@ class PixelInfo:
         o = ", ".join(f"{v:.3g}" for v in self.origin)
         d = ", ".join(f"{v:.3f}" for v in self.direction)
         lines = [f"pixel ({self.x}, {self.y})   ray o=({o})  d=({d})"]
-        if self.hit:
+        if self.hit and self.point is not None:
             p = ", ".join(f"{v:.3g}" for v in self.point)
             lines.append(f"triangle {self.triangle}   t={self.t:.4g}   hit ({p})")
         else:
@@ -310,7 +310,7 @@ class ViewerState:
         self.coherence: Any = None
         self.renders = 0
         self.heat_max = 1.0
-        self._rank: np.ndarray | None = None
+        self._rank = np.empty(0, dtype=np.int64)  # pixel -> position in the order; set by retrace()
         self.retrace()
 
     # ----------------------------------------------------------- properties
@@ -518,7 +518,7 @@ class ViewerWindow:
 
         size = window_size or self.window_size()
         p = pv.Plotter(shape=(1, 2), off_screen=bool(off_screen), window_size=[int(size[0]), int(size[1])], border=False)
-        p.set_background("black", all_renderers=True)
+        p.set_background("black", all_renderers=True)  # type: ignore[arg-type]  # pyvista's decorator hides the signature
         self._plotter = p
         self._bar = False
         p.subplot(0, 0)
@@ -529,8 +529,8 @@ class ViewerWindow:
         self._draw_status()
         if p.iren is not None:  # off-screen plotters have one too (tests drive it)
             for key in KEYS:
-                p.add_key_event(key, lambda key=key: self.on_key(key))
-            p.track_click_position(self._click_callback, side="left", viewport=True)
+                p.add_key_event(key, lambda key=key: self.on_key(key))  # type: ignore[arg-type]  # as above
+            p.track_click_position(self._click_callback, side="left", viewport=True)  # type: ignore[arg-type]
             # keep the 2D panel's camera fixed (a drag there would rotate it)
             p.iren.add_observer("InteractionEvent", lambda *_: self._fit_panel())
         return p
@@ -722,9 +722,9 @@ class ViewerWindow:
             return
         p.subplot(0, 0)
         o = info.origin.astype(np.float64)
-        end = info.point if info.hit else o + 1.5 * self._diag() * info.direction.astype(np.float64)
+        end = info.point if info.hit and info.point is not None else o + 1.5 * self._diag() * info.direction.astype(np.float64)
         p.add_mesh(pv.Line(o, end), color=_RAY_RGB, line_width=3, lighting=False, name="ray")
-        if info.hit:
+        if info.hit and info.point is not None:
             tri = st.scene.vertices[st.scene.faces[info.triangle]].astype(np.float64)
             tri = tri - 1e-3 * self._diag() * info.direction.astype(np.float64)  # in front of the mesh
             p.add_mesh(pv.PolyData(tri, faces=[3, 0, 1, 2]), color=_HIT_RGB, lighting=False, name="hit_triangle")

@@ -27,7 +27,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -349,7 +349,8 @@ def _label(result: Any) -> str:
 
 def _result_size(result: Any, array: np.ndarray) -> tuple[int, int]:
     h, w = array.shape[:2]
-    rw, rh = getattr(result, "width", w), getattr(result, "height", h)
+    rw: Any = getattr(result, "width", w)
+    rh: Any = getattr(result, "height", h)
     if (int(rw), int(rh)) != (w, h):
         raise ValueError(f"result says {rw}x{rh} but its map is {w}x{h}")
     return w, h
@@ -387,7 +388,7 @@ def _new_plotter(window_size: tuple[int, int], screenshot: PathLike | None, **kw
     off_screen = screenshot is not None or bool(pv.OFF_SCREEN) or not gl.has_display()
     p = pv.Plotter(off_screen=off_screen, window_size=[int(window_size[0]), int(window_size[1])], border=False, **kwargs)
     p.disable_anti_aliasing()
-    p.set_background("black", all_renderers=True)
+    p.set_background("black", all_renderers=True)  # type: ignore[arg-type]  # pyvista's decorator hides the signature
     return p
 
 
@@ -416,6 +417,8 @@ def _figure(
     entries = None if isinstance(legend, bool) else list(legend)
     legend = bool(legend)
     legend_h = 0 if not legend else LEGEND_PX if entries is None else max(LEGEND_PX, 6 + 16 * len(entries))
+    cell_w: float
+    cell_h: float
     if window_size is None:
         s = _auto_scale(w, h) if scale is None else _check_int(scale, "scale")
         cell_w, cell_h = w * s, h * s + top
@@ -426,7 +429,7 @@ def _figure(
         if cell_w < 1 or cell_h <= top:
             raise ValueError(f"window_size {size} leaves no room for the maps")
     shape = (rows + bool(legend), cols + bool(bar))
-    groups = []
+    groups: list[tuple[Any, Any]] = []  # (rows, columns) index expressions of merged cells
     if bar is not None and rows > 1:
         groups.append((np.s_[:rows], cols))
     if legend and shape[1] > 1:
@@ -446,7 +449,7 @@ def _figure(
                 p.add_mesh(cell.mesh, scalars=cell.scalars, rgb=True, lighting=False, show_scalar_bar=False)
             else:
                 actor = p.add_mesh(cell.mesh, scalars=cell.scalars, lighting=False, show_scalar_bar=False,
-                                   cmap=bar.lut, clim=bar.clim, **cell.kwargs)
+                                   cmap=bar.lut, clim=bar.clim, **cell.kwargs)  # type: ignore[union-attr]  # scalar maps come with a bar
             _add_title(p, cell.title, cell_w, cell_h)
             fit_camera(p.renderer, w, h, (cell_w, cell_h), (top, 0, 0, 0))
     if bar is not None and actor is not None:
@@ -458,7 +461,7 @@ def _figure(
     return _finish(p, screenshot)
 
 
-def _draw_legend(p: pv.Plotter, width: float, height: float,
+def _draw_legend(p: pv.Plotter, width: int, height: int,
                  entries: Sequence[tuple[str, tuple[int, int, int]]] | None = None) -> None:
     """A legend of (grey-outlined) colour squares, one line each; default the coherence legend (blue, black)."""
     if entries is None:
@@ -479,7 +482,7 @@ def _finish(plotter: pv.Plotter, screenshot: PathLike | None) -> pv.Plotter:
     if screenshot is not None:
         from wtrace.png import write_png
 
-        img = plotter.screenshot(None, return_img=True)
+        img = cast(np.ndarray, plotter.screenshot(None, return_img=True))
         write_png(Path(screenshot), np.ascontiguousarray(img[..., :3]))
     return plotter
 
@@ -620,7 +623,8 @@ def coherence_grid(
         raise ValueError("results must be a non-empty rectangle of results (rows of equal length)")
     if titles is not None and [len(r) for r in titles] != [len(r) for r in grid]:
         raise ValueError("titles must have the shape of results")
-    cells, sizes = [], set()
+    cells: list[list[_Cell]] = []
+    sizes = set()
     for i, row in enumerate(grid):
         cells.append([])
         for j, r in enumerate(row):

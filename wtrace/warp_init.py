@@ -20,6 +20,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Iterable
+from typing import cast
 
 import warp as wp
 
@@ -81,7 +82,7 @@ def needs_compile(module, device: str = "cpu") -> bool:
     """Whether ``module`` (a Warp module, e.g. ``kernel.module``) has no compiled binary in the kernel cache yet."""
     init()
     block_dim = 1 if wp.get_device(device).is_cpu else None  # Warp compiles CPU modules with block_dim 1
-    folder = os.path.join(wp.config.kernel_cache_dir, module.get_module_identifier(block_dim=block_dim))
+    folder = os.path.join(cast(str, wp.config.kernel_cache_dir), module.get_module_identifier(block_dim=block_dim))
     return not glob.glob(os.path.join(glob.escape(folder), "*.o"))
 
 

@@ -68,7 +68,7 @@ def collapse(bvh: Bvh) -> WideBvh:
     lo, hi = padded_boxes(bvh)  # the boxes the binary walk tests
 
     binary_of = [0]  # binary node of each wide node, in creation order
-    children: list[list[int]] = []
+    children: list[tuple[list[int], list[int]]] = []  # (binary children, their wide refs) per wide node
     k = 0
     while k < len(binary_of):
         b = binary_of[k]

@@ -71,8 +71,8 @@ class WarpMeshPeer:
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, constructor: str = "sah"):
         v = np.ascontiguousarray(vertices, np.float32)
         f = np.ascontiguousarray(faces, np.int32).reshape(-1)
-        points = wp.array(v, dtype=wp.vec3, device=DEVICE)
-        indices = wp.array(f, dtype=wp.int32, device=DEVICE)
+        points: wp.array = wp.array(v, dtype=wp.vec3, device=DEVICE)
+        indices: wp.array = wp.array(f, dtype=wp.int32, device=DEVICE)
         start = time.perf_counter()
         self.mesh = wp.Mesh(points=points, indices=indices, bvh_constructor=constructor)
         self.build_seconds = time.perf_counter() - start

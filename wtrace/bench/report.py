@@ -133,7 +133,7 @@ def main_table(rows: list[dict], labels: dict | None = None) -> str:
     headers = (["machine"] if multi else []) + [
         "scene", "tris", "order", "opts", "size", "thr", "rays P/S/2nd", "steps/ray P", "S", "2nd",
         "OCC hit", "coherent", "s", "Mrays/s"]
-    body = [([labels[machine_kind(r)]] if multi else []) + [
+    body = [([labels[machine_kind(r)]] if labels is not None and multi else []) + [
         r["scene"], r["triangles"], r["order"], r["optimizations"], r["size"], r["threads"],
         f"{r['primary_rays']}/{r['shadow_rays']}/{r['secondary_rays']}",
         _num(r, "primary_steps_per_ray"), _num(r, "shadow_steps_per_ray"), _num(r, "secondary_steps_per_ray"),

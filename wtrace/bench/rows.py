@@ -20,7 +20,7 @@ import socket
 import statistics
 import time
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 
@@ -139,7 +139,7 @@ def mrays(n: int, seconds: float) -> float:
     return n / seconds / 1e6 if seconds > 0 else float("nan")
 
 
-def time_build(vertices, faces, repeat: int, *, embree: bool = True) -> dict:
+def time_build(vertices, faces, repeat: int, *, embree: bool = True) -> tuple[dict, Any, Any]:
     """Median BVH build seconds of wtrace (1 and 2 threads), ``wp.Mesh`` (SAH) and, when present, Embree.
 
     Keys ``wtrace_build_s``, ``wtrace_build2_s``, ``warp_mesh_build_s``, ``embree_build_s``.

@@ -107,7 +107,7 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, timeou
 class _Memory:
     """A results sink that keeps rows in memory (``run_plan(..., results=None)``)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.rows: list[dict] = []
         self.done: set[str] = set()
 
@@ -179,7 +179,7 @@ def run_plan(
                 _run_dask(todo, sid, workers, scheduler, retries, arrived)
         finally:
             bar.close()
-    if results is None:
+    if isinstance(sink, _Memory):  # results is None
         by = {r["row_key"]: r for r in sink.rows}
     else:
         by = {str(r["row_key"]): r for r in read_rows(results)}

@@ -144,8 +144,8 @@ def _table1_sections(rows: list[dict], cfg: dict) -> list[str]:
         th = THESIS.get(scene)
         pixels = size * size
         at_thesis_size = th is not None and pixels == THESIS_PIXELS
-        body.append([scene, size, r["coherence_count"], th[0] if at_thesis_size else "-",
-                     h["coherence_count"], th[1] if at_thesis_size else "-",
+        body.append([scene, size, r["coherence_count"], th[0] if th is not None and at_thesis_size else "-",
+                     h["coherence_count"], th[1] if th is not None and at_thesis_size else "-",
                      h["coherence_count"] - r["coherence_count"], r["coherence_count"] / pixels,
                      h["coherence_count"] / pixels])
     return ["## Table 1 (coherent pixels; thesis figures are for 256x256)", "", markdown_table(
