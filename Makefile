@@ -5,7 +5,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= out
 
-.PHONY: install system-deps demo test bench clean
+.PHONY: install system-deps demo test bench docs clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -32,8 +32,12 @@ demo: install system-deps
 test: install system-deps
 	$(BIN)/python -m pytest -q
 
+# The API reference (pdoc) into docs/api/ (not committed); the test suite builds it too.
+docs: install
+	$(BIN)/python docs/build_api.py docs/api
+
 bench: install system-deps
 	$(BIN)/wtrace bench --out $(OUT)/bench
 
 clean:
-	rm -rf $(VENV) $(OUT) .pytest_cache *.egg-info
+	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache docs/api *.egg-info

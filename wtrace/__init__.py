@@ -18,8 +18,8 @@ _warp_init.init()  # wp.init() without the CPU-only "could not load the CUDA dri
 from .bvh import BuildConfig, Bvh, build_bvh  # noqa: E402
 from .camera import Camera  # noqa: E402
 from .coherence import CoherenceResult, coherence_map  # noqa: E402
-from .orders import ORDERS, pixel_order  # noqa: E402
-from .optimizations import OPTIMIZATIONS, Optimizations  # noqa: E402
+from .orders import ORDERS as _ORDERS, pixel_order  # noqa: E402
+from .optimizations import OPTIMIZATIONS as _OPTIMIZATIONS, Optimizations  # noqa: E402
 from .renderer import RenderResult, render  # noqa: E402
 from .scene import Light, Material, Scene, SceneError, list_scenes, load_scene  # noqa: E402
 from .tracing import Hits, trace  # noqa: E402
@@ -28,12 +28,26 @@ from .shadow_coherence import ShadowCoherenceResult, shadow_coherence_map  # noq
 from .multihit import AllHits, trace_all  # noqa: E402
 from .ray_mesh import RayMeshIntersector  # noqa: E402
 
-try:
-    from importlib.metadata import PackageNotFoundError as _NotFound, version as _version
 
-    __version__ = _version("wtrace")
-except _NotFound:  # a source tree on sys.path, never installed
-    __version__ = "0.1.0"
+# The two constants are assigned here, not only imported, so that their docstrings reach the reference
+# (pdoc reads a variable's docstring where the documented module assigns it).
+ORDERS: tuple[str, ...] = _ORDERS
+"""Names accepted by :func:`pixel_order` and every ``order=`` argument, e.g. ``"hilbert"``."""
+OPTIMIZATIONS: tuple[str, ...] = _OPTIMIZATIONS
+"""Switch names of :class:`Optimizations`, in canonical order (``"pet"``, ``"seed"``, ... ``"wide"``)."""
+
+
+def _installed_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("wtrace")
+    except PackageNotFoundError:  # a source tree on sys.path, never installed
+        return "0.1.0"
+
+
+__version__ = _installed_version()
+"""The installed wtrace version (``"0.1.0"`` for a source tree that was never installed)."""
 
 __all__ = [
     "ORDERS",

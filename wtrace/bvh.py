@@ -92,6 +92,8 @@ class Bvh:
         triangles are left out: they can never be hit.
     vertices, faces:
         The mesh the tree was built over, (V, 3) float32 and (F, 3) int32.
+    config:
+        The :class:`BuildConfig` the tree was built with.
     build_seconds:
         Wall time of :func:`build_bvh`.
     """
@@ -306,8 +308,10 @@ def build_bvh(
     vertices : (V, 3) float array
     faces : (F, 3) int array
         Triangle vertex indices; ids in every result are row numbers here.
-    leaf_size, bins :
+    leaf_size, bins : int
         Shorthand for ``BuildConfig(leaf_size, bins)``; ignored if ``config`` is given.
+    config : BuildConfig or None
+        All the builder's parameters (SAH costs included).
     threads : int or None
         CPU threads (default 1, as every wtrace function; None: all cores).  From ``PARALLEL_BUILD_MIN`` triangles
         the root's two subtrees build concurrently; the tree is the same.

@@ -146,6 +146,8 @@ def coherence_map(
         counters.
     tile : int
         Tile size of the ``tiled`` order.
+    device : str
+        Warp device (default "cpu"); the kernels run unchanged on "cuda" where one exists.
 
     Returns
     -------

@@ -79,12 +79,22 @@ def trace_all(
     Parameters
     ----------
     bvh : Bvh
-    origins, directions : (N, 3) float arrays; directions need not be unit length.
+        The tree (from :func:`build_bvh`).
+    origins, directions : (N, 3) float32
+        Ray origins and directions (any float dtype is converted); directions need not be unit length.
     max_hits : int or None
-    tmin, tmax : float or (N,) array, optional (defaults 0 and infinity).
+        Hits kept per ray, nearest first (None: every hit).
+    tmin, tmax : float or (N,) float32, optional
+        The ray interval (defaults 0 and infinity).
     threads : int or None
         CPU threads (default 1; None: all cores); the result does not depend on it.
     device : str
+        Warp device (default "cpu"); the kernels run unchanged on "cuda" where one exists.
+
+    Returns
+    -------
+    AllHits
+        ``M`` hits in all: ``ray``, ``triangle`` and ``t`` of shape (M,), ``counts`` and ``truncated`` of shape (N,).
     """
     check_bvh(bvh)
     check_device(device)

@@ -11,8 +11,8 @@ from typing import Iterable, Union
 
 __all__ = ["Optimizations", "OPTIMIZATIONS", "THESIS", "OptimizationsLike"]
 
-#: Switch names, in canonical order.
 OPTIMIZATIONS: tuple[str, ...] = ("pet", "seed", "occ", "set", "packet", "wide")
+"""Switch names of :class:`Optimizations`, in canonical order."""
 #: The thesis's four switches (the ones a strand of single rays can use).
 THESIS: tuple[str, ...] = ("pet", "seed", "occ", "set")
 

@@ -28,8 +28,8 @@ __all__ = [
     "morton_decode",
 ]
 
-#: Names accepted by :func:`pixel_order`.
 ORDERS: tuple[str, ...] = ("scanline", "serpentine", "hilbert", "morton", "tiled")
+"""Names accepted by :func:`pixel_order` (and every ``order=`` argument)."""
 
 #: Largest accepted image width / height.
 MAX_SIZE = 16384

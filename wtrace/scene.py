@@ -349,7 +349,14 @@ def scene_dirs() -> list[Path]:
 
 
 def list_scenes() -> list[str]:
-    """Names of the scene descriptors in :func:`scene_dirs`, sorted."""
+    """The scenes :func:`load_scene` finds by name.
+
+    Returns
+    -------
+    list of str
+        Names (file stems) of the scene descriptors in :func:`scene_dirs` (``WTRACE_SCENES``, then the
+        bundled scenes), sorted.
+    """
     names = {p.stem for d in scene_dirs() if _stat_is(d, stat.S_ISDIR) for p in d.glob("*.toml")}
     return sorted(names)
 

@@ -257,6 +257,8 @@ def shadow_coherence_map(
         always taken in pixel order; OCC outcomes in the tracing order.
     tile : int
         Tile side of the ``tiled`` order.
+    device : str
+        Warp device (default "cpu"); the kernels run unchanged on "cuda" where one exists.
 
     Returns
     -------

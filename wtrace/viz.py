@@ -74,25 +74,28 @@ __all__ = [
     "to_rgb_uint8",
 ]
 
-#: Colour of a coherent pixel in coherence maps (pure blue); others are black.
 COHERENT_RGB = (0, 0, 255)
-#: Heatmap kinds accepted by :func:`steps_array`.
+"""Colour (RGB, 0-255) of a coherent pixel in coherence maps (pure blue); others are black."""
 STEP_KINDS = ("primary", "shadow", "secondary", "total")
-#: The coherence legend, one line per colour.
+"""Heatmap kinds accepted by :func:`steps_array` and :func:`steps_heatmap`."""
 LEGEND_LINES = ("same triangle as previous pixel", "different (a miss is triangle -1)")
+"""The coherence legend, one line per colour (coherent, then not)."""
 
-TITLE_PX = 32  # top margin of each map: room for two title lines
-BAR_PX = 110  # width of the scalar-bar column
-LEGEND_PX = 36  # height of the coherence legend row
-#: Font size in pixels of every title (fixed; long titles wrap at " · " instead of shrinking).
+TITLE_PX = 32
+"""Top margin in pixels of each map: room for two title lines."""
+BAR_PX = 110
+"""Width in pixels of the scalar-bar column."""
+LEGEND_PX = 36
+"""Height in pixels of the coherence legend row."""
 TITLE_FONT = 12
+"""Font size in pixels of every title (fixed; long titles wrap at " · " instead of shrinking)."""
 _LEGEND_FONT = 10  # pixels
 _AUTO_TARGET = 256  # maps smaller than this get an integer up-scale
 _LEGEND_OUTLINE = (128, 128, 128)
-#: Largest window side in pixels (Mesa llvmpipe's maximum framebuffer size).
 MAX_WINDOW_SIDE = 16384
-#: Largest window area in pixels (256 MiB of RGBA).
+"""Largest window side in pixels (Mesa llvmpipe's maximum framebuffer size)."""
 MAX_WINDOW_PIXELS = 1 << 26
+"""Largest window area in pixels (256 MiB of RGBA)."""
 
 PathLike = str | Path
 
@@ -278,6 +281,20 @@ def title_lines(text: str, width_px: float, font_px: int = TITLE_FONT) -> list[s
 
     The font size never changes; a title too long even for two lines is
     clipped by the window.
+
+    Parameters
+    ----------
+    text : str
+        The title; parts separated by `` · `` may go to different lines.
+    width_px : float
+        Width of the map the title sits over, in pixels.
+    font_px : int
+        Font size in pixels.
+
+    Returns
+    -------
+    list of str
+        No line for an empty title, one when it fits, else the two-line split whose longer line is shortest.
     """
     if not text:
         return []
@@ -301,6 +318,30 @@ def add_label(plotter: pv.Plotter, text: str, x: float, y: float, font_px: int, 
 
     Unlike pyvista's edge/corner positions (``vtkCornerAnnotation``, whose
     font scales with the viewport), the font is exactly ``font_px`` pixels.
+
+    Parameters
+    ----------
+    plotter : pyvista.Plotter
+        The plotter; the text goes into its current subplot.
+    text : str
+        The text (a newline starts a second line).
+    x, y : float
+        Anchor position in viewport pixels, from the bottom-left corner.
+    font_px : int
+        Font size in pixels.
+    align : {"left", "center", "right"}
+        Horizontal justification about ``x``.
+    valign : {"bottom", "center", "top"}
+        Vertical justification about ``y``.
+    color : (3,) float
+        RGB in 0..1.
+    name : str or None
+        Actor name (a later label of the same name replaces it).
+
+    Returns
+    -------
+    vtk.vtkTextActor
+        The text actor added.
     """
     import vtk
 
@@ -499,7 +540,19 @@ def fit_camera(
 ) -> None:
     """Parallel camera looking down -z so the ``w x h`` world rectangle
     ``[0, w] x [0, h]`` exactly fills the viewport minus ``margins``
-    (top, right, bottom, left; pixels), centred if aspect ratios differ."""
+    (top, right, bottom, left; pixels), centred if aspect ratios differ.
+
+    Parameters
+    ----------
+    renderer : pyvista.Renderer
+        The viewport's renderer (``plotter.renderer``); its camera is set in place.
+    w, h : int
+        Size of the world rectangle (a map of ``w x h`` pixels has one world unit per pixel).
+    view_px : (2,) float
+        Viewport width and height in screen pixels.
+    margins : (4,) float
+        Top, right, bottom and left margins in screen pixels left free.
+    """
     vw, vh = float(view_px[0]), float(view_px[1])
     top, right, bottom, left = (float(m) for m in margins)
     aw, ah = max(vw - left - right, 1.0), max(vh - top - bottom, 1.0)
@@ -517,7 +570,22 @@ def fit_camera(
 
 def scalar_bar_args(view_w: float, view_h: float, margin_right: float, margin_top: float, title: str) -> dict:
     """Vertical scalar bar inside the right margin of a viewport (scalar-bar
-    positions are relative to the renderer's viewport)."""
+    positions are relative to the renderer's viewport).
+
+    Parameters
+    ----------
+    view_w, view_h : float
+        Viewport width and height in pixels.
+    margin_right, margin_top : float
+        The right margin the bar sits in and the top margin it stays below, in pixels.
+    title : str
+        The bar's title.
+
+    Returns
+    -------
+    dict
+        Keyword arguments for pyvista's ``scalar_bar_args``.
+    """
     return dict(
         title=title,
         vertical=True,
@@ -640,14 +708,13 @@ def coherence_grid(
                    legend=bool(legend))
 
 
-#: Shadow coherence map colours and legend: (text, RGB) per class, in drawing order.
 SHADOW_LEGEND: tuple[tuple[str, tuple[int, int, int]], ...] = (
     ("blocked by the same occluder as the previous shadow ray", COHERENT_RGB),
     ("unblocked, as the previous shadow ray", (255, 200, 0)),
     ("different (or first ray)", (0, 0, 0)),
     ("no shadow ray", (72, 72, 72)),
 )
-#: OCC outcome map colours and legend, in the order of ``wtrace.shadow_coherence.OCC_CODES`` from 0 (-1 last).
+"""Shadow coherence map colours and legend: (text, RGB) per class, in drawing order."""
 OCC_LEGEND: tuple[tuple[str, tuple[int, int, int]], ...] = (
     ("unblocked", (0, 0, 0)),
     ("blocked, answered by OCC", (0, 200, 0)),
@@ -655,11 +722,27 @@ OCC_LEGEND: tuple[tuple[str, tuple[int, int, int]], ...] = (
     ("blocked, OCC missed: occluder changed", (220, 0, 0)),
     ("no shadow ray", (72, 72, 72)),
 )
+"""OCC outcome map colours and legend, in the order of ``wtrace.shadow_coherence.OCC_CODES`` from 0 (-1 last)."""
 _SHADOW = "a ShadowCoherenceResult (with 'same', 'sends', 'blocked' and 'occ' (H, W) maps)"
 
 
 def shadow_coherence_rgb(same: np.ndarray, blocked: np.ndarray, sends: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 colours of :data:`SHADOW_LEGEND` from (H, W) bool maps."""
+    """The colours of :data:`SHADOW_LEGEND` for a shadow coherence map.
+
+    Parameters
+    ----------
+    same : (H, W) bool
+        The pixel's shadow ray has the previous shadow ray's answer (same occluder, or both unblocked).
+    blocked : (H, W) bool
+        The pixel's shadow ray is blocked.
+    sends : (H, W) bool
+        The pixel sends a shadow ray (False: grey, whatever the other maps say).
+
+    Returns
+    -------
+    (H, W, 3) uint8
+        One RGB colour per pixel.
+    """
     same, blocked, sends = (np.asarray(a, dtype=bool) for a in (same, blocked, sends))
     if same.ndim != 2 or blocked.shape != same.shape or sends.shape != same.shape:
         raise ValueError(f"same, blocked and sends must be (H, W) maps of one shape, got {same.shape}, "
@@ -672,7 +755,18 @@ def shadow_coherence_rgb(same: np.ndarray, blocked: np.ndarray, sends: np.ndarra
 
 
 def occ_rgb(occ: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 colours of :data:`OCC_LEGEND` from an (H, W) map of OCC codes (-1..3)."""
+    """The colours of :data:`OCC_LEGEND` for a map of OCC outcomes.
+
+    Parameters
+    ----------
+    occ : (H, W) int
+        OCC codes 0..3 (``wtrace.shadow_coherence.OCC_CODES``), -1 where no shadow ray was sent.
+
+    Returns
+    -------
+    (H, W, 3) uint8
+        One RGB colour per pixel.
+    """
     occ = np.asarray(occ)
     if occ.ndim != 2 or occ.size and (occ.min() < -1 or occ.max() > 3):
         raise ValueError(f"occ must be an (H, W) map of codes -1..3, got shape {occ.shape}")

@@ -1,0 +1,142 @@
+"""The API reference: it builds without a warning, and every public name is documented in it.
+
+``docs/build_api.py`` (what ``make docs`` runs) writes the pdoc reference of ``wtrace`` and
+``wtrace.viz`` into a temporary folder.  Every name of ``wtrace.__all__`` and ``wtrace.viz.__all__``
+must have a docstring (as pdoc reads it); a function must list each of its parameters in a numpydoc
+``Parameters`` section and say what it returns in a ``Returns`` section; a class must list each
+constructor argument under ``Parameters`` or ``Attributes``; and each name must have its own entry
+in the built pages.
+
+Gaps in modules this suite's author could not edit (they are being rewritten in parallel) are listed
+in ``GAPS`` and run as strict xfails: fixing the docstring turns the entry into a failure until it
+is removed.
+"""
+
+from __future__ import annotations
+
+import inspect
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pdoc.doc
+import pytest
+
+import wtrace
+import wtrace.viz
+
+ROOT = Path(__file__).resolve().parent.parent
+MODULES = {"wtrace": wtrace, "wtrace.viz": wtrace.viz}
+PAGES = {"wtrace": "wtrace.html", "wtrace.viz": "wtrace/viz.html"}
+
+#: (module, name) -> why it is still short of the rule (owned by the packet/renderer rewrite).
+GAPS = {
+    ("wtrace", "RenderResult"): "wtrace/renderer.py: scene, order, optimizations, width, height undocumented",
+    ("wtrace", "render"): "wtrace/renderer.py: device undocumented",
+    ("wtrace", "trace_shadows"): "wtrace/packets.py: device undocumented",
+}
+
+_HEADING = re.compile(r"^([A-Z][A-Za-z ]+)\n-{3,}\n", re.M)
+
+
+def numpy_sections(doc: str) -> dict[str, list[str]]:
+    """Section heading -> the names its entries document (an entry: an unindented ``name[, name] : ...`` line)."""
+    parts = _HEADING.split(inspect.cleandoc(doc))
+    out: dict[str, list[str]] = {}
+    for heading, body in zip(parts[1::2], parts[2::2]):
+        names = []
+        for line in body.splitlines():
+            if not line.strip():
+                continue
+            if line[0].isspace():
+                continue  # an entry's description
+            head = line.split(":", 1)[0] if ":" in line else line
+            names += [n.strip().lstrip("*") for n in head.split(",")]
+        out[heading] = names
+    return out
+
+
+def _problems(obj: object, docstring: str) -> list[str]:
+    if not docstring.strip():
+        return ["no docstring"]
+    if not callable(obj):
+        return []
+    sections = numpy_sections(docstring)
+    is_class = inspect.isclass(obj)
+    if is_class and issubclass(obj, BaseException):
+        return []  # an exception's argument is its message
+    try:
+        sig = inspect.signature(obj)
+    except (TypeError, ValueError):  # pragma: no cover - every public callable has a signature
+        return ["no signature"]
+    params = [p.name for p in sig.parameters.values()
+              if not p.name.startswith("_") and p.name not in ("self", "cls")
+              and not (is_class and p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD))]
+    documented = set(sections.get("Parameters", []))
+    if is_class:
+        documented |= set(sections.get("Attributes", []))
+    out = []
+    if params and not documented:
+        out.append(f"no Parameters section for {params}")
+    else:
+        missing = [p for p in params if p not in documented]
+        if missing:
+            out.append(f"parameters not documented: {missing}")
+    if not is_class and sig.return_annotation not in (None, "None", inspect.Signature.empty):
+        if "Returns" not in sections and "Yields" not in sections:
+            out.append("no Returns section")
+    return out
+
+
+CASES = [pytest.param(mod, name, id=f"{mod}.{name}",
+                      marks=[pytest.mark.xfail(strict=True, reason=GAPS[(mod, name)])] if (mod, name) in GAPS else [])
+         for mod, module in MODULES.items() for name in module.__all__]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("api")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
+    proc = subprocess.run([sys.executable, str(ROOT / "docs" / "build_api.py"), str(out)], cwd=out, env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and "warning" not in proc.stderr.lower(), (
+        f"the API reference build failed or warned (exit {proc.returncode}):\n{proc.stdout}{proc.stderr}")
+    return out
+
+
+def test_reference_builds_without_warnings(reference: Path) -> None:
+    assert (reference / "index.html").is_file()
+    for page in PAGES.values():
+        assert (reference / page).stat().st_size > 10_000, page
+
+
+@pytest.mark.parametrize("mod, name", CASES)
+def test_public_name_is_documented(mod: str, name: str, reference: Path) -> None:
+    module = MODULES[mod]
+    entry = pdoc.doc.Module(module).get(name)
+    assert entry is not None, f"{mod}.{name}: pdoc does not see it"
+    problems = _problems(getattr(module, name), entry.docstring)
+    assert not problems, f"{mod}.{name}: " + "; ".join(problems)
+    page = (reference / PAGES[mod]).read_text(encoding="utf-8")
+    assert f'id="{name}"' in page, f"{mod}.{name} has no entry in {PAGES[mod]}"
+
+
+def test_section_parser() -> None:
+    """The rule's parser on a hand-written docstring: names, grouped names, descriptions skipped."""
+    doc = """One line.
+
+    Parameters
+    ----------
+    a, b : int
+        Two numbers; c : is not an entry.
+    **kwargs
+        Passed on.
+
+    Returns
+    -------
+    (N, 3) float32
+    """
+    assert numpy_sections(doc) == {"Parameters": ["a", "b", "kwargs"], "Returns": ["(N", "3) float32"]}
+    assert _problems(lambda a, b, c: 0, doc) == ["parameters not documented: ['c']"]
