@@ -140,3 +140,34 @@ def test_section_parser() -> None:
     """
     assert numpy_sections(doc) == {"Parameters": ["a", "b", "kwargs"], "Returns": ["(N", "3) float32"]}
     assert _problems(lambda a, b, c: 0, doc) == ["parameters not documented: ['c']"]
+
+
+# --------------------------------------------------------------------------- #
+# README and docs/ pages: every page reachable from the README, every link resolving
+# --------------------------------------------------------------------------- #
+PAGES_MD = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+_LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
+
+
+def _slug(heading: str) -> str:
+    """GitHub's anchor of a Markdown heading."""
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
+@pytest.mark.parametrize("page", PAGES_MD, ids=lambda p: p.name)
+def test_links_resolve(page: Path) -> None:
+    for target in _LINK.findall(page.read_text(encoding="utf-8")):
+        if re.match(r"[a-z]+:", target):
+            continue  # a web address
+        path, _, anchor = target.partition("#")
+        dest = (page.parent / path).resolve() if path else page
+        assert dest.exists(), f"{page.name}: link to {target} but {dest} does not exist"
+        if anchor:
+            headings = re.findall(r"^#+ (.+)$", dest.read_text(encoding="utf-8"), re.M)
+            assert anchor in {_slug(h) for h in headings}, f"{page.name}: no heading for #{anchor} in {dest.name}"
+
+
+def test_every_docs_page_is_linked_from_the_readme() -> None:
+    linked = {(ROOT / t.partition("#")[0]).resolve() for t in _LINK.findall((ROOT / "README.md").read_text("utf-8"))}
+    missing = [p.name for p in PAGES_MD[1:] if p.resolve() not in linked]
+    assert not missing, f"docs pages the README does not link: {missing}"
