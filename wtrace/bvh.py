@@ -11,6 +11,7 @@ from __future__ import annotations
 import numbers
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -33,12 +34,12 @@ class BvhError(ValueError):
 
 
 def _check_int(name: str, value: object, lo: int, hi: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not lo <= value <= hi:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not lo <= int(value) <= hi:
         raise ValueError(f"{name} must be an int in {lo}..{hi}, got {value!r}")
 
 
 def _check_cost(name: str, value: object) -> None:
-    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and np.isfinite(value) and value > 0
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and np.isfinite(float(value)) and float(value) > 0
     if not ok:
         raise ValueError(f"{name} must be a positive finite number, got {value!r}")
 
@@ -92,6 +93,8 @@ class Bvh:
         triangles are left out: they can never be hit.
     vertices, faces:
         The mesh the tree was built over, (V, 3) float32 and (F, 3) int32.
+    config:
+        The :class:`BuildConfig` the tree was built with.
     build_seconds:
         Wall time of :func:`build_bvh`.
     """
@@ -177,7 +180,7 @@ class Bvh:
             cost = np.array([self.node_count[0] * cfg.intersection_cost])
         return float(np.sum(area / root * cost))
 
-    def stats(self) -> dict[str, object]:
+    def stats(self) -> dict[str, Any]:
         """Summary numbers: nodes, leaves, depth, SAH cost, leaf histogram."""
         return {
             "triangles": self.triangle_count,
@@ -339,8 +342,10 @@ def build_bvh(
     vertices : (V, 3) float array
     faces : (F, 3) int array
         Triangle vertex indices; ids in every result are row numbers here.
-    leaf_size, bins :
+    leaf_size, bins : int
         Shorthand for ``BuildConfig(leaf_size, bins)``; ignored if ``config`` is given.
+    config : BuildConfig or None
+        All the builder's parameters (SAH costs included).
     threads : int or None
         CPU threads (default 1, as every wtrace function; None: all cores).  From ``PARALLEL_BUILD_MIN`` triangles
         the root's two subtrees build concurrently; the tree is the same.
@@ -462,7 +467,7 @@ def _build_sequential(vertices: np.ndarray, faces: np.ndarray, cfg: BuildConfig,
     if m == 0:
         return None, keep
     lo_np, hi_np = lo.numpy()[keep], hi.numpy()[keep]
-    order = wp.array(keep, dtype=wp.int32, device=dev)
+    order: wp.array = wp.array(keep, dtype=wp.int32, device=dev)
     shared = [order, wp.array(lo_np, dtype=wp.vec3, device=dev), wp.array(hi_np, dtype=wp.vec3, device=dev)]
     root = _Job(0, m, 0, _root_bounds(lo_np, hi_np), cfg, dev)
     if threads <= 1 or m < PARALLEL_BUILD_MIN:

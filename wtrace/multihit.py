@@ -79,12 +79,22 @@ def trace_all(
     Parameters
     ----------
     bvh : Bvh
-    origins, directions : (N, 3) float arrays; directions need not be unit length.
+        The tree (from :func:`build_bvh`).
+    origins, directions : (N, 3) float32
+        Ray origins and directions (any float dtype is converted); directions need not be unit length.
     max_hits : int or None
-    tmin, tmax : float or (N,) array, optional (defaults 0 and infinity).
+        Hits kept per ray, nearest first (None: every hit).
+    tmin, tmax : float or (N,) float32, optional
+        The ray interval (defaults 0 and infinity).
     threads : int or None
         CPU threads (default 1; None: all cores); the result does not depend on it.
     device : str
+        Warp device (default "cpu"); the kernels run unchanged on "cuda" where one exists.
+
+    Returns
+    -------
+    AllHits
+        ``M`` hits in all: ``ray``, ``triangle`` and ``t`` of shape (M,), ``counts`` and ``truncated`` of shape (N,).
 
     Warns
     -----
@@ -116,7 +126,7 @@ def trace_all(
         while len(rows):
             c, ids, t = _pass(inputs, rows, cap, workers, device)
             final = (c < cap) | (cap == room)  # a ray that filled a buffer smaller than needed runs again
-            if room is not None and cap == room:
+            if limit is not None and cap == room:  # (room is None exactly when limit is)
                 truncated[rows[c > limit]] = True
                 c = np.minimum(c, limit)
             parts.append((rows[final], c[final], ids[final], t[final]))
@@ -131,7 +141,7 @@ def trace_all(
 def _pass(inputs: list, rows: np.ndarray, cap: int, workers: int, device: str):
     """One launch (per thread) of the kernel over ``rows`` with ``cap`` buffer entries each."""
     m = len(rows)
-    rows_wp = wp.array(rows, dtype=wp.int32, device=device)
+    rows_wp: wp.array = wp.array(rows, dtype=wp.int32, device=device)
     t_buf = wp.empty((m, cap), dtype=float, device=device)
     id_buf = wp.empty((m, cap), dtype=wp.int32, device=device)
     flag_buf = wp.empty((m, cap), dtype=wp.int32, device=device)

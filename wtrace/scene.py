@@ -362,7 +362,14 @@ def scene_dirs() -> list[Path]:
 
 
 def list_scenes() -> list[str]:
-    """Names of the scene descriptors in :func:`scene_dirs`, sorted."""
+    """The scenes :func:`load_scene` finds by name.
+
+    Returns
+    -------
+    list of str
+        Names (file stems) of the scene descriptors in :func:`scene_dirs` (``WTRACE_SCENES``, then the
+        bundled scenes), sorted.
+    """
     names = {p.stem for d in scene_dirs() if _stat_is(d, stat.S_ISDIR) for p in d.glob("*.toml")}
     return sorted(names)
 
@@ -525,7 +532,8 @@ def _part_color(g: Any) -> tuple[float, float, float] | None:
         c = raw.astype(np.float64).reshape(-1)[:3] / (255.0 if raw.dtype.kind in "ui" else 1.0)
         if c.size != 3 or not np.all(np.isfinite(c)):
             continue
-        return tuple(float(x) for x in np.clip(c, 0.0, 1.0))
+        r, g, b = (float(x) for x in np.clip(c, 0.0, 1.0))
+        return r, g, b
     return None
 
 

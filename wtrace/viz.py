@@ -27,7 +27,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -74,25 +74,28 @@ __all__ = [
     "to_rgb_uint8",
 ]
 
-#: Colour of a coherent pixel in coherence maps (pure blue); others are black.
 COHERENT_RGB = (0, 0, 255)
-#: Heatmap kinds accepted by :func:`steps_array`.
+"""Colour (RGB, 0-255) of a coherent pixel in coherence maps (pure blue); others are black."""
 STEP_KINDS = ("primary", "shadow", "secondary", "total")
-#: The coherence legend, one line per colour.
+"""Heatmap kinds accepted by :func:`steps_array` and :func:`steps_heatmap`."""
 LEGEND_LINES = ("same triangle as previous pixel", "different (a miss is triangle -1)")
+"""The coherence legend, one line per colour (coherent, then not)."""
 
-TITLE_PX = 32  # top margin of each map: room for two title lines
-BAR_PX = 110  # width of the scalar-bar column
-LEGEND_PX = 36  # height of the coherence legend row
-#: Font size in pixels of every title (fixed; long titles wrap at " · " instead of shrinking).
+TITLE_PX = 32
+"""Top margin in pixels of each map: room for two title lines."""
+BAR_PX = 110
+"""Width in pixels of the scalar-bar column."""
+LEGEND_PX = 36
+"""Height in pixels of the coherence legend row."""
 TITLE_FONT = 12
+"""Font size in pixels of every title (fixed; long titles wrap at " · " instead of shrinking)."""
 _LEGEND_FONT = 10  # pixels
 _AUTO_TARGET = 256  # maps smaller than this get an integer up-scale
 _LEGEND_OUTLINE = (128, 128, 128)
-#: Largest window side in pixels (Mesa llvmpipe's maximum framebuffer size).
 MAX_WINDOW_SIDE = 16384
-#: Largest window area in pixels (256 MiB of RGBA).
+"""Largest window side in pixels (Mesa llvmpipe's maximum framebuffer size)."""
 MAX_WINDOW_PIXELS = 1 << 26
+"""Largest window area in pixels (256 MiB of RGBA)."""
 
 PathLike = str | Path
 
@@ -278,6 +281,20 @@ def title_lines(text: str, width_px: float, font_px: int = TITLE_FONT) -> list[s
 
     The font size never changes; a title too long even for two lines is
     clipped by the window.
+
+    Parameters
+    ----------
+    text : str
+        The title; parts separated by `` · `` may go to different lines.
+    width_px : float
+        Width of the map the title sits over, in pixels.
+    font_px : int
+        Font size in pixels.
+
+    Returns
+    -------
+    list of str
+        No line for an empty title, one when it fits, else the two-line split whose longer line is shortest.
     """
     if not text:
         return []
@@ -301,6 +318,30 @@ def add_label(plotter: pv.Plotter, text: str, x: float, y: float, font_px: int, 
 
     Unlike pyvista's edge/corner positions (``vtkCornerAnnotation``, whose
     font scales with the viewport), the font is exactly ``font_px`` pixels.
+
+    Parameters
+    ----------
+    plotter : pyvista.Plotter
+        The plotter; the text goes into its current subplot.
+    text : str
+        The text (a newline starts a second line).
+    x, y : float
+        Anchor position in viewport pixels, from the bottom-left corner.
+    font_px : int
+        Font size in pixels.
+    align : {"left", "center", "right"}
+        Horizontal justification about ``x``.
+    valign : {"bottom", "center", "top"}
+        Vertical justification about ``y``.
+    color : (3,) float
+        RGB in 0..1.
+    name : str or None
+        Actor name (a later label of the same name replaces it).
+
+    Returns
+    -------
+    vtk.vtkTextActor
+        The text actor added.
     """
     import vtk
 
@@ -349,7 +390,8 @@ def _label(result: Any) -> str:
 
 def _result_size(result: Any, array: np.ndarray) -> tuple[int, int]:
     h, w = array.shape[:2]
-    rw, rh = getattr(result, "width", w), getattr(result, "height", h)
+    rw: Any = getattr(result, "width", w)
+    rh: Any = getattr(result, "height", h)
     if (int(rw), int(rh)) != (w, h):
         raise ValueError(f"result says {rw}x{rh} but its map is {w}x{h}")
     return w, h
@@ -387,7 +429,7 @@ def _new_plotter(window_size: tuple[int, int], screenshot: PathLike | None, **kw
     off_screen = screenshot is not None or bool(pv.OFF_SCREEN) or not gl.has_display()
     p = pv.Plotter(off_screen=off_screen, window_size=[int(window_size[0]), int(window_size[1])], border=False, **kwargs)
     p.disable_anti_aliasing()
-    p.set_background("black", all_renderers=True)
+    p.set_background("black", all_renderers=True)  # type: ignore[arg-type]  # pyvista's decorator hides the signature
     return p
 
 
@@ -416,6 +458,8 @@ def _figure(
     entries = None if isinstance(legend, bool) else list(legend)
     legend = bool(legend)
     legend_h = 0 if not legend else LEGEND_PX if entries is None else max(LEGEND_PX, 6 + 16 * len(entries))
+    cell_w: float
+    cell_h: float
     if window_size is None:
         s = _auto_scale(w, h) if scale is None else _check_int(scale, "scale")
         cell_w, cell_h = w * s, h * s + top
@@ -426,7 +470,7 @@ def _figure(
         if cell_w < 1 or cell_h <= top:
             raise ValueError(f"window_size {size} leaves no room for the maps")
     shape = (rows + bool(legend), cols + bool(bar))
-    groups = []
+    groups: list[tuple[Any, Any]] = []  # (rows, columns) index expressions of merged cells
     if bar is not None and rows > 1:
         groups.append((np.s_[:rows], cols))
     if legend and shape[1] > 1:
@@ -446,7 +490,7 @@ def _figure(
                 p.add_mesh(cell.mesh, scalars=cell.scalars, rgb=True, lighting=False, show_scalar_bar=False)
             else:
                 actor = p.add_mesh(cell.mesh, scalars=cell.scalars, lighting=False, show_scalar_bar=False,
-                                   cmap=bar.lut, clim=bar.clim, **cell.kwargs)
+                                   cmap=bar.lut, clim=bar.clim, **cell.kwargs)  # type: ignore[union-attr]  # scalar maps come with a bar
             _add_title(p, cell.title, cell_w, cell_h)
             fit_camera(p.renderer, w, h, (cell_w, cell_h), (top, 0, 0, 0))
     if bar is not None and actor is not None:
@@ -458,7 +502,7 @@ def _figure(
     return _finish(p, screenshot)
 
 
-def _draw_legend(p: pv.Plotter, width: float, height: float,
+def _draw_legend(p: pv.Plotter, width: int, height: int,
                  entries: Sequence[tuple[str, tuple[int, int, int]]] | None = None) -> None:
     """A legend of (grey-outlined) colour squares, one line each; default the coherence legend (blue, black)."""
     if entries is None:
@@ -479,7 +523,7 @@ def _finish(plotter: pv.Plotter, screenshot: PathLike | None) -> pv.Plotter:
     if screenshot is not None:
         from wtrace.png import write_png
 
-        img = plotter.screenshot(None, return_img=True)
+        img = cast(np.ndarray, plotter.screenshot(None, return_img=True))
         write_png(Path(screenshot), np.ascontiguousarray(img[..., :3]))
     return plotter
 
@@ -496,7 +540,19 @@ def fit_camera(
 ) -> None:
     """Parallel camera looking down -z so the ``w x h`` world rectangle
     ``[0, w] x [0, h]`` exactly fills the viewport minus ``margins``
-    (top, right, bottom, left; pixels), centred if aspect ratios differ."""
+    (top, right, bottom, left; pixels), centred if aspect ratios differ.
+
+    Parameters
+    ----------
+    renderer : pyvista.Renderer
+        The viewport's renderer (``plotter.renderer``); its camera is set in place.
+    w, h : int
+        Size of the world rectangle (a map of ``w x h`` pixels has one world unit per pixel).
+    view_px : (2,) float
+        Viewport width and height in screen pixels.
+    margins : (4,) float
+        Top, right, bottom and left margins in screen pixels left free.
+    """
     vw, vh = float(view_px[0]), float(view_px[1])
     top, right, bottom, left = (float(m) for m in margins)
     aw, ah = max(vw - left - right, 1.0), max(vh - top - bottom, 1.0)
@@ -514,7 +570,22 @@ def fit_camera(
 
 def scalar_bar_args(view_w: float, view_h: float, margin_right: float, margin_top: float, title: str) -> dict:
     """Vertical scalar bar inside the right margin of a viewport (scalar-bar
-    positions are relative to the renderer's viewport)."""
+    positions are relative to the renderer's viewport).
+
+    Parameters
+    ----------
+    view_w, view_h : float
+        Viewport width and height in pixels.
+    margin_right, margin_top : float
+        The right margin the bar sits in and the top margin it stays below, in pixels.
+    title : str
+        The bar's title.
+
+    Returns
+    -------
+    dict
+        Keyword arguments for pyvista's ``scalar_bar_args``.
+    """
     return dict(
         title=title,
         vertical=True,
@@ -620,7 +691,8 @@ def coherence_grid(
         raise ValueError("results must be a non-empty rectangle of results (rows of equal length)")
     if titles is not None and [len(r) for r in titles] != [len(r) for r in grid]:
         raise ValueError("titles must have the shape of results")
-    cells, sizes = [], set()
+    cells: list[list[_Cell]] = []
+    sizes = set()
     for i, row in enumerate(grid):
         cells.append([])
         for j, r in enumerate(row):
@@ -636,14 +708,13 @@ def coherence_grid(
                    legend=bool(legend))
 
 
-#: Shadow coherence map colours and legend: (text, RGB) per class, in drawing order.
 SHADOW_LEGEND: tuple[tuple[str, tuple[int, int, int]], ...] = (
     ("blocked by the same occluder as the previous shadow ray", COHERENT_RGB),
     ("unblocked, as the previous shadow ray", (255, 200, 0)),
     ("different (or first ray)", (0, 0, 0)),
     ("no shadow ray", (72, 72, 72)),
 )
-#: OCC outcome map colours and legend, in the order of ``wtrace.shadow_coherence.OCC_CODES`` from 0 (-1 last).
+"""Shadow coherence map colours and legend: (text, RGB) per class, in drawing order."""
 OCC_LEGEND: tuple[tuple[str, tuple[int, int, int]], ...] = (
     ("unblocked", (0, 0, 0)),
     ("blocked, answered by OCC", (0, 200, 0)),
@@ -651,11 +722,27 @@ OCC_LEGEND: tuple[tuple[str, tuple[int, int, int]], ...] = (
     ("blocked, OCC missed: occluder changed", (220, 0, 0)),
     ("no shadow ray", (72, 72, 72)),
 )
+"""OCC outcome map colours and legend, in the order of ``wtrace.shadow_coherence.OCC_CODES`` from 0 (-1 last)."""
 _SHADOW = "a ShadowCoherenceResult (with 'same', 'sends', 'blocked' and 'occ' (H, W) maps)"
 
 
 def shadow_coherence_rgb(same: np.ndarray, blocked: np.ndarray, sends: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 colours of :data:`SHADOW_LEGEND` from (H, W) bool maps."""
+    """The colours of :data:`SHADOW_LEGEND` for a shadow coherence map.
+
+    Parameters
+    ----------
+    same : (H, W) bool
+        The pixel's shadow ray has the previous shadow ray's answer (same occluder, or both unblocked).
+    blocked : (H, W) bool
+        The pixel's shadow ray is blocked.
+    sends : (H, W) bool
+        The pixel sends a shadow ray (False: grey, whatever the other maps say).
+
+    Returns
+    -------
+    (H, W, 3) uint8
+        One RGB colour per pixel.
+    """
     same, blocked, sends = (np.asarray(a, dtype=bool) for a in (same, blocked, sends))
     if same.ndim != 2 or blocked.shape != same.shape or sends.shape != same.shape:
         raise ValueError(f"same, blocked and sends must be (H, W) maps of one shape, got {same.shape}, "
@@ -668,7 +755,18 @@ def shadow_coherence_rgb(same: np.ndarray, blocked: np.ndarray, sends: np.ndarra
 
 
 def occ_rgb(occ: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 colours of :data:`OCC_LEGEND` from an (H, W) map of OCC codes (-1..3)."""
+    """The colours of :data:`OCC_LEGEND` for a map of OCC outcomes.
+
+    Parameters
+    ----------
+    occ : (H, W) int
+        OCC codes 0..3 (``wtrace.shadow_coherence.OCC_CODES``), -1 where no shadow ray was sent.
+
+    Returns
+    -------
+    (H, W, 3) uint8
+        One RGB colour per pixel.
+    """
     occ = np.asarray(occ)
     if occ.ndim != 2 or occ.size and (occ.min() < -1 or occ.max() > 3):
         raise ValueError(f"occ must be an (H, W) map of codes -1..3, got shape {occ.shape}")
