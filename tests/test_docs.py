@@ -32,11 +32,7 @@ MODULES = {"wtrace": wtrace, "wtrace.viz": wtrace.viz}
 PAGES = {"wtrace": "wtrace.html", "wtrace.viz": "wtrace/viz.html"}
 
 #: (module, name) -> why it is still short of the rule (owned by the packet/renderer rewrite).
-GAPS = {
-    ("wtrace", "RenderResult"): "wtrace/renderer.py: scene, order, optimizations, width, height undocumented",
-    ("wtrace", "render"): "wtrace/renderer.py: device undocumented",
-    ("wtrace", "trace_shadows"): "wtrace/packets.py: device undocumented",
-}
+GAPS: dict[tuple[str, str], str] = {}
 
 _HEADING = re.compile(r"^([A-Z][A-Za-z ]+)\n-{3,}\n", re.M)
 

@@ -163,11 +163,15 @@ color = [0.8, 0.8, 0.8]
     return path
 
 
-@pytest.mark.parametrize("stem,name", [("my scene", "my_scene"), ("room [v2]", "room__v2_"),
-                                       ("салон", "_____"), ("..hidden", "hidden"), ("plain", "plain")])
+@pytest.mark.parametrize("stem,name", [("my scene", "my_scene-"), ("room [v2]", "room__v2_-"),
+                                       ("салон", "mesh-"), ("..hidden", "hidden-"), ("plain", "plain")])
 def test_descriptor_file_names_are_sanitised_like_mesh_names(tmp_path, stem, name):
+    """A stem that is not a safe file name is cleaned up and carries a hash of the original (as mesh names do)."""
+    from wtrace.scene import safe_scene_name
+
     sc = load_scene(_descriptor(tmp_path / f"{stem}.toml"))
-    assert sc.name == name and sc.triangle_count == 2
+    assert sc.name == safe_scene_name(stem) and sc.triangle_count == 2
+    assert sc.name == name if name == stem else (sc.name.startswith(name) and len(sc.name) == len(name) + 8)
     assert load_scene(tmp_path / "quad.obj").name == "quad"
 
 

@@ -238,3 +238,63 @@ def test_bad_input_is_refused_clearly() -> None:
     o = np.array([[k + 0.0, 0.2, -1.0] for k in range(21)], np.float32)
     d = np.tile(np.array([[0, 0, 1]], np.float32), (21, 1))
     np.testing.assert_array_equal(wtrace.trace(shallow, o, d).triangle, np.arange(21))
+
+
+# --------------------------------------------------------------------------- #
+# Counters against their definition, on hand-made two-triangle scenes
+# --------------------------------------------------------------------------- #
+def two_leaf_bvh(a: np.ndarray, b: np.ndarray) -> Bvh:
+    """A root and two one-triangle leaves."""
+    v = np.concatenate([a, b]).astype(np.float32)
+    bvh = wtrace.build_bvh(v, np.array([[0, 1, 2], [3, 4, 5]], np.int32), leaf_size=1)
+    assert bvh.node_count_total == 3 and bvh.node_count[0] == 0
+    return bvh
+
+
+def test_camera_counters_equal_hand_counted_work() -> None:
+    """Two rays in one tile, A in front on the left (ray 0's), B behind on the right (ray 1's).
+
+    Root: ray 0 (the first active ray) enters it: nodes = 1 for ray 0, none for ray 1.
+    Leaf A (popped first, nearer along the tile's direction): ray 0's leaf test enters;
+    the leaf's ray mask tests ray 1 too (it misses); A is tested by ray 0 only.
+    Leaf B: ray 0's test is culled by its hit on A; the hull (ray 1 has no hit yet) does
+    not cull, so the search tests ray 1, which enters; B is tested by ray 1 only.
+    """
+    tri_a = np.array([[-3, -1, 0], [-0.5, -1, 0], [-1.75, 2, 0]])
+    tri_b = np.array([[0.5, -1, -1], [4, -1, -1], [2.25, 2, -1]])
+    bvh = two_leaf_bvh(tri_a, tri_b)
+    cam = Camera(eye=(0.0, 0.0, 3.0), target=(0.0, 0.0, 0.0), fov=60.0)
+    ref = wtrace.trace(bvh, *cam.rays(2, 1))
+    np.testing.assert_array_equal(ref.triangle, [0, 1])
+    for tile in TILE_SIZES:
+        got = trace_camera(bvh, cam, 2, 1, tile=tile)
+        assert_same_closest(got, ref, f"tile {tile}")
+        np.testing.assert_array_equal(got.nodes, [1, 0], err_msg=f"tile {tile}")
+        np.testing.assert_array_equal(got.leaves, [2, 2], err_msg=f"tile {tile}")
+        np.testing.assert_array_equal(got.tests, [1, 1], err_msg=f"tile {tile}")
+        lean = trace_camera(bvh, cam, 2, 1, tile=tile, counters=False)
+        assert_same_closest(lean, ref, f"tile {tile} without counters")
+        assert not (lean.nodes.any() or lean.leaves.any() or lean.tests.any())
+
+
+def test_shadow_counters_equal_hand_counted_work() -> None:
+    """One shadow ray from the origin to a light at z = 10; C blocks it at z = 5, D (z = 8) lies off to the side.
+
+    Root: nodes = 1.  D's leaf is popped first (nearer the light along light -> point):
+    the ray's leaf test misses and the hull (the one ray) culls it, so no search.  C's leaf:
+    the test enters and C blocks: leaves = 2, tests = 1, with or without the cache (empty
+    for the first tile).
+    """
+    tri_c = np.array([[-1, -1, 5], [1, -1, 5], [0, 1, 5]])
+    tri_d = np.array([[3, -1, 8], [6, -1, 8], [4.5, 1, 8]])
+    bvh = two_leaf_bvh(tri_c, tri_d)
+    pts = np.zeros((1, 3), np.float32)
+    light = (0.0, 0.0, 10.0)
+    for tile in TILE_SIZES:
+        for occ in (False, True):
+            s = trace_shadows(bvh, pts, light, 1, 1, tile=tile, occ=occ)
+            assert s.blocked.tolist() == [True] and s.triangle.tolist() == [0] and not s.cached.any()
+            assert (s.nodes.tolist(), s.leaves.tolist(), s.tests.tolist()) == ([1], [2], [1]), (tile, occ)
+            assert s.tile_visits.tolist() == [1] and s.tile_active.tolist() == [tile * tile]
+            lean = trace_shadows(bvh, pts, light, 1, 1, tile=tile, occ=occ, counters=False)
+            assert lean.blocked.tolist() == [True] and lean.tile_visits is None and not lean.tests.any()

@@ -247,5 +247,6 @@ def read_mtl_colors(data: bytes) -> dict[str, tuple[float, float, float]]:
             except ValueError:
                 continue
             if np.all(np.isfinite(rgb)):
-                colors[name] = tuple(float(x) for x in np.clip(rgb, 0.0, 1.0))
+                r, g, b = (float(x) for x in np.clip(rgb, 0.0, 1.0))
+                colors[name] = (r, g, b)
     return colors

@@ -7,6 +7,7 @@ on the same rays, only the work differs.
 
 from __future__ import annotations
 
+import functools
 import math
 import numpy as np
 import warp as wp
@@ -45,7 +46,19 @@ def check_tile(tile, name: str = "tile") -> int:
 
 
 def pinhole(camera: Camera, width: int, height: int, device: str = "cpu") -> PinholeCamera:
-    """The kernel's view of ``camera`` at this image size (rays bit-identical to ``camera.rays``)."""
+    """The kernel's view of ``camera`` at this image size (rays bit-identical to ``camera.rays``).
+
+    Kept for the last few (camera, size, device) asked for: a render or a
+    sweep asks for the same one again and again.
+    """
+    try:
+        hash(camera)
+    except TypeError:  # a camera holding unhashable values: made afresh
+        return _make_pinhole(camera, int(width), int(height), str(device))
+    return _pinhole(camera, int(width), int(height), str(device))
+
+
+def _make_pinhole(camera: Camera, width: int, height: int, device: str) -> PinholeCamera:
     right, up, forward = camera.basis()
     tan_half = math.tan(math.radians(camera.fov) * 0.5)
     c = PinholeCamera()
@@ -63,6 +76,9 @@ def pinhole(camera: Camera, width: int, height: int, device: str = "cpu") -> Pin
     return c
 
 
+_pinhole = functools.lru_cache(maxsize=8)(_make_pinhole)
+
+
 def packet_nodes(bvh: Bvh, device: str = "cpu") -> wp.array:
     """The tree as the packet kernels read it: one 48-byte ``PacketNode`` per node (uploaded once)."""
     key = (device, "packet_nodes")
@@ -73,7 +89,7 @@ def packet_nodes(bvh: Bvh, device: str = "cpu") -> wp.array:
         interior = np.flatnonzero(~bvh.leaf_mask)
         left, right = interior + 1, bvh.node_first[interior]
         gap[interior] = (lo[right] + hi[right]) - (lo[left] + hi[left])
-        host = np.zeros(bvh.node_count_total, PacketNode.numpy_dtype())
+        host: np.ndarray = np.zeros(bvh.node_count_total, PacketNode.numpy_dtype())  # type: ignore[attr-defined]
         host["lo"], host["hi"], host["gap"] = lo, hi, gap
         host["link"] = np.stack([bvh.node_first, bvh.node_count], axis=1)
         cached = bvh._device_cache[key] = wp.array(host, dtype=PacketNode, device=device)

@@ -36,6 +36,8 @@ class RenderResult:
 
     Attributes
     ----------
+    scene, order, optimizations : the scene's name, the pixel order and the switches (as text) it was rendered with.
+    width, height : image size in pixels.
     image : (H, W, 3) float32 linear radiance.
     triangle : (H, W) int32 primary hit triangle, -1 on a miss.
     primary, shadow, secondary : (H, W, 3) int32 nodes, leaves, triangle tests per ray kind.
@@ -240,6 +242,8 @@ def render(
         counted.  Without it, a render with ``packet`` carries no primary or
         shadow counters (``RenderResult.counted`` is False and
         ``step_map`` refuses those kinds); the image is the same either way.
+    device : str
+        Warp device ("cpu", or "cuda" where one exists); the image does not depend on it.
 
     Returns
     -------

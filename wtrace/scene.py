@@ -507,7 +507,7 @@ def _trimesh_arrays(data: bytes, p: Path) -> tuple[np.ndarray, np.ndarray, list]
         raise SceneError(f"{p}: cannot read mesh: {exc}") from None
     try:
         # validate=False / process=False keep faces exactly as in the file.
-        opts = {"process": False, "validate": False, "maintain_order": True}
+        opts: dict[str, Any] = {"process": False, "validate": False, "maintain_order": True}
         edgeless = ply_without_edges(data) if p.suffix.lower() == ".ply" else None
         if edgeless is None:
             loaded = trimesh.load(p, **opts)

@@ -170,7 +170,7 @@ def run(args) -> int:
     if args.no_big:
         overrides["big"] = False
     out = Path(args.out or get_sweep(name).defaults["out"])
-    new = []
+    new: list[dict] = []
     try:
         _validate(args)
         rows, sections, path = run_sweep_config(

@@ -209,7 +209,7 @@ def read_rows(path) -> list[dict]:
             raise BenchError(f"{path}, line {number}: a NUL byte (a damaged results file); move it aside or fix the line")
     reader = csv.reader(lines, strict=True)
     try:
-        header = next(reader, None)
+        header = next(reader, None) or []
         rows = []
         for cells in reader:
             if len(cells) != len(header):
