@@ -370,6 +370,9 @@ def main(argv: list[str] | None = None) -> int:
 
         if exc.args == (AFTER_COMMIT,):
             _WROTE.append(True)
+        # Objects cut off mid-construction (a pyvista renderer, say) would print their
+        # finalisers' tracebacks at exit; the one line below is the whole message.
+        sys.unraisablehook = lambda unraisable: None
         print(f"wtrace: interrupted{_interrupted_out(args)}", file=sys.stderr)
         return 130
     except SystemExit:
