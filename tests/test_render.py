@@ -23,6 +23,13 @@ from wtrace.scene import Light, Material, Scene, load_scene
 
 from oracles import SCENE_NAMES, Embree
 
+
+@pytest.fixture(autouse=True)
+def packets_everywhere(monkeypatch):
+    """The small frames here would trace every ray one at a time (``packets_pay``); the packet passes
+    are what these tests check, so ``packet`` runs them on every frame.  The policy has tests of its own."""
+    monkeypatch.setattr(wtrace.renderer, "packets_pay", lambda *args: True)
+
 BG = (0.05, 0.06, 0.08)  # render()'s default background
 AMBIENT = 0.08  # render()'s default ambient
 
@@ -209,6 +216,26 @@ def test_uncounted_packet_render_says_so_and_draws_the_same() -> None:
     np.testing.assert_array_equal(fast.step_map("secondary"), counted.step_map("secondary"))
     # Without packets every ray is traced one at a time, and counted, whatever stats says.
     assert render(sc, 8, 8, optimizations="thesis", threads=1).counted
+
+
+def test_packets_run_where_they_pay_and_change_no_pixel(monkeypatch) -> None:
+    """``packets_pay``: not on small frames, not on a frame whose neighbouring pixels rarely share a triangle."""
+    monkeypatch.undo()  # the real policy
+    from wtrace.renderer import PACKET_MIN_PIXELS, packets_pay
+
+    side = int(np.sqrt(PACKET_MIN_PIXELS))
+    sponza, bunny = scene("sponza"), scene("bunny")
+    assert not packets_pay(scene_bvh(sponza), sponza.camera, side - 1, side)
+    assert packets_pay(scene_bvh(sponza), sponza.camera, side, side)
+    # The bunny's dense mesh fills few pixels per triangle at this size: single rays.
+    assert not packets_pay(scene_bvh(bunny), bunny.camera, 2 * side, 2 * side)
+    # A camera looking away from everything: nothing to hit, packets cost one box test a tile.
+    away = Camera(eye=(0.0, 0.0, 50.0), target=(0.0, 0.0, 100.0))
+    assert packets_pay(scene_bvh(bunny), away, side, side)
+    for name, size in (("sponza", side), ("bunny", 2 * side)):
+        r = render(scene(name), size, size, optimizations="all", threads=1, stats=True)
+        assert r.packets == (name == "sponza")
+        assert_same_image(r, render(scene(name), size, size, optimizations="thesis", threads=1), name)
 
 
 @pytest.mark.parametrize("name", SCENE_NAMES)

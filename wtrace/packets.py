@@ -17,6 +17,7 @@ from .camera import Camera
 from .device import bvh_arrays, padded_boxes
 from .kernels.camera import PinholeCamera
 from .kernels.packets import camera_kernel
+from .kernels.render import Materials, PrimaryHits, Shading
 from .kernels.shadow_packets import LIGHT_PAD_REL, TILES_PER_STRAND, shadow_kernel
 from .kernels.tile import TILE_SIZES, PacketNode
 from .limits import T_FAR
@@ -124,6 +125,26 @@ def camera_packets(bvh: Bvh, camera: Camera, width: int, height: int, tile: int,
     return out
 
 
+@functools.lru_cache(maxsize=None)
+def _empty(dtype, device: str) -> wp.array:
+    return wp.empty(0, dtype=dtype, device=device)
+
+
+@functools.lru_cache(maxsize=None)
+def _no_hits(device: str) -> PrimaryHits:
+    """The empty ``PrimaryHits`` the loaded-rays variant takes in their place."""
+    h = PrimaryHits()
+    h.cam = _make_pinhole(Camera(eye=(0.0, 0.0, 1.0), target=(0.0, 0.0, 0.0)), 1, 1, device)
+    h.slot = wp.empty(0, dtype=wp.int32, device=device)
+    h.u = wp.empty(0, dtype=float, device=device)
+    h.v = wp.empty(0, dtype=float, device=device)
+    h.mats = Materials()
+    for name, dtype in (("kind", wp.int32), ("color", wp.vec3), ("params", wp.vec4), ("slot_material", wp.int32)):
+        setattr(h.mats, name, wp.empty(0, dtype=dtype, device=device))
+    h.shading = Shading()
+    return h
+
+
 def light_pad(bvh: Bvh, light) -> float:
     """Growth of the boxes tested from ``light``: LIGHT_PAD_REL of the largest |coordinate| of the scene and light."""
     scale = max(float(np.abs(bvh.node_lo[0]).max()), float(np.abs(bvh.node_hi[0]).max()),
@@ -133,17 +154,24 @@ def light_pad(bvh: Bvh, light) -> float:
 
 def shadow_packets(bvh: Bvh, origins, directions, t_max, light, width: int, height: int, tile: int, *,
                    occ: bool = True, counters: bool = True, threads: int = 1, device: str = "cpu",
-                   out: dict[str, wp.array] | None = None) -> dict[str, wp.array]:
+                   out: dict[str, wp.array] | None = None, hits=None) -> dict[str, wp.array]:
     """Launch the shadow-packet kernel; Warp arrays ``slot``, ``cached``, ``work``, ``tiles``.
 
     ``origins``, ``directions`` (N, 3) and ``t_max`` (N,) are numpy or Warp
     arrays laid out as the image (row-major); every ray ends at ``light``.
-    ``out`` may hold preallocated (N,) ``slot``, ``cached`` and ``work``
-    arrays (views into a caller's per-light rows) to write into.
+    With ``hits`` (a ``kernels.render.PrimaryHits``) the kernel makes each
+    pixel's shadow ray from its primary hit instead (the three arrays are
+    then None).  ``out`` may hold preallocated (N,) ``slot``, ``cached``
+    and ``work`` arrays (views into a caller's per-light rows) to write into.
     """
     n = width * height
     tiles = _tile_count(width, height, tile)
-    kernel = shadow_kernel(tile, bool(occ), bool(counters))
+    kernel = shadow_kernel(tile, bool(occ), bool(counters), hits is not None)
+    if hits is not None:
+        origins = directions = _empty(wp.vec3, device)
+        t_max = _empty(float, device)
+    else:
+        hits = _no_hits(device)
     if not isinstance(origins, wp.array):
         origins = wp.array(np.ascontiguousarray(origins, np.float32), dtype=wp.vec3, device=device)
         directions = wp.array(np.ascontiguousarray(directions, np.float32), dtype=wp.vec3, device=device)
@@ -157,7 +185,7 @@ def shadow_packets(bvh: Bvh, origins, directions, t_max, light, width: int, heig
     }
     out = {k: given[k] if given.get(k) is not None else make() for k, make in fresh.items()}
     lp = np.asarray(light, np.float32)
-    inputs = [packet_nodes(bvh, device), bvh_arrays(bvh, device), origins, directions, t_max,
+    inputs = [packet_nodes(bvh, device), bvh_arrays(bvh, device), origins, directions, t_max, hits,
               wp.vec3(*lp.tolist()), float(light_pad(bvh, lp)), int(width), int(height)]
     wp.load_module(kernel.module, device=device)
     launch_strands(kernel, -(-tiles // TILES_PER_STRAND), inputs, list(out.values()), threads, device)

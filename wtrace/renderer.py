@@ -11,7 +11,6 @@ import warp as wp
 from .camera import Camera
 from .device import bvh_arrays, leaf_ranges, no_wide, scene_bvh, switches, wide_arrays
 from .kernels import render as rk
-from .kernels.camera import camera_rays_kernel
 from .limits import MATERIAL_KINDS, MAX_DEPTH, MAX_LIGHTS
 from .memory import RENDER_BYTES_PER_PIXEL, check_fits
 from .orders import check_image_size, order_index, pixel_order
@@ -19,7 +18,7 @@ from .packets import camera_packets, check_flag, check_tile, pinhole, shadow_pac
 from .parallel import check_strand, launch_strands, resolve_threads
 from .optimizations import Optimizations, OptimizationsLike
 from .scene import as_scene
-from .tracing import as_numbers, check_device
+from .tracing import as_numbers, check_device, trace
 from .shadows import check_occ_cache
 
 #: Default number of strands: enough to balance two cores (128 per thread measured
@@ -48,6 +47,8 @@ class RenderResult:
     t : (H, W) float32 primary hit distance, ``inf`` on a miss.
     stats : totals per ray kind (:func:`render` fills it); ``None`` for the
         primary and shadow counters when they were not counted.
+    packets : True when the packet passes ran (the ``packet`` switch, on a frame
+        where they pay: see :func:`packets_pay`).
     counted : False when packet-traced rays ran without counters
         (``render(..., stats=False)`` with ``packet``): ``primary`` and
         ``shadow`` then hold only the rays traced one at a time.
@@ -72,6 +73,7 @@ class RenderResult:
     t: np.ndarray | None = None
     stats: dict = field(default_factory=dict)
     counted: bool = True
+    packets: bool = False
 
     def __repr__(self) -> str:
         return (f"RenderResult({self.scene!r}, {self.width}x{self.height}, order={self.order!r}, "
@@ -274,15 +276,16 @@ def render(
     bvh = scene_bvh(scene)
     mats, lights = scene_structs(scene, bvh, device)
     shading = shading_struct(scene, max_depth, ambient, background)
-    kernel = rk.render_kernel(opts.packet, check_occ_cache(occ_cache))
+    packets = opts.packet and packets_pay(bvh, cam, width, height)
+    kernel = rk.render_kernel(packets, check_occ_cache(occ_cache))
     wp.load_module(kernel.module, device=device)
     wide = wide_arrays(bvh, device) if opts.wide else no_wide(device)  # collapsed once per BVH, not timed
 
     start = time.perf_counter()
     pin = pinhole(cam, width, height, device)
-    counted = bool(stats) or not opts.packet
+    counted = bool(stats) or not packets
     passes = _packet_passes(scene, bvh, cam, pin, width, height, packet_tile, opts, mats, shading, counted,
-                            threads, device) if opts.packet else _no_packet_passes(device)
+                            threads, device) if packets else _no_packet_passes(device)
     outs = [
         wp.zeros(n, dtype=wp.vec3, device=device),
         wp.zeros(n, dtype=wp.int32, device=device),
@@ -329,9 +332,44 @@ def render(
         strand=strand,
         t=np.where(tri >= 0, t, np.inf).astype(np.float32).reshape(shape),
         counted=counted,
+        packets=packets,
     )
     result.stats = _stats(result)
     return result
+
+
+#: Frames smaller than this trace every ray one at a time, ``packet`` or not: the packet
+#: passes' fixed cost (launches, per-light rows) is more than they save.
+PACKET_MIN_PIXELS = 64 * 64
+#: Pixel pairs the coherence probe traces, and the share of them (among pairs with a hit)
+#: that must hit one triangle for packets to pay.
+PROBE_PAIRS = 256
+PROBE_COHERENT = 0.3
+
+
+def packets_pay(bvh, camera: Camera, width: int, height: int) -> bool:
+    """Will primary packets pay on this frame?  Large enough, and coherent enough on a probe.
+
+    The probe traces ``PROBE_PAIRS`` horizontally adjacent pixel pairs on a
+    fixed grid (single rays, deterministic): a frame whose hits rarely share
+    a triangle with their neighbour (the bunny, a small dense mesh) gains
+    nothing from packets, which then only add their passes' cost.  The
+    choice changes work and time, never a pixel.
+    """
+    if width * height < PACKET_MIN_PIXELS or width < 2:
+        return False
+    side = int(np.ceil(np.sqrt(PROBE_PAIRS)))
+    xs = np.linspace(0, width - 2, side).round().astype(np.int64)
+    ys = np.linspace(0, height - 1, side).round().astype(np.int64)
+    x, y = (a.reshape(-1) for a in np.meshgrid(xs, ys))
+    x, y = np.concatenate([x, x + 1]), np.concatenate([y, y])
+    d = camera._directions(x, y, width, height)
+    o = np.broadcast_to(np.asarray(camera.eye, np.float32), d.shape)
+    tri = trace(bvh, o, d).triangle.reshape(2, -1)
+    hit = (tri >= 0).any(axis=0)
+    if not hit.any():
+        return True  # nothing to hit: empty tiles cost a packet one box test
+    return bool((tri[0] == tri[1])[hit].mean() >= PROBE_COHERENT)
 
 
 def _no_packet_passes(device: str) -> list:
@@ -352,30 +390,22 @@ def _packet_passes(scene, bvh, cam, pin, width, height, tile, opts, mats, shadin
                    device) -> list:
     """Primary rays, then each light's shadow rays from their hits, as tile packets (inputs of the render kernel).
 
-    Everything stays in Warp arrays: the shadow rays are made from the
-    primary hits by a kernel, and each light's answers land in its row of
-    the (light, pixel) arrays the render kernel reads.
+    Everything stays in Warp arrays: the shadow kernel makes each pixel's
+    shadow ray from its primary hit itself, and each light's answers land
+    in its row of the (light, pixel) arrays the render kernel reads.
     """
     n = width * height
     prim = camera_packets(bvh, cam, width, height, tile, counters=counters, threads=threads, device=device)
-    directions = wp.empty(n, dtype=wp.vec3, device=device)
-    wp.launch(camera_rays_kernel, dim=n, inputs=[pin], outputs=[directions], device=device)
+    hits = rk.PrimaryHits()
+    hits.cam, hits.slot, hits.u, hits.v, hits.mats, hits.shading = pin, prim["slot"], prim["u"], prim["v"], mats, shading
     n_lights = max(len(scene.lights), 1)
     s_slot = wp.empty((n_lights, n), dtype=wp.int32, device=device)
     s_cached = wp.empty((n_lights, n), dtype=wp.int32, device=device)
     s_work = wp.empty((n_lights, n if counters else 0), dtype=wp.vec3i, device=device)
-    org = wp.empty(n, dtype=wp.vec3, device=device)
-    dirs = wp.empty(n, dtype=wp.vec3, device=device)
-    t_max = wp.empty(n, dtype=float, device=device)
     for l, light in enumerate(scene.lights):
-        lp = np.asarray(light.position, np.float32)
-        wp.launch(rk.primary_shadow_rays_kernel, dim=n, device=device,
-                  inputs=[bvh_arrays(bvh, device), mats, shading, wp.vec3(*lp.tolist()), directions,
-                          prim["slot"], prim["u"], prim["v"]],
-                  outputs=[org, dirs, t_max])
         rows = {"slot": s_slot[l], "cached": s_cached[l], "work": s_work[l] if counters else None}
-        shadow_packets(bvh, org, dirs, t_max, lp, width, height, tile, occ=opts.occ, counters=counters,
-                       threads=threads, device=device, out=rows)
+        shadow_packets(bvh, None, None, None, light.position, width, height, tile, occ=opts.occ, counters=counters,
+                       threads=threads, device=device, out=rows, hits=hits)
     return [prim["slot"], prim["t"], prim["u"], prim["v"], prim["work"], s_slot, s_cached, s_work]
 
 

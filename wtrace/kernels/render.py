@@ -21,6 +21,9 @@ from .intersect import make_ray
 from .strands import occlusion_query, strand_range
 from .traverse import traverse
 from .types import MISS, T_FAR, BvhArrays, Hit, Switches
+
+#: A shadow answer the packet pass left to the render kernel (a tile too sparse or too incoherent to pay).
+HANDED_BACK = wp.constant(-2)
 from .wide import traverse_wide, WideArrays
 
 wp.config.enable_backward = False
@@ -246,6 +249,33 @@ def trace_single(bvh: BvhArrays, wide: WideArrays, sw: Switches, org: wp.vec3, d
     return traverse(bvh, ray, 0.0, T_FAR, seed_slot, sw.pet, 0)
 
 
+@wp.struct
+class PrimaryHits:
+    """Primary hits as the packet shadow pass reads them, to make each pixel's shadow ray itself."""
+
+    cam: PinholeCamera  # the primary rays' camera (directions made bit for bit as Camera.rays)
+    slot: wp.array(dtype=wp.int32)  # per pixel, row-major: leaf slot of the hit, -1 on a miss
+    u: wp.array(dtype=float)
+    v: wp.array(dtype=float)
+    mats: Materials
+    shading: Shading
+
+
+@wp.func
+def primary_shadow_ray(bvh: BvhArrays, hits: PrimaryHits, light: wp.vec3, px: int) -> ShadowRay:
+    """The shadow ray the renderer sends from pixel ``px``'s primary hit toward ``light`` (``ok`` 0: none)."""
+    r = ShadowRay()
+    r.ok = 0
+    s = hits.slot[px]
+    if s < 0:
+        return r
+    d = camera_direction(hits.cam, px % hits.cam.width, px // hits.cam.width)
+    surf = surface_at(bvh, hits.mats, s, hits.u[px], hits.v[px], d)
+    if surf.local <= 0.0:
+        return r
+    return shadow_ray(surf.p + hits.shading.eps * surf.n, surf.n, light, hits.shading.eps)
+
+
 @wp.kernel
 def primary_shadow_rays_kernel(
     # In (per pixel, row-major):
@@ -401,7 +431,10 @@ def render_kernel(packet: bool, occ_cache: str = "triangle"):
                         if r.ok == 0:
                             continue
                         blocked = int(0)
+                        packet_answer = False  # the packet pass answered this ray (not handed back)
                         if wp.static(packet) and depth == 0:
+                            packet_answer = s_slot[l, px] != HANDED_BACK
+                        if packet_answer:
                             blocked = wp.where(s_slot[l, px] >= 0, 1, 0)
                             occ_hits += s_cached[l, px]
                             if s_work.shape[1] > 0:

@@ -23,7 +23,8 @@ import functools
 
 import warp as wp
 
-from .intersect import fmax, fmin, make_ray, pick, safe_inverse
+from .intersect import make_ray, pick, safe_inverse
+from .render import HANDED_BACK, PrimaryHits, primary_shadow_ray
 from .tile import (FLOATS, INTS, RETIRED, PacketNode, TileStack, axes, enters, hull_misses, max3, min3, permuted,
                    same_signs, tile_pixel, watertight)
 from .types import MISS, T_FAR, BvhArrays
@@ -37,6 +38,10 @@ TILES_PER_STRAND = 16
 LIGHT_S_MAX = wp.constant(1.00001)
 #: Growth of boxes tested from the light, relative to the scene's scale.
 LIGHT_PAD_REL = 1.0e-5
+#: The renderer's shadow pass hands a tile back to single rays when fewer than 1 / SPARSE of
+#: its rays are live, or fewer than 1 / SCATTERED of them hit the previous ray's triangle.
+SPARSE = 4
+SCATTERED = 4
 OccCache = wp.types.vector(length=4, dtype=wp.int32)
 
 
@@ -56,8 +61,13 @@ def remember(cache: OccCache, s: int) -> OccCache:
 
 
 @functools.lru_cache(maxsize=None)
-def shadow_kernel(tile: int, occ: bool, count: bool):
-    """The shadow-packet kernel for one tile side, with or without the occluder cache and counters."""
+def shadow_kernel(tile: int, occ: bool, count: bool, from_hits: bool = False):
+    """The shadow-packet kernel for one tile side, with or without the occluder cache and counters.
+
+    ``from_hits``: each pixel's shadow ray is made in the kernel from the
+    primary hit (the renderer's own rule, ``render.primary_shadow_ray``)
+    instead of being loaded from ``origins``, ``directions``, ``t_max``.
+    """
     TT = tile * tile
     VF = FLOATS[tile]
     VI = INTS[tile]
@@ -69,6 +79,7 @@ def shadow_kernel(tile: int, occ: bool, count: bool):
         origins: wp.array(dtype=wp.vec3),  # per pixel, row-major; a non-finite row sends no ray
         directions: wp.array(dtype=wp.vec3),
         t_max: wp.array(dtype=float),
+        hits: PrimaryHits,  # the from_hits variant's source of rays
         light: wp.vec3,  # where every ray ends
         pad: float,  # box growth for tests from the light
         width: int,
@@ -114,14 +125,30 @@ def shadow_kernel(tile: int, occ: bool, count: bool):
             uni = int(1)
             alive = int(0)
             dc = wp.vec3(0.0)  # sum of light -> start: only an order hint
+            coherent = int(0)  # primary hits on the previous ray's triangle (from_hits)
+            prev = int(MISS)
             for i in range(TT):
                 slot[i] = MISS
                 bnd[i] = RETIRED
                 px = tile_pixel(i, x0, y0, width, height)
                 if px >= 0 and not empty:
-                    o = origins[px]
-                    ray = make_ray(o, directions[px])
-                    tmax = t_max[px]
+                    o = wp.vec3(0.0)
+                    dd = wp.vec3(0.0)
+                    tmax = float(0.0)
+                    if wp.static(from_hits):
+                        ps = hits.slot[px]
+                        coherent += wp.where(ps >= 0 and ps == prev, 1, 0)
+                        prev = ps
+                        sr = primary_shadow_ray(bvh, hits, light, px)
+                        if sr.ok != 0:
+                            o = sr.org
+                            dd = sr.dir
+                            tmax = sr.t_max
+                    else:
+                        o = origins[px]
+                        dd = directions[px]
+                        tmax = t_max[px]
+                    ray = make_ray(o, dd)
                     if ray.valid != 0 and tmax > 0.0:
                         D = o - light
                         inv = wp.vec3(safe_inverse(D[0]), safe_inverse(D[1]), safe_inverse(D[2]))
@@ -146,6 +173,15 @@ def shadow_kernel(tile: int, occ: bool, count: bool):
                         ihi = max3(ihi, inv)
                         alive += 1
                         dc = dc + D
+            if wp.static(from_hits):
+                # A tile whose rays are too few, or whose primary hits are too incoherent, for a
+                # packet to pay: its rays go back to the render kernel, traced one at a time.
+                if alive * wp.static(SPARSE) < TT or coherent * wp.static(SCATTERED) < alive:
+                    for i in range(TT):
+                        if bnd[i] >= 0.0:
+                            slot[i] = HANDED_BACK
+                            bnd[i] = RETIRED
+                    alive = 0
             same = same_signs(ilo, ihi)
             k0 = axes(perm0)
             visits = int(0)
@@ -304,6 +340,7 @@ def shadow_kernel(tile: int, occ: bool, count: bool):
             if wp.static(count):
                 tile_out[tl] = wp.vec2i(visits, active)
 
-    kernel.__name__ = f"shadow_packet_{tile}_{'occ' if occ else 'plain'}_{'counted' if count else 'lean'}"
+    kernel.__name__ = (f"shadow_packet_{tile}_{'occ' if occ else 'plain'}_{'counted' if count else 'lean'}"
+                       f"{'_from_hits' if from_hits else ''}")
     kernel.__qualname__ = kernel.__name__
     return wp.kernel(kernel, enable_backward=False, module="unique")
