@@ -354,10 +354,19 @@ def packets_pay(bvh, camera: Camera, width: int, height: int) -> bool:
     fixed grid (single rays, deterministic): a frame whose hits rarely share
     a triangle with their neighbour (the bunny, a small dense mesh) gains
     nothing from packets, which then only add their passes' cost.  The
-    choice changes work and time, never a pixel.
+    choice changes work and time, never a pixel; it is kept with the tree
+    per camera and size.
     """
     if width * height < PACKET_MIN_PIXELS or width < 2:
         return False
+    key = ("packets_pay", camera, int(width), int(height))
+    cached = bvh._device_cache.get(key)
+    if cached is None:
+        cached = bvh._device_cache[key] = _probe_coherent(bvh, camera, width, height)
+    return cached
+
+
+def _probe_coherent(bvh, camera: Camera, width: int, height: int) -> bool:
     side = int(np.ceil(np.sqrt(PROBE_PAIRS)))
     xs = np.linspace(0, width - 2, side).round().astype(np.int64)
     ys = np.linspace(0, height - 1, side).round().astype(np.int64)

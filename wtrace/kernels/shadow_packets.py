@@ -39,9 +39,8 @@ LIGHT_S_MAX = wp.constant(1.00001)
 #: Growth of boxes tested from the light, relative to the scene's scale.
 LIGHT_PAD_REL = 1.0e-5
 #: The renderer's shadow pass hands a tile back to single rays when fewer than 1 / SPARSE of
-#: its rays are live, or fewer than 1 / SCATTERED of them hit the previous ray's triangle.
+#: its rays are live (measured: so sparse a tile costs a packet more than it shares).
 SPARSE = 4
-SCATTERED = 4
 OccCache = wp.types.vector(length=4, dtype=wp.int32)
 
 
@@ -125,8 +124,6 @@ def shadow_kernel(tile: int, occ: bool, count: bool, from_hits: bool = False):
             uni = int(1)
             alive = int(0)
             dc = wp.vec3(0.0)  # sum of light -> start: only an order hint
-            coherent = int(0)  # primary hits on the previous ray's triangle (from_hits)
-            prev = int(MISS)
             for i in range(TT):
                 slot[i] = MISS
                 bnd[i] = RETIRED
@@ -136,9 +133,6 @@ def shadow_kernel(tile: int, occ: bool, count: bool, from_hits: bool = False):
                     dd = wp.vec3(0.0)
                     tmax = float(0.0)
                     if wp.static(from_hits):
-                        ps = hits.slot[px]
-                        coherent += wp.where(ps >= 0 and ps == prev, 1, 0)
-                        prev = ps
                         sr = primary_shadow_ray(bvh, hits, light, px)
                         if sr.ok != 0:
                             o = sr.org
@@ -174,9 +168,9 @@ def shadow_kernel(tile: int, occ: bool, count: bool, from_hits: bool = False):
                         alive += 1
                         dc = dc + D
             if wp.static(from_hits):
-                # A tile whose rays are too few, or whose primary hits are too incoherent, for a
-                # packet to pay: its rays go back to the render kernel, traced one at a time.
-                if alive * wp.static(SPARSE) < TT or coherent * wp.static(SCATTERED) < alive:
+                # A tile with too few rays for a packet to pay: they go back to the render
+                # kernel, traced one at a time.
+                if alive * wp.static(SPARSE) < TT:
                     for i in range(TT):
                         if bnd[i] >= 0.0:
                             slot[i] = HANDED_BACK
