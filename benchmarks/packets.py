@@ -61,9 +61,9 @@ def speed_rows(names, size: int, rounds: int) -> list[str]:
     from wtrace.packets import shadows_of, trace_camera
     from wtrace.shadows import trace_shadow_strands
 
-    head = ["trace", "wide", "strands", "packet4", "packet8", "packet16", "wp.Mesh", "Embree"]
-    out = ["| scene | rays | " + " | ".join(head) + " | packet8 / Embree | best packet / Embree |",
-           "|---|---|" + "---:|" * (len(head) + 2)]
+    head = ["trace", "wide", "strands", "packet4", "packet8", "packet16", "packet8 counted", "wp.Mesh", "Embree"]
+    out = ["| scene | rays | " + " | ".join(head) + " | packet8 / Embree | best packet / Embree | counters cost |",
+           "|---|---|" + "---:|" * (len(head) + 3)]
     for name in names:
         sc, bvh, o, d, so, sd, st, lp = shadow_frame(name, size)
         ok = ~np.isnan(so).any(axis=1)
@@ -73,7 +73,9 @@ def speed_rows(names, size: int, rounds: int) -> list[str]:
             "trace": lambda: wtrace.trace(bvh, o, d),
             "wide": lambda: wtrace.trace(bvh, o, d, optimizations="pet,wide"),
             "strands": lambda: wtrace.coherence.trace_strands(bvh, o, d, len(o), pet=True, seed=True),
-            **{f"packet{t}": (lambda t=t: trace_camera(bvh, cam, size, size, tile=t)) for t in TILE_SIZES},
+            **{f"packet{t}": (lambda t=t: trace_camera(bvh, cam, size, size, tile=t, counters=False))
+               for t in TILE_SIZES},
+            "packet8 counted": lambda: trace_camera(bvh, cam, size, size, tile=8),
             "wp.Mesh": lambda: wpm.closest(o, d),
             "Embree": lambda: emb.closest(o, d),
         }
@@ -82,7 +84,9 @@ def speed_rows(names, size: int, rounds: int) -> list[str]:
             "trace": lambda: wtrace.trace(bvh, o2, d2, t2, any_hit=True),
             "wide": lambda: wtrace.trace(bvh, o2, d2, t2, any_hit=True, optimizations="pet,wide"),
             "strands": lambda: trace_shadow_strands(bvh, o2, d2, t2, optimizations="pet,occ,set"),
-            **{f"packet{t}": (lambda t=t: shadows_of(bvh, so, sd, st, lp, size, size, t, True, 1)) for t in TILE_SIZES},
+            **{f"packet{t}": (lambda t=t: shadows_of(bvh, so, sd, st, lp, size, size, t, True, 1, counters=False))
+               for t in TILE_SIZES},
+            "packet8 counted": lambda: shadows_of(bvh, so, sd, st, lp, size, size, 8, True, 1),
             "wp.Mesh": lambda: wpm.anyhit(o2, d2, t2),
             "Embree": lambda: emb.occluded(o2, d2, t2),
         }
@@ -91,7 +95,8 @@ def speed_rows(names, size: int, rounds: int) -> list[str]:
             mr = {k: n / v / 1e6 for k, v in best.items()}
             top = max(mr[f"packet{t}"] for t in TILE_SIZES)
             out.append(f"| {name} | {kind} | " + " | ".join(f"{mr[k]:.2f}" for k in head)
-                       + f" | {mr['packet8'] / mr['Embree']:.2f}x | {top / mr['Embree']:.2f}x |")
+                       + f" | {mr['packet8'] / mr['Embree']:.2f}x | {top / mr['Embree']:.2f}x "
+                       f"| {100 * (mr['packet8'] / mr['packet8 counted'] - 1):+.0f} % |")
     return out
 
 
@@ -103,8 +108,8 @@ def efficiency_rows(names, size: int) -> list[str]:
         for tile in TILE_SIZES:
             for kind, run in (("camera", lambda: camera_packets(bvh, sc.camera, size, size, tile)),
                               ("shadow", lambda: shadow_packets(bvh, so, sd, st, lp, size, size, tile, occ=True))):
-                out = run()
-                work, tiles = out["work"].numpy(), out["tiles"].numpy()
+                res = run()
+                work, tiles = res["work"].numpy(), res["tiles"].numpy()
                 rays = int((~np.isnan(so).any(axis=1)).sum()) if kind == "shadow" else size * size
                 visits, active = tiles[:, 0].sum(), tiles[:, 1].sum()
                 out.append(f"| {name} | {kind} | {tile} | {active / max(visits, 1):.1f} | {visits / len(tiles):.1f} "
@@ -147,18 +152,39 @@ def wide_rows(names, size: int, repeat: int) -> list[str]:
     return out
 
 
-def render_rows(names, size: int, repeat: int) -> list[str]:
-    out = ["| scene | thesis (s) | all (s) | all / thesis | all, 2 threads (s) | 2 threads / 1 |",
-           "|---|---:|---:|---:|---:|---:|"]
+def render_rows(names, sizes, repeat: int) -> list[str]:
+    """``render(..., "all")`` against the thesis switches (one thread), and both on two threads."""
+    out = ["| scene | size | packets | thesis (s) | all (s) | all / thesis | thesis, 2 threads | all, 2 threads "
+           "| 2 threads / 1 (thesis, all) |", "|---|---:|---|---:|---:|---:|---:|---:|---|"]
     for name in names:
         sc = wtrace.load_scene(name)
-        secs = {}
-        for opt, th in (("thesis", 1), ("all", 1), ("all", 2)):
-            wtrace.render(sc, 64, 64, optimizations=opt, threads=th)  # compile, BVH, wide tree: not timed
-            times = [wtrace.render(sc, size, size, optimizations=opt, threads=th).seconds for _ in range(repeat)]
-            secs[opt, th] = float(np.median(times))
-        out.append(f"| {name} | {secs['thesis', 1]:.3f} | {secs['all', 1]:.3f} | {secs['thesis', 1] / secs['all', 1]:.2f}x "
-                   f"| {secs['all', 2]:.3f} | {secs['all', 1] / secs['all', 2]:.2f}x |")
+        for size in sizes:
+            secs = {}
+            for opt, th in (("thesis", 1), ("all", 1), ("thesis", 2), ("all", 2)):
+                wtrace.render(sc, size, size, optimizations=opt, threads=th)  # compile, BVH, wide tree, probe
+            for _ in range(repeat):  # interleaved, best of repeat
+                for opt, th in (("thesis", 1), ("all", 1), ("thesis", 2), ("all", 2)):
+                    r = wtrace.render(sc, size, size, optimizations=opt, threads=th)
+                    secs[opt, th] = min(secs.get((opt, th), np.inf), r.seconds)
+            packets = "yes" if wtrace.render(sc, size, size, optimizations="all").packets else "no"
+            out.append(f"| {name} | {size}² | {packets} | {secs['thesis', 1]:.4f} | {secs['all', 1]:.4f} "
+                       f"| {secs['thesis', 1] / secs['all', 1]:.2f}x | {secs['thesis', 2]:.4f} | {secs['all', 2]:.4f} "
+                       f"| {secs['thesis', 1] / secs['thesis', 2]:.2f}x, {secs['all', 1] / secs['all', 2]:.2f}x |")
+    return out
+
+
+def scaling_rows(names, size: int, rounds: int) -> list[str]:
+    """``trace_camera`` (8x8, no counters) on one and two threads."""
+    from wtrace.packets import trace_camera
+
+    out = ["| scene | 1 thread (Mrays/s) | 2 threads (Mrays/s) | 2 threads / 1 |", "|---|---:|---:|---:|"]
+    for name in names:
+        sc = wtrace.load_scene(name)
+        bvh = scene_bvh(sc)
+        best = interleaved_best({th: (lambda th=th: trace_camera(bvh, sc.camera, size, size, threads=th,
+                                                                  counters=False)) for th in (1, 2)}, rounds)
+        n = size * size / 1e6
+        out.append(f"| {name} | {n / best[1]:.2f} | {n / best[2]:.2f} | {best[1] / best[2]:.2f}x |")
     return out
 
 
@@ -180,8 +206,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n## 4-wide BVH on reflected rays, {args.size}^2\n")
     print("\n".join(wide_rows(args.scenes, args.size, args.repeat)))
     if not args.skip_render:
-        print(f"\n## Render, {args.size}^2, Hilbert order\n")
-        print("\n".join(render_rows(args.scenes, args.size, args.repeat)))
+        print(f"\n## trace_camera on two threads, {args.size}^2 (best of {args.rounds})\n")
+        print("\n".join(scaling_rows(args.scenes, args.size, args.rounds)))
+        print("\n## Render, Hilbert order (best of --repeat, interleaved)\n")
+        print("\n".join(render_rows(args.scenes, sorted({32, 64, 128, args.size}), args.repeat)))
     return 0
 
 
