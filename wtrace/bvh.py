@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .limits import STACK_SIZE  # the kernels' traversal stack; trees must be shallower
+from .readonly import ReadOnlyState
 
 __all__ = ["BuildConfig", "Bvh", "BvhError", "build_bvh", "check_mesh", "STACK_SIZE"]
 
@@ -71,11 +72,13 @@ class BuildConfig:
 
 
 @dataclass
-class Bvh:
+class Bvh(ReadOnlyState):
     """A flattened BVH over a triangle mesh; its arrays are read-only copies.
 
     The tree and its device copy (cached on first trace) describe the mesh at
     build time, so the arrays cannot be edited in place: build a new tree.
+    Pickle and ``copy.deepcopy`` work at any time: the device cache stays
+    behind (rebuilt on first use) and the copy's arrays are read-only too.
 
     Attributes
     ----------
@@ -105,6 +108,7 @@ class Bvh:
     config: BuildConfig
     build_seconds: float = 0.0
     _device_cache: dict = field(default_factory=dict, repr=False, compare=False)
+    _TRANSIENT = {"_device_cache": dict}  # Warp arrays cannot travel; rebuilt on demand
 
     def __setattr__(self, key: str, value: object) -> None:
         # Arrays are stored as read-only copies; replacing one drops the device copies.

@@ -30,6 +30,7 @@ import numpy as np
 
 from . import limits
 from .camera import Camera, as_vec3
+from .readonly import ReadOnlyState
 from .limits import MATERIAL_KINDS
 
 __all__ = [
@@ -92,7 +93,7 @@ def _vec3_f32(name: str, value: Any, lo: float | None = None, hi: float | None =
 
 
 @dataclass(frozen=True)
-class Light:
+class Light(ReadOnlyState):
     """Point light.
 
     Attributes
@@ -112,7 +113,7 @@ class Light:
 
 
 @dataclass(frozen=True)
-class Material:
+class Material(ReadOnlyState):
     """Surface material; unset fields take the ``diffuse`` defaults of :data:`MATERIAL_DEFAULTS`.
 
     Attributes
@@ -179,7 +180,7 @@ def safe_scene_name(stem: str) -> str:
 
 
 @dataclass(eq=False)
-class Scene:
+class Scene(ReadOnlyState):
     """A loaded scene; checked when built, its arrays read-only.
 
     Attributes
@@ -204,6 +205,9 @@ class Scene:
         The descriptor's one-line description.
     default_material : int
         Index of the descriptor's ``default_material``.
+
+    A scene pickles and copies at any time (its BVH's device cache stays
+    behind); the copy's arrays are read-only too.
 
     Raises
     ------
