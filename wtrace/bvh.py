@@ -137,6 +137,17 @@ class Bvh(ReadOnlyState):
         return int(len(self.faces))
 
     @property
+    def nbytes(self) -> int:
+        """Bytes this tree holds now: its arrays plus every device copy and table cached on it.
+
+        Memory shared between them (a CPU Warp array wrapping a host array) is
+        counted once; it grows on first trace, when the traversal arrays are made.
+        """
+        from .memory import held_bytes
+
+        return held_bytes(self.__dict__)
+
+    @property
     def leaf_mask(self) -> np.ndarray:
         """(N,) bool, True for leaves."""
         return self.node_count > 0 if len(self.node_count) > 1 else np.ones(1, bool)

@@ -86,7 +86,7 @@ def _warm(*jobs: str) -> None:
 # Commands
 # --------------------------------------------------------------------------- #
 def cmd_info(args: argparse.Namespace) -> int:
-    from .device import scene_bvh
+    from .device import bvh_arrays, scene_bvh
     from .scene import load_scene
 
     t0 = time.perf_counter()
@@ -105,6 +105,11 @@ def cmd_info(args: argparse.Namespace) -> int:
     print(f"BVH build    {st['build_seconds']:.3f} s (binned SAH, {bvh.config.bins} bins, leaf <= {bvh.config.leaf_size})")
     print(f"BVH nodes    {st['nodes']:,} ({st['leaves']:,} leaves), depth {st['depth']}, SAH cost {st['sah_cost']:.2f}")
     print(f"leaf sizes   {st['leaf_sizes']}")
+    host = bvh.nbytes
+    bvh_arrays(bvh)  # the traversal arrays a first trace makes
+    held, tris = bvh.nbytes, max(scene.triangle_count, 1)
+    print(f"BVH memory   {host / 2**20:.1f} MiB tree ({host / tris:.0f} B per triangle), "
+          f"{held / 2**20:.1f} MiB with its traversal arrays ({held / tris:.0f} B per triangle)")
     return 0
 
 

@@ -34,3 +34,50 @@ def check_fits(what: str, width: int, height: int, bytes_per_pixel: int) -> None
             f"{what} at {width}x{height} needs about {need / 2**30:.1f} GiB "
             f"({bytes_per_pixel} B per pixel); {have / 2**30:.1f} GiB is available"
         )
+
+
+def held_bytes(*roots: object) -> int:
+    """Bytes of the numpy and Warp arrays reachable from ``roots``, each byte of memory counted once.
+
+    Walks dicts, lists, tuples and Warp structs.  A CPU Warp array that wraps a
+    numpy array's memory (or a view into it) shares its bytes, so spans are
+    merged by address before they are summed.
+    """
+    spans: list[tuple[int, int]] = []
+    stack = list(roots)
+    seen: set[int] = set()
+    while stack:
+        obj = stack.pop()
+        if id(obj) in seen:
+            continue
+        seen.add(id(obj))
+        span = _span(obj)
+        if span is not None:
+            spans.append(span)
+        elif isinstance(obj, dict):
+            stack.extend(obj.values())
+        elif isinstance(obj, (list, tuple)):
+            stack.extend(obj)
+        elif hasattr(obj, "_cls") and hasattr(obj._cls, "vars"):  # a Warp struct instance
+            stack.extend(getattr(obj, name) for name in obj._cls.vars)
+    total, end = 0, -1
+    for lo, hi in sorted(spans):
+        if hi > end:
+            total += hi - max(lo, end)
+            end = hi
+    return total
+
+
+def _span(obj: object) -> tuple[int, int] | None:
+    """(first, last + 1) address of an array's memory, or None for anything else (or an empty array)."""
+    import numpy as np
+
+    if isinstance(obj, np.ndarray):
+        if obj.nbytes == 0:
+            return (0, 0)
+        lo = obj.__array_interface__["data"][0]
+        return (lo, lo + obj.nbytes)
+    ptr, capacity = getattr(obj, "ptr", None), getattr(obj, "capacity", None)
+    if type(obj).__name__ == "array" and isinstance(ptr, int) and isinstance(capacity, int):
+        return (ptr, ptr + capacity) if ptr else (0, 0)
+    return None

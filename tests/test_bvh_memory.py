@@ -1,0 +1,74 @@
+"""``Bvh.nbytes``: the bytes a tree holds, host and device, each byte counted once (and shown by ``wtrace info``)."""
+
+from __future__ import annotations
+
+import pickle
+import re
+
+import numpy as np
+import warp as wp
+
+import wtrace
+from wtrace.cli import main
+from wtrace.device import bvh_arrays, node_boxes, wide_arrays
+from wtrace.kernels.types import BvhArrays
+from wtrace.memory import held_bytes
+
+HOST_FIELDS = ("node_lo", "node_hi", "node_first", "node_count", "prim_idx", "vertices", "faces")
+
+
+def mesh(n: int = 300, seed: int = 1):
+    rng = np.random.default_rng(seed)
+    v = (rng.random((n, 1, 3)) * 10 + rng.normal(scale=0.3, size=(n, 3, 3))).reshape(-1, 3)
+    return v.astype(np.float32), np.arange(3 * n).reshape(n, 3)
+
+
+def host_bytes(bvh) -> int:
+    return sum(getattr(bvh, k).nbytes for k in HOST_FIELDS)
+
+
+def test_held_bytes_counts_shared_memory_once():
+    a = np.zeros(100)
+    assert held_bytes(a) == 800
+    assert held_bytes(a, a[10:20], a.reshape(10, 10)) == 800  # views of it add nothing
+    assert held_bytes(a, np.zeros(3)) == 824
+    assert held_bytes(a, wp.array(a, dtype=wp.float64, device="cpu", copy=False)) == 800  # Warp wrapping it
+    assert held_bytes(a, wp.array(a, dtype=wp.float64, device="cpu")) == 1600  # a Warp copy
+    assert held_bytes({"x": [a, (a[:50], {"y": a[50:]})]}) == 800  # nested containers
+    assert held_bytes(np.zeros(0), None, 3, "text") == 0
+
+
+def test_nbytes_of_an_untraced_tree_is_its_arrays():
+    bvh = wtrace.build_bvh(*mesh())
+    assert bvh.nbytes == host_bytes(bvh)
+
+
+def test_nbytes_grows_by_the_traversal_arrays_and_copies_travel_without_them():
+    v, f = mesh()
+    bvh = wtrace.build_bvh(v, f)
+    host = bvh.nbytes
+    s = bvh_arrays(bvh)
+    device = [getattr(s, name) for name in BvhArrays.vars if isinstance(getattr(s, name), wp.array)]
+    assert len(device) == 6
+    # The three per-slot vertex arrays are new memory in the kernels' layout; the rest may share the host arrays.
+    tri = 3 * len(bvh.prim_idx) * 12
+    assert host + tri <= bvh.nbytes <= host + sum(a.capacity for a in device) + 2 * bvh.node_lo.nbytes
+    before = bvh.nbytes
+    node_boxes(bvh)
+    wide_arrays(bvh)
+    assert bvh.nbytes > before
+    assert pickle.loads(pickle.dumps(bvh)).nbytes == host
+
+
+def test_info_shows_the_tree_bytes(capsys):
+    assert main(["info", "bunny"]) == 0
+    out = capsys.readouterr().out
+    line = next(ln for ln in out.splitlines() if ln.startswith("BVH memory"))
+    mib = [float(x) for x in re.findall(r"([\d.]+) MiB", line)]
+    per_tri = [int(x) for x in re.findall(r"(\d+) B per triangle", line)]
+    bvh = wtrace.build_bvh(*(lambda s: (s.vertices, s.faces))(wtrace.load_scene("bunny")))
+    assert abs(mib[0] - bvh.nbytes / 2**20) < 0.06
+    assert abs(per_tri[0] - bvh.nbytes / bvh.triangle_count) <= 1
+    bvh_arrays(bvh)
+    assert abs(mib[1] - bvh.nbytes / 2**20) < 0.06 and mib[1] > mib[0]
+    assert abs(per_tri[1] - bvh.nbytes / bvh.triangle_count) <= 1
