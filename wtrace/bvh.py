@@ -1,7 +1,7 @@
 """Binned-SAH BVH: the ``Bvh`` container, its statistics and invariant checks.
 
-The build itself runs as one sequential Warp kernel (``kernels/build.py``):
-no per-triangle Python loop.  Nodes are laid out
+The build runs as Warp kernels (``kernels/build.py``) driven over several
+threads by ``builder.py``: no per-triangle Python loop.  Nodes are laid out
 depth-first: an interior node's left child is the next node, its right child
 is stored explicitly; a leaf stores a contiguous range of ``prim_idx``.
 """
@@ -19,9 +19,9 @@ from .readonly import ReadOnlyState
 
 __all__ = ["BuildConfig", "Bvh", "BvhError", "build_bvh", "check_mesh", "STACK_SIZE"]
 
-#: Triangles from which build_bvh splits the root and builds both subtrees concurrently.
-PARALLEL_BUILD_MIN = 100_000
-_NODE_FIELDS = ("node_lo", "node_hi", "node_first", "node_count")
+#: With several threads, nodes of at least this many triangles are split with bins gathered by all
+#: threads; the subtrees below them build concurrently.  The tree does not depend on it.
+PARALLEL_BUILD_MIN = 65_536
 _ARRAY_FIELDS = {
     "node_lo": np.float32, "node_hi": np.float32, "node_first": np.int32, "node_count": np.int32,
     "prim_idx": np.int32, "vertices": np.float32, "faces": np.int32,
@@ -323,8 +323,9 @@ def build_bvh(
     leaf_size, bins :
         Shorthand for ``BuildConfig(leaf_size, bins)``; ignored if ``config`` is given.
     threads : int or None
-        CPU threads (default 1, as every wtrace function; None: all cores).  From ``PARALLEL_BUILD_MIN`` triangles
-        the root's two subtrees build concurrently; the tree is the same.
+        CPU threads (default 1, as every wtrace function; None: all cores).  Every pass over the
+        triangles is split over them: the top levels' binning (nodes of ``PARALLEL_BUILD_MIN``
+        triangles or more), then the subtrees below.  The tree is the same whatever ``threads`` is.
 
     Returns
     -------
@@ -344,125 +345,13 @@ def build_bvh(
         raise TypeError(f"config must be a BuildConfig or None, got {type(config).__name__}")
     cfg = config or BuildConfig(leaf_size=leaf_size, bins=bins)
     vertices, faces = check_mesh(vertices, faces)
+    from .builder import build_tree
     from .parallel import resolve_threads
 
-    nodes, prim_idx = _build_sequential(vertices, faces, cfg, resolve_threads(threads))
+    nodes, prim_idx = build_tree(vertices, faces, cfg, resolve_threads(threads), PARALLEL_BUILD_MIN)
     if nodes is None:  # every triangle has zero area: one empty leaf
         z = np.zeros((1, 3), np.float32)
-        bvh = Bvh(z, z.copy(), np.zeros(1, np.int32), np.zeros(1, np.int32), prim_idx, vertices, faces, cfg)
-    else:
-        bvh = Bvh(
-            nodes["node_lo"], nodes["node_hi"], nodes["node_first"], nodes["node_count"],
-            prim_idx, vertices, faces, cfg,
-        )
+        nodes = [z, z.copy(), np.zeros(1, np.int32), np.zeros(1, np.int32)]
+    bvh = Bvh(*nodes, prim_idx, vertices, faces, cfg)
     bvh.build_seconds = time.perf_counter() - start
     return bvh
-
-
-class _Job:
-    """One launch of the builder kernel over a triangle range, with its own scratch and output."""
-
-    def __init__(self, start: int, count: int, depth: int, bounds: np.ndarray, cfg: BuildConfig, dev: str):
-        import warp as wp
-
-        nb, cap = cfg.bins, max(2 * count - 1, 1)
-        stack = np.zeros((2 * STACK_SIZE + 4, 4), np.int32)
-        stack[0] = (start, count, -1, depth)
-        box = np.zeros((2 * STACK_SIZE + 4, 4, 3), np.float32)
-        box[0] = bounds
-        self.scratch = [
-            wp.empty(3 * nb, dtype=wp.vec3, device=dev),
-            wp.empty(3 * nb, dtype=wp.vec3, device=dev),
-            wp.empty(3 * nb, dtype=wp.int32, device=dev),
-            wp.empty(nb, dtype=float, device=dev),
-            wp.array(stack, dtype=wp.int32, device=dev),
-            wp.array(box, dtype=wp.vec3, device=dev),
-        ]
-        self.out = [
-            wp.empty(cap, dtype=wp.vec3, device=dev),
-            wp.empty(cap, dtype=wp.vec3, device=dev),
-            wp.empty(cap, dtype=wp.int32, device=dev),
-            wp.empty(cap, dtype=wp.int32, device=dev),
-            wp.zeros(2, dtype=wp.int32, device=dev),
-        ]
-        self.dev = dev
-
-    def run(self, cfg: BuildConfig, shared: list, max_nodes: int = 2**31 - 1) -> None:
-        import warp as wp
-
-        from .kernels.build import build_kernel
-
-        params = [cfg.bins, cfg.leaf_size, float(cfg.traversal_cost), float(cfg.intersection_cost)]
-        wp.launch(build_kernel, dim=1, inputs=params + shared + self.scratch + self.out + [max_nodes], device=self.dev)
-
-    def nodes(self) -> list[np.ndarray]:
-        """(lo, hi, first, count) of the nodes written, numbered from 0."""
-        n = int(self.out[4].numpy()[0])
-        return [a.numpy()[:n].copy() for a in self.out[:4]]
-
-    def pending(self) -> list[tuple[int, int, int, np.ndarray]]:
-        """Jobs left on the stack when the launch stopped early, right child first."""
-        left = int(self.out[4].numpy()[1])
-        stack, box = self.scratch[4].numpy(), self.scratch[5].numpy()
-        return [(int(stack[k, 0]), int(stack[k, 1]), int(stack[k, 3]), box[k].copy()) for k in range(left)]
-
-
-def _root_bounds(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Box and (doubled) centroid box of all triangles, as the kernel keeps them."""
-    cen = lo + hi
-    return np.stack([lo.min(0), hi.max(0), cen.min(0), cen.max(0)]).astype(np.float32)
-
-
-def _build_sequential(vertices: np.ndarray, faces: np.ndarray, cfg: BuildConfig, threads: int = 1):
-    """Run the prep kernel, then the builder (two subtrees concurrently when ``threads > 1``).
-
-    Returns node arrays (or None when every triangle has zero area) and the
-    original ids of the indexed triangles in leaf order.  The tree is the
-    same whatever ``threads`` is.
-    """
-    import warp as wp
-
-    from .kernels.build import triangle_boxes_kernel
-
-    dev = "cpu"
-    n_tri = len(faces)
-    lo = wp.empty(n_tri, dtype=wp.vec3, device=dev)
-    hi = wp.empty(n_tri, dtype=wp.vec3, device=dev)
-    nonzero = wp.empty(n_tri, dtype=wp.int32, device=dev)
-    wp.launch(
-        triangle_boxes_kernel,
-        dim=n_tri,
-        inputs=[wp.array(vertices, dtype=wp.vec3, device=dev), wp.array(faces, dtype=wp.vec3i, device=dev)],
-        outputs=[lo, hi, nonzero],
-        device=dev,
-    )
-    keep = np.flatnonzero(nonzero.numpy()).astype(np.int32)
-    m = len(keep)
-    if m == 0:
-        return None, keep
-    lo_np, hi_np = lo.numpy()[keep], hi.numpy()[keep]
-    order = wp.array(keep, dtype=wp.int32, device=dev)
-    shared = [order, wp.array(lo_np, dtype=wp.vec3, device=dev), wp.array(hi_np, dtype=wp.vec3, device=dev)]
-    root = _Job(0, m, 0, _root_bounds(lo_np, hi_np), cfg, dev)
-    if threads <= 1 or m < PARALLEL_BUILD_MIN:
-        root.run(cfg, shared)
-        return dict(zip(_NODE_FIELDS, root.nodes())), order.numpy().copy()
-
-    # Split the root here, then build its two subtrees at once.
-    root.run(cfg, shared, max_nodes=1)
-    parts = [root.nodes()]
-    subtrees = [_Job(s, c, d, b, cfg, dev) for s, c, d, b in root.pending()[::-1]]  # left, right
-    if subtrees:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(max_workers=2) as pool:
-            list(pool.map(lambda job: job.run(cfg, shared), subtrees))
-        offset = 1
-        for job in subtrees:
-            sub = job.nodes()
-            sub[2] = np.where(sub[3] == 0, sub[2] + offset, sub[2])  # right-child ids shift; leaf starts are absolute
-            parts.append(sub)
-            offset += len(sub[0])
-        parts[0][2][0] = 1 + len(parts[1][0])  # the root's right child follows the left subtree
-    merged = [np.concatenate([p[k] for p in parts]) for k in range(4)]
-    return dict(zip(_NODE_FIELDS, merged)), order.numpy().copy()

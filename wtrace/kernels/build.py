@@ -1,14 +1,16 @@
-"""Binned-SAH BVH builder as one sequential Warp kernel, plus a parallel prep kernel.
+"""Binned-SAH BVH builder as one sequential Warp kernel, plus the per-slice kernels that feed it.
 
 Warp runs a CPU launch on one thread; a one-thread launch gives compiled
 speed to an inherently sequential top-down build without C++ of our own.
 Nodes are emitted depth-first: popping the left child right after its
 parent makes it node ``parent + 1``; the right child's id is written back
 into its parent's ``node_first`` when it is popped.  The kernel can stop
-after the root's split, so that the two subtrees build concurrently from
-two Python threads (Warp releases the GIL) into the same depth-first order.  Triangle boxes are
-partitioned in place together with their ids, so every pass over a node's
-triangles reads memory sequentially.
+after one node's split, so that the top levels are split one node at a time
+with their bins gathered over several threads (``bin_slice_kernel``), and the
+subtrees below build concurrently from Python threads (Warp releases the
+GIL); ``wtrace.builder`` stitches them into the same depth-first order.
+Triangle boxes are partitioned in place together with their ids, so every
+pass over a node's triangles reads memory sequentially.
 """
 
 import warp as wp
@@ -34,32 +36,73 @@ def vmax(a: wp.vec3, b: wp.vec3) -> wp.vec3:
     return wp.vec3(wp.where(a[0] > b[0], a[0], b[0]), wp.where(a[1] > b[1], a[1], b[1]), wp.where(a[2] > b[2], a[2], b[2]))
 
 
-@wp.kernel
-def triangle_boxes_kernel(
-    # In:
-    vertices: wp.array(dtype=wp.vec3),
-    faces: wp.array(dtype=wp.vec3i),
-    # Out:
-    lo_out: wp.array(dtype=wp.vec3),
-    hi_out: wp.array(dtype=wp.vec3),
-    nonzero_out: wp.array(dtype=wp.int32),  # 1 where the triangle has nonzero area
-):
-    i = wp.tid()
-    f = faces[i]
-    a = vertices[f[0]]
-    b = vertices[f[1]]
-    c = vertices[f[2]]
-    lo_out[i] = vmin(vmin(a, b), c)
-    hi_out[i] = vmax(vmax(a, b), c)
-    # Area test in double precision: float32 cross products of tiny triangles underflow.
+@wp.func
+def has_area(a: wp.vec3, b: wp.vec3, c: wp.vec3) -> bool:
+    """Nonzero area, tested in double precision: float32 cross products of tiny triangles underflow."""
     ad = wp.vec3d(wp.float64(a[0]), wp.float64(a[1]), wp.float64(a[2]))
     e1 = wp.vec3d(wp.float64(b[0]), wp.float64(b[1]), wp.float64(b[2])) - ad
     e2 = wp.vec3d(wp.float64(c[0]), wp.float64(c[1]), wp.float64(c[2])) - ad
     n = wp.cross(e1, e2)
-    nonzero = int(0)
-    if wp.dot(n, n) > wp.float64(0.0):
-        nonzero = 1
-    nonzero_out[i] = nonzero
+    return wp.dot(n, n) > wp.float64(0.0)
+
+
+@wp.kernel
+def count_indexed_kernel(
+    vertices: wp.array(dtype=wp.vec3),
+    faces: wp.array(dtype=wp.vec3i),
+    first: int,
+    last: int,
+    # Out: triangles of faces[first:last] with nonzero area (the ones the tree indexes).
+    count_out: wp.array(dtype=wp.int32),
+    slot: int,
+):
+    n = int(0)
+    for i in range(first, last):
+        f = faces[i]
+        if has_area(vertices[f[0]], vertices[f[1]], vertices[f[2]]):
+            n += 1
+    count_out[slot] = n
+
+
+@wp.kernel
+def gather_boxes_kernel(
+    vertices: wp.array(dtype=wp.vec3),
+    faces: wp.array(dtype=wp.vec3i),
+    first: int,
+    last: int,
+    at: int,  # where this slice's first indexed triangle goes
+    # Out: id, box of every indexed triangle of faces[first:last], in id order; the slice's bounds.
+    order_out: wp.array(dtype=wp.int32),
+    lo_out: wp.array(dtype=wp.vec3),
+    hi_out: wp.array(dtype=wp.vec3),
+    bounds_out: wp.array2d(dtype=wp.vec3),  # row slot: box lo, hi, (doubled) centroid lo, hi
+    slot: int,
+):
+    blo = wp.vec3(BIG)
+    bhi = wp.vec3(-BIG)
+    clo = wp.vec3(BIG)
+    chi = wp.vec3(-BIG)
+    k = at
+    for i in range(first, last):
+        f = faces[i]
+        a = vertices[f[0]]
+        b = vertices[f[1]]
+        c = vertices[f[2]]
+        if has_area(a, b, c):
+            lo = vmin(vmin(a, b), c)
+            hi = vmax(vmax(a, b), c)
+            order_out[k] = i
+            lo_out[k] = lo
+            hi_out[k] = hi
+            blo = vmin(blo, lo)
+            bhi = vmax(bhi, hi)
+            clo = vmin(clo, lo + hi)
+            chi = vmax(chi, lo + hi)
+            k += 1
+    bounds_out[slot, 0] = blo
+    bounds_out[slot, 1] = bhi
+    bounds_out[slot, 2] = clo
+    bounds_out[slot, 3] = chi
 
 
 @wp.func
@@ -71,6 +114,17 @@ def half_area(lo: wp.vec3, hi: wp.vec3) -> float:
 @wp.func
 def bin_index(c: float, cmin: float, scale: float, bins: int) -> int:
     return wp.clamp(int((c - cmin) * scale), 0, bins - 1)
+
+
+@wp.func
+def bin_scale(nb: int, clo: wp.vec3, chi: wp.vec3) -> wp.vec3:
+    """Bins per unit of (doubled) centroid on each axis; 0 on an axis where all centroids coincide."""
+    scale = wp.vec3(0.0)
+    for axis in range(3):
+        ext = chi[axis] - clo[axis]
+        if ext > 0.0:
+            scale[axis] = float(nb) / ext
+    return scale
 
 
 @wp.func
@@ -259,6 +313,8 @@ def build_kernel(
     total_out: wp.array(dtype=wp.int32),  # nodes written, stack entries left
     # In: stop after this many nodes (1: split the root only, for parallel subtrees).
     max_nodes: int,
+    # In: 1 when the caller has binned the first node already (over several threads, bin_slice_kernel).
+    prebinned: int,
 ):
     # The job starts as stack[0] / bounds[0], filled in by the caller.
     sp = int(1)
@@ -286,12 +342,9 @@ def build_kernel(
 
         # Small nodes use fewer bins (clearing and sweeping 32 would cost more than their triangles).
         nb = wp.clamp(count, 2, bins)
-        scale = wp.vec3(0.0)
-        for axis in range(3):
-            ext = chi[axis] - clo[axis]
-            if ext > 0.0:
-                scale[axis] = float(nb) / ext
-        bin_centroids(start, start + count, nb, clo, scale, tri_lo, tri_hi, bin_lo, bin_hi, bin_count)
+        scale = bin_scale(nb, clo, chi)
+        if prebinned == 0 or node > 0:
+            bin_centroids(start, start + count, nb, clo, scale, tri_lo, tri_hi, bin_lo, bin_hi, bin_count)
         split = best_split(count, nb, scale, bin_lo, bin_hi, bin_count, right_area)
 
         # SAH leaf-cost termination up to leaf_size; larger nodes always split.
@@ -308,3 +361,20 @@ def build_kernel(
         sp += 2
     total_out[0] = nodes
     total_out[1] = sp
+
+
+@wp.kernel
+def bin_slice_kernel(
+    start: int,
+    end: int,
+    nb: int,
+    clo: wp.vec3,
+    chi: wp.vec3,
+    tri_lo: wp.array(dtype=wp.vec3),
+    tri_hi: wp.array(dtype=wp.vec3),
+    # Out: this slice's bins (merged by the caller: min, max and sum are exact in any order).
+    bin_lo: wp.array(dtype=wp.vec3),
+    bin_hi: wp.array(dtype=wp.vec3),
+    bin_count: wp.array(dtype=wp.int32),
+):
+    bin_centroids(start, end, nb, clo, bin_scale(nb, clo, chi), tri_lo, tri_hi, bin_lo, bin_hi, bin_count)

@@ -1,0 +1,267 @@
+"""Run the binned-SAH builder kernels over several threads; the tree is the same for any thread count.
+
+Three phases, each split over the threads asked for:
+
+1. *Prep*: every slice of the faces counts its triangles of nonzero area,
+   then writes their ids and boxes, compacted in id order, and its bounds.
+2. *Top*: nodes of at least ``parallel_min`` triangles are split one at a
+   time; their centroid bins are gathered by all threads over slices of the
+   node and merged (min, max and counts are exact in any order), so the
+   split is the one the sequential kernel would choose.
+3. *Bottom*: the smaller subtrees left by the top phase build concurrently,
+   largest first, each as one launch of the sequential kernel into its own
+   nodes; they are stitched into one depth-first array.
+
+Partitions run in the same kernel code whatever the phase, so the tree is
+node for node the one-thread tree.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from .limits import STACK_SIZE
+
+__all__ = ["build_tree"]
+
+_DEVICE = "cpu"
+
+
+class _Job:
+    """One launch of the builder kernel over a triangle range, with its own scratch and output."""
+
+    def __init__(self, start: int, count: int, depth: int, bounds: np.ndarray, cfg, cap: int | None = None):
+        nb, dev = cfg.bins, _DEVICE
+        cap = max(2 * count - 1, 1) if cap is None else cap
+        stack = np.zeros((2 * STACK_SIZE + 4, 4), np.int32)
+        stack[0] = (start, count, -1, depth)
+        box = np.zeros((2 * STACK_SIZE + 4, 4, 3), np.float32)
+        box[0] = bounds
+        self.count = count
+        self.scratch = [
+            wp.empty(3 * nb, dtype=wp.vec3, device=dev),
+            wp.empty(3 * nb, dtype=wp.vec3, device=dev),
+            wp.empty(3 * nb, dtype=wp.int32, device=dev),
+            wp.empty(nb, dtype=float, device=dev),
+            wp.array(stack, dtype=wp.int32, device=dev),
+            wp.array(box, dtype=wp.vec3, device=dev),
+        ]
+        self.out = [
+            wp.empty(cap, dtype=wp.vec3, device=dev),
+            wp.empty(cap, dtype=wp.vec3, device=dev),
+            wp.empty(cap, dtype=wp.int32, device=dev),
+            wp.empty(cap, dtype=wp.int32, device=dev),
+            wp.zeros(2, dtype=wp.int32, device=dev),
+        ]
+
+    def run(self, cfg, shared: list, max_nodes: int = 2**31 - 1, prebinned: bool = False) -> None:
+        from .kernels.build import build_kernel
+
+        params = [cfg.bins, cfg.leaf_size, float(cfg.traversal_cost), float(cfg.intersection_cost)]
+        wp.launch(build_kernel, dim=1, inputs=params + shared + self.scratch + self.out + [max_nodes, int(prebinned)],
+                  device=_DEVICE)
+
+    def size(self) -> int:
+        """Nodes written by the last launch."""
+        return int(self.out[4].numpy()[0])
+
+    def nodes(self) -> list[np.ndarray]:
+        """(lo, hi, first, count) of the nodes written, numbered from 0."""
+        n = int(self.out[4].numpy()[0])
+        return [a.numpy()[:n].copy() for a in self.out[:4]]
+
+    def pending(self) -> list[tuple[int, int, int, np.ndarray]]:
+        """(start, count, depth, bounds) of the children left on the stack by a one-node launch: left, right."""
+        left = int(self.out[4].numpy()[1])
+        stack, box = self.scratch[4].numpy(), self.scratch[5].numpy()
+        return [(int(stack[k, 0]), int(stack[k, 1]), int(stack[k, 3]), box[k].copy()) for k in range(left)][::-1]
+
+
+@dataclass
+class _Top:
+    """A node split in the top phase: its one row of node arrays and its two subtrees (none for a leaf)."""
+
+    row: list[np.ndarray]
+    children: list
+
+
+def _prep(vertices: np.ndarray, faces: np.ndarray, threads: int):
+    """Ids (in id order), boxes and bounds of the triangles of nonzero area, computed by slices of the faces."""
+    from .kernels.build import count_indexed_kernel, gather_boxes_kernel
+
+    v = wp.array(vertices, dtype=wp.vec3, device=_DEVICE, copy=False)
+    f = wp.array(faces, dtype=wp.vec3i, device=_DEVICE, copy=False)
+    n = len(faces)
+    slices = max(1, min(threads, n))
+    counts = wp.zeros(slices, dtype=wp.int32, device=_DEVICE)
+    cuts = np.linspace(0, n, slices + 1).astype(int)
+
+    def count(j: int) -> None:
+        wp.launch(count_indexed_kernel, dim=1, inputs=[v, f, int(cuts[j]), int(cuts[j + 1]), counts, j], device=_DEVICE)
+
+    _each(count, slices)
+    at = np.concatenate([[0], np.cumsum(counts.numpy())]).astype(int)
+    m = int(at[-1])
+    order = wp.empty(m, dtype=wp.int32, device=_DEVICE)
+    lo = wp.empty(m, dtype=wp.vec3, device=_DEVICE)
+    hi = wp.empty(m, dtype=wp.vec3, device=_DEVICE)
+    bounds = wp.empty((slices, 4), dtype=wp.vec3, device=_DEVICE)
+
+    def gather(j: int) -> None:
+        wp.launch(gather_boxes_kernel, dim=1, inputs=[v, f, int(cuts[j]), int(cuts[j + 1]), int(at[j])],
+                  outputs=[order, lo, hi, bounds, j], device=_DEVICE)
+
+    _each(gather, slices)
+    b = bounds.numpy()
+    root = np.stack([b[:, 0].min(0), b[:, 1].max(0), b[:, 2].min(0), b[:, 3].max(0)]).astype(np.float32)
+    return [order, lo, hi], root
+
+
+def _each(fn, n: int) -> None:
+    """``fn(j)`` for j in 0..n-1, each on its own thread when n > 1."""
+    if n == 1:
+        fn(0)
+        return
+    with ThreadPoolExecutor(max_workers=n) as pool:
+        list(pool.map(fn, range(n)))
+
+
+class _Binner:
+    """Gathers one node's centroid bins over ``threads`` slices and merges them into a job's scratch."""
+
+    def __init__(self, cfg, threads: int):
+        nb = cfg.bins
+        self.threads = threads
+        self.bins = [[wp.empty(3 * nb, dtype=t, device=_DEVICE) for t in (wp.vec3, wp.vec3, wp.int32)]
+                     for _ in range(threads)]
+
+    def __call__(self, job: _Job, start: int, count: int, bounds: np.ndarray, cfg, shared: list) -> None:
+        from .kernels.build import bin_slice_kernel
+
+        nb = min(max(count, 2), cfg.bins)  # as the kernel's clamp
+        clo, chi = wp.vec3(*bounds[2].tolist()), wp.vec3(*bounds[3].tolist())
+
+        slices = min(self.threads, count)
+        cuts = np.linspace(start, start + count, slices + 1).astype(int)
+
+        def run(j: int) -> None:
+            wp.launch(bin_slice_kernel, dim=1, inputs=[int(cuts[j]), int(cuts[j + 1]), nb, clo, chi, shared[1],
+                                                       shared[2]], outputs=self.bins[j], device=_DEVICE)
+
+        _each(run, slices)
+        used = range(slices)
+        k = 3 * nb
+        lo = np.min([self.bins[j][0].numpy()[:k] for j in used], axis=0)
+        hi = np.max([self.bins[j][1].numpy()[:k] for j in used], axis=0)
+        n = np.sum([self.bins[j][2].numpy()[:k] for j in used], axis=0, dtype=np.int64)
+        job.scratch[0].numpy()[:k] = lo
+        job.scratch[1].numpy()[:k] = hi
+        job.scratch[2].numpy()[:k] = n.astype(np.int32)
+
+
+def _split_one(item: tuple, cfg, shared: list, binner: _Binner | None = None) -> _Top:
+    """Split one node (bins gathered by all threads when a ``binner`` is given); its children are still items."""
+    start, count, depth, bounds = item
+    job = _Job(start, count, depth, bounds, cfg, cap=1)
+    prebinned = binner is not None and count > 1
+    if prebinned:
+        binner(job, start, count, bounds, cfg, shared)
+    job.run(cfg, shared, max_nodes=1, prebinned=prebinned)
+    return _Top(job.nodes(), job.pending())
+
+
+def _subtree(item: tuple, cfg, shared: list, parallel_min: int, pool: ThreadPoolExecutor):
+    """A pool task: split a large node and queue its children as tasks, or build a small subtree whole."""
+    if item[1] < parallel_min:
+        job = _Job(*item, cfg)
+        job.run(cfg, shared)
+        return job
+    top = _split_one(item, cfg, shared)
+    top.children = [pool.submit(_subtree, child, cfg, shared, parallel_min, pool) for child in top.children]
+    return top
+
+
+def _split_wide(item: tuple, cfg, shared: list, binner: _Binner, parallel_min: int) -> _Top:
+    """Split the first levels with every thread binning, until there are as many subtrees as threads."""
+    top = _split_one(item, cfg, shared, binner)
+    level = [top]
+    while level and sum(len(t.children) for t in level) < binner.threads:
+        below = []
+        for t in level:
+            for k, child in enumerate(t.children):
+                if child[1] >= parallel_min:
+                    t.children[k] = _split_one(child, cfg, shared, binner)
+                    below.append(t.children[k])
+        level = below
+    return top
+
+
+def _submit(part, cfg, shared: list, parallel_min: int, pool: ThreadPoolExecutor):
+    """Queue every subtree still to build below ``part`` (an item or a split node) as a pool task."""
+    if isinstance(part, tuple):
+        return pool.submit(_subtree, part, cfg, shared, parallel_min, pool)
+    part.children = [_submit(c, cfg, shared, parallel_min, pool) for c in part.children]
+    return part
+
+
+def _resolve(part):
+    """``part`` with every future replaced by its result (raising the first failure)."""
+    part = part.result() if isinstance(part, Future) else part
+    if isinstance(part, _Top):
+        part.children = [_resolve(c) for c in part.children]
+    return part
+
+
+def _size(part) -> int:
+    return part.size() if isinstance(part, _Job) else 1 + sum(_size(c) for c in part.children)
+
+
+def _stitch(part, out: list[np.ndarray], offset: int) -> int:
+    """Write ``part``'s nodes into ``out`` from ``offset`` on, in depth-first order; return their count."""
+    if isinstance(part, _Job):
+        n = part.size()
+        for dst, src in zip(out, part.out[:4]):
+            dst[offset:offset + n] = src.numpy()[:n]
+        first, count = out[2][offset:offset + n], out[3][offset:offset + n]
+        first[count == 0] += offset  # right-child ids shift; leaf starts are absolute
+        return n
+    for dst, src in zip(out, part.row):
+        dst[offset] = src[0]
+    size = 1
+    for k, child in enumerate(part.children):
+        if k == 1:
+            out[2][offset] = offset + size  # the right child follows the left subtree
+        size += _stitch(child, out, offset + size)
+    return size
+
+
+def build_tree(vertices: np.ndarray, faces: np.ndarray, cfg, threads: int, parallel_min: int):
+    """Node arrays ``[lo, hi, first, count]`` (None when no triangle has area) and the leaf-order ids.
+
+    With ``threads > 1``, nodes of ``parallel_min`` triangles or more are split
+    one at a time (the first levels with bins gathered by all threads) and
+    the subtrees below build concurrently; the tree depends on neither.
+    """
+    from .kernels import build as kernels
+
+    for k in (kernels.build_kernel, kernels.count_indexed_kernel):
+        wp.load_module(k.module, device=_DEVICE)  # compile before threads start
+    shared, root = _prep(vertices, faces, threads)
+    m = shared[0].shape[0]
+    if m == 0:
+        return None, np.zeros(0, np.int32)
+    item = (0, m, 0, root)
+    if threads <= 1 or m < parallel_min:
+        job = _Job(*item, cfg)
+        job.run(cfg, shared)
+        return job.nodes(), shared[0].numpy().copy()
+    top = _split_wide(item, cfg, shared, _Binner(cfg, threads), parallel_min)
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        top = _resolve(_submit(top, cfg, shared, parallel_min, pool))
+    out = [np.empty((_size(top),) + a.shape[1:], a.dtype) for a in top.row]
+    _stitch(top, out, 0)
+    return out, shared[0].numpy().copy()
