@@ -72,3 +72,38 @@ def test_info_shows_the_tree_bytes(capsys):
     bvh_arrays(bvh)
     assert abs(mib[1] - bvh.nbytes / 2**20) < 0.06 and mib[1] > mib[0]
     assert abs(per_tri[1] - bvh.nbytes / bvh.triangle_count) <= 1
+
+
+def test_cpu_traversal_arrays_are_one_copy():
+    """On the CPU the Warp arrays wrap host memory: the tree grows by exactly the arrays in the kernels' layout."""
+    bvh = wtrace.build_bvh(*mesh(500, seed=3))
+    host = bvh.nbytes
+    s = bvh_arrays(bvh)
+    assert s.prim_id.ptr == bvh.prim_idx.ctypes.data  # the ids are not copied
+    p, n = len(bvh.prim_idx), bvh.node_count_total
+    assert bvh.nbytes == host + 3 * 12 * p + 8 * n + 48 * n  # per-slot vertices, links, children's boxes
+    lo, hi = node_boxes(bvh)
+    assert bvh.nbytes == host + 3 * 12 * p + 8 * n + 48 * n + 24 * n  # padded boxes, held once (numpy + Warp)
+    assert bvh_arrays(bvh) is s  # made once
+
+
+def test_read_only_arrays_are_shared_and_writeable_ones_copied():
+    scene = wtrace.load_scene("office")
+    bvh = wtrace.build_bvh(scene.vertices, scene.faces)
+    assert np.shares_memory(bvh.vertices, scene.vertices) and np.shares_memory(bvh.faces, scene.faces)
+    v, f = mesh(50)
+    view = v[:]
+    view.flags.writeable = False  # read-only, but its base is not: must be copied
+    for verts in (v, view):
+        b = wtrace.build_bvh(verts, f)
+        kept = v.copy()
+        assert not np.shares_memory(b.vertices, v) and not b.vertices.flags.writeable
+        assert v.flags.writeable and f.flags.writeable  # the caller's arrays keep their flags
+        origins, dirs = np.full((10, 3), 5, np.float32), v[:10] - 5
+        before = wtrace.trace(b, origins, dirs)
+        v[:] += 1  # the caller edits their mesh: the tree does not change
+        after = wtrace.trace(b, origins, dirs)
+        np.testing.assert_array_equal(before.triangle, after.triangle)
+        np.testing.assert_array_equal(b.vertices, kept)
+    b = wtrace.build_bvh(v.astype(np.float64), f.astype(np.int64))  # cast copies are kept, not copied again
+    assert not b.vertices.flags.writeable and b.vertices.base is None and b.faces.base is None

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .limits import STACK_SIZE  # the kernels' traversal stack; trees must be shallower
-from .readonly import ReadOnlyState
+from .readonly import ReadOnlyState, frozen
 
 __all__ = ["BuildConfig", "Bvh", "BvhError", "build_bvh", "check_mesh", "STACK_SIZE"]
 
@@ -73,7 +73,10 @@ class BuildConfig:
 
 @dataclass
 class Bvh(ReadOnlyState):
-    """A flattened BVH over a triangle mesh; its arrays are read-only copies.
+    """A flattened BVH over a triangle mesh; its arrays are read-only.
+
+    An array that nothing can write to (read-only all the way down, as a
+    ``Scene``'s) is shared, not copied; any other is copied.
 
     The tree and its device copy (cached on first trace) describe the mesh at
     build time, so the arrays cannot be edited in place: build a new tree.
@@ -111,10 +114,9 @@ class Bvh(ReadOnlyState):
     _TRANSIENT = {"_device_cache": dict}  # Warp arrays cannot travel; rebuilt on demand
 
     def __setattr__(self, key: str, value: object) -> None:
-        # Arrays are stored as read-only copies; replacing one drops the device copies.
+        # Arrays are stored read-only (copied unless nothing can write to them); replacing one drops the device copies.
         if key in _ARRAY_FIELDS:
-            value = np.array(value, dtype=_ARRAY_FIELDS[key], order="C")
-            value.flags.writeable = False
+            value = frozen(value, _ARRAY_FIELDS[key])
             self.__dict__.get("_device_cache", {}).clear()
         super().__setattr__(key, value)
 
@@ -331,7 +333,8 @@ def build_bvh(
     -------
     Bvh
         Zero-area triangles are not indexed (they can never be hit) but keep
-        their ids. Its arrays are read-only copies (the caller's are untouched).
+        their ids. Its arrays are read-only; the caller's are never written to (and are
+        shared only when they are read-only all the way down).
 
     Raises
     ------
@@ -344,7 +347,11 @@ def build_bvh(
     if config is not None and not isinstance(config, BuildConfig):
         raise TypeError(f"config must be a BuildConfig or None, got {type(config).__name__}")
     cfg = config or BuildConfig(leaf_size=leaf_size, bins=bins)
+    given = (vertices, faces)
     vertices, faces = check_mesh(vertices, faces)
+    for arr, src in zip((vertices, faces), given):
+        if not np.may_share_memory(arr, src):
+            arr.flags.writeable = False  # a fresh cast: the tree keeps it instead of a second copy
     from .builder import build_tree
     from .parallel import resolve_threads
 
@@ -352,6 +359,8 @@ def build_bvh(
     if nodes is None:  # every triangle has zero area: one empty leaf
         z = np.zeros((1, 3), np.float32)
         nodes = [z, z.copy(), np.zeros(1, np.int32), np.zeros(1, np.int32)]
+    for arr in (*nodes, prim_idx):
+        arr.flags.writeable = False  # the builder's own arrays: kept, not copied
     bvh = Bvh(*nodes, prim_idx, vertices, faces, cfg)
     bvh.build_seconds = time.perf_counter() - start
     return bvh

@@ -1,4 +1,8 @@
-"""Upload of a ``Bvh`` to a Warp device, cached per device."""
+"""Upload of a ``Bvh`` to a Warp device, cached per device.
+
+On the CPU nothing is copied twice: Warp arrays wrap the host arrays they
+are made from (``wrap``), and the traversal arrays are made once per tree.
+"""
 
 from __future__ import annotations
 
@@ -22,34 +26,49 @@ def padded_boxes(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
     """
     cached = bvh._device_cache.get("padded")
     if cached is None:
-        lo = np.nextafter(bvh.node_lo, np.float32(-np.inf)).astype(np.float32)
-        hi = np.nextafter(bvh.node_hi, np.float32(np.inf)).astype(np.float32)
-        cached = bvh._device_cache["padded"] = (lo, hi)
+        cached = bvh._device_cache["padded"] = _padded(bvh)
     return cached
 
 
+def _padded(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
+    """``padded_boxes`` without keeping them (the traversal arrays need them only while they are made)."""
+    cached = bvh._device_cache.get("padded")
+    if cached is not None:
+        return cached
+    lo = np.nextafter(bvh.node_lo, np.float32(-np.inf)).astype(np.float32)
+    hi = np.nextafter(bvh.node_hi, np.float32(np.inf)).astype(np.float32)
+    lo.flags.writeable = hi.flags.writeable = False
+    return lo, hi
+
+
+def wrap(host: np.ndarray, dtype, device: str) -> wp.array:
+    """``host`` as a Warp array: the same memory on the CPU (no copy), an upload elsewhere.
+
+    Kernels only read the tree, so a read-only host array can back it.
+    """
+    return wp.array(np.ascontiguousarray(host), dtype=dtype, device=device, copy=False)
+
+
 def bvh_arrays(bvh: Bvh, device: str = "cpu") -> BvhArrays:
-    """Return the Warp struct of ``bvh``'s arrays on ``device`` (uploaded once)."""
+    """Return the Warp struct of ``bvh``'s arrays on ``device`` (made once; on the CPU it shares host memory)."""
     cached = bvh._device_cache.get(device)
     if cached is not None:
         return cached
-    tri = bvh.vertices[bvh.faces[bvh.prim_idx]]  # (P, 3, 3) in leaf order
     n = bvh.node_count_total
-    lo, hi = padded_boxes(bvh)
+    lo, hi = _padded(bvh)
     interior = np.flatnonzero(~bvh.leaf_mask)
     boxes = np.zeros((n, 4, 3), np.float32)
     for row, child in enumerate((interior + 1, bvh.node_first[interior])):
         boxes[interior, 2 * row] = lo[child]
         boxes[interior, 2 * row + 1] = hi[child]
+    corners = bvh.faces[bvh.prim_idx]  # (P, 3) vertex ids in leaf order
     s = BvhArrays()
     s.root_lo = wp.vec3(*lo[0].tolist())
     s.root_hi = wp.vec3(*hi[0].tolist())
-    s.node_link = wp.array(np.stack([bvh.node_first, bvh.node_count], axis=1), dtype=wp.vec2i, device=device)
-    s.child_box = wp.array(boxes, dtype=ChildBoxes, device=device)
-    s.tri_a = wp.array(np.ascontiguousarray(tri[:, 0]), dtype=wp.vec3, device=device)
-    s.tri_b = wp.array(np.ascontiguousarray(tri[:, 1]), dtype=wp.vec3, device=device)
-    s.tri_c = wp.array(np.ascontiguousarray(tri[:, 2]), dtype=wp.vec3, device=device)
-    s.prim_id = wp.array(bvh.prim_idx, dtype=wp.int32, device=device)
+    s.node_link = wrap(np.stack([bvh.node_first, bvh.node_count], axis=1), wp.vec2i, device)
+    s.child_box = wrap(boxes, ChildBoxes, device)
+    s.tri_a, s.tri_b, s.tri_c = (wrap(bvh.vertices[corners[:, k]], wp.vec3, device) for k in range(3))
+    s.prim_id = wrap(bvh.prim_idx, wp.int32, device)
     bvh._device_cache[device] = s
     return s
 
@@ -59,8 +78,7 @@ def face_indices(bvh: Bvh, device: str = "cpu") -> wp.array:
     key = (device, "faces")
     cached = bvh._device_cache.get(key)
     if cached is None:
-        cached = bvh._device_cache[key] = wp.array(np.ascontiguousarray(bvh.faces, np.int32), dtype=wp.vec3i,
-                                                   device=device)
+        cached = bvh._device_cache[key] = wrap(bvh.faces, wp.vec3i, device)
     return cached
 
 
@@ -88,7 +106,7 @@ def node_boxes(bvh: Bvh, device: str = "cpu") -> tuple[wp.array, wp.array]:
     cached = bvh._device_cache.get(key)
     if cached is None:
         lo, hi = padded_boxes(bvh)
-        cached = (wp.array(lo, dtype=wp.vec3, device=device), wp.array(hi, dtype=wp.vec3, device=device))
+        cached = (wrap(lo, wp.vec3, device), wrap(hi, wp.vec3, device))
         bvh._device_cache[key] = cached
     return cached
 
@@ -104,9 +122,9 @@ def wide_arrays(bvh: Bvh, device: str = "cpu") -> WideArrays:
         w = collapse(bvh)
         cached = WideArrays()
         cached.root = int(w.root)
-        cached.boxes = wp.array(w.boxes, dtype=WideBoxes, device=device)
-        cached.child = wp.array(w.child, dtype=wp.vec4i, device=device)
-        cached.leaf = wp.array(w.leaf, dtype=wp.vec2i, device=device)
+        cached.boxes = wrap(w.boxes, WideBoxes, device)
+        cached.child = wrap(w.child, wp.vec4i, device)
+        cached.leaf = wrap(w.leaf, wp.vec2i, device)
         bvh._device_cache[key] = cached
     return cached
 
@@ -162,6 +180,6 @@ def leaf_ranges(bvh: Bvh, device: str | None = "cpu"):
         return host
     cached = bvh._device_cache.get((device, key))
     if cached is None:
-        cached = wp.array(np.ascontiguousarray(host), dtype=wp.vec2i, device=device)
+        cached = wrap(host, wp.vec2i, device)
         bvh._device_cache[(device, key)] = cached
     return cached

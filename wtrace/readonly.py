@@ -14,7 +14,7 @@ from typing import Any, Callable, ClassVar
 
 import numpy as np
 
-__all__ = ["ReadOnlyState"]
+__all__ = ["ReadOnlyState", "frozen"]
 
 
 class ReadOnlyState:
@@ -37,3 +37,25 @@ class ReadOnlyState:
         for key, empty in self._TRANSIENT.items():
             if empty is not None:
                 self.__dict__[key] = empty()
+
+
+def frozen(value: object, dtype) -> np.ndarray:
+    """``value`` as a read-only C-contiguous ``dtype`` array: itself when nothing can write to it, else a copy.
+
+    Nothing can write to an array when it and every array it views are
+    read-only and the memory at the bottom is its own (or immutable bytes).
+    """
+    if isinstance(value, np.ndarray) and value.dtype == dtype and value.flags.c_contiguous and _immutable(value):
+        return value
+    out = np.array(value, dtype=dtype, order="C")
+    out.flags.writeable = False
+    return out
+
+
+def _immutable(arr: np.ndarray) -> bool:
+    base: object = arr
+    while isinstance(base, np.ndarray):
+        if base.flags.writeable:
+            return False
+        base = base.base
+    return base is None or isinstance(base, bytes)
