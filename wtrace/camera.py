@@ -159,6 +159,24 @@ class Camera:
         origins[:] = np.asarray(self.eye, dtype=np.float32)
         return origins, dirs
 
+    def rays_at(self, xs: np.ndarray, ys: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+        """Primary rays through the pixels ``(xs[k], ys[k])``: a chunk of a frame, streamed.
+
+        Identical (bit for bit) to ``rays(width, height)`` at ``ys * width + xs``,
+        without making the whole frame's rays.  Coordinates are not checked
+        (callers pass pixels of a traversal order).
+
+        Returns
+        -------
+        origins, directions : ndarray, shape (len(xs), 3), float32
+        """
+        width = _image_size(width, "width")
+        height = _image_size(height, "height")
+        dirs = self._directions(np.asarray(xs), np.asarray(ys), width, height)
+        origins = np.empty_like(dirs)
+        origins[:] = np.asarray(self.eye, dtype=np.float32)
+        return origins, dirs
+
     def pixel_ray(self, x: int, y: int, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
         """The primary ray through pixel ``(x, y)``.
 

@@ -8,14 +8,18 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .device import bvh_arrays
-from .frame import Frame
-from .kernels.coherence import coherence_kernel
+from .device import bvh_arrays, scene_bvh
+from .frame import view
+from .kernels.coherence import coherence_chunk_kernel, coherence_kernel
 from .memory import COHERENCE_BYTES_PER_PIXEL, check_fits
 from .optimizations import Optimizations, OptimizationsLike
 from .orders import check_image_size
 from .parallel import check_strand, launch_strands, resolve_threads
 from .tracing import check_device
+
+
+#: Rays a streamed frame makes and traces at a time.
+CHUNK_RAYS = 1 << 17
 
 
 @dataclass(repr=False)
@@ -109,6 +113,55 @@ def trace_strands(bvh, origins, directions, strand, *, pet=True, seed=True, thre
     return tri, same, nodes, leaves, tests, np.where(tri >= 0, t, np.inf).astype(np.float32)
 
 
+def check_chunk(chunk) -> int:
+    """Rays per chunk of a streamed frame, a positive int (``ValueError`` otherwise)."""
+    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+        raise ValueError(f"chunk must be a positive int, got {chunk!r}")
+    return int(chunk)
+
+
+def _outputs(n: int, device: str) -> tuple[list[np.ndarray], list[wp.array]]:
+    """Per-pixel outputs (triangle, same, nodes, leaves, tests, t) on the host, and the kernel's view of them."""
+    host = [np.empty(n, np.int32), np.zeros(n, bool)] + [np.empty(n, np.int32) for _ in range(3)] + [np.empty(n, np.float32)]
+    types = [wp.int32, wp.uint8, wp.int32, wp.int32, wp.int32, float]
+    if str(device).startswith("cpu"):  # the kernel writes straight into the caller's arrays
+        return host, [wp.array(h.view(np.uint8) if h.dtype == bool else h, dtype=t, device=device, copy=False)
+                      for h, t in zip(host, types)]
+    return host, [wp.zeros(n, dtype=t, device=device) for t in types]
+
+
+def stream_strands(bvh, camera, order_xy: np.ndarray, width: int, height: int, strand: int, *, pet: bool = True,
+                   seed: bool = True, threads: int = 1, chunk: int = CHUNK_RAYS, device: str = "cpu") -> list[np.ndarray]:
+    """Trace a frame's primary rays in traversal order, ``chunk`` rays at a time, into per-pixel outputs.
+
+    The rays of one chunk are made, traced and dropped before the next; a
+    strand cut by a chunk edge carries its previous ray on, so every result
+    equals :func:`trace_strands` on the whole frame.  Returns (triangle, same,
+    nodes, leaves, tests, t), each (width * height,) row-major (``same`` bool,
+    ``t`` float32 with ``inf`` on a miss).
+    """
+    from .device import wrap
+
+    n = len(order_xy)
+    host, outs = _outputs(n, device)
+    carry = [wp.full(2, -1, dtype=wp.int32, device=device) for _ in range(2)]
+    arrays = bvh_arrays(bvh, device)
+    for a in range(0, n, chunk):
+        xy = order_xy[a:a + chunk]
+        origins, dirs = camera.rays_at(xy[:, 0], xy[:, 1], width, height)
+        pixel = xy[:, 1].astype(np.int32) * np.int32(width) + xy[:, 0].astype(np.int32)
+        inputs = [arrays, wrap(origins, wp.vec3, device), wrap(dirs, wp.vec3, device), int(strand), int(pet),
+                  int(seed), a, carry[0], wrap(pixel, wp.int32, device)]
+        strands = (a + len(xy) - 1) // strand - a // strand + 1
+        launch_strands(coherence_chunk_kernel, strands, inputs, outs + [carry[1]], threads, device)
+        carry.reverse()
+    if not str(device).startswith("cpu"):
+        for h, d in zip(host, outs):
+            h[:] = d.numpy().view(bool) if h.dtype == bool else d.numpy()
+    host[5][host[0] < 0] = np.inf
+    return host
+
+
 def coherence_map(
     scene,
     width: int = 256,
@@ -121,6 +174,7 @@ def coherence_map(
     optimizations: OptimizationsLike = "pet,seed",
     tile: int = 8,
     device: str = "cpu",
+    chunk: int | None = None,
 ) -> CoherenceResult:
     """Trace a scene's primary rays in ``order`` and mark the coherent pixels.
 
@@ -146,6 +200,10 @@ def coherence_map(
         counters.
     tile : int
         Tile size of the ``tiled`` order.
+    chunk : int
+        Rays made and traced at a time (default :data:`CHUNK_RAYS`): the frame
+        is streamed, so memory grows with the per-pixel outputs only.  No
+        result depends on it.
 
     Returns
     -------
@@ -155,29 +213,16 @@ def coherence_map(
     check_device(device)
     check_fits("coherence_map", check_image_size("width", width), check_image_size("height", height),
                COHERENCE_BYTES_PER_PIXEL)
-    frame = Frame.of(scene, width, height, order, camera=camera, tile=tile)
-    n = frame.pixels
+    scene, cam, xy = view(scene, width, height, order, camera=camera, tile=tile)
+    n = width * height
     strand = check_strand(n if strand is None else strand, n)
+    chunk = CHUNK_RAYS if chunk is None else check_chunk(chunk)
     threads = resolve_threads(threads)
-    bvh = frame.bvh
+    bvh = scene_bvh(scene)
     start = time.perf_counter()
-    tri, same, nodes, leaves, tests, t = trace_strands(
-        bvh, frame.ordered_origins, frame.ordered_directions, strand,
-        pet=opts.pet, seed=opts.seed, threads=threads, device=device,
-    )
+    tri, same, nodes, leaves, tests, t = (a.reshape(height, width) for a in stream_strands(
+        bvh, cam, xy, width, height, strand, pet=opts.pet, seed=opts.seed, threads=threads, chunk=chunk,
+        device=device))
     seconds = time.perf_counter() - start
-    return CoherenceResult(
-        scene=frame.scene.name,
-        order=order,
-        width=frame.width,
-        height=frame.height,
-        strand=strand,
-        same=frame.to_image(same).astype(bool),
-        triangle=frame.to_image(tri),
-        nodes=frame.to_image(nodes),
-        leaves=frame.to_image(leaves),
-        tests=frame.to_image(tests),
-        order_xy=frame.order_xy,
-        seconds=seconds,
-        t=frame.to_image(t),
-    )
+    return CoherenceResult(scene=scene.name, order=order, width=width, height=height, strand=strand, same=same,
+                           triangle=tri, nodes=nodes, leaves=leaves, tests=tests, order_xy=xy, seconds=seconds, t=t)

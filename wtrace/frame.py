@@ -13,7 +13,23 @@ from .device import scene_bvh
 from .orders import check_image_size, order_index, pixel_order
 from .scene import Scene, as_scene
 
-__all__ = ["Frame"]
+__all__ = ["Frame", "view"]
+
+
+def view(scene, width: int, height: int, order: str = "hilbert", *, camera: Camera | None = None,
+         tile: int = 8) -> tuple[Scene, Camera, np.ndarray]:
+    """The scene, camera and (N, 2) int32 traversal order of a frame, checked, without its rays.
+
+    A streamed frame (``coherence_map``) makes its rays a chunk at a time
+    with ``Camera.rays_at``; :class:`Frame` makes them all at once.
+    """
+    scene = as_scene(scene)
+    width = check_image_size("width", width)
+    height = check_image_size("height", height)
+    cam = scene.camera if camera is None else camera
+    if not isinstance(cam, Camera):
+        raise TypeError(f"camera must be a wtrace.Camera, got {type(cam).__name__}")
+    return scene, cam, pixel_order(order, width, height, tile=tile)
 
 
 @dataclass(frozen=True, repr=False)
@@ -49,13 +65,7 @@ class Frame:
     def of(cls, scene, width: int, height: int, order: str = "hilbert", *, camera: Camera | None = None,
            tile: int = 8) -> "Frame":
         """Set up the frame of ``scene`` (a Scene or a name :func:`wtrace.load_scene` accepts)."""
-        scene = as_scene(scene)
-        width = check_image_size("width", width)
-        height = check_image_size("height", height)
-        cam = scene.camera if camera is None else camera
-        if not isinstance(cam, Camera):
-            raise TypeError(f"camera must be a wtrace.Camera, got {type(cam).__name__}")
-        xy = pixel_order(order, width, height, tile=tile)
+        scene, cam, xy = view(scene, width, height, order, camera=camera, tile=tile)
         origins, directions = cam.rays(width, height)
         return cls(scene, cam, width, height, order, xy, order_index(xy, width), origins, directions)
 

@@ -5,9 +5,12 @@ from __future__ import annotations
 import os
 
 #: Peak bytes per pixel, measured at 2048^2 (render: ~140 B strands only, packets add
-#: per-light shadow arrays; coherence_map: ~110 B), rounded up.
+#: per-light shadow arrays), rounded up.
 RENDER_BYTES_PER_PIXEL = 220
-COHERENCE_BYTES_PER_PIXEL = 130
+#: coherence_map streams its rays, so it grows by its outputs only: 21 B of per-pixel
+#: results, the (x, y) order it returns (8 B) and the order's making (measured peak ~76 B
+#: at 2048^2, Hilbert), rounded up.
+COHERENCE_BYTES_PER_PIXEL = 100
 
 
 def available_bytes() -> int | None:

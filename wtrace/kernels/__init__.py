@@ -8,7 +8,7 @@ def warm_list(job: str) -> list:
     table = {
         "build": lambda: [build.build_kernel, build.count_indexed_kernel, build.gather_boxes_kernel,
                           build.bin_slice_kernel],
-        "coherence": lambda: [coherence.coherence_kernel],
+        "coherence": lambda: [coherence.coherence_chunk_kernel],
         "render": lambda: [
             render.render_kernel(False),
             render.render_kernel(True),
