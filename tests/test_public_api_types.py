@@ -102,7 +102,7 @@ CALLS = {
     "Scene": (Scene, scene_kwargs),
     "coherence_map": (coherence_map, lambda: dict(scene=SCENE, width=4, height=4, order="scanline", strand=None,
                                                   camera=None, threads=1, optimizations="pet,seed", tile=8,
-                                                  device="cpu")),
+                                                  device="cpu", chunk=None)),
     "render": (render, lambda: dict(scene=SCENE, width=4, height=4, order="hilbert", optimizations="all",
                                     max_depth=2, strand=None, threads=1, camera=None, tile=8, packet_tile=8,
                                     background=(0.1, 0.1, 0.1), ambient=0.08, occ_cache="triangle", device="cpu")),
@@ -192,7 +192,8 @@ spec("Scene", {"name": (OBJECT,), "vertices": (ARRAY,), "faces": (ARRAY,), "came
                "default_material": (INT,)})
 spec("coherence_map", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,),
                        "strand": (no_none(INT),), "camera": (no_none(OBJECT) + ["x"],),
-                       "threads": (no_none(INT),), "optimizations": (NAME,), "tile": (INT,), "device": (DEVICE,)})
+                       "threads": (no_none(INT),), "optimizations": (NAME,), "tile": (INT,), "device": (DEVICE,),
+                       "chunk": (no_none(INT),)})
 spec("render", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,), "optimizations": (NAME,),
                 "max_depth": (INT,), "strand": (no_none(INT),), "threads": (no_none(INT),),
                 "camera": (no_none(OBJECT) + ["x"],), "tile": (INT,), "packet_tile": (INT,),
@@ -215,7 +216,7 @@ INT_ARGS = {("trace_camera", a) for a in ("width", "height", "tile", "threads")}
     ("BuildConfig", "leaf_size"), ("BuildConfig", "bins"),
     ("Scene", "mesh_triangles"), ("Scene", "default_material"),
     ("coherence_map", "width"), ("coherence_map", "height"), ("coherence_map", "strand"),
-    ("coherence_map", "threads"), ("coherence_map", "tile"),
+    ("coherence_map", "threads"), ("coherence_map", "tile"), ("coherence_map", "chunk"),
     ("render", "width"), ("render", "height"), ("render", "max_depth"), ("render", "strand"),
     ("render", "threads"), ("render", "tile"), ("render", "packet_tile"),
     ("pixel_order", "width"), ("pixel_order", "height"), ("pixel_order", "tile"),
