@@ -1,0 +1,87 @@
+"""BVH build: wtrace's builder on 1 and all threads against ``wp.Mesh`` (SAH) and Embree, same meshes, one run.
+
+    python -m benchmarks.build [--repeat 3] [--big 1000000] [--out out/build]
+
+Meshes: the five bundled scenes and sponza subdivided to ``--big`` triangles.
+Columns: build seconds (best of ``--repeat``; wtrace on 1 thread and on every
+core, ``wp.Mesh(bvh_constructor="sah")``, Embree upload + commit through
+embreex when installed), wtrace's SAH cost, and ``Bvh.nbytes`` per triangle
+once the traversal arrays are made.  The tree is checked to be the same on 1
+and all threads.  Writes ``build.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import wtrace
+from wtrace.bench.peers import EmbreePeer, WarpMeshPeer, embree_available
+from wtrace.bench.runs import subdivided_scene
+from wtrace.device import bvh_arrays
+from wtrace.io import write_text
+
+TREE = ("node_lo", "node_hi", "node_first", "node_count", "prim_idx")
+
+
+def _best(fn, repeat: int) -> tuple[float, object]:
+    best, out = float("inf"), None
+    for _ in range(repeat):
+        start = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - start)
+    return best, out
+
+
+def _row(name: str, v: np.ndarray, f: np.ndarray, repeat: int, cores: int) -> dict:
+    one_s, one = _best(lambda: wtrace.build_bvh(v, f, threads=1), repeat)
+    all_s, many = _best(lambda: wtrace.build_bvh(v, f, threads=cores), repeat)
+    if not all(np.array_equal(getattr(one, k), getattr(many, k)) for k in TREE):
+        raise AssertionError(f"{name}: the tree depends on the thread count")
+    bvh_arrays(many)
+    row = {"mesh": name, "triangles": len(f), "wtrace 1 thread": one_s, f"wtrace {cores} threads": all_s,
+           "wp.Mesh sah": min(WarpMeshPeer(v, f).build_seconds for _ in range(repeat)),
+           "sah cost": one.sah_cost(), "B per triangle": many.nbytes / len(f)}
+    if embree_available():
+        row["embree"] = min(EmbreePeer(v, f).build_seconds for _ in range(repeat))
+    return row
+
+
+def _markdown(rows: list[dict]) -> str:
+    keys = list(rows[0])
+    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    for r in rows:
+        cells = [f"{r[k]:.3f}" if isinstance(r[k], float) else f"{r[k]:,}" if isinstance(r[k], int) else str(r[k])
+                 for k in keys]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--big", type=int, default=1_000_000, help="triangles of the subdivided sponza")
+    p.add_argument("--out", type=Path, default=Path("out/build"))
+    args = p.parse_args(argv)
+    cores = os.cpu_count() or 1
+    meshes = {name: wtrace.load_scene(name) for name in ("bunny", "conference", "office", "sibenik", "sponza")}
+    meshes[f"sponza x{args.big:,}"] = subdivided_scene(meshes["sponza"], args.big)
+    wtrace.build_bvh(meshes["office"].vertices, meshes["office"].faces, threads=cores)  # compile outside the timings
+    rows = []
+    for name, sc in meshes.items():
+        rows.append(_row(name, np.asarray(sc.vertices), np.asarray(sc.faces), args.repeat, cores))
+        print(_markdown(rows[-1:]).splitlines()[-1], flush=True)
+    table = _markdown(rows)
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_text(args.out / "build.md", "# BVH build\n\n" + table)
+    print(table)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
