@@ -146,6 +146,11 @@ def stream_strands(bvh, camera, order_xy: np.ndarray, width: int, height: int, s
     host, outs = _outputs(n, device)
     carry = [wp.full(2, -1, dtype=wp.int32, device=device) for _ in range(2)]
     arrays = bvh_arrays(bvh, device)
+    from tqdm.auto import tqdm
+
+    # A bar on a terminal only, and only for frames that take more than a few seconds.
+    bar = tqdm(total=n, desc=f"coherence {width}x{height}", unit="ray", unit_scale=True, delay=3.0, disable=None,
+               leave=False)
     for a in range(0, n, chunk):
         xy = order_xy[a:a + chunk]
         origins, dirs = camera.rays_at(xy[:, 0], xy[:, 1], width, height)
@@ -155,6 +160,8 @@ def stream_strands(bvh, camera, order_xy: np.ndarray, width: int, height: int, s
         strands = (a + len(xy) - 1) // strand - a // strand + 1
         launch_strands(coherence_chunk_kernel, strands, inputs, outs + [carry[1]], threads, device)
         carry.reverse()
+        bar.update(len(xy))
+    bar.close()
     if not str(device).startswith("cpu"):
         for h, d in zip(host, outs):
             h[:] = d.numpy().view(bool) if h.dtype == bool else d.numpy()
