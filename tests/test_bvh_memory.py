@@ -6,6 +6,7 @@ import pickle
 import re
 
 import numpy as np
+import pytest
 import warp as wp
 
 import wtrace
@@ -107,3 +108,19 @@ def test_read_only_arrays_are_shared_and_writeable_ones_copied():
         np.testing.assert_array_equal(b.vertices, kept)
     b = wtrace.build_bvh(v.astype(np.float64), f.astype(np.int64))  # cast copies are kept, not copied again
     assert not b.vertices.flags.writeable and b.vertices.base is None and b.faces.base is None
+
+
+def test_depths_walk_level_by_level_and_refuse_a_cycle():
+    """``depths`` (run by every trace's depth check) holds one level at a time; a cyclic hand-made tree is refused."""
+    from wtrace.bvh import BvhError
+
+    bvh = wtrace.build_bvh(*mesh(400, seed=5))
+    d = bvh.depths()
+    interior = np.flatnonzero(bvh.node_count == 0)
+    assert d[0] == 0 and np.all(d[interior + 1] == d[interior] + 1)
+    assert np.all(d[bvh.node_first[interior]] == d[interior] + 1)
+    v, f = mesh(2)
+    lo, hi = np.zeros((4, 3)), np.ones((4, 3))
+    cyclic = wtrace.Bvh(lo, hi, np.array([2, 0, 0, 1]), np.array([0, 1, 0, 1]), np.arange(2), v, f, wtrace.BuildConfig())
+    with pytest.raises(BvhError, match="not a tree"):
+        cyclic.depths()

@@ -50,13 +50,13 @@ class _Job:
             wp.array(stack, dtype=wp.int32, device=dev),
             wp.array(box, dtype=wp.vec3, device=dev),
         ]
-        self.out = [
-            wp.empty(cap, dtype=wp.vec3, device=dev),
-            wp.empty(cap, dtype=wp.vec3, device=dev),
-            wp.empty(cap, dtype=wp.int32, device=dev),
-            wp.empty(cap, dtype=wp.int32, device=dev),
-            wp.zeros(2, dtype=wp.int32, device=dev),
-        ]
+        # Node outputs live in numpy memory the kernel writes through: pages past the nodes written
+        # are never touched, so the tree can keep views of them without a copy.
+        self.host = [np.empty((cap, 3), np.float32), np.empty((cap, 3), np.float32), np.empty(cap, np.int32),
+                     np.empty(cap, np.int32)]
+        types = (wp.vec3, wp.vec3, wp.int32, wp.int32)
+        self.out = [wp.array(h, dtype=t, device=dev, copy=False) for h, t in zip(self.host, types)]
+        self.out.append(wp.zeros(2, dtype=wp.int32, device=dev))
 
     def run(self, cfg, shared: list, max_nodes: int = 2**31 - 1, prebinned: bool = False) -> None:
         from .kernels.build import build_kernel
@@ -70,9 +70,11 @@ class _Job:
         return int(self.out[4].numpy()[0])
 
     def nodes(self) -> list[np.ndarray]:
-        """(lo, hi, first, count) of the nodes written, numbered from 0."""
-        n = int(self.out[4].numpy()[0])
-        return [a.numpy()[:n].copy() for a in self.out[:4]]
+        """(lo, hi, first, count) of the nodes written, numbered from 0: read-only views, not copies."""
+        n = self.size()
+        for h in self.host:
+            h.flags.writeable = False  # the job is done: nothing writes here any more
+        return [h[:n] for h in self.host]
 
     def pending(self) -> list[tuple[int, int, int, np.ndarray]]:
         """(start, count, depth, bounds) of the children left on the stack by a one-node launch: left, right."""
@@ -224,13 +226,13 @@ def _stitch(part, out: list[np.ndarray], offset: int) -> int:
     """Write ``part``'s nodes into ``out`` from ``offset`` on, in depth-first order; return their count."""
     if isinstance(part, _Job):
         n = part.size()
-        for dst, src in zip(out, part.out[:4]):
-            dst[offset:offset + n] = src.numpy()[:n]
+        for dst, src in zip(out, part.host):
+            dst[offset:offset + n] = src[:n]
         first, count = out[2][offset:offset + n], out[3][offset:offset + n]
         first[count == 0] += offset  # right-child ids shift; leaf starts are absolute
         return n
     for dst, src in zip(out, part.row):
-        dst[offset] = src[0]
+        dst[offset] = src[0]  # a one-node job's row
     size = 1
     for k, child in enumerate(part.children):
         if k == 1:

@@ -157,19 +157,19 @@ class Bvh(ReadOnlyState):
     def depths(self) -> np.ndarray:
         """(N,) int32 depth of every node (root = 0)."""
         n = self.node_count_total
+        depth = np.zeros(n, np.int32)
         if n == 1:
-            return np.zeros(1, np.int32)
-        interior = np.flatnonzero(self.node_count == 0)
-        parent = np.full(n, -1, np.int64)
-        parent[interior + 1] = interior
-        parent[self.node_first[interior]] = interior
-        # Climb one level per round, all nodes at once: depth rounds of vectorised work.
-        anc = parent.copy()
-        depth = (anc >= 0).astype(np.int32)
-        while np.any(anc >= 0):
-            anc = np.where(anc >= 0, parent[np.maximum(anc, 0)], -1)
-            depth += anc >= 0
-        return depth
+            return depth
+        interior = self.node_count == 0
+        # One level per round, from the root down: O(N) work, memory of one level at a time.
+        level = np.zeros(1, np.int64)
+        for d in range(1, n):
+            kids = np.concatenate([level + 1, self.node_first[level].astype(np.int64)])
+            depth[kids] = d
+            level = kids[interior[kids]]
+            if len(level) == 0:
+                return depth
+        raise BvhError("invalid BVH: tree is not a tree (a node is its own descendant)")
 
     @property
     def depth(self) -> int:

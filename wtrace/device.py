@@ -26,19 +26,11 @@ def padded_boxes(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
     """
     cached = bvh._device_cache.get("padded")
     if cached is None:
-        cached = bvh._device_cache["padded"] = _padded(bvh)
+        lo = np.nextafter(bvh.node_lo, np.float32(-np.inf)).astype(np.float32)
+        hi = np.nextafter(bvh.node_hi, np.float32(np.inf)).astype(np.float32)
+        lo.flags.writeable = hi.flags.writeable = False
+        cached = bvh._device_cache["padded"] = (lo, hi)
     return cached
-
-
-def _padded(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
-    """``padded_boxes`` without keeping them (the traversal arrays need them only while they are made)."""
-    cached = bvh._device_cache.get("padded")
-    if cached is not None:
-        return cached
-    lo = np.nextafter(bvh.node_lo, np.float32(-np.inf)).astype(np.float32)
-    hi = np.nextafter(bvh.node_hi, np.float32(np.inf)).astype(np.float32)
-    lo.flags.writeable = hi.flags.writeable = False
-    return lo, hi
 
 
 def wrap(host: np.ndarray, dtype, device: str) -> wp.array:
@@ -55,19 +47,19 @@ def bvh_arrays(bvh: Bvh, device: str = "cpu") -> BvhArrays:
     if cached is not None:
         return cached
     n = bvh.node_count_total
-    lo, hi = _padded(bvh)
+    down, up = np.float32(-np.inf), np.float32(np.inf)
     interior = np.flatnonzero(~bvh.leaf_mask)
     boxes = np.zeros((n, 4, 3), np.float32)
+    # The padded boxes of padded_boxes(), made per child row: no full padded copy is held meanwhile.
     for row, child in enumerate((interior + 1, bvh.node_first[interior])):
-        boxes[interior, 2 * row] = lo[child]
-        boxes[interior, 2 * row + 1] = hi[child]
-    corners = bvh.faces[bvh.prim_idx]  # (P, 3) vertex ids in leaf order
+        boxes[interior, 2 * row] = np.nextafter(bvh.node_lo[child], down)
+        boxes[interior, 2 * row + 1] = np.nextafter(bvh.node_hi[child], up)
     s = BvhArrays()
-    s.root_lo = wp.vec3(*lo[0].tolist())
-    s.root_hi = wp.vec3(*hi[0].tolist())
+    s.root_lo = wp.vec3(*np.nextafter(bvh.node_lo[0], down).tolist())
+    s.root_hi = wp.vec3(*np.nextafter(bvh.node_hi[0], up).tolist())
     s.node_link = wrap(np.stack([bvh.node_first, bvh.node_count], axis=1), wp.vec2i, device)
     s.child_box = wrap(boxes, ChildBoxes, device)
-    s.tri_a, s.tri_b, s.tri_c = (wrap(bvh.vertices[corners[:, k]], wp.vec3, device) for k in range(3))
+    s.tri_a, s.tri_b, s.tri_c = (wrap(bvh.vertices[bvh.faces[bvh.prim_idx, k]], wp.vec3, device) for k in range(3))
     s.prim_id = wrap(bvh.prim_idx, wp.int32, device)
     bvh._device_cache[device] = s
     return s
