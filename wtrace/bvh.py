@@ -1,7 +1,7 @@
 """Binned-SAH BVH: the ``Bvh`` container, its statistics and invariant checks.
 
-The build itself runs as one sequential Warp kernel (``kernels/build.py``):
-no per-triangle Python loop.  Nodes are laid out
+The build runs as Warp kernels (``kernels/build.py``) driven over several
+threads by ``builder.py``: no per-triangle Python loop.  Nodes are laid out
 depth-first: an interior node's left child is the next node, its right child
 is stored explicitly; a leaf stores a contiguous range of ``prim_idx``.
 """
@@ -17,12 +17,13 @@ import numpy as np
 
 from .limits import MAX_COORDINATE, MIN_EXTENT_RATIO
 from .limits import STACK_SIZE  # the kernels' traversal stack; trees must be shallower
+from .readonly import ReadOnlyState, frozen
 
 __all__ = ["BuildConfig", "Bvh", "BvhError", "build_bvh", "check_mesh", "STACK_SIZE"]
 
-#: Triangles from which build_bvh splits the root and builds both subtrees concurrently.
-PARALLEL_BUILD_MIN = 100_000
-_NODE_FIELDS = ("node_lo", "node_hi", "node_first", "node_count")
+#: With several threads, nodes of at least this many triangles are split with bins gathered by all
+#: threads; the subtrees below them build concurrently.  The tree does not depend on it.
+PARALLEL_BUILD_MIN = 65_536
 _ARRAY_FIELDS = {
     "node_lo": np.float32, "node_hi": np.float32, "node_first": np.int32, "node_count": np.int32,
     "prim_idx": np.int32, "vertices": np.float32, "faces": np.int32,
@@ -73,11 +74,16 @@ class BuildConfig:
 
 
 @dataclass
-class Bvh:
-    """A flattened BVH over a triangle mesh; its arrays are read-only copies.
+class Bvh(ReadOnlyState):
+    """A flattened BVH over a triangle mesh; its arrays are read-only.
+
+    An array that nothing can write to (read-only all the way down, as a
+    ``Scene``'s) is shared, not copied; any other is copied.
 
     The tree and its device copy (cached on first trace) describe the mesh at
     build time, so the arrays cannot be edited in place: build a new tree.
+    Pickle and ``copy.deepcopy`` work at any time: the device cache stays
+    behind (rebuilt on first use) and the copy's arrays are read-only too.
 
     Attributes
     ----------
@@ -109,12 +115,12 @@ class Bvh:
     config: BuildConfig
     build_seconds: float = 0.0
     _device_cache: dict = field(default_factory=dict, repr=False, compare=False)
+    _TRANSIENT = {"_device_cache": dict}  # Warp arrays cannot travel; rebuilt on demand
 
     def __setattr__(self, key: str, value: object) -> None:
-        # Arrays are stored as read-only copies; replacing one drops the device copies.
+        # Arrays are stored read-only (copied unless nothing can write to them); replacing one drops the device copies.
         if key in _ARRAY_FIELDS:
-            value = np.array(value, dtype=_ARRAY_FIELDS[key], order="C")
-            value.flags.writeable = False
+            value = frozen(value, _ARRAY_FIELDS[key])
             self.__dict__.get("_device_cache", {}).clear()
         super().__setattr__(key, value)
 
@@ -137,6 +143,17 @@ class Bvh:
         return int(len(self.faces))
 
     @property
+    def nbytes(self) -> int:
+        """Bytes this tree holds now: its arrays plus every device copy and table cached on it.
+
+        Memory shared between them (a CPU Warp array wrapping a host array) is
+        counted once; it grows on first trace, when the traversal arrays are made.
+        """
+        from .memory import held_bytes
+
+        return held_bytes(self.__dict__)
+
+    @property
     def leaf_mask(self) -> np.ndarray:
         """(N,) bool, True for leaves."""
         return self.node_count > 0 if len(self.node_count) > 1 else np.ones(1, bool)
@@ -144,19 +161,19 @@ class Bvh:
     def depths(self) -> np.ndarray:
         """(N,) int32 depth of every node (root = 0)."""
         n = self.node_count_total
+        depth = np.zeros(n, np.int32)
         if n == 1:
-            return np.zeros(1, np.int32)
-        interior = np.flatnonzero(self.node_count == 0)
-        parent = np.full(n, -1, np.int64)
-        parent[interior + 1] = interior
-        parent[self.node_first[interior]] = interior
-        # Climb one level per round, all nodes at once: depth rounds of vectorised work.
-        anc = parent.copy()
-        depth = (anc >= 0).astype(np.int32)
-        while np.any(anc >= 0):
-            anc = np.where(anc >= 0, parent[np.maximum(anc, 0)], -1)
-            depth += anc >= 0
-        return depth
+            return depth
+        interior = self.node_count == 0
+        # One level per round, from the root down: O(N) work, memory of one level at a time.
+        level = np.zeros(1, np.int64)
+        for d in range(1, n):
+            kids = np.concatenate([level + 1, self.node_first[level].astype(np.int64)])
+            depth[kids] = d
+            level = kids[interior[kids]]
+            if len(level) == 0:
+                return depth
+        raise BvhError("invalid BVH: tree is not a tree (a node is its own descendant)")
 
     @property
     def depth(self) -> int:
@@ -347,14 +364,16 @@ def build_bvh(
     config : BuildConfig or None
         All the builder's parameters (SAH costs included).
     threads : int or None
-        CPU threads (default 1, as every wtrace function; None: all cores).  From ``PARALLEL_BUILD_MIN`` triangles
-        the root's two subtrees build concurrently; the tree is the same.
+        CPU threads (default 1, as every wtrace function; None: all cores).  Every pass over the
+        triangles is split over them: the top levels' binning (nodes of ``PARALLEL_BUILD_MIN``
+        triangles or more), then the subtrees below.  The tree is the same whatever ``threads`` is.
 
     Returns
     -------
     Bvh
         Zero-area triangles are not indexed (they can never be hit) but keep
-        their ids. Its arrays are read-only copies (the caller's are untouched).
+        their ids. Its arrays are read-only; the caller's are never written to (and are
+        shared only when they are read-only all the way down).
 
     Raises
     ------
@@ -369,126 +388,20 @@ def build_bvh(
     if config is not None and not isinstance(config, BuildConfig):
         raise TypeError(f"config must be a BuildConfig or None, got {type(config).__name__}")
     cfg = config or BuildConfig(leaf_size=leaf_size, bins=bins)
+    given = (vertices, faces)
     vertices, faces = check_mesh(vertices, faces)
+    for arr, src in zip((vertices, faces), given):
+        if not np.may_share_memory(arr, src):
+            arr.flags.writeable = False  # a fresh cast: the tree keeps it instead of a second copy
+    from .builder import build_tree
     from .parallel import resolve_threads
 
-    nodes, prim_idx = _build_sequential(vertices, faces, cfg, resolve_threads(threads))
+    nodes, prim_idx = build_tree(vertices, faces, cfg, resolve_threads(threads), PARALLEL_BUILD_MIN)
     if nodes is None:  # every triangle has zero area: one empty leaf
         z = np.zeros((1, 3), np.float32)
-        bvh = Bvh(z, z.copy(), np.zeros(1, np.int32), np.zeros(1, np.int32), prim_idx, vertices, faces, cfg)
-    else:
-        bvh = Bvh(
-            nodes["node_lo"], nodes["node_hi"], nodes["node_first"], nodes["node_count"],
-            prim_idx, vertices, faces, cfg,
-        )
+        nodes = [z, z.copy(), np.zeros(1, np.int32), np.zeros(1, np.int32)]
+    for arr in (*nodes, prim_idx):
+        arr.flags.writeable = False  # the builder's own arrays: kept, not copied
+    bvh = Bvh(*nodes, prim_idx, vertices, faces, cfg)
     bvh.build_seconds = time.perf_counter() - start
     return bvh
-
-
-class _Job:
-    """One launch of the builder kernel over a triangle range, with its own scratch and output."""
-
-    def __init__(self, start: int, count: int, depth: int, bounds: np.ndarray, cfg: BuildConfig, dev: str):
-        import warp as wp
-
-        nb, cap = cfg.bins, max(2 * count - 1, 1)
-        stack = np.zeros((2 * STACK_SIZE + 4, 4), np.int32)
-        stack[0] = (start, count, -1, depth)
-        box = np.zeros((2 * STACK_SIZE + 4, 4, 3), np.float32)
-        box[0] = bounds
-        self.scratch = [
-            wp.empty(3 * nb, dtype=wp.vec3, device=dev),
-            wp.empty(3 * nb, dtype=wp.vec3, device=dev),
-            wp.empty(3 * nb, dtype=wp.int32, device=dev),
-            wp.empty(nb, dtype=float, device=dev),
-            wp.array(stack, dtype=wp.int32, device=dev),
-            wp.array(box, dtype=wp.vec3, device=dev),
-        ]
-        self.out = [
-            wp.empty(cap, dtype=wp.vec3, device=dev),
-            wp.empty(cap, dtype=wp.vec3, device=dev),
-            wp.empty(cap, dtype=wp.int32, device=dev),
-            wp.empty(cap, dtype=wp.int32, device=dev),
-            wp.zeros(2, dtype=wp.int32, device=dev),
-        ]
-        self.dev = dev
-
-    def run(self, cfg: BuildConfig, shared: list, max_nodes: int = 2**31 - 1) -> None:
-        import warp as wp
-
-        from .kernels.build import build_kernel
-
-        params = [cfg.bins, cfg.leaf_size, float(cfg.traversal_cost), float(cfg.intersection_cost)]
-        wp.launch(build_kernel, dim=1, inputs=params + shared + self.scratch + self.out + [max_nodes], device=self.dev)
-
-    def nodes(self) -> list[np.ndarray]:
-        """(lo, hi, first, count) of the nodes written, numbered from 0."""
-        n = int(self.out[4].numpy()[0])
-        return [a.numpy()[:n].copy() for a in self.out[:4]]
-
-    def pending(self) -> list[tuple[int, int, int, np.ndarray]]:
-        """Jobs left on the stack when the launch stopped early, right child first."""
-        left = int(self.out[4].numpy()[1])
-        stack, box = self.scratch[4].numpy(), self.scratch[5].numpy()
-        return [(int(stack[k, 0]), int(stack[k, 1]), int(stack[k, 3]), box[k].copy()) for k in range(left)]
-
-
-def _root_bounds(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Box and (doubled) centroid box of all triangles, as the kernel keeps them."""
-    cen = lo + hi
-    return np.stack([lo.min(0), hi.max(0), cen.min(0), cen.max(0)]).astype(np.float32)
-
-
-def _build_sequential(vertices: np.ndarray, faces: np.ndarray, cfg: BuildConfig, threads: int = 1):
-    """Run the prep kernel, then the builder (two subtrees concurrently when ``threads > 1``).
-
-    Returns node arrays (or None when every triangle has zero area) and the
-    original ids of the indexed triangles in leaf order.  The tree is the
-    same whatever ``threads`` is.
-    """
-    import warp as wp
-
-    from .kernels.build import triangle_boxes_kernel
-
-    dev = "cpu"
-    n_tri = len(faces)
-    lo = wp.empty(n_tri, dtype=wp.vec3, device=dev)
-    hi = wp.empty(n_tri, dtype=wp.vec3, device=dev)
-    nonzero = wp.empty(n_tri, dtype=wp.int32, device=dev)
-    wp.launch(
-        triangle_boxes_kernel,
-        dim=n_tri,
-        inputs=[wp.array(vertices, dtype=wp.vec3, device=dev), wp.array(faces, dtype=wp.vec3i, device=dev)],
-        outputs=[lo, hi, nonzero],
-        device=dev,
-    )
-    keep = np.flatnonzero(nonzero.numpy()).astype(np.int32)
-    m = len(keep)
-    if m == 0:
-        return None, keep
-    lo_np, hi_np = lo.numpy()[keep], hi.numpy()[keep]
-    order: wp.array = wp.array(keep, dtype=wp.int32, device=dev)
-    shared = [order, wp.array(lo_np, dtype=wp.vec3, device=dev), wp.array(hi_np, dtype=wp.vec3, device=dev)]
-    root = _Job(0, m, 0, _root_bounds(lo_np, hi_np), cfg, dev)
-    if threads <= 1 or m < PARALLEL_BUILD_MIN:
-        root.run(cfg, shared)
-        return dict(zip(_NODE_FIELDS, root.nodes())), order.numpy().copy()
-
-    # Split the root here, then build its two subtrees at once.
-    root.run(cfg, shared, max_nodes=1)
-    parts = [root.nodes()]
-    subtrees = [_Job(s, c, d, b, cfg, dev) for s, c, d, b in root.pending()[::-1]]  # left, right
-    if subtrees:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(max_workers=2) as pool:
-            list(pool.map(lambda job: job.run(cfg, shared), subtrees))
-        offset = 1
-        for job in subtrees:
-            sub = job.nodes()
-            sub[2] = np.where(sub[3] == 0, sub[2] + offset, sub[2])  # right-child ids shift; leaf starts are absolute
-            parts.append(sub)
-            offset += len(sub[0])
-        parts[0][2][0] = 1 + len(parts[1][0])  # the root's right child follows the left subtree
-    merged = [np.concatenate([p[k] for p in parts]) for k in range(4)]
-    return dict(zip(_NODE_FIELDS, merged)), order.numpy().copy()

@@ -93,7 +93,7 @@ def _warm(*jobs: str) -> None:
 # Commands
 # --------------------------------------------------------------------------- #
 def cmd_info(args: argparse.Namespace) -> int:
-    from .device import scene_bvh
+    from .device import bvh_arrays, scene_bvh
     from .io import safe_stem
     from .scene import load_scene
 
@@ -115,6 +115,11 @@ def cmd_info(args: argparse.Namespace) -> int:
     print(f"leaf sizes   {st['leaf_sizes']}")
     stem = safe_stem(scene.name)
     print(f"output files {stem}_<order>.npz and .png (coherence), {stem}_<order>_shadow<L>.npz, {stem}_table1.png")
+    host = bvh.nbytes
+    bvh_arrays(bvh)  # the traversal arrays a first trace makes
+    held, tris = bvh.nbytes, max(scene.triangle_count, 1)
+    print(f"BVH memory   {host / 2**20:.1f} MiB tree ({host / tris:.0f} B per triangle), "
+          f"{held / 2**20:.1f} MiB with its traversal arrays ({held / tris:.0f} B per triangle)")
     return 0
 
 

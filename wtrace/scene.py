@@ -31,6 +31,7 @@ import numpy as np
 
 from . import limits
 from .camera import Camera, as_vec3
+from .readonly import ReadOnlyState
 from .limits import MATERIAL_KINDS
 
 __all__ = [
@@ -93,7 +94,7 @@ def _vec3_f32(name: str, value: Any, lo: float | None = None, hi: float | None =
 
 
 @dataclass(frozen=True)
-class Light:
+class Light(ReadOnlyState):
     """Point light.
 
     Attributes
@@ -113,7 +114,7 @@ class Light:
 
 
 @dataclass(frozen=True)
-class Material:
+class Material(ReadOnlyState):
     """Surface material; unset fields take the ``diffuse`` defaults of :data:`MATERIAL_DEFAULTS`.
 
     Attributes
@@ -192,7 +193,7 @@ def safe_scene_name(stem: str) -> str:
 
 
 @dataclass(eq=False)
-class Scene:
+class Scene(ReadOnlyState):
     """A loaded scene; checked when built, its arrays read-only.
 
     Attributes
@@ -217,6 +218,9 @@ class Scene:
         The descriptor's one-line description.
     default_material : int
         Index of the descriptor's ``default_material``.
+
+    A scene pickles and copies at any time (its BVH's device cache stays
+    behind); the copy's arrays are read-only too.
 
     Raises
     ------
