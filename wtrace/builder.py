@@ -55,7 +55,7 @@ class _Job:
         self.host = [np.empty((cap, 3), np.float32), np.empty((cap, 3), np.float32), np.empty(cap, np.int32),
                      np.empty(cap, np.int32)]
         types = (wp.vec3, wp.vec3, wp.int32, wp.int32)
-        self.out = [wp.array(h, dtype=t, device=dev, copy=False) for h, t in zip(self.host, types)]
+        self.out: list = [wp.array(h, dtype=t, device=dev, copy=False) for h, t in zip(self.host, types)]
         self.out.append(wp.zeros(2, dtype=wp.int32, device=dev))
 
     def run(self, cfg, shared: list, max_nodes: int = 2**31 - 1, prebinned: bool = False) -> None:
@@ -95,8 +95,8 @@ def _prep(vertices: np.ndarray, faces: np.ndarray, threads: int):
     """Ids (in id order), boxes and bounds of the triangles of nonzero area, computed by slices of the faces."""
     from .kernels.build import count_indexed_kernel, gather_boxes_kernel
 
-    v = wp.array(vertices, dtype=wp.vec3, device=_DEVICE, copy=False)
-    f = wp.array(faces, dtype=wp.vec3i, device=_DEVICE, copy=False)
+    v: wp.array = wp.array(vertices, dtype=wp.vec3, device=_DEVICE, copy=False)
+    f: wp.array = wp.array(faces, dtype=wp.vec3i, device=_DEVICE, copy=False)
     n = len(faces)
     slices = max(1, min(threads, n))
     counts = wp.zeros(slices, dtype=wp.int32, device=_DEVICE)
@@ -170,7 +170,7 @@ def _split_one(item: tuple, cfg, shared: list, binner: _Binner | None = None) ->
     start, count, depth, bounds = item
     job = _Job(start, count, depth, bounds, cfg, cap=1)
     prebinned = binner is not None and count > 1
-    if prebinned:
+    if prebinned and binner is not None:
         binner(job, start, count, bounds, cfg, shared)
     job.run(cfg, shared, max_nodes=1, prebinned=prebinned)
     return _Top(job.nodes(), job.pending())
@@ -179,7 +179,8 @@ def _split_one(item: tuple, cfg, shared: list, binner: _Binner | None = None) ->
 def _subtree(item: tuple, cfg, shared: list, parallel_min: int, pool: ThreadPoolExecutor):
     """A pool task: split a large node and queue its children as tasks, or build a small subtree whole."""
     if item[1] < parallel_min:
-        job = _Job(*item, cfg)
+        start, count, depth, bounds = item
+        job = _Job(start, count, depth, bounds, cfg)
         job.run(cfg, shared)
         return job
     top = _split_one(item, cfg, shared)

@@ -402,6 +402,6 @@ def build_bvh(
         nodes = [z, z.copy(), np.zeros(1, np.int32), np.zeros(1, np.int32)]
     for arr in (*nodes, prim_idx):
         arr.flags.writeable = False  # the builder's own arrays: kept, not copied
-    bvh = Bvh(*nodes, prim_idx, vertices, faces, cfg)
+    bvh = Bvh(nodes[0], nodes[1], nodes[2], nodes[3], prim_idx, vertices, faces, cfg)
     bvh.build_seconds = time.perf_counter() - start
     return bvh

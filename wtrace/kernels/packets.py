@@ -7,7 +7,9 @@ the tile's interval hull, and only when the hull does not cull the box are
 the other rays searched (branch-free, all at once).  Both children inherit
 the found ray, the nearer one along the tile's mean direction popped first.
 A leaf tests each active ray against its box (the ray's bound carries the
-PET cull), then its triangles against the rays that enter.
+PET cull), then its triangles against the rays that enter, except those
+lying clearly outside one of their edge planes through the eye for all
+four corner rays of the tile (so for every ray of the tile).
 
 Per-tile ray state (inverse direction, shear, bound, best hit) lives in
 local vectors; the tile's counters are locals written once at the end.
@@ -27,7 +29,7 @@ import warp as wp
 from .camera import PinholeCamera, camera_direction
 from .intersect import fmax, make_ray
 from .tile import (FLOATS, INTS, RETIRED, PacketNode, TileStack, axes, compact_bits, enters, hull_misses, max3, min3,
-                   permuted, same_signs, tile_pixel, watertight)
+                   misses_tile, permuted, same_signs, tile_pixel, watertight)
 from .traverse import rounding_slack, widen
 from .types import MISS, T_FAR, BvhArrays
 
@@ -96,6 +98,15 @@ def camera_kernel(tile: int, count: bool):
             dxs[i] = dd[0]
             dys[i] = dd[1]
             dzs[i] = dd[2]
+        # The tile's corner directions: every ray of the tile lies in their cone.
+        xl = x0
+        yl = y0
+        xh = wp.min(x0 + wp.static(tile - 1), width - 1)
+        yh = wp.min(y0 + wp.static(tile - 1), height - 1)
+        c0 = camera_direction(cam, xl, yl)
+        c1 = camera_direction(cam, xh, yl)
+        c2 = camera_direction(cam, xl, yh)
+        c3 = camera_direction(cam, xh, yh)
         for i in range(TT):
             slot[i] = MISS
             best[i] = RETIRED
@@ -216,6 +227,8 @@ def camera_kernel(tile: int, count: bool):
                 qa = bvh.tri_a[s] - eye
                 qb = bvh.tri_b[s] - eye
                 qc = bvh.tri_c[s] - eye
+                if misses_tile(qa, qb, qc, c0, c1, c2, c3):
+                    continue  # outside the tile's cone of directions, by far more than rounding
                 pa = permuted(qa, k0)
                 pb = permuted(qb, k0)
                 pc = permuted(qc, k0)

@@ -160,3 +160,33 @@ def watertight(A: wp.vec3, B: wp.vec3, C: wp.vec3, shx: float, shy: float, shz: 
     T = U * (shz * A[2]) + V * (shz * B[2]) + W * (shz * C[2])
     inv_det = 1.0 / det
     return wp.vec4(T * inv_det, V * inv_det, W * inv_det, 1.0)
+
+
+@wp.func
+def maxabs(v: wp.vec3) -> float:
+    return fmax(fmax(wp.abs(v[0]), wp.abs(v[1])), wp.abs(v[2]))
+
+
+@wp.func
+def beyond_edge(p: wp.vec3, q: wp.vec3, r: wp.vec3, c0: wp.vec3, c1: wp.vec3, c2: wp.vec3, c3: wp.vec3) -> bool:
+    """Every direction in the cone of the unit corners c0..c3 lies clearly outside the plane through the
+    origin and edge pq (the triangle's third vertex r on the inside): no such ray can hit the triangle.
+
+    "Clearly": by far more than float32 rounding of the watertight test (a margin relative to
+    |p| |q|), and never for a triangle seen edge-on.
+    """
+    n = wp.cross(p, q)
+    margin = 3.0e-5 * maxabs(p) * maxabs(q)
+    side = wp.dot(n, r)
+    if wp.abs(side) <= margin * maxabs(r) * 3.0:
+        return False
+    if side < 0.0:
+        n = -n
+    return wp.dot(n, c0) < -margin and wp.dot(n, c1) < -margin and wp.dot(n, c2) < -margin and wp.dot(n, c3) < -margin
+
+
+@wp.func
+def misses_tile(a: wp.vec3, b: wp.vec3, c: wp.vec3, c0: wp.vec3, c1: wp.vec3, c2: wp.vec3, c3: wp.vec3) -> bool:
+    """No ray whose direction lies in the corners' cone can hit triangle abc (vertices relative to the eye)."""
+    return beyond_edge(a, b, c, c0, c1, c2, c3) or beyond_edge(b, c, a, c0, c1, c2, c3) or beyond_edge(
+        c, a, b, c0, c1, c2, c3)
