@@ -50,6 +50,8 @@ def test_trace_camera_equals_trace_on_every_scene(name: str, tile: int) -> None:
         ref = wtrace.trace(bvh, *sc.camera.rays(w, h))
         got = trace_camera(bvh, sc.camera, w, h, tile=tile)
         assert_same_closest(got, ref, f"{name} {w}x{h} tile {tile}")
+        assert_same_closest(trace_camera(bvh, sc.camera, w, h, tile=tile, counters=False), ref,
+                            f"{name} {w}x{h} tile {tile}, no counters")
         if w * h > 1000:
             assert ref.hit.mean() > 0.05  # the frame is not empty
             # 8x8 packets share work: fewer steps per ray than one ray at a time, except

@@ -178,7 +178,8 @@ def shading_struct(scene, max_depth: int = 4, ambient: float = 0.08,
     lo, hi = scene_bounds(scene)
     shading = rk.Shading()
     shading.max_depth = int(max_depth)
-    shading.eps = float(1e-4 * max(np.linalg.norm(np.asarray(hi, np.float64) - lo), 1e-6))
+    diagonal = float(np.linalg.norm(np.asarray(hi, np.float64) - lo))
+    shading.eps = float(1e-4 * max(diagonal, 1e-6))
     shading.ambient = values[0]
     shading.background = wp.vec3(*values[1:])
     return shading
@@ -217,8 +218,10 @@ def render(
         as "pet,occ".  No combination changes a pixel, only the traversal
         counters and time.  With ``packet`` the primary rays and their
         shadow rays are traced as ``packet_tile`` packets (any-hit, with
-        ``occ`` at tile level) before the strands shade; ``wide`` sends
-        secondary rays through the 4-wide BVH.
+        ``occ`` at tile level) before the strands shade, on frames where
+        packets pay (:func:`packets_pay`; ``RenderResult.packets`` says
+        whether they ran); ``wide`` sends secondary rays through the
+        4-wide BVH.
     max_depth : int
         Bounces of reflection/refraction, 0..8.
     strand : int, optional
