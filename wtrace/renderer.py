@@ -289,14 +289,15 @@ def render(
     counted = bool(stats) or not packets
     passes = _packet_passes(scene, bvh, cam, pin, width, height, packet_tile, opts, mats, shading, counted,
                             threads, device) if packets else _no_packet_passes(device)
+    # Every pixel's outputs are written by the strand that traces it: no serial zero-fill first.
     outs = [
-        wp.zeros(n, dtype=wp.vec3, device=device),
-        wp.zeros(n, dtype=wp.int32, device=device),
-        wp.zeros(n, dtype=wp.vec3i, device=device),
-        wp.zeros(n, dtype=wp.vec4i, device=device),
-        wp.zeros(n, dtype=wp.vec4i, device=device),
-        wp.zeros(n, dtype=wp.int32, device=device),
-        wp.zeros(n, dtype=float, device=device),
+        wp.empty(n, dtype=wp.vec3, device=device),
+        wp.empty(n, dtype=wp.int32, device=device),
+        wp.empty(n, dtype=wp.vec3i, device=device),
+        wp.empty(n, dtype=wp.vec4i, device=device),
+        wp.empty(n, dtype=wp.vec4i, device=device),
+        wp.empty(n, dtype=wp.int32, device=device),
+        wp.empty(n, dtype=float, device=device),
     ]
     inputs = [
         bvh_arrays(bvh, device),
