@@ -25,6 +25,7 @@ from .scene import Light, Material, Scene, SceneError, list_scenes, load_scene  
 from .tracing import Hits, trace  # noqa: E402
 from .packets import Shadows, trace_camera, trace_shadows  # noqa: E402
 from .shadow_coherence import ShadowCoherenceResult, shadow_coherence_map  # noqa: E402
+from .secondary import SecondaryCoherenceResult, secondary_coherence_map  # noqa: E402
 from .multihit import AllHits, trace_all  # noqa: E402
 from .ray_mesh import RayMeshIntersector  # noqa: E402
 
@@ -65,6 +66,7 @@ __all__ = [
     "RenderResult",
     "Scene",
     "SceneError",
+    "SecondaryCoherenceResult",
     "ShadowCoherenceResult",
     "Shadows",
     "build_bvh",
@@ -73,6 +75,7 @@ __all__ = [
     "load_scene",
     "pixel_order",
     "render",
+    "secondary_coherence_map",
     "shadow_coherence_map",
     "trace",
     "trace_all",
