@@ -110,6 +110,9 @@ CALLS = {
     "shadow_coherence_map": (wtrace.shadow_coherence_map, lambda: dict(
         scene=SCENE, width=4, height=4, order="hilbert", light=0, strand=None, optimizations="thesis", camera=None,
         threads=1, occ_cache="triangle", shadow_order="pixel", tile=8, device="cpu")),
+    "secondary_coherence_map": (wtrace.secondary_coherence_map, lambda: dict(
+        scene=SCENE, width=4, height=4, depth=1, kind="all", order="hilbert", sort="morton", optimizations="pet,seed",
+        threads=1, strand=None, max_depth=4, camera=None, tile=8, device="cpu")),
     "pixel_order": (pixel_order, lambda: dict(kind="hilbert", width=4, height=4, tile=8)),
     "load_scene": (load_scene, lambda: dict(name_or_path="bunny")),
     "Frame.of": (Frame.of, lambda: dict(scene=SCENE, width=4, height=4, order="hilbert", camera=None, tile=8)),
@@ -128,6 +131,7 @@ NOT_IN_TABLE = {
     "RenderResult": "a result container that render() fills",
     "CoherenceResult": "a result container that coherence_map() fills",
     "ShadowCoherenceResult": "a result container that shadow_coherence_map() fills",
+    "SecondaryCoherenceResult": "a result container that secondary_coherence_map() fills",
 }
 
 
@@ -205,6 +209,11 @@ spec("shadow_coherence_map", {"scene": (OBJECT,), "width": (INT,), "height": (IN
                               "light": (INT,), "strand": (no_none(INT),), "optimizations": (NAME,),
                               "camera": (no_none(OBJECT) + ["x"],), "threads": (no_none(INT),),
                               "occ_cache": (NAME,), "shadow_order": (NAME,), "tile": (INT,), "device": (DEVICE,)})
+spec("secondary_coherence_map", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "depth": (INT,),
+                                 "kind": (NAME,), "order": (NAME,), "sort": (no_none(NAME),),
+                                 "optimizations": (NAME,), "threads": (no_none(INT),), "strand": (no_none(INT),),
+                                 "max_depth": (INT,), "camera": (no_none(OBJECT) + ["x"],), "tile": (INT,),
+                                 "device": (DEVICE,)})
 spec("pixel_order", {"kind": (NAME,), "width": (INT,), "height": (INT,), "tile": (INT,)})
 spec("load_scene", {"name_or_path": (OBJECT + [b"bunny", ["bunny"]],)})
 spec("Frame.of", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,),
@@ -223,6 +232,10 @@ INT_ARGS = {("trace_camera", a) for a in ("width", "height", "tile", "threads")}
     ("render", "width"), ("render", "height"), ("render", "max_depth"), ("render", "strand"),
     ("render", "threads"), ("render", "tile"), ("render", "packet_tile"),
     ("pixel_order", "width"), ("pixel_order", "height"), ("pixel_order", "tile"),
+    ("secondary_coherence_map", "width"), ("secondary_coherence_map", "height"),
+    ("secondary_coherence_map", "depth"), ("secondary_coherence_map", "threads"),
+    ("secondary_coherence_map", "strand"), ("secondary_coherence_map", "max_depth"),
+    ("secondary_coherence_map", "tile"),
     ("Frame.of", "width"), ("Frame.of", "height"), ("Frame.of", "tile")}
 FLOAT_ARGS = {("trace", "tmax"), ("trace", "tmin"), ("trace_all", "tmax"), ("trace_all", "tmin"), ("BuildConfig", "traversal_cost"),
               ("BuildConfig", "intersection_cost"), ("Camera", "fov"),

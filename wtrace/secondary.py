@@ -25,6 +25,7 @@ from .frame import view
 from .kernels import secondary as sk
 from .limits import MAX_DEPTH
 from .optimizations import Optimizations, OptimizationsLike
+from .orders import check_image_size
 from .parallel import check_strand, resolve_threads
 from .renderer import scene_bounds, scene_structs, shading_struct
 from .tracing import check_device
@@ -322,6 +323,9 @@ def secondary_coherence_map(
     check_device(device)
     threads = resolve_threads(threads)
     scene, cam, xy = view(scene, width, height, order, camera=camera, tile=tile)
+    width, height = check_image_size("width", width), check_image_size("height", height)
+    if strand is not None:
+        check_strand(strand, 1)  # refused before any work
     start = time.perf_counter()
     org, dirs, pixel, parent, ray_kind = spawn_rays(scene, cam, xy, width, height, depth, device)
     if kind != "all":
