@@ -162,3 +162,75 @@ def test_bad_input(kwargs, match) -> None:
 def test_exported() -> None:
     assert wtrace.secondary_coherence_map is secondary_coherence_map
     assert wtrace.SecondaryCoherenceResult is SecondaryCoherenceResult
+
+
+def test_plot_colours() -> None:
+    from wtrace import viz
+
+    sc = mirror_wall_scene()
+    n = 16
+    r = secondary_coherence_map(sc, n, n, 1, order="scanline")
+    p = viz.secondary_coherence_plot(r)
+    img = p.screenshot(None, return_img=True)[..., :3]
+    p.close()
+    scale, top = 256 // n, viz.TITLE_PX
+
+    def at(row: int, col: int) -> tuple:
+        return tuple(int(c) for c in img[top + row * scale + scale // 2, col * scale + scale // 2])
+
+    same = r.same.reshape(n, n)  # scanline: ray k is pixel k
+    for row, col in [(0, 0), (0, 5), (5, 5), (15, 15), (3, 15)]:
+        assert at(row, col) == (viz.COHERENT_RGB if same[row, col] else (0, 0, 0)), (row, col)
+    assert not same[0, 0] and same[0, 5]
+    # Two rays at one pixel, one coherent; a pixel with none.
+    rgb = viz.secondary_coherence_rgb(np.array([[2, 0], [1, 1]]), np.array([[1, 0], [0, 1]]))
+    assert [tuple(c) for c in rgb.reshape(-1, 3)] == [viz.SECONDARY_LEGEND[1][1], viz.SECONDARY_LEGEND[3][1],
+                                                      (0, 0, 0), viz.COHERENT_RGB]
+    with pytest.raises(TypeError, match="SecondaryCoherenceResult"):
+        viz.secondary_coherence_plot(batch_like_nothing())
+    with pytest.raises(ValueError, match="coherent must lie in 0..rays"):
+        viz.secondary_coherence_rgb(np.array([[1]]), np.array([[2]]))
+
+
+def batch_like_nothing():
+    return object()
+
+
+def test_cli_depth_writes_outputs(capsys, tmp_path) -> None:
+    from wtrace import viz
+    from wtrace.cli import main
+
+    out = tmp_path / "sec"
+    assert main(["coherence", "conference", "--depth", "2", "--sort", "direction", "--size", "32", "--order",
+                 "hilbert", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    ref = secondary_coherence_map("conference", 32, 32, 2, sort="direction")
+    assert f"{ref.count} / {ref.rays} rays coherent" in text and "depth 2" in text and "sorted by direction" in text
+    npz, png = out / "conference_hilbert_depth2_direction.npz", out / "conference_hilbert_depth2_direction.png"
+    assert f"wrote {npz}" in text and npz.is_file() and png.is_file()
+    with np.load(npz) as z:
+        for key in ("pixel", "triangle", "same", "parent", "trace_order", "origins"):
+            np.testing.assert_array_equal(z[key], getattr(ref, key))
+        assert str(z["kind"]) == "secondary_coherence" and int(z["depth"]) == 2 and str(z["sort"]) == "direction"
+    assert viz.read_png(png).shape[1] == 256
+    assert main(["coherence", "conference", "--depth", "1", "--kind", "refraction", "--size", "16"]) == 0
+    assert "depth 1 (refraction, pixel order)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["coherence", "conference", "--depth", "5", "--size", "8"], "beyond the render's max_depth 4"),
+    (["coherence", "conference", "--depth", "0"], "positive integer"),
+    (["coherence", "conference", "--depth", "1", "--sort", "hilbert"], "invalid choice"),
+    (["coherence", "conference", "--sort", "morton"], "--sort and --kind need --depth N"),
+    (["coherence", "conference", "--depth", "1", "--shadow", "0"], "--depth and --shadow"),
+])
+def test_cli_bad_depth_is_one_line_exit_2(capsys, argv, match) -> None:
+    from wtrace.cli import main
+
+    try:
+        code = main(argv)
+    except SystemExit as e:  # argparse usage errors
+        code = e.code
+    assert code == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "error" in err and match in err

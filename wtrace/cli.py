@@ -131,12 +131,18 @@ def cmd_coherence(args: argparse.Namespace) -> int:
         raise ValueError("--threads needs --strand: without it the image is one strand, traced by one thread")
     if args.shadow is None and (args.occ_cache is not None or args.shadow_order is not None):
         raise ValueError("--occ-cache and --shadow-order need --shadow LIGHT")
+    if args.depth is None and (args.sort is not None or args.kind is not None):
+        raise ValueError("--sort and --kind need --depth N")
+    if args.depth is not None and args.shadow is not None:
+        raise ValueError("--depth and --shadow are two different maps: choose one")
     if args.out is not None:
         check_out_dir(args.out)
     with _locked(args.out):
         scene = load_scene(args.scene)
         if args.shadow is not None:
             return _shadow_coherence(args, scene)
+        if args.depth is not None:
+            return _secondary_coherence(args, scene)
         return _coherence(args, scene)
 
 
@@ -181,6 +187,26 @@ def _shadow_coherence(args: argparse.Namespace, scene) -> int:
           f"{r.steps_per_ray:.1f} steps/ray, {r.seconds:.3f} s")
     if args.out is not None:
         _write_listed(lambda: write_shadow_coherence(r, args.out, camera=scene.camera))
+    return 0
+
+
+def _secondary_coherence(args: argparse.Namespace, scene) -> int:
+    """``coherence --depth N``: coherence of the rays spawned at bounce N, in pixel order or sorted."""
+    from . import warp_init
+    from .io import write_secondary_coherence
+    from .kernels import coherence, secondary
+    from .secondary import secondary_coherence_map
+
+    _warm("build")
+    warp_init.load_kernels([secondary.spawn_kernel, secondary.sort_keys_kernel, coherence.coherence_kernel])
+    r = secondary_coherence_map(scene, args.size, args.size, args.depth, kind=args.kind or "all", order=args.order,
+                                sort=args.sort, strand=args.strand, threads=args.threads)
+    how = "pixel order" if r.sort is None else f"sorted by {r.sort} ({1e3 * r.sort_seconds:.1f} ms)"
+    print(f"{r.scene} {r.order} {r.width}x{r.height} depth {r.depth} ({r.kind}, {how}): {r.count} / {r.rays} rays "
+          f"coherent ({100 * r.fraction:.1f}%), {r.hit_count} counting only hits, "
+          f"{r.steps.mean() if r.rays else 0.0:.1f} steps/ray, {r.seconds:.3f} s")
+    if args.out is not None:
+        _write_listed(lambda: write_secondary_coherence(r, args.out, camera=scene.camera))
     return 0
 
 
@@ -296,9 +322,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --shadow: OCC re-tests the last occluder's triangle (default) or its whole BVH leaf")
     p.add_argument("--shadow-order", default=None, choices=("pixel", "light"),
                    help="with --shadow: trace shadow rays in pixel order (default) or sorted by direction from the light")
+    p.add_argument("--depth", type=_positive_int, default=None, metavar="N",
+                   help="secondary-ray coherence instead: the mirror and glass rays spawned at bounce N (1..4, "
+                        "the render's default max depth), each against the ray traced before it")
+    p.add_argument("--sort", default=None, choices=("morton", "direction", "parent"),
+                   help="with --depth: trace the batch sorted by origin Morton code, octahedral direction cell or "
+                        "parent triangle (default: pixel order)")
+    p.add_argument("--kind", default=None, choices=("all", "reflection", "refraction"),
+                   help="with --depth: every ray of the bounce (default), or only reflected or refracted ones")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="folder for <scene>_<order>.npz (arrays and metadata) and the .png map "
-                        "(with --shadow: <scene>_<order>_shadow<LIGHT>.npz and .png)")
+                        "(with --shadow: <scene>_<order>_shadow<LIGHT>.npz and .png; with --depth: "
+                        "<scene>_<order>_depth<N>[_<kind>][_<sort>].npz and .png)")
     p.set_defaults(func=cmd_coherence)
 
     p = sub.add_parser("table1", help="the thesis's Table 1: five scenes, scanline vs Hilbert",

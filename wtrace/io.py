@@ -388,6 +388,45 @@ def write_shadow_coherence(result: Any, out_dir: PathLike, *, camera: Any = None
                               "shadow coherence map")
 
 
+def secondary_coherence_arrays(result: Any, *, camera: Any = None) -> dict[str, np.ndarray]:
+    """Arrays and metadata of a ``SecondaryCoherenceResult`` as saved in its ``.npz`` (per-ray arrays in tracing order)."""
+    keys = ("pixel", "triangle", "same", "nodes", "leaves", "tests", "t", "parent", "ray_kind", "origins",
+            "directions", "trace_order", "order_xy")
+    arrays = {k: getattr(result, k) for k in keys}
+    arrays.update(depth=np.int64(result.depth), secondary_kind=np.str_(result.kind),
+                  sort=np.str_(result.sort or "none"), seconds=np.float64(result.seconds),
+                  sort_seconds=np.float64(result.sort_seconds))
+    return {**arrays, **metadata(result, kind="secondary_coherence", camera=camera)}
+
+
+def secondary_stem(result: Any) -> str:
+    """``<scene>_<order>_depth<N>``, then ``_<kind>`` unless "all" and ``_<sort>`` when sorted."""
+    stem = f"{safe_stem(result.scene)}_{safe_stem(result.order)}_depth{int(result.depth)}"
+    if result.kind != "all":
+        stem += f"_{safe_stem(result.kind)}"
+    if result.sort is not None:
+        stem += f"_{safe_stem(result.sort)}"
+    return stem
+
+
+def write_secondary_coherence(result: Any, out_dir: PathLike, *, camera: Any = None, png: bool = True) -> list[Path]:
+    """Write :func:`secondary_stem` ``.npz`` and, when rendering works, its map ``.png``, staged together.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+
+    def draw(path: Path) -> None:
+        from .viz import secondary_coherence_plot
+
+        secondary_coherence_plot(result, screenshot=path).close()
+
+    return _write_npz_and_map(out_dir, secondary_stem(result), secondary_coherence_arrays(result, camera=camera),
+                              draw if png else None, "secondary coherence map")
+
+
 def _write_npz_and_map(out_dir: PathLike, stem: str, arrays: dict, draw, what: str) -> list[Path]:
     """``<stem>.npz`` in ``out_dir``, then ``draw(<stem>.png)`` unless ``draw`` is None; the pair moves in together.
 

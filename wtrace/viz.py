@@ -59,6 +59,9 @@ __all__ = [
     "occ_rgb",
     "shadow_coherence_plot",
     "shadow_coherence_rgb",
+    "SECONDARY_LEGEND",
+    "secondary_coherence_plot",
+    "secondary_coherence_rgb",
     "comparison_grid",
     "fit_camera",
     "image_data",
@@ -837,6 +840,102 @@ def shadow_coherence_plot(
             c.title = ""
     return _figure([cells], w, h, scale=scale, window_size=_window_arg(window_size), screenshot=screenshot,
                    legend=entries if legend else False)
+
+
+SECONDARY_LEGEND: tuple[tuple[str, tuple[int, int, int]], ...] = (
+    ("every ray of the pixel hit the previous traced ray's triangle", COHERENT_RGB),
+    ("some of them did", (150, 90, 255)),
+    ("none did (or first ray)", (0, 0, 0)),
+    ("no ray at this bounce", (72, 72, 72)),
+)
+"""Secondary coherence map colours and legend: (text, RGB) per class, in drawing order."""
+_SECONDARY = "a SecondaryCoherenceResult (with 'pixel' and 'same' per-ray arrays)"
+
+
+def secondary_coherence_rgb(rays: np.ndarray, coherent: np.ndarray) -> np.ndarray:
+    """The colours of :data:`SECONDARY_LEGEND` for a map of the secondary rays per pixel.
+
+    Parameters
+    ----------
+    rays : (H, W) int
+        Rays of the batch that came from each pixel.
+    coherent : (H, W) int
+        Of those, the coherent ones (0..``rays``).
+
+    Returns
+    -------
+    (H, W, 3) uint8
+        One RGB colour per pixel.
+    """
+    rays, coherent = np.asarray(rays), np.asarray(coherent)
+    if rays.ndim != 2 or coherent.shape != rays.shape:
+        raise ValueError(f"rays and coherent must be (H, W) maps of one shape, got {rays.shape}, {coherent.shape}")
+    if rays.size and (rays.min() < 0 or (coherent < 0).any() or (coherent > rays).any()):
+        raise ValueError("coherent must lie in 0..rays at every pixel")
+    rgb = np.zeros(rays.shape + (3,), np.uint8)
+    rgb[(coherent == rays) & (rays > 0)] = SECONDARY_LEGEND[0][1]
+    rgb[(coherent > 0) & (coherent < rays)] = SECONDARY_LEGEND[1][1]
+    rgb[rays == 0] = SECONDARY_LEGEND[3][1]
+    return rgb
+
+
+def _secondary_title(result: Any) -> str:
+    sort = getattr(result, "sort", None)
+    kind = getattr(result, "kind", "all")
+    rays = int(len(np.asarray(result.same)))
+    count = int(np.asarray(result.same, bool).sum())
+    pct = 100.0 * count / rays if rays else 0.0
+    what = f"depth {getattr(result, 'depth', '?')}" + ("" if kind == "all" else f" {kind}")
+    return (f"{getattr(result, 'scene', '?')} · {getattr(result, 'order', '?')} · {what} · "
+            f"{'pixel order' if sort is None else f'sorted by {sort}'} · {count}/{rays} rays ({pct:.1f}%)")
+
+
+def secondary_coherence_plot(
+    result: Any,
+    *,
+    screenshot: PathLike | None = None,
+    title: str | bool | None = None,
+    legend: bool = True,
+    scale: int | None = None,
+    window_size: tuple[int, int] | None = None,
+) -> pv.Plotter:
+    """Secondary-ray coherence drawn back on the image: per pixel, how many of its rays at that bounce were coherent.
+
+    Parameters
+    ----------
+    result : SecondaryCoherenceResult
+        Needs ``pixel_counts()`` (or ``pixel``, ``same``, ``width`` and
+        ``height``); ``scene``, ``order``, ``depth``, ``sort`` for the title.
+    screenshot, title, legend, scale, window_size
+        As in :func:`coherence_plot`; the legend row lists the
+        :data:`SECONDARY_LEGEND` classes (blue: every ray of the pixel hit
+        the triangle of the ray traced before it; violet: some did; black:
+        none did; grey: the pixel spawned no ray at this bounce).
+
+    Returns
+    -------
+    pyvista.Plotter
+        Window ``(W*scale, TITLE_PX + H*scale + LEGEND_PX)`` by default.
+
+    Raises
+    ------
+    TypeError
+        ``result`` has no per-ray ``pixel`` and ``same``.
+    """
+    _require(result, "result", ("pixel",), _SECONDARY)
+    if hasattr(result, "pixel_counts"):
+        rays, coherent = result.pixel_counts()
+    else:
+        n = int(result.width) * int(result.height)
+        pix = np.asarray(result.pixel, np.int64)
+        rays = np.bincount(pix, minlength=n).reshape(int(result.height), int(result.width))
+        coherent = np.bincount(pix, weights=np.asarray(result.same, np.float64),
+                               minlength=n).astype(np.int64).reshape(rays.shape)
+    rgb = secondary_coherence_rgb(rays, coherent)
+    w, h = _result_size(result, rgb)
+    cell = _Cell(image_data(rgb, "rgb"), "rgb", _resolve_title(title, _secondary_title(result)), rgb=True)
+    return _figure([[cell]], w, h, scale=scale, window_size=_window_arg(window_size), screenshot=screenshot,
+                   legend=list(SECONDARY_LEGEND) if legend else False)
 
 
 def steps_heatmap(
