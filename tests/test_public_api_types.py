@@ -89,7 +89,7 @@ CALLS = {
     "trace_shadow_strands": (trace_shadow_strands, lambda: dict(bvh=BVH, origins=ORG, directions=DIR, tmax=TMAX,
                                                                 optimizations="thesis", strand=None, threads=1,
                                                                 occ_cache="triangle", shadow_order="pixel",
-                                                                device="cpu")),
+                                                                occ_keep="first", device="cpu")),
     "build_bvh": (build_bvh, lambda: dict(vertices=V, faces=F, leaf_size=4, bins=32, config=None, threads=1)),
     "BuildConfig": (BuildConfig, lambda: dict(leaf_size=4, bins=32, traversal_cost=1.0, intersection_cost=1.0)),
     "Camera": (Camera, lambda: dict(eye=(0.0, 0.0, 3.0), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0), fov=45.0)),
@@ -109,7 +109,7 @@ CALLS = {
                                     device="cpu")),
     "shadow_coherence_map": (wtrace.shadow_coherence_map, lambda: dict(
         scene=SCENE, width=4, height=4, order="hilbert", light=0, strand=None, optimizations="thesis", camera=None,
-        threads=1, occ_cache="triangle", shadow_order="pixel", tile=8, device="cpu")),
+        threads=1, occ_cache="triangle", shadow_order="pixel", tile=8, device="cpu", occ_keep="first")),
     "secondary_coherence_map": (wtrace.secondary_coherence_map, lambda: dict(
         scene=SCENE, width=4, height=4, depth=1, kind="all", order="hilbert", sort="morton", optimizations="pet,seed",
         threads=1, strand=None, max_depth=4, camera=None, tile=8, device="cpu")),
@@ -180,7 +180,8 @@ spec("trace_shadows", {"bvh": (OBJECT,), "points": (ARRAY,), "light": (VEC3,), "
 spec("trace_shadow_strands", {"bvh": (OBJECT,), "origins": (ARRAY,), "directions": (ARRAY,),
                               "tmax": ([None, "x", np.array(["1"] * N), np.ones(N, bool), Obj()],),
                               "optimizations": (NAME,), "strand": (no_none(INT),), "threads": (no_none(INT),),
-                              "occ_cache": (NAME,), "shadow_order": (NAME,), "device": (DEVICE,)})
+                              "occ_cache": (NAME,), "shadow_order": (NAME,), "occ_keep": (NAME,),
+                              "device": (DEVICE,)})
 spec("build_bvh", {"vertices": (ARRAY,), "faces": (ARRAY + [np.full((1, 3), 0.5)],), "leaf_size": (INT,),
                    "bins": (INT,), "config": (no_none(OBJECT) + ["x"],), "threads": (no_none(INT),)})
 spec("BuildConfig", {"leaf_size": (INT,), "bins": (INT,), "traversal_cost": (FLOAT,),
@@ -208,7 +209,8 @@ spec("render", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": 
 spec("shadow_coherence_map", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,),
                               "light": (INT,), "strand": (no_none(INT),), "optimizations": (NAME,),
                               "camera": (no_none(OBJECT) + ["x"],), "threads": (no_none(INT),),
-                              "occ_cache": (NAME,), "shadow_order": (NAME,), "tile": (INT,), "device": (DEVICE,)})
+                              "occ_cache": (NAME,), "shadow_order": (NAME,), "tile": (INT,), "device": (DEVICE,),
+                              "occ_keep": (NAME,)})
 spec("secondary_coherence_map", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "depth": (INT,),
                                  "kind": (NAME,), "order": (NAME,), "sort": (no_none(NAME),),
                                  "optimizations": (NAME,), "threads": (no_none(INT),), "strand": (no_none(INT),),

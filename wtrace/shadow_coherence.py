@@ -25,7 +25,7 @@ import numpy as np
 from .frame import Frame
 from .optimizations import Optimizations, OptimizationsLike
 from .parallel import check_strand, resolve_threads
-from .shadows import check_occ_cache, check_shadow_order, shadow_rays, trace_shadow_strands
+from .shadows import check_occ_cache, check_occ_keep, check_shadow_order, shadow_rays, trace_shadow_strands
 from .tracing import trace
 
 __all__ = ["OCC_CODES", "ShadowCoherenceResult", "shadow_coherence_map"]
@@ -72,6 +72,8 @@ class ShadowCoherenceResult:
         into ``sequence`` (the identity for ``shadow_order="pixel"``).
     seconds : wall time of the strand kernel's trace (the light-space sort
         included).
+    occ_keep : the blocker the occluder cache kept after a traversal
+        ("first", "closest" or "light"; see :func:`wtrace.shadows.trace_shadow_strands`).
     """
 
     scene: str
@@ -95,6 +97,7 @@ class ShadowCoherenceResult:
     sequence: np.ndarray
     trace_order: np.ndarray
     seconds: float
+    occ_keep: str = "first"
 
     def __repr__(self) -> str:
         return (f"ShadowCoherenceResult({self.scene!r}, {self.width}x{self.height}, order={self.order!r}, "
@@ -224,6 +227,7 @@ def shadow_coherence_map(
     shadow_order: str = "pixel",
     tile: int = 8,
     device: str = "cpu",
+    occ_keep: str = "first",
 ) -> ShadowCoherenceResult:
     """Trace the shadow rays of a scene's primary hits toward one light and mark the coherent ones.
 
@@ -259,6 +263,11 @@ def shadow_coherence_map(
         Tile side of the ``tiled`` order.
     device : str
         Warp device (default "cpu"); the kernels run unchanged on "cuda" where one exists.
+    occ_keep : {"first", "closest", "light"}
+        The blocker the occluder cache keeps after a traversal: the one it
+        found (with ``set`` the first, the thesis's design), the one
+        closest to the ray's origin, or the one closest to the light.  It
+        changes the OCC outcomes (``occ_hit_rate``) and counters only.
 
     Returns
     -------
@@ -273,6 +282,7 @@ def shadow_coherence_map(
     opts = Optimizations.parse(optimizations)
     check_occ_cache(occ_cache)
     check_shadow_order(shadow_order)
+    check_occ_keep(occ_keep)
     frame = Frame.of(scene, width, height, order, camera=camera, tile=tile)
     light = check_light(frame.scene, light)
     threads = resolve_threads(threads)
@@ -289,7 +299,7 @@ def shadow_coherence_map(
     closest = trace(bvh, o, d, t, device=device).triangle if r else np.zeros(0, np.int32)
     same = same_answer(closest, strand)
     s = trace_shadow_strands(bvh, o, d, t, optimizations=opts, strand=strand, threads=threads,
-                             occ_cache=occ_cache, shadow_order=shadow_order, device=device)
+                             occ_cache=occ_cache, shadow_order=shadow_order, occ_keep=occ_keep, device=device)
     if not np.array_equal(s.blocked, closest >= 0):  # pragma: no cover - the kernels' contract
         raise RuntimeError("the shadow strand kernel and the closest-hit trace disagree on a blocked ray")
     code = np.empty(r, np.int8)
@@ -307,5 +317,5 @@ def shadow_coherence_map(
         occluder=image(closest.astype(np.int32), -1), blocked=image(closest >= 0, False),
         occ=image(code, np.int8(NO_RAY)), nodes=image(s.nodes, 0), leaves=image(s.leaves, 0),
         tests=image(s.tests, 0), order_xy=frame.order_xy, sequence=seq, trace_order=cast(np.ndarray, s.order),  # strands always set it
-        seconds=s.seconds,
+        seconds=s.seconds, occ_keep=occ_keep,
     )

@@ -20,13 +20,14 @@ from .bvh import Bvh
 from .device import bvh_arrays, leaf_ranges, scene_bvh, slot_of_triangle, switches
 from .kernels import render as rk
 from .kernels.shadows import light_key_kernel, shadow_kernel
+from .kernels.occ_keep import OCC_KEEPS
 from .kernels.strands import OCC_CACHES
 from .orders import hilbert_xy2d
 from .optimizations import Optimizations, OptimizationsLike
 from .parallel import check_strand, launch_strands, resolve_threads
 from .tracing import Hits, _rescale_tiny, as_numbers, as_rays, check_bvh, check_device
 
-__all__ = ["OCC_CACHES", "SHADOW_ORDERS", "Shadows", "check_occ_cache", "check_shadow_order",
+__all__ = ["OCC_CACHES", "OCC_KEEPS", "SHADOW_ORDERS", "Shadows", "check_occ_cache", "check_occ_keep", "check_shadow_order",
            "light_space_key", "light_space_order", "octahedral", "shadow_rays", "trace_shadow_strands"]
 
 #: Orders a batch of shadow rays can be traced in: as given (pixel order) or sorted in light space.
@@ -40,6 +41,13 @@ def check_occ_cache(occ_cache) -> str:
     if not isinstance(occ_cache, str) or occ_cache not in OCC_CACHES:
         raise ValueError(f"unknown occ_cache {occ_cache!r}; valid: {', '.join(OCC_CACHES)}")
     return occ_cache
+
+
+def check_occ_keep(occ_keep) -> str:
+    """``occ_keep`` if it is one of :data:`OCC_KEEPS`, else ``ValueError``."""
+    if not isinstance(occ_keep, str) or occ_keep not in OCC_KEEPS:
+        raise ValueError(f"unknown occ_keep {occ_keep!r}; valid: {', '.join(OCC_KEEPS)}")
+    return occ_keep
 
 
 def check_shadow_order(shadow_order) -> str:
@@ -153,7 +161,7 @@ class Shadows:
     strand : rays per strand, along ``order`` (strands).
     seconds : wall time of the sort (if any) and the trace (strands).
     sort_seconds : the part of ``seconds`` the light-space sort took.
-    occ_cache, shadow_order : the switches it was traced with.
+    occ_cache, shadow_order, occ_keep : the switches it was traced with.
     """
 
     blocked: np.ndarray
@@ -170,6 +178,7 @@ class Shadows:
     sort_seconds: float = 0.0
     occ_cache: str = "triangle"
     shadow_order: str = "pixel"
+    occ_keep: str = "first"
 
     @property
     def steps(self) -> np.ndarray:
@@ -183,7 +192,7 @@ class Shadows:
 def trace_shadow_strands(bvh: Bvh, origins: np.ndarray, directions: np.ndarray, tmax: np.ndarray, *,
                          optimizations: OptimizationsLike = "thesis", strand: int | None = None,
                          threads: int | None = 1, occ_cache: str = "triangle", shadow_order: str = "pixel",
-                         device: str = "cpu") -> Shadows:
+                         occ_keep: str = "first", device: str = "cpu") -> Shadows:
     """Shadow rays in the order given, ``strand`` consecutive rays per Warp thread.
 
     ``occ`` re-tests each strand's last occluder first (``occ_cache``
@@ -192,9 +201,15 @@ def trace_shadow_strands(bvh: Bvh, origins: np.ndarray, directions: np.ndarray, 
     closest blocker is found), ``pet`` culls boxes beyond the current hit.
     ``shadow_order="light"`` first sorts the batch by
     :func:`light_space_order` (the sort is timed with the trace) and strands
-    follow the sorted order.  ``strand`` defaults to the whole batch over
-    ``threads``; answers never depend on any of these, and are returned in
-    the order given.
+    follow the sorted order.  ``occ_keep`` picks the blocker the cache keeps
+    after a traversal: "first" (the one the traversal found: the first with
+    ``set``, the closest without), "closest" (to the ray's origin) or
+    "light" (closest to the light); the last two walk the segment once more
+    when a traversal finds a blocker (its work is counted), to test the
+    thesis's hypothesis that the first blocker occludes more of the next
+    rays.  ``strand`` defaults to the whole batch over ``threads``; answers
+    never depend on any of these, and are returned in the order given
+    (``triangle``, the kept blocker, does).
     """
     check_bvh(bvh)
     check_device(device)
@@ -202,6 +217,7 @@ def trace_shadow_strands(bvh: Bvh, origins: np.ndarray, directions: np.ndarray, 
     threads = resolve_threads(threads)
     check_occ_cache(occ_cache)
     check_shadow_order(shadow_order)
+    check_occ_keep(occ_keep)
     o, d = as_rays(origins, directions)
     t = np.ascontiguousarray(as_numbers(tmax, "tmax"), np.float32)
     n = len(o)
@@ -210,7 +226,7 @@ def trace_shadow_strands(bvh: Bvh, origins: np.ndarray, directions: np.ndarray, 
     d, scale = _rescale_tiny(d)  # as trace(): tiny directions traced along the same line, scaled by 2**k
     if scale is not None:
         t = (t.astype(np.float64) / scale).astype(np.float32)
-    kernel = shadow_kernel(occ_cache)
+    kernel = shadow_kernel(occ_cache, occ_keep)
     wp.load_module(kernel.module, device=device)  # compile outside the timing
     if shadow_order == "light":
         wp.load_module(light_key_kernel.module, device=device)
@@ -240,4 +256,5 @@ def trace_shadow_strands(bvh: Bvh, origins: np.ndarray, directions: np.ndarray, 
     return Shadows(blocked=slot >= 0, triangle=tri, cached=c[:, 3] != 0,
                    nodes=np.ascontiguousarray(c[:, 0]), leaves=np.ascontiguousarray(c[:, 1]),
                    tests=np.ascontiguousarray(c[:, 2]), order=order, strand=strand, seconds=seconds,
-                   sort_seconds=sort_seconds, occ_cache=occ_cache, shadow_order=shadow_order)
+                   sort_seconds=sort_seconds, occ_cache=occ_cache, shadow_order=shadow_order,
+                   occ_keep=occ_keep)

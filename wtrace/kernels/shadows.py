@@ -12,6 +12,7 @@ import functools
 import warp as wp
 
 from .intersect import make_ray
+from .occ_keep import keep_func
 from .strands import occlusion_query, strand_range
 from .types import MISS, BvhArrays, Switches
 
@@ -19,9 +20,13 @@ wp.config.enable_backward = False
 
 
 @functools.lru_cache(maxsize=None)
-def shadow_kernel(occ_cache: str = "triangle"):
-    """The shadow strand kernel whose OCC re-tests the last occluder's ``occ_cache`` ("triangle" or "leaf")."""
+def shadow_kernel(occ_cache: str = "triangle", occ_keep: str = "first"):
+    """The shadow strand kernel whose OCC re-tests the last occluder's ``occ_cache`` ("triangle" or "leaf").
+
+    ``occ_keep`` other than "first" picks the blocker the cache keeps after a traversal (``occ_keep.py``).
+    """
     query = occlusion_query(occ_cache)
+    keep = None if occ_keep == "first" else keep_func(occ_keep)
 
     def kernel(
         # In:
@@ -42,11 +47,13 @@ def shadow_kernel(occ_cache: str = "triangle"):
         occluder = int(MISS)
         for k in range(rays[0], rays[1]):
             ans = wp.static(query)(bvh, leaf_range, make_ray(origins[k], directions[k]), t_max[k], occluder, sw)
+            if wp.static(keep is not None):
+                ans = wp.static(keep)(bvh, origins[k], directions[k], t_max[k], ans, sw)
             occluder = ans.occluder
             blocked_out[k] = wp.where(ans.blocked != 0, ans.occluder, MISS)
             counters_out[k] = wp.vec4i(ans.nodes, ans.leaves, ans.tests, ans.cached)
 
-    kernel.__name__ = f"shadow_strands_{occ_cache}"
+    kernel.__name__ = f"shadow_strands_{occ_cache}" + ("" if keep is None else f"_{occ_keep}")
     kernel.__qualname__ = kernel.__name__
     return wp.kernel(kernel, enable_backward=False, module="unique")
 
