@@ -23,8 +23,8 @@ import numpy as np
 import wtrace
 from wtrace.bench.peers import EmbreePeer, WarpMeshPeer, embree_available
 from wtrace.bench.runs import subdivided_scene
-from wtrace.device import bvh_arrays
-from wtrace.io import write_text
+from wtrace.accel.device import bvh_arrays
+from wtrace.output.io import write_text
 
 TREE = ("node_lo", "node_hi", "node_first", "node_count", "prim_idx")
 

@@ -20,11 +20,11 @@ import time
 import numpy as np
 
 import wtrace
-import wtrace.coherence
+import wtrace.study.coherence
 from wtrace.bench.rows import median_seconds
-from wtrace.device import scene_bvh
-from wtrace.packets import TILE_SIZES, camera_packets, shadow_packets
-from wtrace.shadows import shadow_rays
+from wtrace.accel.device import scene_bvh
+from wtrace.tracing.packets import TILE_SIZES, camera_packets, shadow_packets
+from wtrace.tracing.shadows import shadow_rays
 
 SCENES = ("bunny", "conference", "office", "sibenik", "sponza")
 
@@ -58,8 +58,8 @@ def interleaved_best(fns: dict, rounds: int) -> dict:
 def speed_rows(names, size: int, rounds: int) -> list[str]:
     """Mrays/s of every way wtrace traces a frame's primary and shadow rays, and of Embree and wp.Mesh."""
     from wtrace.bench.peers import EmbreePeer, WarpMeshPeer
-    from wtrace.packets import shadows_of, trace_camera
-    from wtrace.shadows import trace_shadow_strands
+    from wtrace.tracing.packets import shadows_of, trace_camera
+    from wtrace.tracing.shadows import trace_shadow_strands
 
     head = ["trace", "wide", "strands", "packet4", "packet8", "packet16", "packet8 counted", "wp.Mesh", "Embree"]
     out = ["| scene | rays | " + " | ".join(head) + " | packet8 / Embree | best packet / Embree | counters cost |",
@@ -72,7 +72,7 @@ def speed_rows(names, size: int, rounds: int) -> list[str]:
         prim = {
             "trace": lambda: wtrace.trace(bvh, o, d),
             "wide": lambda: wtrace.trace(bvh, o, d, optimizations="pet,wide"),
-            "strands": lambda: wtrace.coherence.trace_strands(bvh, o, d, len(o), pet=True, seed=True),
+            "strands": lambda: wtrace.study.coherence.trace_strands(bvh, o, d, len(o), pet=True, seed=True),
             **{f"packet{t}": (lambda t=t: trace_camera(bvh, cam, size, size, tile=t, counters=False))
                for t in TILE_SIZES},
             "packet8 counted": lambda: trace_camera(bvh, cam, size, size, tile=8),
@@ -175,7 +175,7 @@ def render_rows(names, sizes, repeat: int) -> list[str]:
 
 def scaling_rows(names, size: int, rounds: int) -> list[str]:
     """``trace_camera`` (8x8, no counters) on one and two threads."""
-    from wtrace.packets import trace_camera
+    from wtrace.tracing.packets import trace_camera
 
     out = ["| scene | 1 thread (Mrays/s) | 2 threads (Mrays/s) | 2 threads / 1 |", "|---|---:|---:|---:|"]
     for name in names:

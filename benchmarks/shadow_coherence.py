@@ -18,12 +18,12 @@ import time
 import numpy as np
 
 import wtrace
-from wtrace.coherence import coherence_map
-from wtrace.frame import Frame
-from wtrace.renderer import render
-from wtrace.shadow_coherence import occ_outcomes, same_answer, shadow_coherence_map
-from wtrace.shadows import shadow_rays, trace_shadow_strands
-from wtrace.tracing import trace
+from wtrace.study.coherence import coherence_map
+from wtrace.study.frame import Frame
+from wtrace.rendering.renderer import render
+from wtrace.study.shadow_coherence import occ_outcomes, same_answer, shadow_coherence_map
+from wtrace.tracing.shadows import shadow_rays, trace_shadow_strands
+from wtrace.tracing.closest import trace
 
 SCENES = ("bunny", "conference", "sibenik", "office", "sponza")
 ORDERS = ("scanline", "hilbert")
@@ -119,8 +119,7 @@ def main(argv=None) -> int:
         print()
         print(render_table(args.sizes[0], args.repeat))
     if args.figure:
-        from wtrace import viz
-
+        from wtrace.output import viz
         r = shadow_coherence_map("sponza", 256, 256, "hilbert", 0)
         viz.shadow_coherence_plot(r, "both", screenshot=args.figure).close()
         print(f"wrote {args.figure}")

@@ -2,8 +2,8 @@
 
     python -m benchmarks.table1 [--sizes 256] [--out bench-out/table1]
 
-Counts come from ``wtrace.coherence.coherence_map`` (one strand, the
-sequential test); the thesis figures are ``wtrace.table1.THESIS``.  A short render sweep (none vs all) of the same
+Counts come from ``wtrace.study.coherence.coherence_map`` (one strand, the
+sequential test); the thesis figures are ``wtrace.study.table1.THESIS``.  A short render sweep (none vs all) of the same
 frames is written alongside as results.csv.
 """
 

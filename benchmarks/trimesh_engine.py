@@ -25,7 +25,7 @@ import numpy as np
 
 import wtrace
 from wtrace.bench.runs import subdivided_scene
-from wtrace.io import write_text
+from wtrace.output.io import write_text
 
 QUERIES = ("intersects_first", "intersects_any", "intersects_id", "contains_points")
 

@@ -1,4 +1,4 @@
-"""Build the API reference (``wtrace`` and ``wtrace.viz``) with pdoc into a folder; fail on any warning.
+"""Build the API reference (``wtrace`` and ``wtrace.output.viz``, which ``wtrace.viz`` names) with pdoc into a folder; fail on any warning.
 
 Usage: ``python docs/build_api.py [OUT]`` (default ``docs/api``; ``make docs`` runs it).
 Exit status 0 when the reference was written with no warning, 1 otherwise (each warning printed).
@@ -12,7 +12,7 @@ import warnings
 from pathlib import Path
 
 #: The modules documented: the package's public names and its pictures.
-MODULES = ("wtrace", "wtrace.viz")
+MODULES = ("wtrace", "wtrace.output.viz")
 
 
 def build(out: Path) -> list[str]:

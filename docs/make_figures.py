@@ -3,7 +3,7 @@
     PYTHONPATH=. .venv/bin/python docs/make_figures.py          # all figures
     PYTHONPATH=. .venv/bin/python docs/make_figures.py viewer   # only some: coherence, heatmap, viewer, table1
 
-Works headless (off-screen EGL rendering, see wtrace.gl).  tests/test_viz.py
+Works headless (off-screen EGL rendering, see wtrace.output.gl).  tests/test_viz.py
 redraws every figure and fails when a committed one no longer matches what the
 code draws; rerun this script (and commit the PNGs) after a deliberate change.
 """
@@ -14,7 +14,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-import wtrace.gl as gl
+import wtrace.output.gl as gl
 
 gl.configure_headless()
 
@@ -23,8 +23,8 @@ DOCS = Path(__file__).resolve().parent
 
 def coherence(folder: Path = DOCS) -> Path:
     """Sibenik, Hilbert order, 256 x 256, with its spheres (the README's coherence map)."""
-    from wtrace import viz
-    from wtrace.coherence import coherence_map
+    from wtrace.output import viz
+    from wtrace.study.coherence import coherence_map
 
     out = Path(folder) / "coherence_sibenik_hilbert.png"
     viz.coherence_plot(coherence_map("sibenik", 256, 256, "hilbert"), screenshot=out).close()
@@ -33,8 +33,8 @@ def coherence(folder: Path = DOCS) -> Path:
 
 def heatmap(folder: Path = DOCS) -> Path:
     """Sponza primary-ray steps without and with every optimization, one colour scale."""
-    from wtrace import viz
-    from wtrace.renderer import render
+    from wtrace.output import viz
+    from wtrace.rendering.renderer import render
 
     out = Path(folder) / "heatmap_sponza_primary.png"
     results = [render("sponza", 256, 256, "hilbert", opt, threads=1, stats=True) for opt in ("none", "all")]
@@ -46,8 +46,8 @@ def viewer(folder: Path = DOCS) -> Path:
     """The viewer on the bunny, coherence panel, one pixel picked."""
     import numpy as np
 
-    from wtrace.png import write_png
-    from wtrace.viewer import Viewer
+    from wtrace.output.png import write_png
+    from wtrace.app.viewer import Viewer
 
     out = Path(folder) / "viewer_bunny.png"
     v = Viewer("bunny", 128, 128, "hilbert", "all", panel="coherence", threads=1)
@@ -60,7 +60,7 @@ def viewer(folder: Path = DOCS) -> Path:
 
 def table1(folder: Path = DOCS) -> Path:
     """Table 1's figure: the five bare meshes at 256 x 256, scanline beside Hilbert."""
-    from wtrace.table1 import table1 as run_table1, write_figures
+    from wtrace.study.table1 import table1 as run_table1, write_figures
 
     rows = run_table1(size=256, progress=False)
     folder = Path(folder)

@@ -1,16 +1,16 @@
 """Shared pytest configuration: headless GL, hypothesis profiles, session-wide scene fixtures.
 
 Headless GL must be configured before anything imports vtk / pyvista, so this
-runs at conftest import time (see wtrace.gl).
+runs at conftest import time (see wtrace.output.gl).
 """
 
 from __future__ import annotations
 
 import pytest
 
-import wtrace.gl
+import wtrace.output.gl
 
-wtrace.gl.configure_headless()
+wtrace.output.gl.configure_headless()
 
 import pyvista  # noqa: E402
 

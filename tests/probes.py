@@ -15,7 +15,7 @@ def timed_render_probe(plan: list) -> list[dict]:
     """
     from warp._src import context
 
-    from wtrace import renderer
+    from wtrace.rendering import renderer
     from wtrace.bench import runs
 
     real_load, real_render = context.Module.load, renderer.render

@@ -16,8 +16,8 @@ import wtrace
 from wtrace import bench
 from wtrace.bench import report, sweeps
 from wtrace.bench.rows import META_COLUMNS, ResultsFile, read_rows
-from wtrace.coherence import coherence_map
-from wtrace.table1 import THESIS
+from wtrace.study.coherence import coherence_map
+from wtrace.study.table1 import THESIS
 
 SIZE = 32
 REPO = Path(__file__).resolve().parent.parent

@@ -7,7 +7,7 @@ import pytest
 
 import wtrace
 from wtrace import BuildConfig, Bvh, build_bvh
-from wtrace.bvh import BvhError
+from wtrace.accel.bvh import BvhError
 
 from oracles import SCENE_NAMES, triangle_areas
 
@@ -289,7 +289,7 @@ def test_validate_raises_under_python_O():
 
     code = (
         "import numpy as np, wtrace\n"
-        "from wtrace.bvh import BvhError\n"
+        "from wtrace.accel.bvh import BvhError\n"
         "from wtrace.scene import icosphere\n"
         "v, f = icosphere(2)\n"
         "b = wtrace.build_bvh(v, f)\n"
@@ -301,7 +301,7 @@ def test_validate_raises_under_python_O():
 
 
 def test_arrays_are_read_only_copies_and_replacing_one_drops_the_device_copy():
-    from wtrace.device import bvh_arrays
+    from wtrace.accel.device import bvh_arrays
 
     v, f = soup(20)
     bvh = build_bvh(v, f)
@@ -322,10 +322,10 @@ def test_repr_summarises():
 
 
 def test_stack_size_is_the_shared_limit():
-    import wtrace.bvh
-    import wtrace.limits
+    import wtrace.accel.bvh
+    import wtrace.base.limits
 
-    assert wtrace.bvh.STACK_SIZE is wtrace.limits.STACK_SIZE
+    assert wtrace.accel.bvh.STACK_SIZE is wtrace.base.limits.STACK_SIZE
 
 
 # --------------------------------------------------------------- bad input
@@ -402,10 +402,10 @@ def test_exports():
 @pytest.mark.parametrize("name", ["bunny", "sponza"])
 def test_parallel_build_gives_the_same_tree(ply_meshes, name, monkeypatch):
     """Splitting the root and building both subtrees on two threads changes nothing."""
-    import wtrace.bvh
+    import wtrace.accel.bvh
 
     v, f = ply_meshes[name]
-    monkeypatch.setattr(wtrace.bvh, "PARALLEL_BUILD_MIN", 1000)
+    monkeypatch.setattr(wtrace.accel.bvh, "PARALLEL_BUILD_MIN", 1000)
     one = build_bvh(v, f, threads=1)
     two = build_bvh(v, f, threads=2)
     two.validate()
@@ -415,11 +415,11 @@ def test_parallel_build_gives_the_same_tree(ply_meshes, name, monkeypatch):
 
 def test_parallel_build_of_a_tiny_mesh(monkeypatch):
     """A mesh whose root is a leaf takes the parallel path without pending subtrees."""
-    import wtrace.bvh
+    import wtrace.accel.bvh
 
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
     f = np.array([[0, 1, 2]], np.int32)
-    monkeypatch.setattr(wtrace.bvh, "PARALLEL_BUILD_MIN", 1)
+    monkeypatch.setattr(wtrace.accel.bvh, "PARALLEL_BUILD_MIN", 1)
     b = build_bvh(v, f, threads=2)
     b.validate()
     assert b.node_count_total == 1 and b.node_count[0] == 1
@@ -479,6 +479,6 @@ def test_config_must_be_a_build_config():
 
 def test_build_depth_cap_is_derived_from_the_stack():
     from wtrace.kernels.build import MAX_BUILD_DEPTH
-    from wtrace.limits import STACK_SIZE
+    from wtrace.base.limits import STACK_SIZE
 
     assert int(MAX_BUILD_DEPTH) == STACK_SIZE - 4 < STACK_SIZE

@@ -10,10 +10,10 @@ import pytest
 import warp as wp
 
 import wtrace
-from wtrace.cli import main
-from wtrace.device import bvh_arrays, node_boxes, wide_arrays
+from wtrace.app.cli import main
+from wtrace.accel.device import bvh_arrays, node_boxes, wide_arrays
 from wtrace.kernels.types import BvhArrays
-from wtrace.memory import held_bytes
+from wtrace.base.memory import held_bytes
 
 HOST_FIELDS = ("node_lo", "node_hi", "node_first", "node_count", "prim_idx", "vertices", "faces")
 
@@ -112,7 +112,7 @@ def test_read_only_arrays_are_shared_and_writeable_ones_copied():
 
 def test_depths_walk_level_by_level_and_refuse_a_cycle():
     """``depths`` (run by every trace's depth check) holds one level at a time; a cyclic hand-made tree is refused."""
-    from wtrace.bvh import BvhError
+    from wtrace.accel.bvh import BvhError
 
     bvh = wtrace.build_bvh(*mesh(400, seed=5))
     d = bvh.depths()

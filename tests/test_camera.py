@@ -1,4 +1,4 @@
-"""Tests for wtrace.camera.Camera (numpy only)."""
+"""Tests for wtrace.geometry.camera.Camera (numpy only)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from wtrace.camera import Camera
+from wtrace.geometry.camera import Camera
 
 
 def _cam() -> Camera:

@@ -1,4 +1,4 @@
-"""Tests for wtrace.cli and wtrace.io: the ``wtrace`` command line (in-process and as
+"""Tests for wtrace.app.cli and wtrace.output.io: the ``wtrace`` command line (in-process and as
 ``python -m wtrace``), its one-line errors, ``--out`` checks, output formats and atomic writes."""
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import wtrace
-from wtrace import io as wio
-from wtrace.cli import build_parser, main
-from wtrace.coherence import coherence_map
+from wtrace.output import io as wio
+from wtrace.app.cli import build_parser, main
+from wtrace.study.coherence import coherence_map
 from wtrace.scene import load_scene
 
 REPO = Path(__file__).resolve().parent.parent
@@ -203,7 +203,7 @@ def test_every_option_has_help() -> None:
 
 
 def test_view_help_lists_the_keys(capsys) -> None:
-    from wtrace.viewer import KEYS
+    from wtrace.app.viewer import KEYS
 
     with pytest.raises(SystemExit):
         build_parser().parse_args(["view", "--help"])
@@ -228,16 +228,16 @@ def test_version(capsys) -> None:
 @pytest.fixture
 def no_tracing(monkeypatch):
     """Make any trace fail loudly: the destination must be refused first."""
-    import wtrace.coherence
-    import wtrace.renderer
-    import wtrace.table1
+    import wtrace.study.coherence
+    import wtrace.rendering.renderer
+    import wtrace.study.table1
 
     def boom(*a, **k):
         raise AssertionError("traced before checking --out")
 
-    monkeypatch.setattr(wtrace.coherence, "coherence_map", boom)
-    monkeypatch.setattr(wtrace.renderer, "render", boom)
-    monkeypatch.setattr(wtrace.table1, "table1", boom)
+    monkeypatch.setattr(wtrace.study.coherence, "coherence_map", boom)
+    monkeypatch.setattr(wtrace.rendering.renderer, "render", boom)
+    monkeypatch.setattr(wtrace.study.table1, "table1", boom)
 
 
 def _one_line_error(capsys) -> str:
@@ -284,7 +284,7 @@ def test_render_unsupported_format_refused(capsys, tmp_path, no_tracing, name) -
 
 
 def test_render_formats(capsys, tmp_path) -> None:
-    from wtrace.renderer import render
+    from wtrace.rendering.renderer import render
 
     ref = render("bunny", 12, 8, "hilbert", "none", threads=1)
     for name in ("x.npz", "x.npy", "x.png", "X.NPZ"):
@@ -384,7 +384,7 @@ def _fail_replace(monkeypatch) -> None:
 
 @pytest.mark.parametrize("writer", ["png", "npz", "npy", "text"])
 def test_failed_write_keeps_the_old_file(monkeypatch, tmp_path, writer) -> None:
-    from wtrace.png import write_png
+    from wtrace.output.png import write_png
 
     path = tmp_path / f"old.{writer}"
     path.write_bytes(b"previous contents")
@@ -433,7 +433,7 @@ def test_cli_full_disk_is_one_line(monkeypatch, capsys, tmp_path) -> None:
 
 
 def test_unexpected_error_is_one_line(monkeypatch, capsys) -> None:
-    import wtrace.cli as cli
+    import wtrace.app.cli as cli
 
     def broken(args):
         raise RuntimeError("something\ninternal")
@@ -451,7 +451,7 @@ def test_unexpected_error_is_one_line(monkeypatch, capsys) -> None:
 # Warp start-up: no CUDA warning, a compile notice
 # --------------------------------------------------------------------------- #
 def test_filter_cuda_warning() -> None:
-    from wtrace.warp_init import filter_cuda_warning
+    from wtrace.base.warp_init import filter_cuda_warning
 
     data = (b"real error 1\nWarp CUDA warning: Could not find or load the NVIDIA CUDA driver. "
             b"GPU execution will not be available.\nreal error 2\n")
@@ -464,8 +464,7 @@ def test_compile_notice_once(tmp_path, monkeypatch, capfd) -> None:
     import importlib
     import uuid
 
-    from wtrace import warp_init
-
+    from wtrace.base import warp_init
     name = f"wtrace_notice_{uuid.uuid4().hex[:8]}"  # a module no cache has seen
     (tmp_path / f"{name}.py").write_text(
         "import warp as wp\n\n@wp.kernel\ndef k(a: wp.array(dtype=float)):\n    a[wp.tid()] = 1.0\n"
@@ -507,7 +506,7 @@ def test_python_m_wtrace_subprocess() -> None:
 
 def test_png_skipped_without_gl_is_one_warning_line(monkeypatch, capsys, tmp_path) -> None:
     """Without off-screen GL the .npz is written and the skipped PNG is one warning line, exit 0."""
-    import wtrace.gl as gl
+    import wtrace.output.gl as gl
 
     def broken(*a, **k):
         raise gl.RenderingUnavailable("Off-screen rendering is unavailable: test.\nSecond line.")

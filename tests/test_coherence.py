@@ -1,4 +1,4 @@
-"""Tests for wtrace.coherence: the coherence engine (coherence_map; its files via wtrace.io.write_coherence).
+"""Tests for wtrace.study.coherence: the coherence engine (coherence_map; its files via wtrace.output.io.write_coherence).
 
 Checked against wtrace.trace (same rays, no strands) and Embree (tests/oracles.py
 tie rule), and against an independent numpy recomputation of ``same``.
@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 import wtrace
-from wtrace.coherence import CoherenceResult, coherence_map
-from wtrace.io import write_coherence as save_maps
-from wtrace.device import scene_bvh
-from wtrace.orders import ORDERS, pixel_order
+from wtrace.study.coherence import CoherenceResult, coherence_map
+from wtrace.output.io import write_coherence as save_maps
+from wtrace.accel.device import scene_bvh
+from wtrace.geometry.orders import ORDERS, pixel_order
 from wtrace.scene import load_scene
 
 from oracles import SCENE_NAMES, Embree, assert_hits_match
@@ -245,7 +245,7 @@ def test_bad_threads(threads) -> None:
 # save_maps
 # --------------------------------------------------------------------------- #
 def test_save_maps_npz_and_png(tmp_path) -> None:
-    import wtrace.gl as gl
+    import wtrace.output.gl as gl
 
     r = cmap("bunny", 32, "hilbert")
     out = tmp_path / "maps" / "sub"

@@ -12,8 +12,8 @@ import pytest
 import warp as wp
 
 import wtrace
-from wtrace.device import scene_bvh
-from wtrace.packets import SHADOW_TMAX, trace_camera, trace_shadows
+from wtrace.accel.device import scene_bvh
+from wtrace.tracing.packets import SHADOW_TMAX, trace_camera, trace_shadows
 
 pytestmark = pytest.mark.skipif(not wp.get_cuda_device_count(), reason="no CUDA device")
 
@@ -58,7 +58,7 @@ def test_coherence_map_on_cuda(name: str) -> None:
 
 @pytest.mark.parametrize("opt", ["thesis", "all"])
 def test_render_on_cuda(opt: str, monkeypatch) -> None:
-    monkeypatch.setattr(wtrace.renderer, "packets_pay", lambda *args: True)  # the packet passes too
+    monkeypatch.setattr(wtrace.rendering.renderer, "packets_pay", lambda *args: True)  # the packet passes too
     cpu = wtrace.render("sponza", 64, 48, optimizations=opt)
     gpu = wtrace.render("sponza", 64, 48, optimizations=opt, device="cuda")
     np.testing.assert_array_equal(gpu.triangle, cpu.triangle)

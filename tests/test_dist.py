@@ -169,7 +169,7 @@ def test_empty_task_overhead_is_measured(cluster):
 
 def test_table1_poses_on_the_cluster_equal_the_serial_study(cluster):
     from wtrace.bench.poses import table1_rows
-    from wtrace.table1 import table1
+    from wtrace.study.table1 import table1
 
     args = dict(scenes=["office", "bunny"], size=16, poses=4, seed=3, progress=False)  # office rejects candidates
     serial = table1(**args)

@@ -25,11 +25,11 @@ import pdoc.doc
 import pytest
 
 import wtrace
-import wtrace.viz
+import wtrace.output.viz
 
 ROOT = Path(__file__).resolve().parent.parent
-MODULES = {"wtrace": wtrace, "wtrace.viz": wtrace.viz}
-PAGES = {"wtrace": "wtrace.html", "wtrace.viz": "wtrace/viz.html"}
+MODULES = {"wtrace": wtrace, "wtrace.output.viz": wtrace.output.viz}
+PAGES = {"wtrace": "wtrace.html", "wtrace.output.viz": "wtrace/output/viz.html"}
 
 #: (module, name) -> why it is still short of the rule (owned by the packet/renderer rewrite).
 GAPS: dict[tuple[str, str], str] = {}

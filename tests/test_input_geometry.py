@@ -16,8 +16,8 @@ from hypothesis import strategies as st
 
 import wtrace
 from wtrace import RayMeshIntersector
-from wtrace.bvh import range_problem
-from wtrace.limits import MAX_COORDINATE, MIN_EXTENT_RATIO
+from wtrace.accel.bvh import range_problem
+from wtrace.base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO
 
 _MESHES = {
     "sphere": lambda: trimesh.creation.icosphere(1),

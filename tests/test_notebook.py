@@ -1,7 +1,7 @@
 """``examples/coherence_tour.ipynb`` runs from top to bottom, and is committed without outputs.
 
 The notebook is executed with nbclient in a fresh IPython kernel (this interpreter, the worktree on
-its path).  Its picture cells need headless OpenGL: where :func:`wtrace.gl.probe_rendering` fails
+its path).  Its picture cells need headless OpenGL: where :func:`wtrace.output.gl.probe_rendering` fails
 (as the viz tests skip), the notebook says so and the picture checks are skipped; everything
 else must still run and print what it claims.
 """
@@ -21,8 +21,7 @@ from jupyter_client.kernelspec import KernelSpecManager
 from jupyter_client.manager import KernelManager
 from nbclient import NotebookClient
 
-from wtrace import gl
-
+from wtrace.output import gl
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOK = ROOT / "examples" / "coherence_tour.ipynb"
 

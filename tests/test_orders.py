@@ -1,11 +1,11 @@
-"""Tests for wtrace.orders (pure numpy, fast)."""
+"""Tests for wtrace.geometry.orders (pure numpy, fast)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from wtrace.orders import (
+from wtrace.geometry.orders import (
     ORDERS,
     hilbert_d2xy,
     hilbert_xy2d,

@@ -24,8 +24,8 @@ from hypothesis import strategies as st
 
 from wtrace import bench
 from wtrace.bench.rows import read_rows
-from wtrace.cli import main
-from wtrace.outdir import LOCK_NAME, PARTIAL_MARKER, FolderBusy, folder_lock
+from wtrace.app.cli import main
+from wtrace.output.outdir import LOCK_NAME, PARTIAL_MARKER, FolderBusy, folder_lock
 
 REPO = Path(__file__).resolve().parent.parent
 ENV = dict(os.environ, PYTHONPATH=str(REPO))
@@ -133,7 +133,7 @@ def test_sigint_during_a_fresh_sweep_marks_the_folder_then_resume_clears_it(tmp_
 
 
 def test_sigint_while_table1_writes_never_mixes_two_tables(tmp_path):
-    from wtrace.table1 import table1, write
+    from wtrace.study.table1 import table1, write
 
     out = tmp_path / "out"
     write(table1(size=4, progress=False), out)  # an older Table 1 of another size
@@ -155,7 +155,7 @@ def test_sigint_while_table1_writes_never_mixes_two_tables(tmp_path):
 
 
 # ------------------------------------------------- two runs, one folder
-_HOLDER = ("import sys, time; from wtrace.outdir import folder_lock\n"
+_HOLDER = ("import sys, time; from wtrace.output.outdir import folder_lock\n"
            "with folder_lock(sys.argv[1]):\n    print('locked', flush=True); time.sleep(120)\n")
 
 
@@ -276,8 +276,8 @@ def test_a_full_disk_names_the_file_and_leaves_no_debris(tmp_path, command, leav
 # ------------------------------------------------------- staged commits
 def _staged_pair(out: Path, replace=None, monkeypatch=None):
     """Stage a.txt and b.txt into ``out``; ``replace`` stands in for ``os.replace`` while they move in."""
-    import wtrace.outdir as outdir
-    from wtrace.io import write_text
+    import wtrace.output.outdir as outdir
+    from wtrace.output.io import write_text
 
     with outdir.staged(out, "a pair") as st:
         write_text(st.dir / "a.txt", "new a")
@@ -288,7 +288,7 @@ def _staged_pair(out: Path, replace=None, monkeypatch=None):
 
 
 def test_ctrl_c_while_files_move_in_is_held_until_all_have_moved(tmp_path, monkeypatch):
-    import wtrace.outdir as outdir
+    import wtrace.output.outdir as outdir
 
     real = os.replace
     with pytest.raises(KeyboardInterrupt) as info:
@@ -317,8 +317,8 @@ def test_a_commit_that_fails_midway_leaves_the_folder_marked(tmp_path, monkeypat
 
 
 def test_a_failed_or_interrupted_staged_write_changes_nothing(tmp_path):
-    from wtrace.io import write_text
-    from wtrace.outdir import staged
+    from wtrace.output.io import write_text
+    from wtrace.output.outdir import staged
 
     (tmp_path / "a.txt").write_text("old a")
     for exc in (KeyboardInterrupt, ValueError):

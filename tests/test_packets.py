@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 import wtrace
-from wtrace.bvh import Bvh, BuildConfig
-from wtrace.camera import Camera
-from wtrace.device import scene_bvh
-from wtrace.packets import SHADOW_TMAX, TILE_SIZES, trace_camera, trace_shadows
+from wtrace.accel.bvh import Bvh, BuildConfig
+from wtrace.geometry.camera import Camera
+from wtrace.accel.device import scene_bvh
+from wtrace.tracing.packets import SHADOW_TMAX, TILE_SIZES, trace_camera, trace_shadows
 
 from oracles import SCENE_NAMES, Embree
 

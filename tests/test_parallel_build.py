@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import wtrace.bvh
+import wtrace.accel.bvh
 from wtrace import build_bvh, trace
 
 import oracles as O
@@ -30,7 +30,7 @@ def assert_same_tree(a, b, what: str = "") -> None:
 def test_one_two_three_threads_build_the_same_tree_with_embree_hits(name, monkeypatch):
     v, f, o, d = O.scene_with_camera(name, 40, 30)
     one = build_bvh(v, f, threads=1)
-    monkeypatch.setattr(wtrace.bvh, "PARALLEL_BUILD_MIN", 3000)
+    monkeypatch.setattr(wtrace.accel.bvh, "PARALLEL_BUILD_MIN", 3000)
     for threads in (2, 3):
         many = build_bvh(v, f, threads=threads)
         assert_same_tree(one, many, f"{name} threads={threads}")
@@ -45,7 +45,7 @@ def test_the_threshold_does_not_change_the_tree(monkeypatch):
     v, f, _, _ = O.scene_with_camera("bunny", 4, 4)
     ref = build_bvh(v, f, threads=2)
     for cut in (500, 4000, 30_000):
-        monkeypatch.setattr(wtrace.bvh, "PARALLEL_BUILD_MIN", cut)
+        monkeypatch.setattr(wtrace.accel.bvh, "PARALLEL_BUILD_MIN", cut)
         assert_same_tree(ref, build_bvh(v, f, threads=3), f"cut={cut}")
 
 
@@ -62,11 +62,11 @@ def test_any_soup_any_threads_same_tree(seed, n, threads, cut, degenerate, leaf_
     v = tri.reshape(-1, 3).astype(np.float32)
     f = np.arange(3 * n).reshape(n, 3)
     one = build_bvh(v, f, leaf_size=leaf_size, bins=bins, threads=1)
-    old = wtrace.bvh.PARALLEL_BUILD_MIN
-    wtrace.bvh.PARALLEL_BUILD_MIN = cut
+    old = wtrace.accel.bvh.PARALLEL_BUILD_MIN
+    wtrace.accel.bvh.PARALLEL_BUILD_MIN = cut
     try:
         many = build_bvh(v, f, leaf_size=leaf_size, bins=bins, threads=threads)
     finally:
-        wtrace.bvh.PARALLEL_BUILD_MIN = old
+        wtrace.accel.bvh.PARALLEL_BUILD_MIN = old
     assert_same_tree(one, many)
     many.validate()

@@ -31,7 +31,7 @@ try:
 except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib  # type: ignore[no-redef]
 
-import wtrace.descriptor
+import wtrace.scene.descriptor
 from wtrace.scene import Scene, SceneError, load_mesh, load_scene, scene_dir
 
 NAMES = ("bunny", "conference", "office", "sibenik", "sponza")
@@ -191,11 +191,11 @@ def mutated_descriptor(draw, name: str) -> str:
 @pytest.fixture(scope="module")
 def cached_meshes():
     """The descriptor tests mutate descriptors, not meshes: read each mesh once (Scene copies the arrays)."""
-    real = wtrace.descriptor.load_mesh
+    real = wtrace.scene.descriptor.load_mesh
     cached = functools.lru_cache(maxsize=None)(lambda p: real(p))
-    wtrace.descriptor.load_mesh = cached
+    wtrace.scene.descriptor.load_mesh = cached
     yield
-    wtrace.descriptor.load_mesh = real
+    wtrace.scene.descriptor.load_mesh = real
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -40,9 +40,9 @@ from hypothesis import example, given, note
 from hypothesis import strategies as st
 
 import wtrace
-from wtrace.camera import Camera
-from wtrace.packets import SHADOW_TMAX, TILE_SIZES, trace_camera, trace_shadows
-from wtrace.shadows import trace_shadow_strands
+from wtrace.geometry.camera import Camera
+from wtrace.tracing.packets import SHADOW_TMAX, TILE_SIZES, trace_camera, trace_shadows
+from wtrace.tracing.shadows import trace_shadow_strands
 
 # The float64 oracle meets inf / nan in parallel and degenerate cases and masks them out.
 pytestmark = pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")

@@ -1,8 +1,8 @@
 """Every public function given wrong argument types refuses them clearly.
 
 Table-driven: for each public callable (everything callable in
-``wtrace.__all__``, plus ``wtrace.shadows.trace_shadow_strands``,
-``wtrace.frame.Frame.of`` and ``wtrace.Optimizations.parse``) and each of its
+``wtrace.__all__``, plus ``wtrace.tracing.shadows.trace_shadow_strands``,
+``wtrace.study.frame.Frame.of`` and ``wtrace.Optimizations.parse``) and each of its
 parameters, a set of wrong values of the wrong *type* (None where None is not
 documented, a str where a number is expected, a float where an int is, bools,
 lists, arbitrary objects).  Each must raise ``TypeError`` or ``ValueError``
@@ -42,8 +42,8 @@ from wtrace import (
     trace_camera,
     trace_shadows,
 )
-from wtrace.frame import Frame
-from wtrace.shadows import trace_shadow_strands
+from wtrace.study.frame import Frame
+from wtrace.tracing.shadows import trace_shadow_strands
 
 WTRACE_DIR = Path(wtrace.__file__).resolve().parent
 

@@ -262,7 +262,7 @@ def test_contains_seven_eighths_cube_on_edges():
 
 def test_contains_probe_through_a_vertex_and_an_edge():
     """Points whose first probe passes exactly through a box corner / along an edge midpoint still answer right."""
-    from wtrace.ray_mesh import _PROBES
+    from wtrace.engines.ray_mesh import _PROBES
 
     m = engine(trimesh.creation.box())
     probe = _PROBES[0] / np.linalg.norm(_PROBES[0])
@@ -278,7 +278,7 @@ def test_contains_is_repeatable_and_handles_non_watertight_meshes():
     Both probe rays then disagree (0 hits up, 1 down) and one escapes: outside.
     Otherwise both cross one wall: inside.  The answer never changes between calls.
     """
-    from wtrace.ray_mesh import _PROBES
+    from wtrace.engines.ray_mesh import _PROBES
 
     cup = trimesh.creation.box()
     cup.update_faces(np.abs(cup.face_normals[:, 2] - 1.0) > 1e-9)  # drop the top face

@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 
 import wtrace
-from wtrace.camera import Camera
-from wtrace.device import scene_bvh
-from wtrace.optimizations import OPTIMIZATIONS, THESIS, Optimizations
-from wtrace.renderer import optics, render
+from wtrace.geometry.camera import Camera
+from wtrace.accel.device import scene_bvh
+from wtrace.base.optimizations import OPTIMIZATIONS, THESIS, Optimizations
+from wtrace.rendering.renderer import optics, render
 from wtrace.scene import Light, Material, Scene, load_scene
 
 from oracles import SCENE_NAMES, Embree
@@ -28,7 +28,7 @@ from oracles import SCENE_NAMES, Embree
 def packets_everywhere(monkeypatch):
     """The small frames here would trace every ray one at a time (``packets_pay``); the packet passes
     are what these tests check, so ``packet`` runs them on every frame.  The policy has tests of its own."""
-    monkeypatch.setattr(wtrace.renderer, "packets_pay", lambda *args: True)
+    monkeypatch.setattr(wtrace.rendering.renderer, "packets_pay", lambda *args: True)
 
 BG = (0.05, 0.06, 0.08)  # render()'s default background
 AMBIENT = 0.08  # render()'s default ambient
@@ -221,7 +221,7 @@ def test_uncounted_packet_render_says_so_and_draws_the_same() -> None:
 def test_packets_run_where_they_pay_and_change_no_pixel(monkeypatch) -> None:
     """``packets_pay``: not on small frames, not on a frame whose neighbouring pixels rarely share a triangle."""
     monkeypatch.undo()  # the real policy
-    from wtrace.renderer import PACKET_MIN_PIXELS, packets_pay
+    from wtrace.rendering.renderer import PACKET_MIN_PIXELS, packets_pay
 
     side = int(np.sqrt(PACKET_MIN_PIXELS))
     sponza, bunny = scene("sponza"), scene("bunny")
@@ -594,7 +594,7 @@ def test_too_many_lights() -> None:
 
 
 def test_sizes_that_cannot_fit_are_refused_up_front(monkeypatch) -> None:
-    import wtrace.memory as mem
+    import wtrace.base.memory as mem
 
     monkeypatch.setattr(mem, "available_bytes", lambda: 64 * 2**20)  # a 64 MiB machine
     with pytest.raises(MemoryError, match=r"render at 4096x4096 needs about 3\.4 GiB .* 0\.1 GiB is available"):

@@ -14,7 +14,7 @@ try:
 except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib  # type: ignore[no-redef]
 
-from wtrace.camera import Camera
+from wtrace.geometry.camera import Camera
 from wtrace.scene import (
     Light,
     Material,
@@ -502,7 +502,7 @@ def test_descriptor_symlink_to_dev_zero_is_refused(tmp_path: Path) -> None:
 
 
 def test_descriptor_size_is_capped(tmp_path: Path) -> None:
-    from wtrace.limits import MAX_DESCRIPTOR_BYTES
+    from wtrace.base.limits import MAX_DESCRIPTOR_BYTES
 
     _write_ply(tmp_path / "quad.ply", QUAD, [(0, 1, 2)])
     good = _write_descriptor(tmp_path / "tiny.toml").read_text()
@@ -614,7 +614,7 @@ def test_camera_typo_is_refused(tmp_path: Path) -> None:
 
 
 def test_too_many_lights_refused_at_load(tmp_path: Path) -> None:
-    from wtrace.limits import MAX_LIGHTS
+    from wtrace.base.limits import MAX_LIGHTS
 
     _write_ply(tmp_path / "quad.ply", QUAD, [(0, 1, 2)])
     one = "[[lights]]\nposition = [0.5, 2.0, 2.0]\nintensity = [0.1, 0.1, 0.1]\n"
@@ -688,7 +688,7 @@ def test_scene_checks_hand_built_arrays() -> None:
 
 
 def test_scene_arrays_are_read_only_and_new_geometry_drops_the_cached_bvh() -> None:
-    from wtrace.device import scene_bvh
+    from wtrace.accel.device import scene_bvh
 
     sc = load_scene("office")
     for arr in (sc.vertices, sc.faces, sc.material_ids, sc.lights[0].position, sc.materials[0].color):

@@ -1,4 +1,4 @@
-"""Tests for wtrace.shadow_coherence (shadow-ray coherence and what OCC captures of it), the
+"""Tests for wtrace.study.shadow_coherence (shadow-ray coherence and what OCC captures of it), the
 ``occ_cache`` / ``shadow_order`` switches of the shadow strands and of ``render``, the
 ``wtrace coherence --shadow`` command and ``viz.shadow_coherence_plot``.
 
@@ -15,14 +15,14 @@ import itertools
 import numpy as np
 import pytest
 
-from wtrace import viz
-from wtrace.camera import Camera
-from wtrace.cli import main
-from wtrace.device import leaf_ranges, scene_bvh
-from wtrace.renderer import render
+from wtrace.output import viz
+from wtrace.geometry.camera import Camera
+from wtrace.app.cli import main
+from wtrace.accel.device import leaf_ranges, scene_bvh
+from wtrace.rendering.renderer import render
 from wtrace.scene import Light, Material, Scene, load_scene
-from wtrace.shadow_coherence import OCC_CODES, ShadowCoherenceResult, shadow_coherence_map
-from wtrace.shadows import light_space_key, light_space_order, octahedral, trace_shadow_strands
+from wtrace.study.shadow_coherence import OCC_CODES, ShadowCoherenceResult, shadow_coherence_map
+from wtrace.tracing.shadows import light_space_key, light_space_order, octahedral, trace_shadow_strands
 
 from oracles import SCENE_NAMES
 
@@ -149,8 +149,8 @@ def test_trace_shadow_strands_returns_answers_in_the_given_order() -> None:
     sc = scene("office")
     r = shadow_coherence_map(sc, 32, 32, "scanline", 0)
     bvh = scene_bvh(sc)
-    from wtrace.shadows import shadow_rays
-    from wtrace.tracing import trace
+    from wtrace.tracing.shadows import shadow_rays
+    from wtrace.tracing.closest import trace
 
     o, d = sc.camera.rays(32, 32)
     hits = trace(bvh, o, d)

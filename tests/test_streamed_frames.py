@@ -17,9 +17,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import wtrace
-from wtrace.coherence import trace_strands
-from wtrace.frame import Frame
-from wtrace.memory import COHERENCE_BYTES_PER_PIXEL
+from wtrace.study.coherence import trace_strands
+from wtrace.study.frame import Frame
+from wtrace.base.memory import COHERENCE_BYTES_PER_PIXEL
 
 KEYS = ("triangle", "same", "nodes", "leaves", "tests", "t")
 

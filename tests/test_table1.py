@@ -1,4 +1,4 @@
-"""Tests for wtrace.table1: the thesis's Table 1 (scanline vs Hilbert coherence)."""
+"""Tests for wtrace.study.table1: the thesis's Table 1 (scanline vs Hilbert coherence)."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import functools
 import numpy as np
 import pytest
 
-from wtrace.camera import Camera
-from wtrace.coherence import coherence_map
+from wtrace.geometry.camera import Camera
+from wtrace.study.coherence import coherence_map
 from wtrace.scene import load_scene
-from wtrace.table1 import THESIS, THESIS_PIXELS, Row, bare_mesh, gain, jittered_poses, markdown, table1, write
+from wtrace.study.table1 import THESIS, THESIS_PIXELS, Row, bare_mesh, gain, jittered_poses, markdown, table1, write
 
 SCENES = ["bunny", "sibenik"]
 SIZE = 64
@@ -48,8 +48,7 @@ def test_rows_match_coherence_maps(rows) -> None:
 
 
 def test_pose_rows_recomputed(rows) -> None:
-    from wtrace import table1 as t1
-
+    from wtrace.study import table1 as t1
     for r in rows:
         sc = scene(r.scene)
         assert len(r.poses) == POSES
@@ -129,7 +128,7 @@ def test_unknown_scene_row_in_markdown() -> None:
 
 
 def test_write_files(rows, tmp_path) -> None:
-    import wtrace.gl as gl
+    import wtrace.output.gl as gl
 
     out = tmp_path / "t1"
     written = write(rows, out)
@@ -173,12 +172,11 @@ def test_write_files(rows, tmp_path) -> None:
 
 def test_write_figures(rows, tmp_path) -> None:
     """One thesis-style figure per scene (scanline | Hilbert, counts in the titles) and one grid of all."""
-    import wtrace.gl as gl
+    import wtrace.output.gl as gl
 
     if not gl.rendering_available():
         pytest.skip("no off-screen rendering")
-    from wtrace import viz
-
+    from wtrace.output import viz
     out = tmp_path / "fig"
     written = write(rows, out)
     s = max(1, 256 // SIZE)
@@ -193,7 +191,7 @@ def test_write_figures(rows, tmp_path) -> None:
             np.testing.assert_array_equal(png[t : t + m, j * m : (j + 1) * m], expected, err_msg=order)
     grid = viz.read_png(out / "table1_grid.png")[..., :3]
     assert grid.shape == (len(rows) * (t + m) + viz.LEGEND_PX, 2 * m, 3)
-    from wtrace.table1 import figure_titles
+    from wtrace.study.table1 import figure_titles
 
     assert figure_titles(rows[0])[1] == (
         f"{rows[0].scene} · hilbert · {rows[0].hilbert}/{SIZE * SIZE} ({100 * rows[0].hilbert / SIZE**2:.1f}%)"

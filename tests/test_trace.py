@@ -582,7 +582,7 @@ def test_duplicate_triangles_tie_to_lowest_slot():
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
     f = np.tile([[0, 1, 2]], (40, 1))
     bvh = build_bvh(v, f)
-    from wtrace.device import slot_of_triangle
+    from wtrace.accel.device import slot_of_triangle
 
     slots = slot_of_triangle(bvh)
     o = np.array([[0.2, 0.2, 1], [0.1, 0.3, -1]], np.float32)

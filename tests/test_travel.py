@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import wtrace
-from wtrace.device import bvh_arrays, leaf_ranges, wide_arrays
+from wtrace.accel.device import bvh_arrays, leaf_ranges, wide_arrays
 
 COPIES = {
     "pickle": lambda x: pickle.loads(pickle.dumps(x)),

@@ -1,4 +1,4 @@
-"""Tests for wtrace.viewer: ViewerState without a window (picking, one render per
+"""Tests for wtrace.app.viewer: ViewerState without a window (picking, one render per
 change, coherence derived from the render), the window's keys and clicks, and
 the headless / off-screen ``run`` paths (small images; ~15 s)."""
 
@@ -9,9 +9,9 @@ import argparse
 import numpy as np
 import pytest
 
-import wtrace.gl as gl
-from wtrace import viewer as vw
-from wtrace.orders import ORDERS
+import wtrace.output.gl as gl
+from wtrace.app import viewer as vw
+from wtrace.geometry.orders import ORDERS
 
 W = H = 32
 
@@ -28,8 +28,7 @@ def _args(*argv: str) -> argparse.Namespace:
 
 
 def _png_shape(path) -> tuple[int, int]:
-    from wtrace import viz
-
+    from wtrace.output import viz
     return viz.read_png(path).shape[:2]
 
 
@@ -42,7 +41,7 @@ def test_state_has_no_pyvista() -> None:
     import sys
 
     code = (
-        "import sys; from wtrace.viewer import ViewerState; "
+        "import sys; from wtrace.app.viewer import ViewerState; "
         "s = ViewerState('bunny', 8, 8, threads=1); s.toggle('pet'); s.pick(4, 4); "
         "print('pyvista' in sys.modules, 'vtk' in sys.modules, s.renders)"
     )
@@ -52,7 +51,7 @@ def test_state_has_no_pyvista() -> None:
 
 
 def test_coherence_derived_from_render_equals_coherence_map(viewer: vw.ViewerState) -> None:
-    from wtrace.coherence import coherence_map
+    from wtrace.study.coherence import coherence_map
 
     for order in ("hilbert", "scanline"):
         viewer.set_order(order)
@@ -96,7 +95,7 @@ def test_heatmap_scale_shared_across_toggles() -> None:
 def test_keys_avoid_vtk_and_pyvista_defaults() -> None:
     assert not set(vw.KEYS) & vw.RESERVED_KEYS
     assert "3" in vw.RESERVED_KEYS and "r" in vw.RESERVED_KEYS  # the collisions of the old keys
-    from wtrace.optimizations import OPTIMIZATIONS
+    from wtrace.base.optimizations import OPTIMIZATIONS
 
     assert sorted(vw.TOGGLE_KEYS.values()) == sorted(OPTIMIZATIONS)
     text = vw.keys_help()
@@ -223,8 +222,8 @@ def test_plotter_keys_and_click(tmp_path) -> None:
 
         def heat_index() -> np.ndarray:
             """(H, W) viridis index of each map pixel's centre in the panel."""
-            from wtrace import viz
-            from wtrace.colormaps import colormap_rgb
+            from wtrace.output import viz
+            from wtrace.output.colormaps import colormap_rgb
 
             img = p.screenshot(None, return_img=True)[..., :3].astype(int)
             k = v.panel_scale()
@@ -315,7 +314,7 @@ def test_run_screenshot_writes_png(monkeypatch, capsys, tmp_path) -> None:
     assert str(out) in capsys.readouterr().out
     assert out.stat().st_size > 1000
     ww, wh = vw.Viewer("bunny", 32, threads=1).window_size()
-    png = __import__("wtrace.viz", fromlist=["read_png"]).read_png(out)[..., :3]
+    png = __import__("wtrace.output.viz", fromlist=["read_png"]).read_png(out)[..., :3]
     assert png[:, ww // 2 :].max(axis=2).astype(bool).any()  # the panel is drawn
     assert _png_shape(out) == (wh, ww)
 

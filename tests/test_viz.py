@@ -1,4 +1,4 @@
-"""Tests for wtrace.gl and wtrace.viz (headless, off-screen; ~10 s)."""
+"""Tests for wtrace.output.gl and wtrace.output.viz (headless, off-screen; ~10 s)."""
 
 from __future__ import annotations
 
@@ -9,16 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import wtrace.gl as gl
-from wtrace import viz
-
+import wtrace.output.gl as gl
+from wtrace.output import viz
 IMAGES = Path(__file__).resolve().parent / "images"
 
 _spec = importlib.util.spec_from_file_location("wtrace_make_reference", IMAGES / "make_reference.py")
 ref = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(ref)
 
-from wtrace.colormaps import colormap_rgb  # noqa: E402
+from wtrace.output.colormaps import colormap_rgb  # noqa: E402
 
 VIRIDIS = colormap_rgb("viridis")
 BLUE = np.array(viz.COHERENT_RGB, np.uint8)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import wtrace
-from wtrace.device import scene_bvh
-from wtrace.wide import collapse
+from wtrace.accel.device import scene_bvh
+from wtrace.accel.wide import collapse
 
 import oracles as O
 

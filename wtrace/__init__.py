@@ -11,22 +11,22 @@ import warp as _wp
 _wp.config.enable_backward = False  # never differentiated; compiles a third faster
 _wp.config.log_level = getattr(_wp, "LOG_WARNING", 30)  # no start-up banner or per-module load lines
 
-from . import warp_init as _warp_init  # noqa: E402
+from .base import warp_init as _warp_init  # noqa: E402
 
 _warp_init.init()  # wp.init() without the CPU-only "could not load the CUDA driver" line
 
-from .bvh import BuildConfig, Bvh, build_bvh  # noqa: E402
-from .camera import Camera  # noqa: E402
-from .coherence import CoherenceResult, coherence_map  # noqa: E402
-from .orders import ORDERS as _ORDERS, pixel_order  # noqa: E402
-from .optimizations import OPTIMIZATIONS as _OPTIMIZATIONS, Optimizations  # noqa: E402
-from .renderer import RenderResult, render  # noqa: E402
+from .accel.bvh import BuildConfig, Bvh, build_bvh  # noqa: E402
+from .geometry.camera import Camera  # noqa: E402
+from .study.coherence import CoherenceResult, coherence_map  # noqa: E402
+from .geometry.orders import ORDERS as _ORDERS, pixel_order  # noqa: E402
+from .base.optimizations import OPTIMIZATIONS as _OPTIMIZATIONS, Optimizations  # noqa: E402
+from .rendering.renderer import RenderResult, render  # noqa: E402
 from .scene import Light, Material, Scene, SceneError, list_scenes, load_scene  # noqa: E402
-from .tracing import Hits, trace  # noqa: E402
-from .packets import Shadows, trace_camera, trace_shadows  # noqa: E402
-from .shadow_coherence import ShadowCoherenceResult, shadow_coherence_map  # noqa: E402
-from .multihit import AllHits, trace_all  # noqa: E402
-from .ray_mesh import RayMeshIntersector  # noqa: E402
+from .tracing.closest import Hits, trace  # noqa: E402
+from .tracing.packets import Shadows, trace_camera, trace_shadows  # noqa: E402
+from .study.shadow_coherence import ShadowCoherenceResult, shadow_coherence_map  # noqa: E402
+from .tracing.multihit import AllHits, trace_all  # noqa: E402
+from .engines.ray_mesh import RayMeshIntersector  # noqa: E402
 
 
 # The two constants are assigned here, not only imported, so that their docstrings reach the reference

@@ -55,7 +55,7 @@ def synthetic_steps(w: int = W, h: int = H, scale: int = 1) -> np.ndarray:
 
 def synthetic_coherence(order: str = "hilbert", w: int = W, h: int = H, scale: int = 1):
     """A CoherenceResult of made-up arrays (its steps all counted as interior nodes)."""
-    from wtrace.coherence import CoherenceResult
+    from wtrace.study.coherence import CoherenceResult
 
     same = synthetic_same(w, h)
     zeros = np.zeros((h, w), np.int32)
@@ -69,7 +69,7 @@ def synthetic_coherence(order: str = "hilbert", w: int = W, h: int = H, scale: i
 
 def synthetic_render(order: str = "scanline", w: int = W, h: int = H):
     """A RenderResult of made-up arrays (each kind's steps all counted as interior nodes)."""
-    from wtrace.renderer import RenderResult
+    from wtrace.rendering.renderer import RenderResult
 
     y, x = np.mgrid[0:h, 0:w]
     image = np.zeros((h, w, 3), dtype=np.float32)
@@ -92,8 +92,7 @@ def synthetic_render(order: str = "scanline", w: int = W, h: int = H):
 
 
 def _cases() -> dict[str, Callable[[Path], object]]:
-    from wtrace import viz
-
+    from wtrace.output import viz
     coh = synthetic_coherence()
     ren = synthetic_render()
     return {

@@ -8,7 +8,7 @@ tasks on a Dask cluster and appends one row per run to ``results.csv``
 :mod:`.frames`, :mod:`.peers` and :mod:`.strands` trace one frame's primary
 and shadow rays with wtrace, ``wp.Mesh`` and Embree.
 
-The CLI (registered by ``wtrace.cli``)::
+The CLI (registered by ``wtrace.app.cli``)::
 
     wtrace bench [SWEEP] [--scenes ...] [--orders ...] [--opts ...] [--sizes ...]
                  [--threads ...] [--repeat N] [--out DIR] [--peers] [--plots]

@@ -7,7 +7,7 @@ import errno
 import sys
 from pathlib import Path
 
-from ..io import WriteError
+from ..output.io import WriteError
 from .rows import BenchError, count_rows, read_rows
 
 __all__ = ["add_arguments", "main", "run", "run_sweep_config"]
@@ -46,8 +46,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _validate(args) -> None:
-    from ..optimizations import Optimizations
-    from ..orders import ORDERS
+    from ..base.optimizations import Optimizations
+    from ..geometry.orders import ORDERS
     from ..scene import list_scenes
 
     for o in args.orders or []:
@@ -79,13 +79,13 @@ def run_sweep_config(name: str | None, overrides: dict | None = None, *, workers
 
     Writes ``results.csv`` (rows as they arrive) and ``report.md`` into the
     config's ``out`` folder, which is locked for the sweep
-    (:func:`wtrace.outdir.folder_lock`).  Results already there are never
+    (:func:`wtrace.output.outdir.folder_lock`).  Results already there are never
     destroyed: ``resume`` continues them; ``overwrite`` measures the new sweep
     aside and replaces them when it is complete; neither is refused.  While
     rows are appended in place, ``OUT/wtrace-partial.txt`` says the sweep is
     unfinished.  Returns (rows, sweep's own Markdown sections, report path).
     """
-    from ..outdir import PARTIAL_MARKER, clear_partial, folder_lock, mark_partial, staged
+    from ..output.outdir import PARTIAL_MARKER, clear_partial, folder_lock, mark_partial, staged
     from . import peers
     from .sweeps import config, get_sweep
 
@@ -181,7 +181,7 @@ def run(args) -> int:
         print(f"wtrace bench: {_error_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
-        from ..outdir import AFTER_COMMIT
+        from ..output.outdir import AFTER_COMMIT
 
         committed = exc.args == (AFTER_COMMIT,)
         print(f"wtrace bench: interrupted; {_interrupted(out, args.overwrite, committed)}", file=sys.stderr)

@@ -1,9 +1,9 @@
 """One frame's rays and the peer measurements on them.
 
 A :class:`PeerFrame` holds a scene's camera rays permuted into a traversal
-order (:class:`wtrace.frame.Frame`), their closest hits (wtrace), and the
+order (:class:`wtrace.study.frame.Frame`), their closest hits (wtrace), and the
 shadow rays a render sends from the hit points toward the scene's first
-light (:func:`wtrace.shadows.shadow_rays`, the renderer's own rule).  Every
+light (:func:`wtrace.tracing.shadows.shadow_rays`, the renderer's own rule).  Every
 measurement below traces exactly these arrays.
 
 The wtrace ways of tracing a frame are listed in :data:`PRIMARY_VARIANTS` and
@@ -20,12 +20,12 @@ from typing import Callable
 
 import numpy as np
 
-from .. import tracing
-from ..device import scene_bvh
-from ..optimizations import Optimizations
-from ..frame import Frame
-from ..packets import TILE_SIZES, shadows_of, trace_camera
-from ..shadows import shadow_rays
+from ..tracing import closest as tracing
+from ..accel.device import scene_bvh
+from ..base.optimizations import Optimizations
+from ..study.frame import Frame
+from ..tracing.packets import TILE_SIZES, shadows_of, trace_camera
+from ..tracing.shadows import shadow_rays
 from . import strands
 from .rows import median_seconds, mrays, time_build
 
@@ -35,8 +35,8 @@ __all__ = ["PeerFrame", "PRIMARY_VARIANTS", "SHADOW_VARIANTS", "Variant", "frame
 
 @dataclass
 class PeerFrame:
-    """The ordered primary rays of one image (a :class:`wtrace.frame.Frame`), their wtrace hits, and the
-    shadow rays a render sends from those hits toward the first light (:func:`wtrace.shadows.shadow_rays`)."""
+    """The ordered primary rays of one image (a :class:`wtrace.study.frame.Frame`), their wtrace hits, and the
+    shadow rays a render sends from those hits toward the first light (:func:`wtrace.tracing.shadows.shadow_rays`)."""
 
     scene: object
     width: int

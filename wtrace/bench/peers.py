@@ -19,7 +19,7 @@ import time
 import numpy as np
 import warp as wp
 
-from ..limits import T_FAR
+from ..base.limits import T_FAR
 from .rows import BenchError
 
 wp.config.enable_backward = False

@@ -1,6 +1,6 @@
 """Table 1 and its camera-pose study on a Dask cluster: :func:`table1_rows` (``wtrace table1 --poses N --workers M``).
 
-One task per scene, each running :func:`wtrace.table1.table1` for that scene
+One task per scene, each running :func:`wtrace.study.table1.table1` for that scene
 on a worker (scene load, BVH build, the default view and every pose there), so
 the rows -- counts, accepted poses, rejected candidates, maps -- are the serial
 function's own.  Rows come back in the order of ``scenes``.
@@ -8,7 +8,7 @@ function's own.  Rows come back in the order of ``scenes``.
 
 from __future__ import annotations
 
-from ..table1 import THESIS, Row, table1
+from ..study.table1 import THESIS, Row, table1
 from .runner import dask_client
 
 __all__ = ["table1_rows"]
@@ -23,15 +23,15 @@ def _one_scene(name: str, size: int, poses: int, seed: int, threads, options: di
 def table1_rows(scenes: list[str] | None = None, size: int = 256, poses: int = 0, seed: int = 0,
                 threads: int | None = 1, progress: bool = True, *, workers: int | None = None,
                 scheduler: str | None = None, **options) -> list[Row]:
-    """:func:`wtrace.table1.table1` with one task per scene on a Dask cluster.
+    """:func:`wtrace.study.table1.table1` with one task per scene on a Dask cluster.
 
     Parameters
     ----------
     scenes, size, poses, seed, threads, progress, **options
-        As :func:`wtrace.table1.table1` (``threads`` is per task, on its worker).
+        As :func:`wtrace.study.table1.table1` (``threads`` is per task, on its worker).
     workers, scheduler
         A local cluster of ``workers`` processes or an existing cluster at
-        ``scheduler``; neither: :func:`wtrace.table1.table1` in this process.
+        ``scheduler``; neither: :func:`wtrace.study.table1.table1` in this process.
 
     Returns
     -------

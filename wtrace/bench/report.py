@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..optimizations import Optimizations
+from ..base.optimizations import Optimizations
 from .rows import machine_info, machine_kind
 
 __all__ = ["chart_figures", "charts", "markdown_table", "target_lines", "write_report"]
@@ -260,7 +260,7 @@ def charts(rows: list[dict], out: Path, title: str) -> list[str]:
     """Write :func:`chart_figures` as PNGs into ``out``; the file names."""
     import matplotlib.pyplot as plt
 
-    from ..io import atomic_write
+    from ..output.io import atomic_write
 
     made = []
     for name, fig in chart_figures(rows, title).items():
@@ -313,6 +313,6 @@ def write_report(rows: list[dict], out_dir, *, title: str = "wtrace benchmark sw
     if plots and rr:
         made = charts(rr, out, title)
         parts += ["## Charts", ""] + [f"![{m}]({m})" for m in made] + [""]
-    from ..io import write_text
+    from ..output.io import write_text
 
     return write_text(out / "report.md", "\n".join(parts))

@@ -122,8 +122,8 @@ _PEER_FIGS: dict = {}
 def _scene(spec: SceneSpec):
     """The scene of ``spec`` with its BVH, built once per process after a warm-up build."""
     if spec not in _SCENES:
-        from ..bvh import build_bvh
-        from ..device import scene_bvh
+        from ..accel.bvh import build_bvh
+        from ..accel.device import scene_bvh
 
         if "build" not in _WARM:  # compile / load the build kernel before the first timed build
             build_bvh(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32), np.array([[0, 1, 2]], np.int32))
@@ -169,9 +169,9 @@ def execute(run: Run, sweep_id: str = "") -> dict:
 
 
 def _render_row(run: Run) -> dict:
-    from ..coherence import coherence_map
-    from ..device import scene_bvh
-    from ..renderer import render
+    from ..study.coherence import coherence_map
+    from ..accel.device import scene_bvh
+    from ..rendering.renderer import render
 
     sc = _scene(run.scene)
     bvh = scene_bvh(sc)

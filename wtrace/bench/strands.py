@@ -1,10 +1,10 @@
 """wtrace's coherence optimisations on standalone ray batches, for the peer comparisons.
 
 * :func:`primary` -- closest hits of rays in traversal order with PET and seed
-  (``wtrace.coherence.trace_strands``, the coherence kernel).
+  (``wtrace.study.coherence.trace_strands``, the coherence kernel).
 * :func:`shadow` -- occlusion of shadow rays toward one light, in traversal
   order, with OCC (re-test the last occluder first) and SET (any-hit
-  traversal): :func:`wtrace.shadows.trace_shadow_strands`, the render
+  traversal): :func:`wtrace.tracing.shadows.trace_shadow_strands`, the render
   kernel's shadow query on its own.
 
 Both return the answers and the (nodes, leaves, tests) counters, so their
@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..coherence import trace_strands
-from ..optimizations import Optimizations
-from ..shadows import trace_shadow_strands
+from ..study.coherence import trace_strands
+from ..base.optimizations import Optimizations
+from ..tracing.shadows import trace_shadow_strands
 
 
 def primary(bvh, origins, directions, opts=Optimizations.parse("pet,seed"), threads=1):
@@ -35,7 +35,7 @@ def primary(bvh, origins, directions, opts=Optimizations.parse("pet,seed"), thre
 
 
 def shadow(bvh, origins, directions, tmax, opts=Optimizations.parse("pet,occ,set"), threads=1):
-    """Occlusion of shadow rays (in traversal order) with the OCC / SET switches (:func:`wtrace.shadows.trace_shadow_strands`).
+    """Occlusion of shadow rays (in traversal order) with the OCC / SET switches (:func:`wtrace.tracing.shadows.trace_shadow_strands`).
 
     Returns (blocked (N,) bool, steps (N,) int32, occ_hits int).
     """

@@ -24,7 +24,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable
 
-from ..optimizations import Optimizations
+from ..base.optimizations import Optimizations
 from .report import markdown_table, target_lines
 from .runs import Run, SceneSpec
 
@@ -133,7 +133,7 @@ PEERS = Sweep(
 
 # ------------------------------------------------------------------ table1
 def _table1_sections(rows: list[dict], cfg: dict) -> list[str]:
-    from ..table1 import THESIS, THESIS_PIXELS
+    from ..study.table1 import THESIS, THESIS_PIXELS
 
     by = {(r["scene"], r["order"], r["size"]): r for r in rows}
     body = []

@@ -8,14 +8,14 @@ into its parent's ``node_first`` when it is popped.  The kernel can stop
 after one node's split, so that the top levels are split one node at a time
 with their bins gathered over several threads (``bin_slice_kernel``), and the
 subtrees below build concurrently from Python threads (Warp releases the
-GIL); ``wtrace.builder`` stitches them into the same depth-first order.
+GIL); ``wtrace.accel.builder`` stitches them into the same depth-first order.
 Triangle boxes are partitioned in place together with their ids, so every
 pass over a node's triangles reads memory sequentially.
 """
 
 import warp as wp
 
-from ..limits import STACK_SIZE, T_FAR
+from ..base.limits import STACK_SIZE, T_FAR
 
 wp.config.enable_backward = False
 

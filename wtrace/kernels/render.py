@@ -15,7 +15,7 @@ import functools
 
 import warp as wp
 
-from .. import limits
+from ..base import limits
 from .camera import PinholeCamera, camera_direction
 from .intersect import make_ray
 from .strands import occlusion_query, strand_range

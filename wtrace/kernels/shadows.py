@@ -66,7 +66,7 @@ def light_key_kernel(
     # Out: Hilbert index of the direction from the light on the octahedral grid
     key_out: wp.array(dtype=wp.int32),
 ):
-    """The light-space sort key of ``wtrace.shadows.light_space_order`` (float64, as its numpy reference)."""
+    """The light-space sort key of ``wtrace.tracing.shadows.light_space_order`` (float64, as its numpy reference)."""
     i = wp.tid()
     d = directions[i]
     x = -wp.float64(d[0])
@@ -92,7 +92,7 @@ def light_key_kernel(
     n = int(LIGHT_GRID)
     gx = wp.min(int(u * wp.float64(n)), n - 1)
     gy = wp.min(int(v * wp.float64(n)), n - 1)
-    # Hilbert xy -> d (as wtrace.orders.hilbert_xy2d).
+    # Hilbert xy -> d (as wtrace.geometry.orders.hilbert_xy2d).
     h = int(0)
     s = n // 2
     while s > 0:

@@ -2,7 +2,7 @@
 
 import warp as wp
 
-from .. import limits
+from ..base import limits
 
 wp.config.enable_backward = False
 

@@ -1,7 +1,7 @@
 """``shadow_coherence_map``: which shadow rays have the same answer as the shadow ray before them.
 
 For one light, the pixels whose primary ray finds a lit surface send a
-shadow ray toward it (the renderer's rule, :func:`wtrace.shadows.shadow_rays`).
+shadow ray toward it (the renderer's rule, :func:`wtrace.tracing.shadows.shadow_rays`).
 In tracing order, a shadow ray is *coherent* when its answer equals the
 previous shadow ray's: blocked by the same occluder triangle, or both
 unblocked.  Pixels that send no shadow ray are left out of the sequence.
@@ -23,10 +23,10 @@ from typing import cast
 import numpy as np
 
 from .frame import Frame
-from .optimizations import Optimizations, OptimizationsLike
-from .parallel import check_strand, resolve_threads
-from .shadows import check_occ_cache, check_shadow_order, shadow_rays, trace_shadow_strands
-from .tracing import trace
+from ..base.optimizations import Optimizations, OptimizationsLike
+from ..base.parallel import check_strand, resolve_threads
+from ..tracing.shadows import check_occ_cache, check_shadow_order, shadow_rays, trace_shadow_strands
+from ..tracing.closest import trace
 
 __all__ = ["OCC_CODES", "ShadowCoherenceResult", "shadow_coherence_map"]
 

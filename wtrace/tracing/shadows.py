@@ -16,15 +16,15 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .bvh import Bvh
-from .device import bvh_arrays, leaf_ranges, scene_bvh, slot_of_triangle, switches
-from .kernels import render as rk
-from .kernels.shadows import light_key_kernel, shadow_kernel
-from .kernels.strands import OCC_CACHES
-from .orders import hilbert_xy2d
-from .optimizations import Optimizations, OptimizationsLike
-from .parallel import check_strand, launch_strands, resolve_threads
-from .tracing import Hits, _rescale_tiny, as_numbers, as_rays, check_bvh, check_device
+from ..accel.bvh import Bvh
+from ..accel.device import bvh_arrays, leaf_ranges, scene_bvh, slot_of_triangle, switches
+from ..kernels import render as rk
+from ..kernels.shadows import light_key_kernel, shadow_kernel
+from ..kernels.strands import OCC_CACHES
+from ..geometry.orders import hilbert_xy2d
+from ..base.optimizations import Optimizations, OptimizationsLike
+from ..base.parallel import check_strand, launch_strands, resolve_threads
+from .closest import Hits, _rescale_tiny, as_numbers, as_rays, check_bvh, check_device
 
 __all__ = ["OCC_CACHES", "SHADOW_ORDERS", "Shadows", "check_occ_cache", "check_shadow_order",
            "light_space_key", "light_space_order", "octahedral", "shadow_rays", "trace_shadow_strands"]
@@ -111,7 +111,7 @@ def shadow_rays(scene, directions: np.ndarray, hits: Hits, light: int = 0, *, de
     tmax : (N,) float32
         Distance to the light shortened by 1e-4 of itself.
     """
-    from .renderer import scene_structs, shading_struct
+    from ..rendering.renderer import scene_structs, shading_struct
 
     if isinstance(light, bool) or not isinstance(light, (int, np.integer)) or not 0 <= light < len(scene.lights):
         raise ValueError(f"light must be an index in 0..{len(scene.lights) - 1}, got {light!r}")

@@ -32,10 +32,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .bvh import build_bvh, referenced
-from .multihit import AllHits, trace_all
-from .parallel import map_slices, resolve_threads
-from .tracing import trace
+from ..accel.bvh import build_bvh, referenced
+from ..tracing.multihit import AllHits, trace_all
+from ..base.parallel import map_slices, resolve_threads
+from ..tracing.closest import trace
 
 #: Smallest positive float32: the kernels count hits with t > tmin, and t = 0 must count.
 _T_ZERO = float(-np.float32(1.4e-45))

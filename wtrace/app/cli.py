@@ -4,7 +4,7 @@ Every user error -- a bad scene, a bad value, an unwritable ``--out`` -- is one
 line on stderr (``wtrace: error: ...``) and exit status 2, never a traceback
 (set ``WTRACE_DEBUG=1`` to get the traceback of an unexpected error).
 Destinations are checked before any work, and every file is written
-atomically (see :mod:`wtrace.io`).
+atomically (see :mod:`wtrace.output.io`).
 """
 
 from __future__ import annotations
@@ -75,16 +75,16 @@ def _scene_arg(p: argparse.ArgumentParser) -> None:
 
 
 def _locked(out: Path | None):
-    """Hold ``out``'s folder lock (:func:`wtrace.outdir.folder_lock`) for a command; nothing for no ``--out``."""
-    from .outdir import folder_lock
+    """Hold ``out``'s folder lock (:func:`wtrace.output.outdir.folder_lock`) for a command; nothing for no ``--out``."""
+    from ..output.outdir import folder_lock
 
     return contextlib.nullcontext() if out is None else folder_lock(out)
 
 
 def _warm(*jobs: str) -> None:
     """Load (on a cold cache: compile, with a one-line notice) the kernel modules a command needs, before timing."""
-    from . import warp_init
-    from .kernels import warm_list
+    from ..base import warp_init
+    from ..kernels import warm_list
 
     warp_init.load_kernels([k for job in jobs for k in warm_list(job)])
 
@@ -93,9 +93,9 @@ def _warm(*jobs: str) -> None:
 # Commands
 # --------------------------------------------------------------------------- #
 def cmd_info(args: argparse.Namespace) -> int:
-    from .device import bvh_arrays, scene_bvh
-    from .io import safe_stem
-    from .scene import load_scene
+    from ..accel.device import bvh_arrays, scene_bvh
+    from ..output.io import safe_stem
+    from ..scene import load_scene
 
     t0 = time.perf_counter()
     scene = load_scene(args.scene)
@@ -124,8 +124,8 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_coherence(args: argparse.Namespace) -> int:
-    from .io import check_out_dir
-    from .scene import load_scene
+    from ..output.io import check_out_dir
+    from ..scene import load_scene
 
     if args.threads != 1 and args.strand is None:
         raise ValueError("--threads needs --strand: without it the image is one strand, traced by one thread")
@@ -142,8 +142,8 @@ def cmd_coherence(args: argparse.Namespace) -> int:
 
 def _coherence(args: argparse.Namespace, scene) -> int:
     """``coherence``: the primary-ray coherence map (the folder is locked by the caller)."""
-    from .coherence import coherence_map
-    from .io import write_coherence
+    from ..study.coherence import coherence_map
+    from ..output.io import write_coherence
 
     _warm("build", "coherence")
     r = coherence_map(scene, args.size, args.size, args.order, strand=args.strand, threads=args.threads)
@@ -166,8 +166,8 @@ def _write_listed(write) -> None:
 
 def _shadow_coherence(args: argparse.Namespace, scene) -> int:
     """``coherence --shadow LIGHT``: shadow-ray coherence toward one light and what OCC captures of it."""
-    from .io import write_shadow_coherence
-    from .shadow_coherence import check_light, shadow_coherence_map
+    from ..output.io import write_shadow_coherence
+    from ..study.shadow_coherence import check_light, shadow_coherence_map
 
     check_light(scene, args.shadow)  # before any compile or trace
     _warm("build", "trace", "shadows")
@@ -185,7 +185,7 @@ def _shadow_coherence(args: argparse.Namespace, scene) -> int:
 
 
 def cmd_table1(args: argparse.Namespace) -> int:
-    from .io import check_out_dir
+    from ..output.io import check_out_dir
 
     if args.out is not None:
         check_out_dir(args.out)
@@ -195,12 +195,12 @@ def cmd_table1(args: argparse.Namespace) -> int:
 
 def _table1(args: argparse.Namespace) -> int:
     """``table1`` (the folder is locked by the caller)."""
-    from .table1 import markdown, table1, write
+    from ..study.table1 import markdown, table1, write
 
     _warm("build", "coherence")
     t0 = time.perf_counter()
     if args.workers is not None or args.scheduler:
-        from .bench.poses import table1_rows
+        from ..bench.poses import table1_rows
 
         rows = table1_rows(size=args.size, poses=args.poses, seed=args.seed, threads=args.threads,
                            workers=args.workers, scheduler=args.scheduler, spheres=args.with_spheres)
@@ -218,9 +218,9 @@ def _table1(args: argparse.Namespace) -> int:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from .io import RENDER_FORMATS, check_out_file, write_render
-    from .renderer import render
-    from .scene import load_scene
+    from ..output.io import RENDER_FORMATS, check_out_file, write_render
+    from ..rendering.renderer import render
+    from ..scene import load_scene
 
     if args.out is not None:
         check_out_file(args.out, RENDER_FORMATS)
@@ -244,10 +244,11 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_view(args: argparse.Namespace) -> int:
-    from . import gl, viewer
+    from ..output import gl
+    from . import viewer
 
     if args.screenshot is not None:
-        from .io import check_out_file
+        from ..output.io import check_out_file
 
         check_out_file(args.screenshot, (".png",))
     if args.screenshot is not None or gl.has_display():  # else run() says there is no display
@@ -262,9 +263,9 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``wtrace`` argument parser (every option has a help text)."""
     import warp
 
-    from . import __version__
-    from .optimizations import OPTIMIZATIONS
-    from .orders import ORDERS
+    from .. import __version__
+    from ..base.optimizations import OPTIMIZATIONS
+    from ..geometry.orders import ORDERS
 
     orders = ", ".join(ORDERS)
     opts_help = f'optimization switches: "all" (default), "none", "thesis" or a list such as pet,occ of {", ".join(OPTIMIZATIONS)}'
@@ -371,7 +372,7 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
     except KeyboardInterrupt as exc:
-        from .outdir import AFTER_COMMIT
+        from ..output.outdir import AFTER_COMMIT
 
         if exc.args == (AFTER_COMMIT,):
             _WROTE.append(True)
@@ -398,7 +399,7 @@ _WROTE: list[bool] = []
 
 def _interrupted_out(args) -> str:
     """What an interrupt left in the command's ``--out`` folder, for the one-line message."""
-    from .outdir import PARTIAL_MARKER
+    from ..output.outdir import PARTIAL_MARKER
 
     out = getattr(args, "out", None)
     if out is None or getattr(args, "command", None) not in ("coherence", "table1"):
@@ -409,8 +410,8 @@ def _interrupted_out(args) -> str:
 
 
 def _error_text(e: BaseException) -> str:
-    from .gl import RenderingUnavailable
-    from .scene import SceneError
+    from ..output.gl import RenderingUnavailable
+    from ..scene import SceneError
 
     if isinstance(e, (SceneError, ValueError, TypeError, RenderingUnavailable)):
         return _one_line(e)

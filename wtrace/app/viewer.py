@@ -10,7 +10,7 @@
   the same triangle as the previous pixel in the order) or the ``heatmap`` of
   per-pixel traversal steps (all ray kinds, on a colour scale shared by every
   switch set and order traced so far, so a toggle's effect shows).  The panel
-  is pixel exact, as in :mod:`wtrace.viz`.
+  is pixel exact, as in :mod:`wtrace.output.viz`.
 
 Keys (:data:`KEYS`; none collides with a VTK or pyvista default binding,
 :data:`RESERVED_KEYS`): ``n`` next panel, ``o`` next traversal order,
@@ -24,7 +24,7 @@ coherence map derived from the render's triangle ids -- and
 :class:`ViewerWindow` draws a state into a two-viewport pyvista plotter and
 turns keys and clicks into state changes.  On a headless machine ``wtrace view
 SCENE --screenshot FILE`` renders the window off-screen (EGL, see
-:mod:`wtrace.gl`) and writes a PNG.
+:mod:`wtrace.output.gl`) and writes a PNG.
 
 pyvista (and so VTK) is imported lazily, so importing this module -- as the
 CLI does for every command -- stays cheap and never touches OpenGL.
@@ -41,8 +41,8 @@ from typing import Any
 
 import numpy as np
 
-from wtrace import gl
-from wtrace.orders import ORDERS
+from wtrace.output import gl
+from wtrace.geometry.orders import ORDERS
 
 __all__ = [
     "KEYS",
@@ -90,7 +90,7 @@ _FRUSTUM_RGB = "yellow"
 
 
 # --------------------------------------------------------------------------- #
-# Coordinates of the 2D panel (see wtrace.viz.image_data)
+# Coordinates of the 2D panel (see wtrace.output.viz.image_data)
 # --------------------------------------------------------------------------- #
 def pixel_to_world(x: int, y: int, height: int) -> tuple[float, float]:
     """World (x, y) of the centre of image pixel ``(x, y)`` in the 2D panel.
@@ -221,7 +221,7 @@ def derive_coherence(result: Any, order_xy: np.ndarray) -> Any:
     CoherenceResult
         Counters are the render's primary-ray counters; ``seconds`` is 0.
     """
-    from wtrace.coherence import CoherenceResult
+    from wtrace.study.coherence import CoherenceResult
 
     h, w = result.triangle.shape
     flat = order_xy[:, 1].astype(np.int64) * w + order_xy[:, 0]
@@ -255,13 +255,13 @@ class ViewerState:
     width, height : int
         Image size (``height`` defaults to ``width``).
     order : str
-        Traversal order, one of :data:`wtrace.orders.ORDERS`.
+        Traversal order, one of :data:`wtrace.geometry.orders.ORDERS`.
     optimizations : str, iterable or Optimizations
         Anything :meth:`wtrace.Optimizations.parse` accepts.
     panel : str
         Initial 2D panel, one of :data:`PANELS`.
     max_depth, threads : int
-        Passed to :func:`wtrace.renderer.render`.
+        Passed to :func:`wtrace.rendering.renderer.render`.
 
     Attributes
     ----------
@@ -290,7 +290,7 @@ class ViewerState:
         max_depth: int = 4,
         threads: int | None = 1,
     ) -> None:
-        from wtrace.optimizations import Optimizations
+        from wtrace.base.optimizations import Optimizations
         from wtrace.scene import as_scene
 
         self.scene = as_scene(scene)
@@ -341,8 +341,8 @@ class ViewerState:
     # -------------------------------------------------------------- tracing
     def retrace(self) -> None:
         """Render the current order and switches once and derive the coherence map from it."""
-        from wtrace.orders import pixel_order
-        from wtrace.renderer import render
+        from wtrace.geometry.orders import pixel_order
+        from wtrace.rendering.renderer import render
 
         w, h = self.size
         self.result = render(self.scene, w, h, self.order, self.opts, max_depth=self.max_depth, threads=self.threads, stats=True)
@@ -372,8 +372,8 @@ class ViewerState:
         ValueError
             If ``(x, y)`` lies outside the image.
         """
-        from wtrace.device import scene_bvh
-        from wtrace.tracing import trace
+        from wtrace.accel.device import scene_bvh
+        from wtrace.tracing.closest import trace
 
         w, h = self.size
         origin, direction = self.scene.camera.pixel_ray(x, y, w, h)
@@ -405,7 +405,7 @@ class ViewerState:
 
     def toggle(self, opt: str) -> bool:
         """Flip one switch of :data:`wtrace.OPTIMIZATIONS` and re-render; returns its new state."""
-        from wtrace.optimizations import OPTIMIZATIONS
+        from wtrace.base.optimizations import OPTIMIZATIONS
 
         if opt not in OPTIMIZATIONS:
             raise ValueError(f"unknown optimization {opt!r}; valid: {', '.join(OPTIMIZATIONS)}")
@@ -445,7 +445,7 @@ class ViewerState:
             float64 total traversal steps for ``heatmap``.
         rgb : bool
         """
-        from wtrace.png import to_rgb_uint8
+        from wtrace.output.png import to_rgb_uint8
 
         if self.panel == "image":
             return to_rgb_uint8(self.result.image), True
@@ -490,8 +490,7 @@ class ViewerWindow:
     # -------------------------------------------------------------- layout
     def panel_layout(self) -> tuple[tuple[int, int], tuple[int, int, int, int]]:
         """Viewport size of each of the two columns and the panel's (top, right, bottom, left) margins."""
-        from wtrace import viz
-
+        from wtrace.output import viz
         st, s = self.state, self.state.panel_scale()
         margins = (viz.TITLE_PX, viz.BAR_PX, 0, 0)
         return (st.width * s + margins[1], st.height * s + margins[0]), margins
@@ -510,7 +509,7 @@ class ViewerWindow:
 
         Raises
         ------
-        wtrace.gl.RenderingUnavailable
+        wtrace.output.gl.RenderingUnavailable
             If off-screen/on-screen OpenGL rendering does not work here.
         """
         gl.probe_rendering()
@@ -652,8 +651,8 @@ class ViewerWindow:
 
     def _unoccluded(self, start: np.ndarray, end: np.ndarray) -> np.ndarray:
         """``end``, or the point 80% of the way to the first surface between ``start`` and ``end``."""
-        from wtrace.device import scene_bvh
-        from wtrace.tracing import trace
+        from wtrace.accel.device import scene_bvh
+        from wtrace.tracing.closest import trace
 
         offset = end - start
         dist = float(np.linalg.norm(offset))
@@ -665,8 +664,7 @@ class ViewerWindow:
         return end
 
     def _fit_panel(self) -> None:
-        from wtrace import viz
-
+        from wtrace.output import viz
         p = self._plotter
         if p is None:
             return
@@ -677,8 +675,7 @@ class ViewerWindow:
         viz.fit_camera(ren, self.state.width, self.state.height, ((x1 - x0) * win_w, (y1 - y0) * win_h), margins)
 
     def _draw_panel(self) -> None:
-        from wtrace import viz
-
+        from wtrace.output import viz
         p, st = self._plotter, self.state
         p.subplot(0, 1)
         values, rgb = st.panel_values()
@@ -829,7 +826,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"wtrace view: {_one_line(exc)}", file=sys.stderr)
         return 2
     if screenshot is not None:
-        from wtrace.png import write_png
+        from wtrace.output.png import write_png
 
         path = Path(screenshot)
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .camera import Camera
+from ..geometry.camera import Camera
 from .coherence import CoherenceResult, coherence_map
-from .scene import Scene
+from ..scene import Scene
 
 #: scene -> (scanline count, Hilbert count, printed coherence %, printed Hilbert gain %).
 THESIS: dict[str, tuple[int, int, float, float]] = {
@@ -204,9 +204,9 @@ def table1(
     """
     from tqdm.auto import tqdm
 
-    from .device import bvh_arrays, scene_bvh
-    from .parallel import resolve_threads
-    from .scene import load_scene
+    from ..accel.device import bvh_arrays, scene_bvh
+    from ..base.parallel import resolve_threads
+    from ..scene import load_scene
 
     poses = _check_count(poses, "poses", 0)
     size = _check_count(size, "size", 1)
@@ -317,7 +317,7 @@ def write(rows: list[Row], out: Path, *, figures: bool = True) -> list[Path]:
     figures: ``<scene>_table1.png`` (scanline and Hilbert side by side, with
     counts) per scene and ``table1_grid.png`` (all scenes).  PNGs are skipped
     with a warning where off-screen rendering is unavailable.  The files are
-    written aside and moved in together (:func:`wtrace.outdir.staged`): an
+    written aside and moved in together (:func:`wtrace.output.outdir.staged`): an
     interrupted or failed write leaves ``out`` as it was, never the new CSV
     beside an older run's maps.
 
@@ -331,8 +331,8 @@ def write(rows: list[Row], out: Path, *, figures: bool = True) -> list[Path]:
     ValueError
         Two scenes of ``rows`` would write the same file names.
     """
-    from .io import safe_stem
-    from .outdir import staged
+    from ..output.io import safe_stem
+    from ..output.outdir import staged
 
     stems = [safe_stem(r.scene) for r in rows]
     twice = sorted({s for s in stems if stems.count(s) > 1})
@@ -349,8 +349,8 @@ def _write_files(rows: list[Row], out: Path, figures: bool) -> list[Path]:
     import io
     import warnings
 
-    from .gl import RenderingUnavailable
-    from .io import write_coherence, write_text
+    from ..output.gl import RenderingUnavailable
+    from ..output.io import write_coherence, write_text
 
     written = [write_text(out / "table1.md", markdown(rows) + "\n")]
     dicts = [r.as_dict() for r in rows]
@@ -389,8 +389,8 @@ def write_figures(rows: list[Row], out: Path) -> list[Path]:
     Each row shows the scene's scanline and Hilbert coherence maps side by
     side, titled with their counts, above the colour legend.
     """
-    from .io import safe_stem
-    from .viz import coherence_grid
+    from ..output.io import safe_stem
+    from ..output.viz import coherence_grid
 
     out = Path(out)
     written = []

@@ -17,9 +17,10 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the tomli backport
     import tomli as tomllib  # type: ignore[no-redef]
 
-from . import limits
-from .camera import Camera
-from .scene import (
+from ..base import limits
+from ..geometry.camera import Camera
+from .meshes import icosphere, load_mesh, read_bounded
+from .model import (
     MATERIAL_DEFAULTS,
     MATERIAL_KINDS,
     MATERIAL_RANGES,
@@ -29,9 +30,6 @@ from .scene import (
     SceneError,
     check_range,
     check_scene_name,
-    icosphere,
-    load_mesh,
-    read_bounded,
     safe_scene_name,
 )
 

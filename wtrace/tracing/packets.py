@@ -12,19 +12,19 @@ import math
 import numpy as np
 import warp as wp
 
-from .bvh import Bvh
-from .camera import Camera
-from .device import bvh_arrays, padded_boxes
-from .kernels.camera import PinholeCamera
-from .kernels.packets import camera_kernel
-from .kernels.render import Materials, PrimaryHits, Shading
-from .kernels.shadow_packets import LIGHT_PAD_REL, TILES_PER_STRAND, shadow_kernel
-from .kernels.tile import TILE_SIZES, PacketNode
-from .limits import T_FAR
-from .orders import check_image_size
-from .parallel import launch_strands, resolve_threads
+from ..accel.bvh import Bvh
+from ..geometry.camera import Camera
+from ..accel.device import bvh_arrays, padded_boxes
+from ..kernels.camera import PinholeCamera
+from ..kernels.packets import camera_kernel
+from ..kernels.render import Materials, PrimaryHits, Shading
+from ..kernels.shadow_packets import LIGHT_PAD_REL, TILES_PER_STRAND, shadow_kernel
+from ..kernels.tile import TILE_SIZES, PacketNode
+from ..base.limits import T_FAR
+from ..geometry.orders import check_image_size
+from ..base.parallel import launch_strands, resolve_threads
 from .shadows import Shadows
-from .tracing import Hits, check_bvh, check_device
+from .closest import Hits, check_bvh, check_device
 
 __all__ = ["Shadows", "trace_camera", "trace_shadows", "TILE_SIZES", "SHADOW_TMAX"]
 

@@ -1,6 +1,6 @@
 """One run writing into one ``--out`` folder: a lock, staged files swapped in together, a partial marker.
 
-Each file wtrace writes is atomic (:func:`wtrace.io.atomic_write`); this
+Each file wtrace writes is atomic (:func:`wtrace.output.io.atomic_write`); this
 module makes the *set* of a run's files behave the same way.
 
 * :func:`folder_lock` holds ``OUT/.wtrace.lock`` (an ``flock``, released by the
@@ -212,7 +212,7 @@ def staged(out: str | os.PathLike, what: str) -> Iterator[Staging]:
 
     The caller writes into ``staging.dir``; :attr:`Staging.committed` lists the
     final paths afterwards.  A write that fails (a full disk) is re-raised as a
-    :class:`~wtrace.io.WriteError` naming the destination file and saying
+    :class:`~wtrace.output.io.WriteError` naming the destination file and saying
     that nothing in ``out`` changed.
     """
     staging = Staging(out, what)

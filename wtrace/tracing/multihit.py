@@ -15,11 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .bvh import Bvh
-from .device import bvh_arrays, face_indices, wide_arrays
-from .kernels.multihit import multi_hit_kernel
-from .parallel import map_slices, resolve_threads
-from .tracing import check_bvh, check_device, ray_batch
+from ..accel.bvh import Bvh
+from ..accel.device import bvh_arrays, face_indices, wide_arrays
+from ..kernels.multihit import multi_hit_kernel
+from ..base.parallel import map_slices, resolve_threads
+from .closest import check_bvh, check_device, ray_batch
 
 #: Buffer entries per ray in the first pass.
 FIRST_PASS_HITS = 16

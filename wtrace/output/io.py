@@ -264,7 +264,7 @@ def metadata(result: Any, *, kind: str, camera: Any = None, optimizations: str |
     """
     import warp
 
-    from . import __version__
+    from .. import __version__
 
     opt = optimizations if optimizations is not None else str(result.optimizations)
     if strand is None:
@@ -391,7 +391,7 @@ def write_shadow_coherence(result: Any, out_dir: PathLike, *, camera: Any = None
 def _write_npz_and_map(out_dir: PathLike, stem: str, arrays: dict, draw, what: str) -> list[Path]:
     """``<stem>.npz`` in ``out_dir``, then ``draw(<stem>.png)`` unless ``draw`` is None; the pair moves in together.
 
-    Both files are written aside (:func:`wtrace.outdir.staged`), so an
+    Both files are written aside (:func:`wtrace.output.outdir.staged`), so an
     interrupted or failed write never leaves one run's ``.npz`` beside another
     run's ``.png``.  A machine without a GL library gets the ``.npz`` and a
     warning instead of a crash.

@@ -8,11 +8,11 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .bvh import Bvh
-from .device import bvh_arrays, no_wide, wide_arrays
-from .kernels.batch import trace_kernel
-from .limits import MAX_COORDINATE, MIN_EXTENT_RATIO, STACK_SIZE, T_FAR
-from .optimizations import Optimizations, OptimizationsLike
+from ..accel.bvh import Bvh
+from ..accel.device import bvh_arrays, no_wide, wide_arrays
+from ..kernels.batch import trace_kernel
+from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO, STACK_SIZE, T_FAR
+from ..base.optimizations import Optimizations, OptimizationsLike
 
 
 @dataclass(repr=False)
@@ -132,7 +132,7 @@ def _interval(value, n: int, name: str, default: float) -> np.ndarray:
 def far_origins(o: np.ndarray, bvh: Bvh | None = None) -> str | None:
     """Why finite ray origins ``o`` lie outside the range the tracer keeps hits in, or None.
 
-    The vertices' rule (:func:`wtrace.bvh.range_problem`) applied to the
+    The vertices' rule (:func:`wtrace.accel.bvh.range_problem`) applied to the
     origins: |coordinates| up to ``MAX_COORDINATE`` and, with a tree, the
     mesh's extent at least ``MIN_EXTENT_RATIO`` times the largest |coordinate|
     (float32 origins further away cannot resolve the mesh).

@@ -127,7 +127,7 @@ def _failure(reason: str, output: str = "") -> RenderingUnavailable:
         "On Debian/Ubuntu install them with "
         f"`apt-get install -y {' '.join(APT_PACKAGES)}`"
         " (headless runs also need VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow"
-        " -- see wtrace.gl.configure_headless)."
+        " -- see wtrace.output.gl.configure_headless)."
     )
     tail = output.strip()[-1500:]
     if tail:

@@ -7,11 +7,11 @@ from functools import cached_property
 
 import numpy as np
 
-from .bvh import Bvh
-from .camera import Camera
-from .device import scene_bvh
-from .orders import check_image_size, order_index, pixel_order
-from .scene import Scene, as_scene
+from ..accel.bvh import Bvh
+from ..geometry.camera import Camera
+from ..accel.device import scene_bvh
+from ..geometry.orders import check_image_size, order_index, pixel_order
+from ..scene import Scene, as_scene
 
 __all__ = ["Frame", "view"]
 

@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from .limits import MAX_COORDINATE, MIN_EXTENT_RATIO
-from .limits import STACK_SIZE  # the kernels' traversal stack; trees must be shallower
-from .readonly import ReadOnlyState, frozen
+from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO
+from ..base.limits import STACK_SIZE  # the kernels' traversal stack; trees must be shallower
+from ..base.readonly import ReadOnlyState, frozen
 
 __all__ = ["BuildConfig", "Bvh", "BvhError", "build_bvh", "check_mesh", "STACK_SIZE"]
 
@@ -149,7 +149,7 @@ class Bvh(ReadOnlyState):
         Memory shared between them (a CPU Warp array wrapping a host array) is
         counted once; it grows on first trace, when the traversal arrays are made.
         """
-        from .memory import held_bytes
+        from ..base.memory import held_bytes
 
         return held_bytes(self.__dict__)
 
@@ -327,7 +327,7 @@ def referenced(n_vertices: int, faces: np.ndarray) -> np.ndarray:
 def range_problem(points: np.ndarray) -> str | None:
     """Why the float32 tracer would lose hits on a mesh with these (finite) vertices, or None.
 
-    The tracer's rule, measured in :mod:`wtrace.limits`: |coordinates| up to
+    The tracer's rule, measured in :mod:`wtrace.base.limits`: |coordinates| up to
     ``MAX_COORDINATE`` and an extent of at least ``MIN_EXTENT_RATIO`` times
     the largest |coordinate|.  A mesh of extent 0 passes: all its triangles
     have zero area and are never hit anyway.
@@ -394,7 +394,7 @@ def build_bvh(
         if not np.may_share_memory(arr, src):
             arr.flags.writeable = False  # a fresh cast: the tree keeps it instead of a second copy
     from .builder import build_tree
-    from .parallel import resolve_threads
+    from ..base.parallel import resolve_threads
 
     nodes, prim_idx = build_tree(vertices, faces, cfg, resolve_threads(threads), PARALLEL_BUILD_MIN)
     if nodes is None:  # every triangle has zero area: one empty leaf

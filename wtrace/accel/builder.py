@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .limits import STACK_SIZE
+from ..base.limits import STACK_SIZE
 
 __all__ = ["build_tree"]
 
@@ -59,7 +59,7 @@ class _Job:
         self.out.append(wp.zeros(2, dtype=wp.int32, device=dev))
 
     def run(self, cfg, shared: list, max_nodes: int = 2**31 - 1, prebinned: bool = False) -> None:
-        from .kernels.build import build_kernel
+        from ..kernels.build import build_kernel
 
         params = [cfg.bins, cfg.leaf_size, float(cfg.traversal_cost), float(cfg.intersection_cost)]
         wp.launch(build_kernel, dim=1, inputs=params + shared + self.scratch + self.out + [max_nodes, int(prebinned)],
@@ -93,7 +93,7 @@ class _Top:
 
 def _prep(vertices: np.ndarray, faces: np.ndarray, threads: int):
     """Ids (in id order), boxes and bounds of the triangles of nonzero area, computed by slices of the faces."""
-    from .kernels.build import count_indexed_kernel, gather_boxes_kernel
+    from ..kernels.build import count_indexed_kernel, gather_boxes_kernel
 
     v: wp.array = wp.array(vertices, dtype=wp.vec3, device=_DEVICE, copy=False)
     f: wp.array = wp.array(faces, dtype=wp.vec3i, device=_DEVICE, copy=False)
@@ -142,7 +142,7 @@ class _Binner:
                      for _ in range(threads)]
 
     def __call__(self, job: _Job, start: int, count: int, bounds: np.ndarray, cfg, shared: list) -> None:
-        from .kernels.build import bin_slice_kernel
+        from ..kernels.build import bin_slice_kernel
 
         nb = min(max(count, 2), cfg.bins)  # as the kernel's clamp
         clo, chi = wp.vec3(*bounds[2].tolist()), wp.vec3(*bounds[3].tolist())
@@ -249,7 +249,7 @@ def build_tree(vertices: np.ndarray, faces: np.ndarray, cfg, threads: int, paral
     one at a time (the first levels with bins gathered by all threads) and
     the subtrees below build concurrently; the tree depends on neither.
     """
-    from .kernels import build as kernels
+    from ..kernels import build as kernels
 
     for k in (kernels.build_kernel, kernels.count_indexed_kernel):
         wp.load_module(k.module, device=_DEVICE)  # compile before threads start

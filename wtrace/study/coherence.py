@@ -8,14 +8,14 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .device import bvh_arrays, scene_bvh
+from ..accel.device import bvh_arrays, scene_bvh
 from .frame import view
-from .kernels.coherence import coherence_chunk_kernel, coherence_kernel
-from .memory import COHERENCE_BYTES_PER_PIXEL, check_fits
-from .optimizations import Optimizations, OptimizationsLike
-from .orders import check_image_size
-from .parallel import check_strand, launch_strands, resolve_threads
-from .tracing import check_device
+from ..kernels.coherence import coherence_chunk_kernel, coherence_kernel
+from ..base.memory import COHERENCE_BYTES_PER_PIXEL, check_fits
+from ..base.optimizations import Optimizations, OptimizationsLike
+from ..geometry.orders import check_image_size
+from ..base.parallel import check_strand, launch_strands, resolve_threads
+from ..tracing.closest import check_device
 
 
 #: Rays a streamed frame makes and traces at a time.
@@ -140,7 +140,7 @@ def stream_strands(bvh, camera, order_xy: np.ndarray, width: int, height: int, s
     nodes, leaves, tests, t), each (width * height,) row-major (``same`` bool,
     ``t`` float32 with ``inf`` on a miss).
     """
-    from .device import wrap
+    from ..accel.device import wrap
 
     n = len(order_xy)
     host, outs = _outputs(n, device)

@@ -8,18 +8,18 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
-from .camera import Camera
-from .device import bvh_arrays, leaf_ranges, no_wide, scene_bvh, switches, wide_arrays
-from .kernels import render as rk
-from .limits import MATERIAL_KINDS, MAX_DEPTH, MAX_LIGHTS
-from .memory import RENDER_BYTES_PER_PIXEL, check_fits
-from .orders import check_image_size, order_index, pixel_order
-from .packets import camera_packets, check_flag, check_tile, pinhole, shadow_packets
-from .parallel import check_strand, launch_strands, resolve_threads
-from .optimizations import Optimizations, OptimizationsLike
-from .scene import as_scene
-from .tracing import as_numbers, check_device, trace
-from .shadows import check_occ_cache
+from ..geometry.camera import Camera
+from ..accel.device import bvh_arrays, leaf_ranges, no_wide, scene_bvh, switches, wide_arrays
+from ..kernels import render as rk
+from ..base.limits import MATERIAL_KINDS, MAX_DEPTH, MAX_LIGHTS
+from ..base.memory import RENDER_BYTES_PER_PIXEL, check_fits
+from ..geometry.orders import check_image_size, order_index, pixel_order
+from ..tracing.packets import camera_packets, check_flag, check_tile, pinhole, shadow_packets
+from ..base.parallel import check_strand, launch_strands, resolve_threads
+from ..base.optimizations import Optimizations, OptimizationsLike
+from ..scene import as_scene
+from ..tracing.closest import as_numbers, check_device, trace
+from ..tracing.shadows import check_occ_cache
 
 #: Default number of strands: enough to balance two cores (128 per thread measured
 #: 1.95x on two, 8 only 1.83x), fixed so that counters do not depend on the thread

@@ -10,8 +10,8 @@ import numpy as np
 import warp as wp
 
 from .bvh import Bvh
-from .kernels.types import BvhArrays, ChildBoxes, Switches
-from .kernels.wide import WideArrays
+from ..kernels.types import BvhArrays, ChildBoxes, Switches
+from ..kernels.wide import WideArrays
 
 
 
@@ -108,7 +108,7 @@ def wide_arrays(bvh: Bvh, device: str = "cpu") -> WideArrays:
     key = (device, "wide")
     cached = bvh._device_cache.get(key)
     if cached is None:
-        from .kernels.wide import WideBoxes
+        from ..kernels.wide import WideBoxes
         from .wide import collapse
 
         w = collapse(bvh)
@@ -127,7 +127,7 @@ _NO_WIDE: dict = {}
 def no_wide(device: str = "cpu") -> WideArrays:
     """An empty wide tree: the argument of kernels compiled without the wide traversal."""
     if device not in _NO_WIDE:
-        from .kernels.wide import WideBoxes
+        from ..kernels.wide import WideBoxes
 
         w = WideArrays()
         w.root = -1

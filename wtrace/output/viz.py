@@ -2,7 +2,7 @@
 
 Every public plotting function builds and returns a :class:`pyvista.Plotter`
 and never calls ``show()``.  With ``screenshot=path`` the plotter renders
-off-screen and writes a PNG there (atomically, see :mod:`wtrace.io`).
+off-screen and writes a PNG there (atomically, see :mod:`wtrace.output.io`).
 
 Maps are drawn pixel-exact: an ``(H, W)`` map becomes a flat
 ``pyvista.ImageData`` of ``W x H`` cells (one cell per map pixel, map row 0 at
@@ -18,7 +18,7 @@ Picture sizes are bounded (:data:`MAX_WINDOW_SIDE`, :data:`MAX_WINDOW_PIXELS`):
 a larger request raises ``ValueError`` instead of aborting the process in VTK.
 
 Colormaps ``viridis``, ``RdBu_r`` and ``coolwarm`` are embedded
-(:mod:`wtrace.colormaps`); other names are resolved by pyvista (which then
+(:mod:`wtrace.output.colormaps`); other names are resolved by pyvista (which then
 needs matplotlib or colorcet).
 """
 
@@ -31,15 +31,14 @@ from typing import Any, cast
 
 import numpy as np
 
-from wtrace import gl
-
+from wtrace.output import gl
 gl.configure_headless()
 
 import pyvista as pv  # noqa: E402  (must follow configure_headless)
 
-from wtrace.colormaps import colormap_rgb  # noqa: E402
-from wtrace.orders import pixel_order  # noqa: E402
-from wtrace.png import to_rgb_uint8  # noqa: E402
+from wtrace.output.colormaps import colormap_rgb  # noqa: E402
+from wtrace.geometry.orders import pixel_order  # noqa: E402
+from wtrace.output.png import to_rgb_uint8  # noqa: E402
 
 __all__ = [
     "BAR_PX",
@@ -521,7 +520,7 @@ def _draw_legend(p: pv.Plotter, width: int, height: int,
 
 def _finish(plotter: pv.Plotter, screenshot: PathLike | None) -> pv.Plotter:
     if screenshot is not None:
-        from wtrace.png import write_png
+        from wtrace.output.png import write_png
 
         img = cast(np.ndarray, plotter.screenshot(None, return_img=True))
         write_png(Path(screenshot), np.ascontiguousarray(img[..., :3]))
@@ -722,7 +721,7 @@ OCC_LEGEND: tuple[tuple[str, tuple[int, int, int]], ...] = (
     ("blocked, OCC missed: occluder changed", (220, 0, 0)),
     ("no shadow ray", (72, 72, 72)),
 )
-"""OCC outcome map colours and legend, in the order of ``wtrace.shadow_coherence.OCC_CODES`` from 0 (-1 last)."""
+"""OCC outcome map colours and legend, in the order of ``wtrace.study.shadow_coherence.OCC_CODES`` from 0 (-1 last)."""
 _SHADOW = "a ShadowCoherenceResult (with 'same', 'sends', 'blocked' and 'occ' (H, W) maps)"
 
 
@@ -760,7 +759,7 @@ def occ_rgb(occ: np.ndarray) -> np.ndarray:
     Parameters
     ----------
     occ : (H, W) int
-        OCC codes 0..3 (``wtrace.shadow_coherence.OCC_CODES``), -1 where no shadow ray was sent.
+        OCC codes 0..3 (``wtrace.study.shadow_coherence.OCC_CODES``), -1 where no shadow ray was sent.
 
     Returns
     -------
@@ -949,7 +948,7 @@ def order_plot(
     Parameters
     ----------
     kind, width, height, tile
-        Passed to :func:`wtrace.orders.pixel_order`.
+        Passed to :func:`wtrace.geometry.orders.pixel_order`.
     cmap : str
         Colormap for the path position.
     line_width : float, optional

@@ -1,0 +1,1 @@
+"""Layer 7, beside rendering: ``RayMeshIntersector``, the trimesh ray engine."""
