@@ -60,7 +60,8 @@ def viewer(folder: Path = DOCS) -> Path:
 
 def table1(folder: Path = DOCS) -> Path:
     """Table 1's figure: the five bare meshes at 256 x 256, scanline beside Hilbert."""
-    from wtrace.study.table1 import table1 as run_table1, write_figures
+    from wtrace.output.table1 import write_figures
+    from wtrace.study.table1 import table1 as run_table1
 
     rows = run_table1(size=256, progress=False)
     folder = Path(folder)

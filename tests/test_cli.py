@@ -16,7 +16,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import wtrace
-from wtrace.output import io as wio
+from wtrace.output import files as wio
 from wtrace.app.cli import build_parser, main
 from wtrace.study.coherence import coherence_map
 from wtrace.scene import load_scene

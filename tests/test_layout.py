@@ -1,8 +1,62 @@
-"""The package's layout: the module paths the README and docs name still work after the move into layers."""
+"""The package's layout: the layers hold (import-linter's contract in pyproject.toml), no module
+imports itself back through others, and the module paths the README and docs name still work."""
 
 import importlib
+import subprocess
+import sys
+from pathlib import Path
 
+import grimp
 import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_layers_contract_is_kept() -> None:
+    # `lint-imports` reads [tool.importlinter] of pyproject.toml; it checks every import, function-level ones too.
+    lint = Path(sys.executable).with_name("lint-imports")
+    proc = subprocess.run([str(lint), "--no-cache"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, f"an import runs up the layers:\n{proc.stdout[-4000:]}{proc.stderr[-2000:]}"
+    assert "1 kept, 0 broken" in proc.stdout
+
+
+def _cycle(graph: grimp.ImportGraph) -> list[str] | None:
+    """One import cycle among the graph's modules (a list that starts and ends at the same module), or None."""
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+    for start in sorted(graph.modules):
+        if start in state:
+            continue
+        path = [start]
+        todo = [iter(sorted(graph.find_modules_directly_imported_by(start)))]
+        state[start] = 1
+        while todo:
+            nxt = next(todo[-1], None)
+            if nxt is None:
+                state[path.pop()] = 2
+                todo.pop()
+            elif state.get(nxt) == 1:
+                return path[path.index(nxt):] + [nxt]
+            elif nxt not in state:
+                state[nxt] = 1
+                path.append(nxt)
+                todo.append(iter(sorted(graph.find_modules_directly_imported_by(nxt))))
+    return None
+
+
+def test_no_import_cycles() -> None:
+    # Every import counts, module-level and inside functions: none closes a loop.
+    graph = grimp.build_graph("wtrace", cache_dir=None)
+    assert Path(importlib.import_module("wtrace").__file__).parent == ROOT / "wtrace"  # the tree under test
+    assert "wtrace.accel.bvh" in graph.modules
+    cycle = _cycle(graph)
+    assert cycle is None, "import cycle: " + " -> ".join(cycle or [])
+
+
+def test_cycle_finder_finds_a_cycle() -> None:
+    graph = grimp.ImportGraph()
+    for a, b in (("p.a", "p.b"), ("p.b", "p.c"), ("p.c", "p.a"), ("p.c", "p.d")):
+        graph.add_import(importer=a, imported=b)
+    assert _cycle(graph) == ["p.a", "p.b", "p.c", "p.a"]
 
 #: Old path (documented) -> the module it now names.
 MOVED = {

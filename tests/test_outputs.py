@@ -133,7 +133,8 @@ def test_sigint_during_a_fresh_sweep_marks_the_folder_then_resume_clears_it(tmp_
 
 
 def test_sigint_while_table1_writes_never_mixes_two_tables(tmp_path):
-    from wtrace.study.table1 import table1, write
+    from wtrace.output.table1 import write
+    from wtrace.study.table1 import table1
 
     out = tmp_path / "out"
     write(table1(size=4, progress=False), out)  # an older Table 1 of another size

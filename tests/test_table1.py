@@ -11,7 +11,8 @@ import pytest
 from wtrace.geometry.camera import Camera
 from wtrace.study.coherence import coherence_map
 from wtrace.scene import load_scene
-from wtrace.study.table1 import THESIS, THESIS_PIXELS, Row, bare_mesh, gain, jittered_poses, markdown, table1, write
+from wtrace.output.table1 import write
+from wtrace.study.table1 import THESIS, THESIS_PIXELS, Row, bare_mesh, gain, jittered_poses, markdown, table1
 
 SCENES = ["bunny", "sibenik"]
 SIZE = 64
@@ -191,7 +192,7 @@ def test_write_figures(rows, tmp_path) -> None:
             np.testing.assert_array_equal(png[t : t + m, j * m : (j + 1) * m], expected, err_msg=order)
     grid = viz.read_png(out / "table1_grid.png")[..., :3]
     assert grid.shape == (len(rows) * (t + m) + viz.LEGEND_PX, 2 * m, 3)
-    from wtrace.study.table1 import figure_titles
+    from wtrace.output.table1 import figure_titles
 
     assert figure_titles(rows[0])[1] == (
         f"{rows[0].scene} · hilbert · {rows[0].hilbert}/{SIZE * SIZE} ({100 * rows[0].hilbert / SIZE**2:.1f}%)"

@@ -37,14 +37,7 @@ OPTIMIZATIONS: tuple[str, ...] = _OPTIMIZATIONS
 """Switch names of :class:`Optimizations`, in canonical order (``"pet"``, ``"seed"``, ... ``"wide"``)."""
 
 
-def _installed_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("wtrace")
-    except PackageNotFoundError:  # a source tree on sys.path, never installed
-        return "0.1.0"
-
+from .base.version import installed_version as _installed_version  # noqa: E402
 
 __version__ = _installed_version()
 """The installed wtrace version (``"0.1.0"`` for a source tree that was never installed)."""

@@ -405,3 +405,21 @@ def build_bvh(
     bvh = Bvh(nodes[0], nodes[1], nodes[2], nodes[3], prim_idx, vertices, faces, cfg)
     bvh.build_seconds = time.perf_counter() - start
     return bvh
+
+
+def padded_boxes(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
+    """Every node's box grown by one float32 ulp outward: the boxes every kernel tests.
+
+    A ray lying in a box face's plane, with a zero direction component there,
+    gets ``(hi - o) * 1e30 = 0`` from the slab test: the box would end at t = 0
+    and the ray would miss the triangles whose edges it runs along.  One ulp
+    out puts such a ray strictly inside the slab.  Boxes only grow, so no hit
+    is lost; the ``Bvh`` keeps its exact boxes.
+    """
+    cached = bvh._device_cache.get("padded")
+    if cached is None:
+        lo = np.nextafter(bvh.node_lo, np.float32(-np.inf)).astype(np.float32)
+        hi = np.nextafter(bvh.node_hi, np.float32(np.inf)).astype(np.float32)
+        lo.flags.writeable = hi.flags.writeable = False
+        cached = bvh._device_cache["padded"] = (lo, hi)
+    return cached

@@ -9,28 +9,12 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from .bvh import Bvh
+from ..base.checks import as_numbers
+from ..base.limits import MATERIAL_KINDS
+from ..kernels import render as rk
 from ..kernels.types import BvhArrays, ChildBoxes, Switches
 from ..kernels.wide import WideArrays
-
-
-
-def padded_boxes(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
-    """Every node's box grown by one float32 ulp outward: the boxes every kernel tests.
-
-    A ray lying in a box face's plane, with a zero direction component there,
-    gets ``(hi - o) * 1e30 = 0`` from the slab test: the box would end at t = 0
-    and the ray would miss the triangles whose edges it runs along.  One ulp
-    out puts such a ray strictly inside the slab.  Boxes only grow, so no hit
-    is lost; the ``Bvh`` keeps its exact boxes.
-    """
-    cached = bvh._device_cache.get("padded")
-    if cached is None:
-        lo = np.nextafter(bvh.node_lo, np.float32(-np.inf)).astype(np.float32)
-        hi = np.nextafter(bvh.node_hi, np.float32(np.inf)).astype(np.float32)
-        lo.flags.writeable = hi.flags.writeable = False
-        cached = bvh._device_cache["padded"] = (lo, hi)
-    return cached
+from .bvh import Bvh, padded_boxes
 
 
 def wrap(host: np.ndarray, dtype, device: str) -> wp.array:
@@ -175,3 +159,59 @@ def leaf_ranges(bvh: Bvh, device: str | None = "cpu"):
         cached = wrap(host, wp.vec2i, device)
         bvh._device_cache[(device, key)] = cached
     return cached
+
+
+# ------------------------------------------------ a scene's materials, lights and shading
+def scene_structs(scene, bvh, device: str = "cpu"):
+    """The kernels' ``Materials`` (per leaf slot) and ``Lights`` of a scene (uploaded once per scene and tree)."""
+    key = (device, "render_structs")
+    cached = bvh._device_cache.get(key)
+    if cached is not None and cached[0] is scene:
+        return cached[1], cached[2]
+    mats, lights = _upload_scene_structs(scene, bvh, device)
+    bvh._device_cache[key] = (scene, mats, lights)
+    return mats, lights
+
+
+def _upload_scene_structs(scene, bvh, device: str):
+    mats = rk.Materials()
+    mats.kind = wp.array(np.array([MATERIAL_KINDS.index(m.kind) for m in scene.materials], np.int32), dtype=wp.int32, device=device)
+    mats.color = wp.array(np.array([m.color for m in scene.materials], np.float32), dtype=wp.vec3, device=device)
+    mats.params = wp.array(
+        np.array([[m.specular, m.shininess, m.reflectivity, m.ior] for m in scene.materials], np.float32),
+        dtype=wp.vec4,
+        device=device,
+    )
+    mats.slot_material = wp.array(np.asarray(scene.material_ids, np.int32)[bvh.prim_idx], dtype=wp.int32, device=device)
+    lights = rk.Lights()
+    pos = np.array([l.position for l in scene.lights], np.float32).reshape(-1, 3)
+    inten = np.array([l.intensity for l in scene.lights], np.float32).reshape(-1, 3)
+    lights.position = wp.array(pos, dtype=wp.vec3, device=device)
+    lights.intensity = wp.array(inten, dtype=wp.vec3, device=device)
+    return mats, lights
+
+
+def scene_bounds(scene) -> tuple[np.ndarray, np.ndarray]:
+    """``scene.bounds``, computed once per scene (a pass over every vertex: milliseconds on big meshes)."""
+    cached = getattr(scene, "_bounds", None)
+    if cached is None:
+        cached = scene.bounds
+        object.__setattr__(scene, "_bounds", cached)
+    return cached
+
+
+def shading_struct(scene, max_depth: int = 4, ambient: float = 0.08,
+                   background: tuple[float, float, float] = (0.05, 0.06, 0.08)) -> "rk.Shading":
+    """Shading parameters; the surface offset of secondary and shadow rays is 1e-4 of the scene's diagonal."""
+    for name, value, shape in (("ambient", ambient, ()), ("background", background, (3,))):
+        a = as_numbers(value, name)
+        if a.shape != shape or not np.all(np.isfinite(a)) or np.any(a < 0):
+            raise ValueError(f"{name} must be {'a number' if not shape else '3 numbers'}, finite and >= 0, got {value!r}")
+    values = [float(ambient), *(float(c) for c in background)]
+    lo, hi = scene_bounds(scene)
+    shading = rk.Shading()
+    shading.max_depth = int(max_depth)
+    shading.eps = float(1e-4 * max(np.linalg.norm(np.asarray(hi, np.float64) - lo), 1e-6))
+    shading.ambient = values[0]
+    shading.background = wp.vec3(*values[1:])
+    return shading

@@ -12,8 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bvh import Bvh, _half_area
-from .device import padded_boxes
+from .bvh import Bvh, _half_area, padded_boxes
 
 __all__ = ["WideBvh", "collapse"]
 

@@ -195,7 +195,8 @@ def cmd_table1(args: argparse.Namespace) -> int:
 
 def _table1(args: argparse.Namespace) -> int:
     """``table1`` (the folder is locked by the caller)."""
-    from ..study.table1 import markdown, table1, write
+    from ..output.table1 import write
+    from ..study.table1 import markdown, table1
 
     _warm("build", "coherence")
     t0 = time.perf_counter()

@@ -27,7 +27,8 @@ from ..study.frame import Frame
 from ..tracing.packets import TILE_SIZES, shadows_of, trace_camera
 from ..tracing.shadows import shadow_rays
 from . import strands
-from .rows import median_seconds, mrays, time_build
+from .peers import time_build
+from .rows import median_seconds, mrays
 
 __all__ = ["PeerFrame", "PRIMARY_VARIANTS", "SHADOW_VARIANTS", "Variant", "frame_columns", "make_frame",
            "measure_peers", "measure_wtrace", "shadow_rays"]

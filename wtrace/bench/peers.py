@@ -15,12 +15,14 @@
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 import warp as wp
 
+from ..accel.bvh import build_bvh
 from ..base.limits import T_FAR
-from .rows import BenchError
+from .rows import BenchError, median_seconds
 
 wp.config.enable_backward = False
 
@@ -177,3 +179,20 @@ class EmbreePeer:
 def _dists(tmax, n: int) -> np.ndarray:
     a = np.asarray(tmax, np.float32)
     return np.full(n, float(a), np.float32) if a.ndim == 0 else np.ascontiguousarray(a, np.float32).copy()
+
+
+def time_build(vertices, faces, repeat: int, *, embree: bool = True) -> tuple[dict, Any, Any]:
+    """Median BVH build seconds of wtrace (1 and 2 threads), ``wp.Mesh`` (SAH) and, when present, Embree.
+
+    Keys ``wtrace_build_s``, ``wtrace_build2_s``, ``warp_mesh_build_s``, ``embree_build_s``.
+    Returns (dict, warp peer, embree peer or None): the peers built last, for queries.
+    """
+    warm_up()
+    out = {}
+    out["wtrace_build_s"], _ = median_seconds(lambda: build_bvh(vertices, faces, threads=1), repeat)
+    out["wtrace_build2_s"], _ = median_seconds(lambda: build_bvh(vertices, faces, threads=2), repeat)
+    out["warp_mesh_build_s"], warp = median_seconds(lambda: WarpMeshPeer(vertices, faces), repeat)
+    emb = None
+    if embree and embree_available():
+        out["embree_build_s"], emb = median_seconds(lambda: EmbreePeer(vertices, faces), repeat)
+    return out, warp, emb

@@ -23,7 +23,7 @@ import socket
 import statistics
 import time
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Callable, Iterable
 
 import numpy as np
 
@@ -31,7 +31,7 @@ from ..output.io import WriteError, write_text
 
 __all__ = [
     "COUNTERS", "KINDS", "META_COLUMNS", "RENDER_COLUMNS", "ResultsFile", "BenchError", "count_rows", "cpu_model", "is_timing",
-    "machine_info", "machine_kind", "median_seconds", "mrays", "read_rows", "row_machine", "time_build", "write_csv",
+    "machine_info", "machine_kind", "median_seconds", "mrays", "read_rows", "row_machine", "write_csv",
 ]
 
 
@@ -142,27 +142,6 @@ def median_seconds(fn: Callable, repeat: int):
 def mrays(n: int, seconds: float) -> float:
     """Millions of rays per second; NaN for a zero time."""
     return n / seconds / 1e6 if seconds > 0 else float("nan")
-
-
-def time_build(vertices, faces, repeat: int, *, embree: bool = True) -> tuple[dict, Any, Any]:
-    """Median BVH build seconds of wtrace (1 and 2 threads), ``wp.Mesh`` (SAH) and, when present, Embree.
-
-    Keys ``wtrace_build_s``, ``wtrace_build2_s``, ``warp_mesh_build_s``, ``embree_build_s``.
-    Returns (dict, warp peer, embree peer or None): the peers built last, for queries.
-    """
-    import wtrace
-
-    from . import peers
-
-    peers.warm_up()
-    out = {}
-    out["wtrace_build_s"], _ = median_seconds(lambda: wtrace.build_bvh(vertices, faces, threads=1), repeat)
-    out["wtrace_build2_s"], _ = median_seconds(lambda: wtrace.build_bvh(vertices, faces, threads=2), repeat)
-    out["warp_mesh_build_s"], warp = median_seconds(lambda: peers.WarpMeshPeer(vertices, faces), repeat)
-    emb = None
-    if embree and peers.embree_available():
-        out["embree_build_s"], emb = median_seconds(lambda: peers.EmbreePeer(vertices, faces), repeat)
-    return out, warp, emb
 
 
 # --------------------------------------------------------------------- CSV

@@ -27,7 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rows import COUNTERS, KINDS, RENDER_COLUMNS, row_machine, time_build
+from .peers import time_build
+from .rows import COUNTERS, KINDS, RENDER_COLUMNS, row_machine
 
 __all__ = ["Run", "SceneSpec", "execute", "subdivided_scene"]
 

@@ -29,7 +29,7 @@ import threading
 from collections.abc import Iterator
 from pathlib import Path
 
-from .io import OutputError, WriteError, check_out_dir, write_text
+from .files import OutputError, WriteError, check_out_dir, write_text
 
 __all__ = ["AFTER_COMMIT", "LOCK_NAME", "PARTIAL_MARKER", "FolderBusy", "Staging", "clear_partial", "folder_lock", "mark_partial",
            "staged"]

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import write_bytes
+
 
 def write_png(path: str | Path, rgb: np.ndarray) -> Path:
     """Write an (H, W, 3) uint8 array as an 8-bit RGB PNG (atomically); row 0 is the top. Returns ``Path(path)``."""
@@ -21,7 +23,6 @@ def write_png(path: str | Path, rgb: np.ndarray) -> Path:
         return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
 
     header = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
-    from .io import write_bytes
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -9,16 +9,25 @@ import numpy as np
 import warp as wp
 
 from ..geometry.camera import Camera
-from ..accel.device import bvh_arrays, leaf_ranges, no_wide, scene_bvh, switches, wide_arrays
+from ..accel.device import (
+    bvh_arrays,
+    leaf_ranges,
+    no_wide,
+    scene_bvh,
+    scene_structs,
+    shading_struct,
+    switches,
+    wide_arrays,
+)
 from ..kernels import render as rk
-from ..base.limits import MATERIAL_KINDS, MAX_DEPTH, MAX_LIGHTS
+from ..base.limits import MAX_DEPTH, MAX_LIGHTS
 from ..base.memory import RENDER_BYTES_PER_PIXEL, check_fits
 from ..geometry.orders import check_image_size, order_index, pixel_order
 from ..tracing.packets import camera_packets, check_flag, check_tile, pinhole, shadow_packets
 from ..base.parallel import check_strand, launch_strands, resolve_threads
 from ..base.optimizations import Optimizations, OptimizationsLike
 from ..scene import as_scene
-from ..tracing.closest import as_numbers, check_device, trace
+from ..tracing.closest import check_device, trace
 from ..tracing.shadows import check_occ_cache
 
 #: Default number of strands: enough to balance two cores (128 per thread measured
@@ -127,61 +136,6 @@ def _stats(r: RenderResult) -> dict:
     out["occ_hit_rate"] = out["occ_hits"] / rays["shadow"] if rays["shadow"] else 0.0
     out["mrays_per_s"] = out["rays"] / r.seconds / 1e6 if r.seconds > 0 else float("nan")
     return out
-
-
-def scene_structs(scene, bvh, device: str = "cpu"):
-    """The kernels' ``Materials`` (per leaf slot) and ``Lights`` of a scene (uploaded once per scene and tree)."""
-    key = (device, "render_structs")
-    cached = bvh._device_cache.get(key)
-    if cached is not None and cached[0] is scene:
-        return cached[1], cached[2]
-    mats, lights = _upload_scene_structs(scene, bvh, device)
-    bvh._device_cache[key] = (scene, mats, lights)
-    return mats, lights
-
-
-def _upload_scene_structs(scene, bvh, device: str):
-    mats = rk.Materials()
-    mats.kind = wp.array(np.array([MATERIAL_KINDS.index(m.kind) for m in scene.materials], np.int32), dtype=wp.int32, device=device)
-    mats.color = wp.array(np.array([m.color for m in scene.materials], np.float32), dtype=wp.vec3, device=device)
-    mats.params = wp.array(
-        np.array([[m.specular, m.shininess, m.reflectivity, m.ior] for m in scene.materials], np.float32),
-        dtype=wp.vec4,
-        device=device,
-    )
-    mats.slot_material = wp.array(np.asarray(scene.material_ids, np.int32)[bvh.prim_idx], dtype=wp.int32, device=device)
-    lights = rk.Lights()
-    pos = np.array([l.position for l in scene.lights], np.float32).reshape(-1, 3)
-    inten = np.array([l.intensity for l in scene.lights], np.float32).reshape(-1, 3)
-    lights.position = wp.array(pos, dtype=wp.vec3, device=device)
-    lights.intensity = wp.array(inten, dtype=wp.vec3, device=device)
-    return mats, lights
-
-
-def scene_bounds(scene) -> tuple[np.ndarray, np.ndarray]:
-    """``scene.bounds``, computed once per scene (a pass over every vertex: milliseconds on big meshes)."""
-    cached = getattr(scene, "_bounds", None)
-    if cached is None:
-        cached = scene.bounds
-        object.__setattr__(scene, "_bounds", cached)
-    return cached
-
-
-def shading_struct(scene, max_depth: int = 4, ambient: float = 0.08,
-                   background: tuple[float, float, float] = (0.05, 0.06, 0.08)) -> "rk.Shading":
-    """Shading parameters; the surface offset of secondary and shadow rays is 1e-4 of the scene's diagonal."""
-    for name, value, shape in (("ambient", ambient, ()), ("background", background, (3,))):
-        a = as_numbers(value, name)
-        if a.shape != shape or not np.all(np.isfinite(a)) or np.any(a < 0):
-            raise ValueError(f"{name} must be {'a number' if not shape else '3 numbers'}, finite and >= 0, got {value!r}")
-    values = [float(ambient), *(float(c) for c in background)]
-    lo, hi = scene_bounds(scene)
-    shading = rk.Shading()
-    shading.max_depth = int(max_depth)
-    shading.eps = float(1e-4 * max(np.linalg.norm(np.asarray(hi, np.float64) - lo), 1e-6))
-    shading.ambient = values[0]
-    shading.background = wp.vec3(*values[1:])
-    return shading
 
 
 def render(

@@ -11,6 +11,7 @@ import warp as wp
 from ..accel.bvh import Bvh
 from ..accel.device import bvh_arrays, no_wide, wide_arrays
 from ..kernels.batch import trace_kernel
+from ..base.checks import as_numbers
 from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO, STACK_SIZE, T_FAR
 from ..base.optimizations import Optimizations, OptimizationsLike
 
@@ -106,14 +107,6 @@ def check_device(device) -> str:
     except (ValueError, RuntimeError) as exc:
         raise ValueError(f"device {device!r} is not available here: {exc}") from exc
     return device
-
-
-def as_numbers(value, name: str) -> np.ndarray:
-    """``value`` as a float64 array if it is a real number or an array of them (not bools, not strings)."""
-    a = np.asarray(value) if not isinstance(value, (str, bytes)) else None
-    if a is None or a.dtype == bool or not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
-        raise ValueError(f"{name} must be a number or an array of numbers, got {value!r:.80}")
-    return a.astype(np.float64)
 
 
 def _interval(value, n: int, name: str, default: float) -> np.ndarray:

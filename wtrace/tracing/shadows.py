@@ -17,7 +17,7 @@ import numpy as np
 import warp as wp
 
 from ..accel.bvh import Bvh
-from ..accel.device import bvh_arrays, leaf_ranges, scene_bvh, slot_of_triangle, switches
+from ..accel.device import bvh_arrays, leaf_ranges, scene_bvh, scene_structs, shading_struct, slot_of_triangle, switches
 from ..kernels import render as rk
 from ..kernels.shadows import light_key_kernel, shadow_kernel
 from ..kernels.strands import OCC_CACHES
@@ -111,8 +111,6 @@ def shadow_rays(scene, directions: np.ndarray, hits: Hits, light: int = 0, *, de
     tmax : (N,) float32
         Distance to the light shortened by 1e-4 of itself.
     """
-    from ..rendering.renderer import scene_structs, shading_struct
-
     if isinstance(light, bool) or not isinstance(light, (int, np.integer)) or not 0 <= light < len(scene.lights):
         raise ValueError(f"light must be an index in 0..{len(scene.lights) - 1}, got {light!r}")
     bvh = scene_bvh(scene)
