@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from wtrace.shadow_coherence import shadow_coherence_map
+from wtrace.study.shadow_coherence import shadow_coherence_map
 
 SCENES = ("bunny", "conference", "office", "sibenik", "sponza")
 ORDERS = ("scanline", "hilbert")

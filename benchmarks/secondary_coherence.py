@@ -19,10 +19,10 @@ import sys
 import time
 
 import wtrace
-from wtrace.coherence import trace_strands
-from wtrace.device import scene_bvh
-from wtrace.renderer import scene_bounds
-from wtrace.secondary import SORT_KEYS, secondary_coherence_map, sort_rays
+from wtrace.study.coherence import trace_strands
+from wtrace.accel.device import scene_bvh
+from wtrace.accel.device import scene_bounds
+from wtrace.study.secondary import SORT_KEYS, secondary_coherence_map, sort_rays
 
 SCENES = ("bunny", "conference", "office", "sibenik", "sponza")
 VARIANTS = (None, *SORT_KEYS)

@@ -10,10 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wtrace.camera import Camera
+from wtrace.geometry.camera import Camera
 from wtrace.scene import Light, Material, Scene, load_scene
-from wtrace.shadow_coherence import shadow_coherence_map
-from wtrace.shadows import trace_shadow_strands
+from wtrace.study.shadow_coherence import shadow_coherence_map
+from wtrace.tracing.shadows import trace_shadow_strands
 
 
 def two_layer_scene() -> Scene:
@@ -81,7 +81,7 @@ def test_unknown_occ_keep() -> None:
     with pytest.raises(ValueError, match="unknown occ_keep 'far'; valid: first, closest, light"):
         shadow_coherence_map(two_layer_scene(), 4, 4, occ_keep="far")
     z = np.zeros((1, 3), np.float32)
-    from wtrace.device import scene_bvh
+    from wtrace.accel.device import scene_bvh
 
     with pytest.raises(ValueError, match="unknown occ_keep"):
         trace_shadow_strands(scene_bvh(two_layer_scene()), z, z + 1, np.ones(1, np.float32), occ_keep=None)

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import wtrace
-from wtrace.camera import Camera
-from wtrace.renderer import render
+from wtrace.geometry.camera import Camera
+from wtrace.rendering.renderer import render
 from wtrace.scene import Light, Material, Scene, load_scene
-from wtrace.secondary import SORT_KEYS, SecondaryCoherenceResult, secondary_coherence_map, sort_rays
+from wtrace.study.secondary import SORT_KEYS, SecondaryCoherenceResult, secondary_coherence_map, sort_rays
 
 from oracles import Embree, assert_hits_match
 
@@ -198,7 +198,7 @@ def batch_like_nothing():
 
 def test_cli_depth_writes_outputs(capsys, tmp_path) -> None:
     from wtrace import viz
-    from wtrace.cli import main
+    from wtrace.app.cli import main
 
     out = tmp_path / "sec"
     assert main(["coherence", "conference", "--depth", "2", "--sort", "direction", "--size", "32", "--order",
@@ -225,7 +225,7 @@ def test_cli_depth_writes_outputs(capsys, tmp_path) -> None:
     (["coherence", "conference", "--depth", "1", "--shadow", "0"], "--depth and --shadow"),
 ])
 def test_cli_bad_depth_is_one_line_exit_2(capsys, argv, match) -> None:
-    from wtrace.cli import main
+    from wtrace.app.cli import main
 
     try:
         code = main(argv)

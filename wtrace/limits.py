@@ -1,38 +1,7 @@
-"""Constants and limits shared by the Python side and the Warp kernels (no Warp import here).
+"""The documented path ``wtrace.limits``: the very module ``wtrace.base.limits`` (moved there; see docs/layout.md)."""
 
-The kernels bake these in with ``wp.constant``; Python checks inputs against
-the same numbers, so a limit is written once.
-"""
+import sys
 
-#: Entries of a traversal stack; every BVH must be shallower than this.
-STACK_SIZE: int = 64
-#: "No hit" distance of the kernels (largest float32 well below infinity).
-T_FAR: float = 3.0e38
-#: Triangle id / leaf slot of a miss.
-MISS: int = -1
-#: Point lights a render can use.
-MAX_LIGHTS: int = 8
-#: Reflection / refraction bounces a render can follow.
-MAX_DEPTH: int = 8
-#: Material kinds, in the order of their kernel codes (0, 1, 2).
-MATERIAL_KINDS: tuple[str, ...] = ("diffuse", "mirror", "glass")
+from .base import limits as _module
 
-# ------------------------------------------------------------------ scenes
-#: Largest scene descriptor (.toml) read; a descriptor is a page of text.
-MAX_DESCRIPTOR_BYTES: int = 1 << 20
-#: Largest mesh file read (the bundled conference room is 6 MB).
-MAX_MESH_BYTES: int = 2 << 30
-#: Largest |coordinate| of a scene's vertices, camera and lights. Measured with
-#: ``wtrace.trace`` on the bunny scaled about the origin (framing camera, 64x64
-#: rays): every hit is kept up to coordinates of ~7e12 and all are lost at ~7e14
-#: (the slab and culling slack stop resolving t), so 1e12 leaves a factor 7.
-MAX_COORDINATE: float = 1e12
-#: Smallest extent (largest side of the bounding box) of a scene. The tracer
-#: itself keeps every bunny hit down to an extent of 1.5e-13 (none at 1.5e-15:
-#: the triangle test's 1e-30 determinant cut), but the renderer's surface offset
-#: is ``1e-4 * max(diagonal, 1e-6)``, which stops scaling below 1e-6.
-MIN_EXTENT: float = 1e-6
-#: Smallest extent / largest |coordinate|. The bunny moved away from the origin
-#: keeps its hits at 1.5e-4 of its offset (1.4% of ids change to a neighbour) and
-#: starts losing hits at 1.5e-5 (float32 resolves ~6e-8 of the offset).
-MIN_EXTENT_RATIO: float = 1e-4
+sys.modules[__name__] = _module

@@ -1,0 +1,425 @@
+"""Binned-SAH BVH: the ``Bvh`` container, its statistics and invariant checks.
+
+The build runs as Warp kernels (``kernels/build.py``) driven over several
+threads by ``builder.py``: no per-triangle Python loop.  Nodes are laid out
+depth-first: an interior node's left child is the next node, its right child
+is stored explicitly; a leaf stores a contiguous range of ``prim_idx``.
+"""
+
+from __future__ import annotations
+
+import numbers
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO
+from ..base.limits import STACK_SIZE  # the kernels' traversal stack; trees must be shallower
+from ..base.readonly import ReadOnlyState, frozen
+
+__all__ = ["BuildConfig", "Bvh", "BvhError", "build_bvh", "check_mesh", "STACK_SIZE"]
+
+#: With several threads, nodes of at least this many triangles are split with bins gathered by all
+#: threads; the subtrees below them build concurrently.  The tree does not depend on it.
+PARALLEL_BUILD_MIN = 65_536
+_ARRAY_FIELDS = {
+    "node_lo": np.float32, "node_hi": np.float32, "node_first": np.int32, "node_count": np.int32,
+    "prim_idx": np.int32, "vertices": np.float32, "faces": np.int32,
+}  # fmt: skip
+
+
+class BvhError(ValueError):
+    """A ``Bvh`` breaks an invariant of the tree (raised by :meth:`Bvh.validate`, also under ``python -O``)."""
+
+
+def _check_int(name: str, value: object, lo: int, hi: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not lo <= int(value) <= hi:
+        raise ValueError(f"{name} must be an int in {lo}..{hi}, got {value!r}")
+
+
+def _check_cost(name: str, value: object) -> None:
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and np.isfinite(float(value)) and float(value) > 0
+    if not ok:
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class BuildConfig:
+    """Parameters of the binned SAH builder.
+
+    Attributes
+    ----------
+    leaf_size:
+        Largest leaf the SAH may choose to keep; bigger nodes are always split.
+    bins:
+        Centroid bins per axis (16-32 is the usual range).
+    traversal_cost, intersection_cost:
+        SAH constants: cost of one box test and of one triangle test.
+    """
+
+    leaf_size: int = 4
+    bins: int = 32
+    traversal_cost: float = 1.0
+    intersection_cost: float = 1.0
+
+    def __post_init__(self) -> None:
+        _check_int("leaf_size", self.leaf_size, 1, 64)
+        _check_int("bins", self.bins, 2, 256)
+        _check_cost("traversal_cost", self.traversal_cost)
+        _check_cost("intersection_cost", self.intersection_cost)
+        object.__setattr__(self, "leaf_size", int(self.leaf_size))
+        object.__setattr__(self, "bins", int(self.bins))
+
+
+@dataclass
+class Bvh(ReadOnlyState):
+    """A flattened BVH over a triangle mesh; its arrays are read-only.
+
+    An array that nothing can write to (read-only all the way down, as a
+    ``Scene``'s) is shared, not copied; any other is copied.
+
+    The tree and its device copy (cached on first trace) describe the mesh at
+    build time, so the arrays cannot be edited in place: build a new tree.
+    Pickle and ``copy.deepcopy`` work at any time: the device cache stays
+    behind (rebuilt on first use) and the copy's arrays are read-only too.
+
+    Attributes
+    ----------
+    node_lo, node_hi:
+        (N, 3) float32 node boxes; node 0 is the root.
+    node_first:
+        (N,) int32: right child index for interior nodes (the left child is
+        the next node), first position in ``prim_idx`` for leaves.
+    node_count:
+        (N,) int32: triangles in a leaf, 0 for interior nodes.
+    prim_idx:
+        (P,) int32 original triangle id of each leaf slot.  Zero-area
+        triangles are left out: they can never be hit.
+    vertices, faces:
+        The mesh the tree was built over, (V, 3) float32 and (F, 3) int32.
+    config:
+        The :class:`BuildConfig` the tree was built with.
+    build_seconds:
+        Wall time of :func:`build_bvh`.
+    """
+
+    node_lo: np.ndarray
+    node_hi: np.ndarray
+    node_first: np.ndarray
+    node_count: np.ndarray
+    prim_idx: np.ndarray
+    vertices: np.ndarray
+    faces: np.ndarray
+    config: BuildConfig
+    build_seconds: float = 0.0
+    _device_cache: dict = field(default_factory=dict, repr=False, compare=False)
+    _TRANSIENT = {"_device_cache": dict}  # Warp arrays cannot travel; rebuilt on demand
+
+    def __setattr__(self, key: str, value: object) -> None:
+        # Arrays are stored read-only (copied unless nothing can write to them); replacing one drops the device copies.
+        if key in _ARRAY_FIELDS:
+            value = frozen(value, _ARRAY_FIELDS[key])
+            self.__dict__.get("_device_cache", {}).clear()
+        super().__setattr__(key, value)
+
+    def __repr__(self) -> str:
+        return (
+            f"Bvh(triangles={self.triangle_count}, indexed={len(self.prim_idx)}, nodes={self.node_count_total}, "
+            f"leaves={int(self.leaf_mask.sum())}, depth={self.depth}, leaf_size={self.config.leaf_size}, "
+            f"bins={self.config.bins}, build_seconds={self.build_seconds:.3g})"
+        )
+
+    # ----------------------------------------------------------------- stats
+    @property
+    def node_count_total(self) -> int:
+        """Number of nodes (interior + leaves)."""
+        return int(len(self.node_count))
+
+    @property
+    def triangle_count(self) -> int:
+        """Triangles of the mesh, including zero-area ones."""
+        return int(len(self.faces))
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes this tree holds now: its arrays plus every device copy and table cached on it.
+
+        Memory shared between them (a CPU Warp array wrapping a host array) is
+        counted once; it grows on first trace, when the traversal arrays are made.
+        """
+        from ..base.memory import held_bytes
+
+        return held_bytes(self.__dict__)
+
+    @property
+    def leaf_mask(self) -> np.ndarray:
+        """(N,) bool, True for leaves."""
+        return self.node_count > 0 if len(self.node_count) > 1 else np.ones(1, bool)
+
+    def depths(self) -> np.ndarray:
+        """(N,) int32 depth of every node (root = 0)."""
+        n = self.node_count_total
+        depth = np.zeros(n, np.int32)
+        if n == 1:
+            return depth
+        interior = self.node_count == 0
+        # One level per round, from the root down: O(N) work, memory of one level at a time.
+        level = np.zeros(1, np.int64)
+        for d in range(1, n):
+            kids = np.concatenate([level + 1, self.node_first[level].astype(np.int64)])
+            depth[kids] = d
+            level = kids[interior[kids]]
+            if len(level) == 0:
+                return depth
+        raise BvhError("invalid BVH: tree is not a tree (a node is its own descendant)")
+
+    @property
+    def depth(self) -> int:
+        """Longest root-to-leaf path in edges."""
+        return int(self.depths().max())
+
+    def leaf_size_histogram(self) -> dict[int, int]:
+        """Map leaf size -> number of leaves of that size."""
+        sizes = self.node_count[self.leaf_mask]
+        values, counts = np.unique(sizes, return_counts=True)
+        return {int(v): int(c) for v, c in zip(values, counts)}
+
+    def sah_cost(self) -> float:
+        """SAH cost of the tree: sum over nodes of area/root area times node cost."""
+        cfg = self.config
+        area = _half_area(self.node_lo.astype(np.float64), self.node_hi.astype(np.float64))
+        root = area[0] if area[0] > 0 else 1.0
+        leaf = self.leaf_mask
+        cost = np.where(leaf, self.node_count * cfg.intersection_cost, cfg.traversal_cost)
+        if len(self.node_count) == 1:
+            cost = np.array([self.node_count[0] * cfg.intersection_cost])
+        return float(np.sum(area / root * cost))
+
+    def stats(self) -> dict[str, Any]:
+        """Summary numbers: nodes, leaves, depth, SAH cost, leaf histogram."""
+        return {
+            "triangles": self.triangle_count,
+            "indexed_triangles": int(len(self.prim_idx)),
+            "nodes": self.node_count_total,
+            "leaves": int(self.leaf_mask.sum()),
+            "depth": self.depth,
+            "sah_cost": self.sah_cost(),
+            "leaf_sizes": self.leaf_size_histogram(),
+            "build_seconds": self.build_seconds,
+        }
+
+    # -------------------------------------------------------------- validate
+    def validate(self) -> None:
+        """Check the tree's invariants; raise :class:`BvhError` naming the first broken one.
+
+        Every non-degenerate triangle lies in exactly one leaf and inside that
+        leaf's box, every child box lies inside its parent's, and the depth
+        fits the kernels' traversal stack.
+        """
+        n = self.node_count_total
+        lo, hi = self.node_lo, self.node_hi
+        count, first = self.node_count, self.node_first
+        leaf = self.leaf_mask
+        if n == 1:
+            leaf = np.ones(1, bool)
+        interior = np.flatnonzero(~leaf)
+        # Children: left = i + 1, right = first[i]; both in range and after i.
+        right = first[interior]
+        _require(np.all((right > interior + 1) & (right < n)), "right child index out of range")
+        for child in (interior + 1, right):
+            _require(np.all(lo[child] >= lo[interior]) and np.all(hi[child] <= hi[interior]),
+                     "child box outside its parent's box")
+        # Each node except the root is the child of exactly one interior node.
+        parents = np.zeros(n, np.int64)
+        np.add.at(parents, interior + 1, 1)
+        np.add.at(parents, right, 1)
+        _require(parents[0] == 0 and np.all(parents[1:] == 1), "tree is not a tree")
+        # Leaves partition prim_idx.
+        lf = np.flatnonzero(leaf)
+        covered = np.zeros(len(self.prim_idx), np.int64)
+        starts, sizes = first[lf], count[lf]
+        _require(np.all(starts >= 0) and np.all(starts + sizes <= len(self.prim_idx)), "leaf range out of bounds")
+        slots = _ranges(starts, sizes)
+        np.add.at(covered, slots, 1)
+        _require(np.all(covered == 1), "a leaf slot is covered zero or several times")
+        ids = self.prim_idx
+        _require(len(np.unique(ids)) == len(ids), "a triangle appears in two leaves")
+        expected = np.flatnonzero(_triangle_areas(self.vertices, self.faces) > 0)
+        _require(np.array_equal(np.sort(ids), expected), "indexed triangles differ from the non-degenerate ones")
+        # Triangles inside their leaf's box.
+        owner = np.repeat(lf, sizes)
+        tri = self.vertices[self.faces[ids[slots]]]  # (P, 3, 3)
+        _require(np.all(tri.min(axis=1) >= lo[owner]) and np.all(tri.max(axis=1) <= hi[owner]),
+                 "triangle outside its leaf's box")
+        _require(self.depth < STACK_SIZE, f"depth {self.depth} exceeds the traversal stack ({STACK_SIZE})")
+
+
+def _require(ok: object, what: str) -> None:
+    if not ok:
+        raise BvhError(f"invalid BVH: {what}")
+
+
+def _ranges(starts: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """Concatenate ``arange(s, s + n)`` for each (s, n), vectorised."""
+    sizes = np.asarray(sizes, np.int64)
+    total = int(sizes.sum())
+    if total == 0:
+        return np.zeros(0, np.int64)
+    offsets = np.repeat(np.cumsum(sizes) - sizes, sizes)
+    return np.repeat(np.asarray(starts, np.int64), sizes) + (np.arange(total) - offsets)
+
+
+def _half_area(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    d = np.maximum(hi - lo, 0.0)
+    return d[..., 0] * d[..., 1] + d[..., 1] * d[..., 2] + d[..., 2] * d[..., 0]
+
+
+def _triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    v = vertices.astype(np.float64)
+    a, b, c = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
+    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+
+
+def check_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Validate and convert a mesh to (float32 (V, 3), int32 (F, 3)); raise ``ValueError`` naming the argument.
+
+    Only the vertices that faces reference are checked (a vertex no face uses
+    can never be hit, so a NaN or a far-away point there changes nothing).
+    Values are checked after the cast: float64 vertices beyond float32's range
+    would become inf and their triangles would silently vanish.
+    """
+    vertices = np.asarray(vertices)
+    faces = np.asarray(faces)
+    if vertices.dtype.kind not in "fiu":
+        raise ValueError(f"vertices must be real numbers, got dtype {vertices.dtype}")
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise ValueError(f"vertices must have shape (V, 3), got {vertices.shape}")
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise ValueError(f"faces must have shape (F, 3), got {faces.shape}")
+    if faces.dtype.kind not in "iu":
+        raise ValueError(f"faces must be integers, got dtype {faces.dtype}")
+    if len(faces) == 0:
+        raise ValueError("faces is empty: a BVH needs at least one triangle")
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        raise ValueError(f"faces index vertices out of range 0..{len(vertices) - 1}")
+    used = referenced(len(vertices), faces)
+    if not np.all(np.isfinite(vertices[used])):
+        raise ValueError("vertices that faces use contain NaN or infinite values")
+    with np.errstate(over="ignore", invalid="ignore"):
+        v32 = np.ascontiguousarray(vertices, np.float32)
+    if not np.all(np.isfinite(v32[used])):
+        raise ValueError("vertices overflow float32 (|coordinate| > 3.4e38)")
+    problem = range_problem(v32[used])
+    if problem:
+        raise ValueError(f"vertices out of the traceable range: {problem}")
+    return v32, np.ascontiguousarray(faces, np.int32)
+
+
+def referenced(n_vertices: int, faces: np.ndarray) -> np.ndarray:
+    """(V,) bool mask of the vertices that ``faces`` use (a mask, not a gather of 3F rows)."""
+    used = np.zeros(n_vertices, bool)
+    used[np.asarray(faces).reshape(-1)] = True
+    return used
+
+
+def range_problem(points: np.ndarray) -> str | None:
+    """Why the float32 tracer would lose hits on a mesh with these (finite) vertices, or None.
+
+    The tracer's rule, measured in :mod:`wtrace.base.limits`: |coordinates| up to
+    ``MAX_COORDINATE`` and an extent of at least ``MIN_EXTENT_RATIO`` times
+    the largest |coordinate|.  A mesh of extent 0 passes: all its triangles
+    have zero area and are never hit anyway.
+    """
+    p = np.asarray(points, np.float64)
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    extent, biggest = float((hi - lo).max()), float(np.abs(p).max())
+    if biggest <= MAX_COORDINATE and (extent == 0.0 or extent >= MIN_EXTENT_RATIO * biggest):
+        return None
+    return (
+        f"extent {extent:.3g}, largest |coordinate| {biggest:.3g}; the tracer keeps every hit only for "
+        f"|coordinates| <= {MAX_COORDINATE:g} and extent >= {MIN_EXTENT_RATIO:g} x the largest |coordinate|: "
+        "recentre or rescale the mesh (wtrace.RayMeshIntersector traces in such a local frame)"
+    )
+
+
+def build_bvh(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    leaf_size: int = 4,
+    bins: int = 32,
+    config: BuildConfig | None = None,
+    threads: int | None = 1,
+) -> Bvh:
+    """Build a binned-SAH BVH over a triangle mesh.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float array
+    faces : (F, 3) int array
+        Triangle vertex indices; ids in every result are row numbers here.
+    leaf_size, bins : int
+        Shorthand for ``BuildConfig(leaf_size, bins)``; ignored if ``config`` is given.
+    config : BuildConfig or None
+        All the builder's parameters (SAH costs included).
+    threads : int or None
+        CPU threads (default 1, as every wtrace function; None: all cores).  Every pass over the
+        triangles is split over them: the top levels' binning (nodes of ``PARALLEL_BUILD_MIN``
+        triangles or more), then the subtrees below.  The tree is the same whatever ``threads`` is.
+
+    Returns
+    -------
+    Bvh
+        Zero-area triangles are not indexed (they can never be hit) but keep
+        their ids. Its arrays are read-only; the caller's are never written to (and are
+        shared only when they are read-only all the way down).
+
+    Raises
+    ------
+    ValueError
+        Naming the argument: bad shapes, non-real or complex vertices, values
+        that are not finite in float32, non-integer or out-of-range faces, a
+        bool or out-of-range ``leaf_size`` / ``bins``; vertices outside the
+        range the float32 tracer keeps every hit in (see :func:`range_problem`).
+        Only vertices that faces reference are checked; others are ignored.
+    """
+    start = time.perf_counter()
+    if config is not None and not isinstance(config, BuildConfig):
+        raise TypeError(f"config must be a BuildConfig or None, got {type(config).__name__}")
+    cfg = config or BuildConfig(leaf_size=leaf_size, bins=bins)
+    given = (vertices, faces)
+    vertices, faces = check_mesh(vertices, faces)
+    for arr, src in zip((vertices, faces), given):
+        if not np.may_share_memory(arr, src):
+            arr.flags.writeable = False  # a fresh cast: the tree keeps it instead of a second copy
+    from .builder import build_tree
+    from ..base.parallel import resolve_threads
+
+    nodes, prim_idx = build_tree(vertices, faces, cfg, resolve_threads(threads), PARALLEL_BUILD_MIN)
+    if nodes is None:  # every triangle has zero area: one empty leaf
+        z = np.zeros((1, 3), np.float32)
+        nodes = [z, z.copy(), np.zeros(1, np.int32), np.zeros(1, np.int32)]
+    for arr in (*nodes, prim_idx):
+        arr.flags.writeable = False  # the builder's own arrays: kept, not copied
+    bvh = Bvh(nodes[0], nodes[1], nodes[2], nodes[3], prim_idx, vertices, faces, cfg)
+    bvh.build_seconds = time.perf_counter() - start
+    return bvh
+
+
+def padded_boxes(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
+    """Every node's box grown by one float32 ulp outward: the boxes every kernel tests.
+
+    A ray lying in a box face's plane, with a zero direction component there,
+    gets ``(hi - o) * 1e30 = 0`` from the slab test: the box would end at t = 0
+    and the ray would miss the triangles whose edges it runs along.  One ulp
+    out puts such a ray strictly inside the slab.  Boxes only grow, so no hit
+    is lost; the ``Bvh`` keeps its exact boxes.
+    """
+    cached = bvh._device_cache.get("padded")
+    if cached is None:
+        lo = np.nextafter(bvh.node_lo, np.float32(-np.inf)).astype(np.float32)
+        hi = np.nextafter(bvh.node_hi, np.float32(np.inf)).astype(np.float32)
+        lo.flags.writeable = hi.flags.writeable = False
+        cached = bvh._device_cache["padded"] = (lo, hi)
+    return cached

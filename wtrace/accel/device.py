@@ -1,0 +1,218 @@
+"""Upload of a ``Bvh`` to a Warp device, cached per device.
+
+On the CPU nothing is copied twice: Warp arrays wrap the host arrays they
+are made from (``wrap``), and the traversal arrays are made once per tree.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from ..base.checks import as_numbers
+from ..base.limits import MATERIAL_KINDS
+from ..kernels import render as rk
+from ..kernels.types import BvhArrays, ChildBoxes, Switches
+from ..kernels.wide import WideArrays
+from .bvh import Bvh, padded_boxes
+
+
+def wrap(host: np.ndarray, dtype, device: str) -> wp.array:
+    """``host`` as a Warp array: the same memory on the CPU (no copy), an upload elsewhere.
+
+    Kernels only read the tree, so a read-only host array can back it.
+    """
+    return wp.array(np.ascontiguousarray(host), dtype=dtype, device=device, copy=False)
+
+
+def bvh_arrays(bvh: Bvh, device: str = "cpu") -> BvhArrays:
+    """Return the Warp struct of ``bvh``'s arrays on ``device`` (made once; on the CPU it shares host memory)."""
+    cached = bvh._device_cache.get(device)
+    if cached is not None:
+        return cached
+    n = bvh.node_count_total
+    down, up = np.float32(-np.inf), np.float32(np.inf)
+    interior = np.flatnonzero(~bvh.leaf_mask)
+    boxes = np.zeros((n, 4, 3), np.float32)
+    # The padded boxes of padded_boxes(), made per child row: no full padded copy is held meanwhile.
+    for row, child in enumerate((interior + 1, bvh.node_first[interior])):
+        boxes[interior, 2 * row] = np.nextafter(bvh.node_lo[child], down)
+        boxes[interior, 2 * row + 1] = np.nextafter(bvh.node_hi[child], up)
+    s = BvhArrays()
+    s.root_lo = wp.vec3(*np.nextafter(bvh.node_lo[0], down).tolist())
+    s.root_hi = wp.vec3(*np.nextafter(bvh.node_hi[0], up).tolist())
+    s.node_link = wrap(np.stack([bvh.node_first, bvh.node_count], axis=1), wp.vec2i, device)
+    s.child_box = wrap(boxes, ChildBoxes, device)
+    s.tri_a, s.tri_b, s.tri_c = (wrap(bvh.vertices[bvh.faces[bvh.prim_idx, k]], wp.vec3, device) for k in range(3))
+    s.prim_id = wrap(bvh.prim_idx, wp.int32, device)
+    bvh._device_cache[device] = s
+    return s
+
+
+def face_indices(bvh: Bvh, device: str = "cpu") -> wp.array:
+    """(F,) ``vec3i`` vertex indices of every original triangle (the multi-hit kernel compares them), uploaded once."""
+    key = (device, "faces")
+    cached = bvh._device_cache.get(key)
+    if cached is None:
+        cached = bvh._device_cache[key] = wrap(bvh.faces, wp.vec3i, device)
+    return cached
+
+
+def slot_of_triangle(bvh: Bvh) -> np.ndarray:
+    """(F,) int32 leaf slot of every original triangle id, -1 where not indexed."""
+    slots = np.full(bvh.triangle_count, -1, np.int32)
+    slots[bvh.prim_idx] = np.arange(len(bvh.prim_idx), dtype=np.int32)
+    return slots
+
+
+def scene_bvh(scene) -> Bvh:
+    """The BVH of a ``Scene``, built on first use and kept on the scene."""
+    from .bvh import build_bvh
+
+    bvh = getattr(scene, "_bvh", None)
+    if bvh is None:
+        bvh = build_bvh(scene.vertices, scene.faces)
+        object.__setattr__(scene, "_bvh", bvh)
+    return bvh
+
+
+def node_boxes(bvh: Bvh, device: str = "cpu") -> tuple[wp.array, wp.array]:
+    """Every node's own box (packets re-test a popped node against it), uploaded once."""
+    key = (device, "node_boxes")
+    cached = bvh._device_cache.get(key)
+    if cached is None:
+        lo, hi = padded_boxes(bvh)
+        cached = (wrap(lo, wp.vec3, device), wrap(hi, wp.vec3, device))
+        bvh._device_cache[key] = cached
+    return cached
+
+
+def wide_arrays(bvh: Bvh, device: str = "cpu") -> WideArrays:
+    """The 4-wide tree collapsed from ``bvh``, on ``device`` (built and uploaded once)."""
+    key = (device, "wide")
+    cached = bvh._device_cache.get(key)
+    if cached is None:
+        from ..kernels.wide import WideBoxes
+        from .wide import collapse
+
+        w = collapse(bvh)
+        cached = WideArrays()
+        cached.root = int(w.root)
+        cached.boxes = wrap(w.boxes, WideBoxes, device)
+        cached.child = wrap(w.child, wp.vec4i, device)
+        cached.leaf = wrap(w.leaf, wp.vec2i, device)
+        bvh._device_cache[key] = cached
+    return cached
+
+
+_NO_WIDE: dict = {}
+
+
+def no_wide(device: str = "cpu") -> WideArrays:
+    """An empty wide tree: the argument of kernels compiled without the wide traversal."""
+    if device not in _NO_WIDE:
+        from ..kernels.wide import WideBoxes
+
+        w = WideArrays()
+        w.root = -1
+        w.boxes = wp.empty(0, dtype=WideBoxes, device=device)
+        w.child = wp.empty(0, dtype=wp.vec4i, device=device)
+        w.leaf = wp.empty(0, dtype=wp.vec2i, device=device)
+        _NO_WIDE[device] = w
+    return _NO_WIDE[device]
+
+
+def switches(opts) -> Switches:
+    """The kernels' struct of an ``Optimizations``."""
+    sw = Switches()
+    sw.pet = int(opts.pet)
+    sw.seed = int(opts.seed)
+    sw.occ = int(opts.occ)
+    sw.set = int(opts.set)
+    sw.packet = int(opts.packet)
+    sw.wide = int(opts.wide)
+    return sw
+
+
+def leaf_ranges(bvh: Bvh, device: str | None = "cpu"):
+    """(P,) ``vec2i`` (first slot, count) of the leaf that holds each leaf slot, uploaded once.
+
+    The leaf-granular occluder cache (``occ_cache="leaf"``) re-tests this
+    contiguous slot range.  With ``device=None`` the (P, 2) int32 numpy
+    array is returned instead (built once as well).
+    """
+    key = "leaf_ranges"
+    host = bvh._device_cache.get(key)
+    if host is None:
+        leaves = np.flatnonzero(bvh.leaf_mask)
+        first = bvh.node_first[leaves].astype(np.int64)
+        count = bvh.node_count[leaves].astype(np.int64)
+        host = np.zeros((len(bvh.prim_idx), 2), np.int32)
+        slot = np.repeat(first, count) + (np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count))
+        host[slot] = np.stack([np.repeat(first, count), np.repeat(count, count)], axis=1)
+        host.flags.writeable = False
+        bvh._device_cache[key] = host
+    if device is None:
+        return host
+    cached = bvh._device_cache.get((device, key))
+    if cached is None:
+        cached = wrap(host, wp.vec2i, device)
+        bvh._device_cache[(device, key)] = cached
+    return cached
+
+
+# ------------------------------------------------ a scene's materials, lights and shading
+def scene_structs(scene, bvh, device: str = "cpu"):
+    """The kernels' ``Materials`` (per leaf slot) and ``Lights`` of a scene (uploaded once per scene and tree)."""
+    key = (device, "render_structs")
+    cached = bvh._device_cache.get(key)
+    if cached is not None and cached[0] is scene:
+        return cached[1], cached[2]
+    mats, lights = _upload_scene_structs(scene, bvh, device)
+    bvh._device_cache[key] = (scene, mats, lights)
+    return mats, lights
+
+
+def _upload_scene_structs(scene, bvh, device: str):
+    mats = rk.Materials()
+    mats.kind = wp.array(np.array([MATERIAL_KINDS.index(m.kind) for m in scene.materials], np.int32), dtype=wp.int32, device=device)
+    mats.color = wp.array(np.array([m.color for m in scene.materials], np.float32), dtype=wp.vec3, device=device)
+    mats.params = wp.array(
+        np.array([[m.specular, m.shininess, m.reflectivity, m.ior] for m in scene.materials], np.float32),
+        dtype=wp.vec4,
+        device=device,
+    )
+    mats.slot_material = wp.array(np.asarray(scene.material_ids, np.int32)[bvh.prim_idx], dtype=wp.int32, device=device)
+    lights = rk.Lights()
+    pos = np.array([l.position for l in scene.lights], np.float32).reshape(-1, 3)
+    inten = np.array([l.intensity for l in scene.lights], np.float32).reshape(-1, 3)
+    lights.position = wp.array(pos, dtype=wp.vec3, device=device)
+    lights.intensity = wp.array(inten, dtype=wp.vec3, device=device)
+    return mats, lights
+
+
+def scene_bounds(scene) -> tuple[np.ndarray, np.ndarray]:
+    """``scene.bounds``, computed once per scene (a pass over every vertex: milliseconds on big meshes)."""
+    cached = getattr(scene, "_bounds", None)
+    if cached is None:
+        cached = scene.bounds
+        object.__setattr__(scene, "_bounds", cached)
+    return cached
+
+
+def shading_struct(scene, max_depth: int = 4, ambient: float = 0.08,
+                   background: tuple[float, float, float] = (0.05, 0.06, 0.08)) -> "rk.Shading":
+    """Shading parameters; the surface offset of secondary and shadow rays is 1e-4 of the scene's diagonal."""
+    for name, value, shape in (("ambient", ambient, ()), ("background", background, (3,))):
+        a = as_numbers(value, name)
+        if a.shape != shape or not np.all(np.isfinite(a)) or np.any(a < 0):
+            raise ValueError(f"{name} must be {'a number' if not shape else '3 numbers'}, finite and >= 0, got {value!r}")
+    values = [float(ambient), *(float(c) for c in background)]
+    lo, hi = scene_bounds(scene)
+    shading = rk.Shading()
+    shading.max_depth = int(max_depth)
+    diagonal = float(np.linalg.norm(np.asarray(hi, np.float64) - lo))
+    shading.eps = float(1e-4 * max(diagonal, 1e-6))
+    shading.ambient = values[0]
+    shading.background = wp.vec3(*values[1:])
+    return shading
