@@ -86,3 +86,16 @@ def test_scene_package_keeps_the_names_of_the_old_module() -> None:
     from wtrace.scene.loading import load_scene as loading_load_scene
 
     assert load_scene is loading_load_scene
+
+
+def test_the_wheel_lists_every_subpackage_and_the_scenes() -> None:
+    """``pyproject.toml`` names the packages one by one: none may be missing; the scenes are the top-level folder."""
+    import tomllib
+
+    root = Path(__file__).resolve().parents[1]
+    cfg = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]
+    found = {"wtrace"} | {f"wtrace.{p.parent.name}" for p in (root / "wtrace").glob("*/__init__.py")}
+    assert set(cfg["packages"]) == found
+    assert not (root / "wtrace" / "scenes").exists()
+    assert sorted(p.name for p in (root / "scenes").glob("*.toml")) == [
+        f"{n}.toml" for n in ("bunny", "conference", "office", "sibenik", "sponza")]

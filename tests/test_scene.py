@@ -28,7 +28,7 @@ from wtrace.scene import (
     scene_dirs,
 )
 
-# Triangle counts from wtrace/scenes/ATTRIBUTION.md.
+# Triangle counts from scenes/ATTRIBUTION.md.
 MESH_TRIANGLES = {
     "bunny": 69_451,
     "conference": 331_179,
@@ -159,9 +159,14 @@ def test_wtrace_scenes_env_override(tmp_path: Path, monkeypatch: pytest.MonkeyPa
 
 
 def test_bundled_scenes_live_in_the_package() -> None:
+    """Installed: the package's own ``scenes`` folder; in this checkout: the top-level ``scenes/`` beside it.
+
+    (``tests/test_install.py`` checks that a wheel built from the checkout carries them.)
+    """
     import wtrace
 
-    assert scene_dir() == Path(wtrace.__file__).parent / "scenes"
+    package = Path(wtrace.__file__).parent
+    assert scene_dir() in (package / "scenes", package.parent / "scenes")
     for name in MESH_TRIANGLES:
         assert (scene_dir() / f"{name}.toml").is_file() and (scene_dir() / f"{name}.ply").is_file()
 

@@ -1,4 +1,4 @@
-"""Scene descriptors: one small parser per TOML table (see ``wtrace/scenes/bunny.toml``).
+"""Scene descriptors: one small parser per TOML table (see ``scenes/bunny.toml``).
 
 Every table rejects unknown keys (a typo such as ``colour`` is an error, not
 a silent default), every number is checked where it will be used, in

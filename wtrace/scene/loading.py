@@ -18,11 +18,19 @@ __all__ = ["scene_dir", "scene_dirs", "list_scenes", "as_scene", "load_scene"]
 
 # ---------------------------------------------------------------------- paths
 def scene_dir() -> Path:
-    """The folder of the bundled scenes, inside the installed package."""
+    """The folder of the bundled scenes: ``wtrace/scenes`` once installed, the checkout's ``scenes/`` in a source tree.
+
+    The wheel carries the top-level ``scenes/`` folder as the package's
+    ``scenes`` (``pyproject.toml`` maps it); an editable install or a plain
+    checkout has it next to the package instead.
+    """
     from importlib.resources import files
 
     # wtrace installs as plain files (never zipped), so the resource is a real folder.
-    return Path(str(files("wtrace").joinpath("scenes")))
+    installed = Path(str(files("wtrace").joinpath("scenes")))
+    if installed.is_dir():
+        return installed
+    return Path(__file__).resolve().parents[2] / "scenes"
 
 
 def scene_dirs() -> list[Path]:

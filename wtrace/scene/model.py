@@ -5,7 +5,7 @@ Loading lives beside it (:mod:`wtrace.scene.loading`, :mod:`wtrace.scene.meshes`
 descriptor) and supplies what the mesh lacks: a camera, point lights,
 materials, material regions and optional extra spheres (parsed in
 :mod:`wtrace.scene.descriptor`). The five bundled scenes ship inside the package
-(``wtrace/scenes/``, see ``bunny.toml`` for the format); ``$WTRACE_SCENES``
+(``scenes/`` in the checkout, ``wtrace/scenes/`` once installed; see ``bunny.toml`` for the format); ``$WTRACE_SCENES``
 adds folders searched first.
 
 Triangle ids: the mesh's triangles keep the file's order (``0 ..
