@@ -17,13 +17,13 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
-SCENE_DIR = REPO / "wtrace" / "scenes"
+SCENE_DIR = REPO / "scenes"  # the bundled scenes in this checkout (a wheel carries them as wtrace/scenes)
 SCENE_NAMES = ("bunny", "conference", "sibenik", "office", "sponza")
 
 
 # --------------------------------------------------------------------- meshes
 def load_ply(name: str) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (V, 3) float32 and faces (F, 3) int32 of ``wtrace/scenes/<name>.ply`` in file order."""
+    """Vertices (V, 3) float32 and faces (F, 3) int32 of ``scenes/<name>.ply`` in file order."""
     import trimesh
 
     m = trimesh.load(SCENE_DIR / f"{name}.ply", process=False, validate=False, maintain_order=True)
