@@ -70,10 +70,18 @@ def test_coherence_writes_npz(capsys, tmp_path) -> None:
 
 
 def test_coherence_with_strand_and_threads(capsys) -> None:
-    assert main(["coherence", "office", "--size", "16", "--strand", "5", "--threads", "2"]) == 0
+    assert main(["coherence", "office", "--size", "16", "--order", "scanline", "--strand", "5", "--threads", "2"]) == 0
     out = capsys.readouterr().out
     ref = coherence_map("office", 16, 16, "scanline", strand=5)
     assert f"{ref.count} / 256 coherent" in out
+
+
+def test_coherence_defaults_to_hilbert_and_threads_without_strand(capsys) -> None:
+    """``--order`` defaults to hilbert, as the API; ``--threads`` without ``--strand`` shares the one strand."""
+    assert build_parser().parse_args(["coherence", "bunny"]).order == "hilbert"
+    assert main(["coherence", "office", "--size", "16", "--threads", "2"]) == 0
+    ref = coherence_map("office", 16, 16, "hilbert")
+    assert capsys.readouterr().out.startswith(f"office hilbert 16x16: {ref.count} / 256 coherent")
 
 
 def test_render_png(capsys, tmp_path) -> None:
@@ -151,7 +159,7 @@ def test_bad_opt_exit_2(capsys) -> None:
     [
         ["render", "bunny", "--size", "4", "4", "--max-depth", "12"],
         ["coherence", "bunny", "--size", "20000"],
-        ["coherence", "bunny", "--size", "4", "--threads", "2"],  # --threads without --strand does nothing
+        ["coherence", "bunny", "--size", "4", "--depth", "1", "--threads", "2"],  # one strand of bounce rays, one thread
         ["render", "bunny", "--size", "4", "4", "--opt", ",,"],
     ],
 )
@@ -367,7 +375,7 @@ def test_colliding_mesh_names_write_distinct_files(capsys, tmp_path) -> None:
         assert main(["coherence", str(mesh), "--size", "4", "--out", str(out)]) == 0
         capsys.readouterr()
     assert len(set(stems)) == 4
-    assert sorted(p.name for p in out.iterdir() if p.suffix == ".npz") == sorted(f"{s}_scanline.npz" for s in stems)
+    assert sorted(p.name for p in out.iterdir() if p.suffix == ".npz") == sorted(f"{s}_hilbert.npz" for s in stems)
 
 
 # --------------------------------------------------------------------------- #
@@ -515,4 +523,4 @@ def test_png_skipped_without_gl_is_one_warning_line(monkeypatch, capsys, tmp_pat
     assert main(["coherence", "bunny", "--size", "8", "--out", str(tmp_path)]) == 0
     cap = capsys.readouterr()
     assert cap.err.splitlines() == ["wtrace: warning: coherence map PNG skipped: Off-screen rendering is unavailable: test. Second line."]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["bunny_scanline.npz"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bunny_hilbert.npz"]

@@ -186,6 +186,41 @@ def test_threads_bit_identical(order: str, strand: int) -> None:
     np.testing.assert_array_equal(allc.same, one.same)
 
 
+@pytest.mark.parametrize("strand,chunk", [(None, None), (None, 700), (900, 400), (5000, None)])
+def test_threads_used_without_enough_strands(monkeypatch, strand, chunk) -> None:
+    """Fewer strands than threads (the default single strand included): a chunk of rays with one
+    strand is cut into one run per thread, and every output and counter equals the one-thread trace's."""
+    import warp as wp
+
+    from wtrace.kernels.coherence import coherence_chunk_kernel
+
+    launch, runs = wp.launch, []
+
+    def spy(kernel, *a, **k):
+        if kernel is coherence_chunk_kernel and k["inputs"][1].shape[0] > 1:  # not a piece's one-ray lead-in
+            runs.append(k["inputs"][1].shape[0])
+        return launch(kernel, *a, **k)
+
+    monkeypatch.setattr(wp, "launch", spy)
+    one = coherence_map(scene("sponza"), 64, 48, "hilbert", strand, threads=1, chunk=chunk)
+    single, runs[:] = list(runs), []
+    two = coherence_map(scene("sponza"), 64, 48, "hilbert", strand, threads=2, chunk=chunk)
+    assert len(runs) == 2 * len(single) and two.strand == one.strand  # two launches a chunk: two strand slices or pieces
+    for field in ("same", "triangle", "nodes", "leaves", "tests", "t"):
+        np.testing.assert_array_equal(getattr(two, field), getattr(one, field), err_msg=field)
+
+
+@pytest.mark.parametrize("switches,recorded", [(None, "pet+seed"), ("pet", "pet"), ("seed", "seed"), ("none", "none"),
+                                               ("all", "pet+seed")])
+def test_npz_records_the_switches_traced_with(tmp_path, switches, recorded) -> None:
+    """The result and its ``.npz`` name the pet/seed switches the map was traced with (the others do not apply)."""
+    kw = {} if switches is None else {"optimizations": switches}
+    r = coherence_map(scene("bunny"), 8, 8, **kw)
+    assert r.switches == recorded
+    with np.load(save_maps(r, tmp_path, png=False)[0]) as z:
+        assert str(z["optimizations"]) == recorded
+
+
 def test_custom_camera_and_path_argument() -> None:
     sc = scene("bunny")
     cam = wtrace.Camera(eye=(0.0, 0.1, -0.6), target=(0.0, 0.1, 0.0))

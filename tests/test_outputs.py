@@ -179,7 +179,7 @@ def test_a_folder_being_written_is_refused_naming_the_writer(tmp_path, capsys):
         holder.kill()
         holder.wait()
     assert main(["coherence", "bunny", "--size", "4", "--out", str(out)]) == 0  # a dead holder's lock is free
-    assert sorted(p.name for p in out.iterdir()) == ["bunny_scanline.npz", "bunny_scanline.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["bunny_hilbert.npz", "bunny_hilbert.png"]
 
 
 def test_two_sweeps_started_together_on_one_folder(tmp_path):

@@ -127,8 +127,9 @@ def cmd_coherence(args: argparse.Namespace) -> int:
     from ..output.io import check_out_dir
     from ..scene import load_scene
 
-    if args.threads != 1 and args.strand is None:
-        raise ValueError("--threads needs --strand: without it the image is one strand, traced by one thread")
+    if args.threads != 1 and args.strand is None and (args.shadow is not None or args.depth is not None):
+        raise ValueError("--threads with --shadow or --depth needs --strand: without it the rays are one strand, "
+                         "traced by one thread")
     if args.shadow is None and (args.occ_cache is not None or args.shadow_order is not None):
         raise ValueError("--occ-cache and --shadow-order need --shadow LIGHT")
     if args.depth is None and (args.sort is not None or args.kind is not None):
@@ -310,13 +311,14 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Count the pixels whose primary ray hits the same triangle as the previous pixel "
                                    "in the traversal order (a miss counts as triangle -1).")
     _scene_arg(p)
-    p.add_argument("--order", default="scanline", choices=ORDERS, metavar="ORDER",
-                   help=f"pixel traversal order: {orders} (default scanline)")
+    p.add_argument("--order", default="hilbert", choices=ORDERS, metavar="ORDER",
+                   help=f"pixel traversal order: {orders} (default hilbert)")
     p.add_argument("--size", type=_positive_int, default=256, help=f"{SIZE_HELP} (default 256)")
     p.add_argument("--strand", type=_positive_int, default=None,
                    help="rays per Warp thread; coherence restarts at each strand's first ray (default: the whole image, one strand)")
     p.add_argument("--threads", type=_positive_int, default=1,
-                   help="CPU threads to share the strands (default 1; needs --strand)")
+                   help="CPU threads to share the rays (default 1; with --shadow or --depth it needs --strand); "
+                        "no result depends on it")
     p.add_argument("--shadow", type=_count, default=None, metavar="LIGHT",
                    help="shadow-ray coherence toward light LIGHT (an index) instead: same occluder or both unblocked "
                         "as the previous shadow ray, and where the occluder cache (OCC) hits and misses")

@@ -235,7 +235,7 @@ def derive_coherence(result: Any, order_xy: np.ndarray) -> Any:
         scene=result.scene, order=result.order, width=w, height=h, strand=w * h,
         same=same.reshape(h, w), triangle=result.triangle,
         nodes=prim[..., 0], leaves=prim[..., 1], tests=prim[..., 2],
-        order_xy=order_xy, seconds=0.0, t=result.t,
+        order_xy=order_xy, seconds=0.0, t=result.t, switches=result.optimizations,
     )  # fmt: skip
 
 

@@ -92,13 +92,16 @@ def metadata(result: Any, *, kind: str, camera: Any = None, optimizations: str |
     return meta
 
 
-def coherence_arrays(result: Any, *, camera: Any = None, optimizations: str = "pet+seed") -> dict[str, np.ndarray]:
+def coherence_arrays(result: Any, *, camera: Any = None, optimizations: str | None = None) -> dict[str, np.ndarray]:
     """Arrays and metadata of a ``CoherenceResult`` as saved in its ``.npz``.
 
-    ``optimizations`` names the ``pet``/``seed`` switches it was traced with
-    (``coherence_map``'s default is both).  The hit distance ``t`` is saved
-    when the result carries one.
+    ``optimizations`` names the ``pet``/``seed`` switches it was traced with;
+    default the result's own ``switches`` (what ``coherence_map`` ran; "pet+seed"
+    for a result without them).  The hit distance ``t`` is saved when the
+    result carries one.
     """
+    if optimizations is None:
+        optimizations = str(getattr(result, "switches", "pet+seed"))
     arrays = {k: getattr(result, k) for k in ("same", "triangle", "nodes", "leaves", "tests", "order_xy")}
     t = getattr(result, "t", None)  # CoherenceResult has no hit distance yet
     if t is not None:
@@ -138,7 +141,7 @@ def write_render(path: PathLike, result: Any, *, camera: Any = None, strand: int
 
 
 def write_coherence(result: Any, out_dir: PathLike, *, camera: Any = None, png: bool = True,
-                    optimizations: str = "pet+seed") -> list[Path]:
+                    optimizations: str | None = None) -> list[Path]:
     """Write ``<scene>_<order>.npz`` and, when rendering works, the map ``<scene>_<order>.png``.
 
     The stem is :func:`safe_stem` of the scene name, so the files stay in

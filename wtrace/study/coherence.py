@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,6 +40,10 @@ class CoherenceResult:
     order_xy : (N, 2) int32 (x, y) of the traversal order.
     count : pixels with ``same``; hit_count: those where both rays hit.
     seconds : wall time of the trace.
+    switches : canonical name of the optimization switches the rays were
+        traced with (of ``pet`` and ``seed``, the ones that apply;
+        ``coherence_map``'s default is both, "pet+seed"); the ``.npz`` records
+        it as ``optimizations``.
     """
 
     scene: str
@@ -54,6 +59,7 @@ class CoherenceResult:
     order_xy: np.ndarray
     seconds: float
     t: np.ndarray
+    switches: str = "pet+seed"
 
     def __repr__(self) -> str:
         return (f"CoherenceResult({self.scene!r}, {self.width}x{self.height}, order={self.order!r}, "
@@ -158,7 +164,10 @@ def stream_strands(bvh, camera, order_xy: np.ndarray, width: int, height: int, s
         inputs = [arrays, wrap(origins, wp.vec3, device), wrap(dirs, wp.vec3, device), int(strand), int(pet),
                   int(seed), a, carry[0], wrap(pixel, wp.int32, device)]
         strands = (a + len(xy) - 1) // strand - a // strand + 1
-        launch_strands(coherence_chunk_kernel, strands, inputs, outs + [carry[1]], threads, device)
+        if strands < threads and len(xy) > 1 and str(device).startswith("cpu"):
+            _launch_pieces(inputs, outs, carry, min(threads, len(xy)), device)
+        else:
+            launch_strands(coherence_chunk_kernel, strands, inputs, outs + [carry[1]], threads, device)
         carry.reverse()
         bar.update(len(xy))
     bar.close()
@@ -167,6 +176,42 @@ def stream_strands(bvh, camera, order_xy: np.ndarray, width: int, height: int, s
             h[:] = d.numpy().view(bool) if h.dtype == bool else d.numpy()
     host[5][host[0] < 0] = np.inf
     return host
+
+
+def _launch_pieces(inputs: list, outs: list, carry: list, pieces: int, device: str) -> None:
+    """Run one chunk that holds fewer strands than threads as ``pieces`` equal runs of rays, one per thread.
+
+    A piece that starts inside a strand needs what the sequential trace would
+    carry into it: the slot and triangle of the ray before it.  That ray's
+    closest hit does not depend on the seed or PET (no switch changes a hit),
+    so each thread first traces it alone, unseeded, into scratch outputs, then
+    its piece seeded from it: every output and counter equals the one-thread
+    trace's, and the strands stay those of ``strand``.
+    """
+    arrays, origins, dirs, strand, pet, seed, a, carry_in, pixel = inputs
+
+    def run(j: int) -> None:
+        lo, hi = int(cuts[j]), int(cuts[j + 1])
+        base = a + lo
+        if j == 0:
+            seeded = carry_in
+        else:
+            seeded = wp.full(2, -1, dtype=wp.int32, device=device)
+            scratch = [wp.zeros(1, dtype=t, device=device) for t in (wp.int32, wp.uint8, wp.int32, wp.int32, wp.int32, float)]
+            wp.launch(coherence_chunk_kernel, dim=1, inputs=[arrays, origins[lo - 1:lo], dirs[lo - 1:lo], strand, pet,
+                                                              seed, base - 1, seeded, zero, 0, 1],
+                      outputs=scratch + [seeded], device=device)
+        last = j == pieces - 1
+        out = carry[1] if last else wp.full(2, -1, dtype=wp.int32, device=device)
+        n = (base + hi - lo - 1) // strand - base // strand + 1
+        wp.launch(coherence_chunk_kernel, dim=n, inputs=[arrays, origins[lo:hi], dirs[lo:hi], strand, pet, seed, base,
+                                                         seeded, pixel[lo:hi], 0, 1], outputs=outs + [out], device=device)
+
+    cuts = np.linspace(0, origins.shape[0], pieces + 1).astype(int)
+    zero = wp.zeros(1, dtype=wp.int32, device=device)
+    wp.load_module(coherence_chunk_kernel.module, device=device)  # compile before threads start
+    with ThreadPoolExecutor(max_workers=pieces) as pool:
+        list(pool.map(run, range(pieces)))
 
 
 def coherence_map(
@@ -199,7 +244,10 @@ def coherence_map(
     camera : Camera, optional
         Overrides the scene's camera (camera-pose studies).
     threads : int or None
-        CPU threads to split strands over (None: all cores).
+        CPU threads to share the rays (None: all cores): they split the
+        strands, or a strand itself when there are fewer strands than
+        threads (the default single strand included).  No result, counter
+        included, depends on it.
     optimizations : str or Optimizations
         Of the switches, ``pet`` (cull boxes beyond the hit) and ``seed``
         (test the previous ray's triangle first) apply: this is the
@@ -234,4 +282,5 @@ def coherence_map(
         device=device))
     seconds = time.perf_counter() - start
     return CoherenceResult(scene=scene.name, order=order, width=width, height=height, strand=strand, same=same,
-                           triangle=tri, nodes=nodes, leaves=leaves, tests=tests, order_xy=xy, seconds=seconds, t=t)
+                           triangle=tri, nodes=nodes, leaves=leaves, tests=tests, order_xy=xy, seconds=seconds, t=t,
+                           switches=str(Optimizations(pet=opts.pet, seed=opts.seed)))
