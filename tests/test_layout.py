@@ -2,6 +2,7 @@
 imports itself back through others, and the module paths the README and docs name still work."""
 
 import importlib
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -99,3 +100,38 @@ def test_the_wheel_lists_every_subpackage_and_the_scenes() -> None:
     assert not (root / "wtrace" / "scenes").exists()
     assert sorted(p.name for p in (root / "scenes").glob("*.toml")) == [
         f"{n}.toml" for n in ("bunny", "conference", "office", "sibenik", "sponza")]
+
+
+def test_warp_is_configured_in_one_place() -> None:
+    """Only ``wtrace/base/warp_init.py`` sets ``wp.config``; no other module edits it on import."""
+    edits = [str(p.relative_to(ROOT)) for p in sorted((ROOT / "wtrace").rglob("*.py"))
+             if p.name != "warp_init.py" and re.search(r"\bw(?:arp|p)\.config\.\w+\s*=", p.read_text())]
+    assert edits == []
+
+
+def test_every_kernel_module_compiles_without_backward() -> None:
+    """After ``import wtrace`` every kernel a job warms (and every kernel the package declares) sits in a
+    Warp module whose options have ``enable_backward`` False: set once, before any kernel module loads."""
+    import warp as wp
+
+    import wtrace  # noqa: F401
+    from wtrace.kernels import warm_list
+
+    kernels = [k for job in ("build", "coherence", "render", "shadows", "trace") for k in warm_list(job)]
+    for path in sorted((ROOT / "wtrace").rglob("*.py")):
+        name = ".".join(path.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
+        if "wp.kernel" in path.read_text():
+            mod = importlib.import_module(name)
+            kernels += [v for v in vars(mod).values() if isinstance(v, wp.Kernel)]
+    assert len(kernels) > 20
+    off = {k.module.name: k.module.options["enable_backward"] for k in kernels}
+    assert off and not any(off.values()), sorted(m for m, on in off.items() if on)
+    assert wp.config.enable_backward is False
+
+
+def test_kernel_module_imported_first_still_has_no_backward() -> None:
+    """A fresh interpreter that imports a kernel module directly runs ``wtrace/__init__.py`` first."""
+    code = ("import wtrace.kernels.batch as b, warp as wp; k = b.trace_kernel(False); "
+            "assert k.module.options['enable_backward'] is False and wp.config.enable_backward is False; print('OK')")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and "OK" in proc.stdout, proc.stderr[-2000:]

@@ -106,6 +106,39 @@ def test_configure_headless(monkeypatch) -> None:
     assert "VTK_DEFAULT_OPENGL_WINDOW" not in os.environ
 
 
+_IMPORT_ENV_CODE = """\
+import os, sys
+before = dict(os.environ)
+import wtrace.viz, wtrace.output.viz, wtrace.app.viewer
+assert dict(os.environ) == before, sorted(set(os.environ.items()) ^ set(before.items()))
+if sys.argv[1] == "draw":
+    sys.path.insert(0, sys.argv[2])
+    import make_reference as ref
+    img = wtrace.viz.coherence_plot(ref.synthetic_coherence(), screenshot=sys.argv[3])
+    assert os.environ["VTK_DEFAULT_OPENGL_WINDOW"] == "vtkEGLRenderWindow"
+print("ENV_OK")
+"""
+
+
+def test_importing_viz_sets_no_environment(tmp_path) -> None:
+    """Importing the viz modules edits no environment variable; the headless set-up runs where a
+    picture is made, and a headless screenshot still works."""
+    import os
+    import subprocess
+
+    if sys.platform in ("darwin", "win32"):
+        pytest.skip("always has a display")
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("DISPLAY", "WAYLAND_DISPLAY", "VTK_DEFAULT_OPENGL_WINDOW", "PYVISTA_OFF_SCREEN")}
+    draw = "draw" if gl.rendering_available() else "import"
+    png = tmp_path / "map.png"
+    out = subprocess.run([sys.executable, "-c", _IMPORT_ENV_CODE, draw, str(IMAGES), str(png)], env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0 and "ENV_OK" in out.stdout, out.stderr[-3000:]
+    if draw == "draw":
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 # --------------------------------------------------------------------------- #
 # viz: array helpers (no rendering)
 # --------------------------------------------------------------------------- #

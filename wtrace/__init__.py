@@ -6,13 +6,9 @@ tile-packet tracers :func:`trace_camera` and :func:`trace_shadows`; :func:`trace
 (multi-hit) and :class:`RayMeshIntersector`, a trimesh ray engine.
 """
 
-import warp as _wp
+from .base import warp_init as _warp_init
 
-_wp.config.enable_backward = False  # never differentiated; compiles a third faster
-_wp.config.log_level = getattr(_wp, "LOG_WARNING", 30)  # no start-up banner or per-module load lines
-
-from .base import warp_init as _warp_init  # noqa: E402
-
+_warp_init.configure()  # Warp's settings, set once here before any kernel module is imported
 _warp_init.init()  # wp.init() without the CPU-only "could not load the CUDA driver" line
 
 from .accel.bvh import BuildConfig, Bvh, build_bvh  # noqa: E402

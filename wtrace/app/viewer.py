@@ -512,6 +512,7 @@ class ViewerWindow:
         wtrace.output.gl.RenderingUnavailable
             If off-screen/on-screen OpenGL rendering does not work here.
         """
+        gl.configure_headless()
         gl.probe_rendering()
         import pyvista as pv
 

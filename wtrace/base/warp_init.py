@@ -7,6 +7,9 @@ setting turns it off.  :func:`init` sends descriptor 2 to a temporary file
 while Warp initialises and writes back everything except that one line, so
 real errors stay visible.
 
+:func:`configure` sets Warp's options (no backward pass, quiet log) before
+any kernel module is declared.
+
 :func:`load_kernels` loads (and on the first run compiles) kernel modules up
 front, saying once on stderr how long a compile will take, so the pause is
 explained and compile time never lands inside a timed section.
@@ -24,12 +27,24 @@ from typing import cast
 
 import warp as wp
 
-__all__ = ["CUDA_WARNING", "COMPILE_SECONDS", "filter_cuda_warning", "init", "load_kernels", "needs_compile"]
+__all__ = ["CUDA_WARNING", "COMPILE_SECONDS", "configure", "filter_cuda_warning", "init", "load_kernels",
+           "needs_compile"]
 
 #: Start of the line dropped from Warp's start-up output.
 CUDA_WARNING = b"Warp CUDA warning: Could not find or load the NVIDIA CUDA driver"
 #: Rough compile time of one kernel module on one core (3-10 s measured).
 COMPILE_SECONDS = 5
+
+
+def configure() -> None:
+    """Warp's settings for wtrace, the one place they are set (``wtrace/__init__.py`` calls it first).
+
+    A Warp module copies ``wp.config.enable_backward`` into its options when
+    its first kernel is declared, so this runs before any kernel module is
+    imported; the kernel modules themselves change no setting.
+    """
+    wp.config.enable_backward = False  # never differentiated; compiles a third faster
+    wp.config.log_level = getattr(wp, "LOG_WARNING", 30)  # no start-up banner or per-module load lines
 
 
 def filter_cuda_warning(data: bytes) -> bytes:

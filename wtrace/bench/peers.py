@@ -24,7 +24,6 @@ from ..accel.bvh import build_bvh
 from ..base.limits import T_FAR
 from .rows import BenchError, median_seconds
 
-wp.config.enable_backward = False
 
 DEVICE = "cpu"
 
@@ -124,7 +123,6 @@ def warm_up() -> None:
     d = np.array([[0.0, 0.0, 1.0]], np.float32)
     peer.closest(o, d)
     peer.anyhit(o, d, 10.0)
-
 
 
 def embree_available() -> bool:

@@ -9,8 +9,6 @@ from .traverse import traverse
 from .types import MISS, T_FAR, BvhArrays
 from .wide import WideArrays, traverse_wide
 
-wp.config.enable_backward = False
-
 
 @functools.lru_cache(maxsize=None)
 def trace_kernel(wide: bool):

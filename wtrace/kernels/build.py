@@ -17,7 +17,6 @@ import warp as wp
 
 from ..base.limits import STACK_SIZE, T_FAR
 
-wp.config.enable_backward = False
 
 #: Empty-box sentinel (boxes are finite: inputs are validated).
 BIG = wp.constant(T_FAR)

@@ -8,8 +8,6 @@ thread can make its own rays instead of loading them.
 
 import warp as wp
 
-wp.config.enable_backward = False
-
 
 @wp.struct
 class PinholeCamera:

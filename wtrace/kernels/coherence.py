@@ -13,8 +13,6 @@ from .strands import strand_range
 from .traverse import traverse
 from .types import MISS, T_FAR, BvhArrays
 
-wp.config.enable_backward = False
-
 
 @wp.kernel
 def coherence_kernel(

@@ -4,7 +4,6 @@ import warp as wp
 
 from .types import T_FAR, Ray
 
-wp.config.enable_backward = False
 
 #: Conservative slab exit scaling, 1 + 2 * gamma(3) (Ize 2013), so rounding never culls a box holding a hit.
 SLAB_EPS = wp.constant(1.0000003576)

@@ -26,7 +26,6 @@ from .traverse import rounding_slack, widen
 from .types import T_FAR, BvhArrays, DistStack, NodeStack, Ray
 from .wide import NO_CHILD, WideArrays, children_by_entry
 
-wp.config.enable_backward = False
 
 #: Flag bits of a buffered hit.
 ON_EDGE = wp.constant(1)  # an edge function is exactly zero: the ray meets an edge or a vertex

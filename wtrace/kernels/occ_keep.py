@@ -18,7 +18,6 @@ from .strands import ShadowAnswer
 from .traverse import traverse
 from .types import MISS, BvhArrays, Switches
 
-wp.config.enable_backward = False
 
 #: Values of ``occ_keep``: "first" is the kernels' own behaviour (no code added).
 OCC_KEEPS = ("first", "closest", "light")

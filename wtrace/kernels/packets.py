@@ -33,8 +33,6 @@ from .tile import (FLOATS, INTS, RETIRED, PacketNode, TileStack, axes, compact_b
 from .traverse import rounding_slack, widen
 from .types import MISS, T_FAR, BvhArrays
 
-wp.config.enable_backward = False
-
 
 @functools.lru_cache(maxsize=None)
 def camera_kernel(tile: int, count: bool):

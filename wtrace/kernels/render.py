@@ -26,7 +26,6 @@ from .types import MISS, T_FAR, BvhArrays, Hit, Switches
 HANDED_BACK = wp.constant(-2)
 from .wide import traverse_wide, WideArrays
 
-wp.config.enable_backward = False
 
 MAX_LIGHTS = wp.constant(limits.MAX_LIGHTS)
 MAX_DEPTH = wp.constant(limits.MAX_DEPTH)

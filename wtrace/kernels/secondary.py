@@ -19,7 +19,6 @@ from .render import Materials, Shading, bounce, surface_at
 from .traverse import traverse
 from .types import MISS, T_FAR, BvhArrays
 
-wp.config.enable_backward = False
 
 #: Kinds of a spawned ray (``kind_out``): none, reflected (mirror, glass, total internal reflection), refracted.
 NO_RAY = wp.constant(-1)

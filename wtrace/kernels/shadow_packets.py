@@ -29,7 +29,6 @@ from .tile import (FLOATS, INTS, RETIRED, PacketNode, TileStack, axes, enters, h
                    same_signs, tile_pixel, watertight)
 from .types import MISS, T_FAR, BvhArrays
 
-wp.config.enable_backward = False
 
 #: Tiles a Warp thread traces in a row, carrying its occluder cache along (a
 #: fixed number, so counters do not depend on how many threads share the work).

@@ -16,8 +16,6 @@ from .occ_keep import keep_func
 from .strands import occlusion_query, strand_range
 from .types import MISS, BvhArrays, Switches
 
-wp.config.enable_backward = False
-
 
 @functools.lru_cache(maxsize=None)
 def shadow_kernel(occ_cache: str = "triangle", occ_keep: str = "first"):

@@ -6,8 +6,6 @@ from .intersect import triangle_hit
 from .traverse import traverse
 from .types import MISS, T_FAR, BvhArrays, Ray, Switches
 
-wp.config.enable_backward = False
-
 
 @wp.func
 def strand_range(tid: int, strand: int, strand_offset: int, strand_stride: int, n_rays: int) -> wp.vec2i:

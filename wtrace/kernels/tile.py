@@ -15,7 +15,6 @@ import warp as wp
 from .intersect import SLAB_EPS, fmax, fmin, pick
 from .types import T_FAR
 
-wp.config.enable_backward = False
 
 #: Tile sides compiled (rays per side; a tile is traced in Morton order).
 TILE_SIZES = (4, 8, 16)

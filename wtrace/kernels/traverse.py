@@ -16,8 +16,6 @@ import warp as wp
 from .intersect import slab_entry, triangle_hit
 from .types import MISS, T_FAR, BvhArrays, DistStack, Hit, NodeStack, Ray
 
-wp.config.enable_backward = False
-
 
 @wp.func
 def empty_hit(t_max: float) -> Hit:

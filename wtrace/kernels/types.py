@@ -4,7 +4,6 @@ import warp as wp
 
 from ..base import limits
 
-wp.config.enable_backward = False
 
 #: Entries of the per-ray traversal stack; BVH depth must stay below it.
 STACK_SIZE = wp.constant(limits.STACK_SIZE)

@@ -14,7 +14,6 @@ from .intersect import slab_entry
 from .traverse import start_walk, test_leaf, widen
 from .types import T_FAR, BvhArrays, DistStack, Hit, NodeStack, Ray
 
-wp.config.enable_backward = False
 
 #: Children's boxes of a wide node: rows lo x, lo y, lo z, hi x, hi y, hi z; a column per child.
 WideBoxes = wp.types.matrix(shape=(6, 4), dtype=wp.float32)

@@ -6,8 +6,9 @@ are missing, creating a render window *segfaults the whole process*.  This
 module therefore
 
 * :func:`configure_headless` -- sets ``VTK_DEFAULT_OPENGL_WINDOW`` and
-  ``PYVISTA_OFF_SCREEN`` when there is no display.  Call it before ``vtk`` /
-  ``pyvista`` are imported.
+  ``PYVISTA_OFF_SCREEN`` when there is no display.  Call it before a render
+  window is made (VTK reads the variable then); :mod:`wtrace.output.viz` and
+  the viewer call it where they make a plotter, never on import.
 * :func:`probe_rendering` -- renders a tiny scene in a *subprocess* once per
   process, so a missing GL stack becomes a :class:`RenderingUnavailable`
   exception instead of a crash.
@@ -80,9 +81,9 @@ def configure_headless() -> bool:
 
     Sets ``VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow`` and
     ``PYVISTA_OFF_SCREEN=true`` (without overriding values the user already
-    set) when :func:`has_display` is False.  Must run before vtk/pyvista are
-    imported to be fully effective; if pyvista is already imported its
-    ``OFF_SCREEN`` flag is also set.
+    set) when :func:`has_display` is False.  Must run before a render window
+    is created (VTK reads ``VTK_DEFAULT_OPENGL_WINDOW`` then); if pyvista is
+    already imported its ``OFF_SCREEN`` flag is also set.
 
     Returns
     -------

@@ -17,6 +17,9 @@ cells, an optional scalar-bar column and an optional legend row.
 Picture sizes are bounded (:data:`MAX_WINDOW_SIDE`, :data:`MAX_WINDOW_PIXELS`):
 a larger request raises ``ValueError`` instead of aborting the process in VTK.
 
+Importing this module changes no environment variable: headless set-up
+(:func:`wtrace.output.gl.configure_headless`) runs when a plotter is made.
+
 Colormaps ``viridis``, ``RdBu_r`` and ``coolwarm`` are embedded
 (:mod:`wtrace.output.colormaps`); other names are resolved by pyvista (which then
 needs matplotlib or colorcet).
@@ -31,14 +34,12 @@ from typing import Any, cast
 
 import numpy as np
 
+import pyvista as pv
+
 from wtrace.output import gl
-gl.configure_headless()
-
-import pyvista as pv  # noqa: E402  (must follow configure_headless)
-
-from wtrace.output.colormaps import colormap_rgb  # noqa: E402
-from wtrace.geometry.orders import pixel_order  # noqa: E402
-from wtrace.output.png import to_rgb_uint8  # noqa: E402
+from wtrace.output.colormaps import colormap_rgb
+from wtrace.geometry.orders import pixel_order
+from wtrace.output.png import to_rgb_uint8
 
 __all__ = [
     "BAR_PX",
@@ -427,6 +428,7 @@ def _auto_scale(w: int, h: int, target: int = _AUTO_TARGET) -> int:
 
 
 def _new_plotter(window_size: tuple[int, int], screenshot: PathLike | None, **kwargs: Any) -> pv.Plotter:
+    gl.configure_headless()  # here, where a picture is made, not on import (VTK reads it at window creation)
     gl.probe_rendering()
     off_screen = screenshot is not None or bool(pv.OFF_SCREEN) or not gl.has_display()
     p = pv.Plotter(off_screen=off_screen, window_size=[int(window_size[0]), int(window_size[1])], border=False, **kwargs)
