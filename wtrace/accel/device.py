@@ -123,13 +123,12 @@ def no_wide(device: str = "cpu") -> WideArrays:
 
 
 def switches(opts) -> Switches:
-    """The kernels' struct of an ``Optimizations``."""
+    """The kernels' struct of an ``Optimizations`` (``packet`` is the renderer's choice of pass, not a kernel switch)."""
     sw = Switches()
     sw.pet = int(opts.pet)
     sw.seed = int(opts.seed)
     sw.occ = int(opts.occ)
     sw.set = int(opts.set)
-    sw.packet = int(opts.packet)
     sw.wide = int(opts.wide)
     return sw
 

@@ -37,8 +37,9 @@ from ..tracing.multihit import AllHits, trace_all
 from ..base.parallel import map_slices, resolve_threads
 from ..tracing.closest import trace
 
-#: Smallest positive float32: the kernels count hits with t > tmin, and t = 0 must count.
-_T_ZERO = float(-np.float32(1.4e-45))
+#: The negative float32 closest to zero (minus the smallest denormal): the kernels count hits with
+#: t > tmin, so with this tmin a hit at t = 0 counts too.
+_TMIN_BELOW_ZERO = float(-np.float32(1.4e-45))
 
 #: Fixed probe directions of ``contains_points`` (trimesh's first one, then two others), for repeatable answers.
 _PROBES = np.array([
@@ -261,19 +262,19 @@ class _Frame:
         """(id, t) of the closest hit per ray; id -1 and t inf on a miss."""
         if self.bvh is None or not len(o):
             return np.full(len(o), -1, np.int64), np.full(len(o), np.inf)
-        h = trace(self.bvh, self._local(o), d, tmin=_T_ZERO, optimizations="pet,wide")
+        h = trace(self.bvh, self._local(o), d, tmin=_TMIN_BELOW_ZERO, optimizations="pet,wide")
         return h.triangle.astype(np.int64), h.t.astype(np.float64) / self.scale
 
     def any(self, o: np.ndarray, d: np.ndarray) -> np.ndarray:
         if self.bvh is None or not len(o):
             return np.zeros(len(o), bool)
-        return trace(self.bvh, self._local(o), d, any_hit=True, tmin=_T_ZERO, optimizations="pet,wide").hit
+        return trace(self.bvh, self._local(o), d, any_hit=True, tmin=_TMIN_BELOW_ZERO, optimizations="pet,wide").hit
 
     def all_hits(self, o: np.ndarray, d: np.ndarray, max_hits, threads: int) -> AllHits:
         if self.bvh is None or not len(o):
             z = np.zeros(0, np.int64)
             return AllHits(z, z.copy(), np.zeros(0, np.float32), np.zeros(len(o), np.int64), np.zeros(len(o), bool))
-        hits = trace_all(self.bvh, self._local(o), d, max_hits, tmin=_T_ZERO, threads=threads)
+        hits = trace_all(self.bvh, self._local(o), d, max_hits, tmin=_TMIN_BELOW_ZERO, threads=threads)
         hits.t = hits.t.astype(np.float64) / self.scale
         return hits
 

@@ -33,10 +33,3 @@ def camera_direction(cam: PinholeCamera, x: int, y: int) -> wp.vec3:
     dz = cam.forward[2] + u * cam.right[2] + v * cam.up[2]
     n = wp.sqrt(dx * dx + dy * dy + dz * dz)
     return wp.vec3(wp.float32(dx / n), wp.float32(dy / n), wp.float32(dz / n))
-
-
-@wp.kernel
-def camera_rays_kernel(cam: PinholeCamera, directions_out: wp.array(dtype=wp.vec3)):
-    """Directions of every pixel, row-major (tests compare it with ``Camera.rays``)."""
-    i = wp.tid()
-    directions_out[i] = camera_direction(cam, i % cam.width, i // cam.width)

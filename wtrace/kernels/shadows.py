@@ -56,10 +56,6 @@ def shadow_kernel(occ_cache: str = "triangle", occ_keep: str = "first"):
     return wp.kernel(kernel, enable_backward=False, module="unique")
 
 
-#: The thesis's variant (triangle cache).
-shadow_strand_kernel = shadow_kernel("triangle")
-
-
 #: Side of the octahedral grid of the light-space key (2^15: Hilbert indices fit an int32).
 LIGHT_GRID = wp.constant(1 << 15)
 

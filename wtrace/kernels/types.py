@@ -19,13 +19,12 @@ DistStack = wp.types.vector(length=limits.STACK_SIZE, dtype=wp.float32)
 
 @wp.struct
 class Switches:
-    """The kernels' view of ``wtrace.Optimizations`` (1 = on)."""
+    """The kernels' view of ``wtrace.Optimizations`` (1 = on); ``packet`` picks passes in Python, so it is not here."""
 
     pet: int  # closest-hit early termination
     seed: int  # previous ray's triangle tested first
     occ: int  # occlusion cache
     set: int  # shadow early termination (any-hit shadow rays)
-    packet: int  # primary and shadow rays as tile packets
     wide: int  # single rays through the 4-wide BVH
 
 
