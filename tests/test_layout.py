@@ -135,3 +135,17 @@ def test_kernel_module_imported_first_still_has_no_backward() -> None:
             "assert k.module.options['enable_backward'] is False and wp.config.enable_backward is False; print('OK')")
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0 and "OK" in proc.stdout, proc.stderr[-2000:]
+
+
+def test_shared_constants_have_one_home() -> None:
+    """The shadow shortening, surface offset and light grid are read from ``wtrace.base.limits``, values unchanged."""
+    import numpy as np
+
+    from wtrace.base import limits
+    from wtrace.kernels import render as rk
+    from wtrace.kernels import shadows as ks
+    from wtrace.tracing import packets, shadows
+
+    assert (limits.SHADOW_SHORTEN, limits.SURFACE_OFFSET, limits.LIGHT_GRID) == (1e-4, 1e-4, 1 << 15)
+    assert rk.SHADOW_SHORTEN == limits.SHADOW_SHORTEN and packets.SHADOW_TMAX == float(np.float32(1.0 - 1e-4))
+    assert ks.LIGHT_GRID == shadows.LIGHT_GRID == limits.LIGHT_GRID

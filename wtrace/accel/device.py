@@ -10,7 +10,7 @@ import numpy as np
 import warp as wp
 
 from ..base.checks import as_numbers
-from ..base.limits import MATERIAL_KINDS
+from ..base.limits import MATERIAL_KINDS, MIN_EXTENT, SURFACE_OFFSET
 from ..kernels import render as rk
 from ..kernels.types import BvhArrays, ChildBoxes, Switches
 from ..kernels.wide import WideArrays
@@ -211,7 +211,7 @@ def shading_struct(scene, max_depth: int = 4, ambient: float = 0.08,
     shading = rk.Shading()
     shading.max_depth = int(max_depth)
     diagonal = float(np.linalg.norm(np.asarray(hi, np.float64) - lo))
-    shading.eps = float(1e-4 * max(diagonal, 1e-6))
+    shading.eps = float(SURFACE_OFFSET * max(diagonal, MIN_EXTENT))
     shading.ambient = values[0]
     shading.background = wp.vec3(*values[1:])
     return shading

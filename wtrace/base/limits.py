@@ -17,6 +17,17 @@ MAX_DEPTH: int = 8
 #: Material kinds, in the order of their kernel codes (0, 1, 2).
 MATERIAL_KINDS: tuple[str, ...] = ("diffuse", "mirror", "glass")
 
+# ------------------------------------------------------------------ rays
+#: Shadow rays stop this fraction of the distance short of the light (kernels'
+#: ``SHADOW_SHORTEN``; the packet tracer's ``SHADOW_TMAX`` is 1 minus it).
+SHADOW_SHORTEN: float = 1.0e-4
+#: Secondary and shadow rays start this fraction of the scene's diagonal off the
+#: surface (the diagonal counted as at least :data:`MIN_EXTENT`).
+SURFACE_OFFSET: float = 1e-4
+#: Side of the octahedral grid the light-space Hilbert key of shadow rays is
+#: taken on (2^15: the key of a 2^15 x 2^15 grid fits an int32).
+LIGHT_GRID: int = 1 << 15
+
 # ------------------------------------------------------------------ scenes
 #: Largest scene descriptor (.toml) read; a descriptor is a page of text.
 MAX_DESCRIPTOR_BYTES: int = 1 << 20

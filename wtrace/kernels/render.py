@@ -36,7 +36,7 @@ KIND_DIFFUSE = wp.constant(limits.MATERIAL_KINDS.index("diffuse"))
 KIND_MIRROR = wp.constant(limits.MATERIAL_KINDS.index("mirror"))
 KIND_GLASS = wp.constant(limits.MATERIAL_KINDS.index("glass"))
 #: Shadow rays stop this fraction short of the light.
-SHADOW_SHORTEN = wp.constant(1.0e-4)
+SHADOW_SHORTEN = wp.constant(limits.SHADOW_SHORTEN)
 
 SlotPerLight = wp.types.vector(length=limits.MAX_LIGHTS, dtype=wp.int32)
 SlotPerDepth = wp.types.vector(length=limits.MAX_DEPTH + 1, dtype=wp.int32)

@@ -11,6 +11,7 @@ import functools
 
 import warp as wp
 
+from ..base import limits
 from .intersect import make_ray
 from .occ_keep import keep_func
 from .strands import occlusion_query, strand_range
@@ -57,7 +58,7 @@ def shadow_kernel(occ_cache: str = "triangle", occ_keep: str = "first"):
 
 
 #: Side of the octahedral grid of the light-space key (2^15: Hilbert indices fit an int32).
-LIGHT_GRID = wp.constant(1 << 15)
+LIGHT_GRID = wp.constant(limits.LIGHT_GRID)
 
 
 @wp.kernel

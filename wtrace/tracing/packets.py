@@ -20,7 +20,7 @@ from ..kernels.packets import camera_kernel
 from ..kernels.render import Materials, PrimaryHits, Shading
 from ..kernels.shadow_packets import LIGHT_PAD_REL, TILES_PER_STRAND, shadow_kernel
 from ..kernels.tile import TILE_SIZES, PacketNode
-from ..base.limits import T_FAR
+from ..base.limits import SHADOW_SHORTEN, T_FAR
 from ..geometry.orders import check_image_size
 from ..base.parallel import launch_strands, resolve_threads
 from .shadows import Shadows
@@ -29,7 +29,7 @@ from .closest import Hits, check_bvh, check_device
 __all__ = ["Shadows", "trace_camera", "trace_shadows", "TILE_SIZES", "SHADOW_TMAX"]
 
 #: Shadow rays end short of the light: hits count for t in (0, SHADOW_TMAX].
-SHADOW_TMAX = float(np.float32(1.0 - 1.0e-4))
+SHADOW_TMAX = float(np.float32(1.0 - SHADOW_SHORTEN))
 
 
 def check_flag(value, name: str) -> bool:

@@ -17,6 +17,7 @@ import numpy as np
 import warp as wp
 
 from ..accel.bvh import Bvh
+from ..base import limits
 from ..accel.device import bvh_arrays, leaf_ranges, scene_bvh, scene_structs, shading_struct, slot_of_triangle, switches
 from ..kernels import render as rk
 from ..kernels.shadows import light_key_kernel, shadow_kernel
@@ -33,7 +34,7 @@ __all__ = ["OCC_CACHES", "OCC_KEEPS", "SHADOW_ORDERS", "Shadows", "check_occ_cac
 #: Orders a batch of shadow rays can be traced in: as given (pixel order) or sorted in light space.
 SHADOW_ORDERS = ("pixel", "light")
 #: Side of the octahedral grid the light-space Hilbert key is taken on.
-LIGHT_GRID = 1 << 15
+LIGHT_GRID = limits.LIGHT_GRID
 
 
 def check_occ_cache(occ_cache) -> str:
@@ -117,7 +118,7 @@ def shadow_rays(scene, directions: np.ndarray, hits: Hits, light: int = 0, *, de
         light; NaN rows where no shadow ray is sent (a miss, glass, a light
         behind the surface or on it).
     tmax : (N,) float32
-        Distance to the light shortened by 1e-4 of itself.
+        Distance to the light shortened by ``limits.SHADOW_SHORTEN`` (1e-4) of itself.
     """
     if isinstance(light, bool) or not isinstance(light, (int, np.integer)) or not 0 <= light < len(scene.lights):
         raise ValueError(f"light must be an index in 0..{len(scene.lights) - 1}, got {light!r}")
