@@ -11,12 +11,11 @@ import functools
 
 import warp as wp
 
+from ..base import limits
 from .intersect import make_ray
 from .occ_keep import keep_func
 from .strands import occlusion_query, strand_range
 from .types import MISS, BvhArrays, Switches
-
-wp.config.enable_backward = False
 
 
 @functools.lru_cache(maxsize=None)
@@ -58,12 +57,8 @@ def shadow_kernel(occ_cache: str = "triangle", occ_keep: str = "first"):
     return wp.kernel(kernel, enable_backward=False, module="unique")
 
 
-#: The thesis's variant (triangle cache).
-shadow_strand_kernel = shadow_kernel("triangle")
-
-
 #: Side of the octahedral grid of the light-space key (2^15: Hilbert indices fit an int32).
-LIGHT_GRID = wp.constant(1 << 15)
+LIGHT_GRID = wp.constant(limits.LIGHT_GRID)
 
 
 @wp.kernel
