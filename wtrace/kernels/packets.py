@@ -28,8 +28,8 @@ import warp as wp
 
 from .camera import PinholeCamera, camera_direction
 from .intersect import fmax, make_ray
-from .tile import (FLOATS, INTS, RETIRED, PacketNode, TileStack, axes, compact_bits, enters, hull_misses, max3, min3,
-                   misses_tile, permuted, same_signs, tile_pixel, watertight)
+from .tile import (FLOATS, INTS, RETIRED, PacketNode, TileStack, axes, compact_bits, enters, hull_misses, in_ray_frame,
+                   max3, min3, misses_tile, permuted, same_signs, tile_pixel, watertight)
 from .traverse import rounding_slack, widen
 from .types import MISS, T_FAR, BvhArrays
 
@@ -235,14 +235,10 @@ def camera_kernel(tile: int, count: bool):
                         continue
                     if wp.static(count):
                         n_tri[i] = n_tri[i] + 1
-                    A = pa
-                    B = pb
-                    C = pc
-                    if uni == 0:
-                        k = axes(perm[i])
-                        A = permuted(qa, k)
-                        B = permuted(qb, k)
-                        C = permuted(qc, k)
+                    p = perm[i]
+                    A = in_ray_frame(qa, pa, uni, p)
+                    B = in_ray_frame(qb, pb, uni, p)
+                    C = in_ray_frame(qc, pc, uni, p)
                     r = watertight(A, B, C, sx[i], sy[i], sz[i])
                     t = r[0]
                     bt = best[i]

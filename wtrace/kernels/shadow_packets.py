@@ -25,8 +25,8 @@ import warp as wp
 
 from .intersect import make_ray, pick, safe_inverse
 from .render import HANDED_BACK, PrimaryHits, primary_shadow_ray
-from .tile import (FLOATS, INTS, RETIRED, PacketNode, TileStack, axes, enters, hull_misses, max3, min3, permuted,
-                   same_signs, tile_pixel, watertight)
+from .tile import (FLOATS, INTS, RETIRED, PacketNode, TileStack, axes, enters, hull_misses, in_ray_frame, max3, min3,
+                   permuted, same_signs, tile_pixel, watertight)
 from .types import MISS, T_FAR, BvhArrays
 
 
@@ -202,14 +202,10 @@ def shadow_kernel(tile: int, occ: bool, count: bool, from_hits: bool = False):
                                     continue
                                 if wp.static(count):
                                     n_tri[i] = n_tri[i] + 1
-                                A = pa
-                                B = pb
-                                C = pc
-                                if uni == 0:
-                                    k = axes(perm[i])
-                                    A = permuted(va, k)
-                                    B = permuted(vb, k)
-                                    C = permuted(vc, k)
+                                p = perm[i]
+                                A = in_ray_frame(va, pa, uni, p)
+                                B = in_ray_frame(vb, pb, uni, p)
+                                C = in_ray_frame(vc, pc, uni, p)
                                 if blocks(A, B, C, wp.vec3(pox[i], poy[i], poz[i]), sx[i], sy[i], sz[i], tm[i]):
                                     slot[i] = s
                                     bnd[i] = RETIRED
@@ -304,14 +300,10 @@ def shadow_kernel(tile: int, occ: bool, count: bool, from_hits: bool = False):
                             continue
                         if wp.static(count):
                             n_tri[i] = n_tri[i] + 1
-                        A = pa
-                        B = pb
-                        C = pc
-                        if uni == 0:
-                            k = axes(perm[i])
-                            A = permuted(va, k)
-                            B = permuted(vb, k)
-                            C = permuted(vc, k)
+                        p = perm[i]
+                        A = in_ray_frame(va, pa, uni, p)
+                        B = in_ray_frame(vb, pb, uni, p)
+                        C = in_ray_frame(vc, pc, uni, p)
                         if blocks(A, B, C, wp.vec3(pox[i], poy[i], poz[i]), sx[i], sy[i], sz[i], tm[i]):
                             slot[i] = s
                             bnd[i] = RETIRED

@@ -130,6 +130,14 @@ def permuted(q: wp.vec3, k: wp.vec3i) -> wp.vec3:
 
 
 @wp.func
+def in_ray_frame(q: wp.vec3, shared: wp.vec3, uni: int, p: int) -> wp.vec3:
+    """Vertex ``q`` on the ray's watertight axes ``p``: the tile's ``shared`` permutation of it when every ray has that one."""
+    if uni != 0:
+        return shared
+    return permuted(q, axes(p))
+
+
+@wp.func
 def watertight(A: wp.vec3, B: wp.vec3, C: wp.vec3, shx: float, shy: float, shz: float) -> wp.vec4:
     """``triangle_hit`` on vertices already relative to the origin and permuted: (t, u, v, 1) or (.., 0) on a miss.
 
