@@ -65,6 +65,13 @@ def slot_of_triangle(bvh: Bvh) -> np.ndarray:
     return slots
 
 
+def triangle_ids(bvh: Bvh, slot: np.ndarray) -> np.ndarray:
+    """(N,) int32 original triangle ids of leaf slots, -1 where ``slot`` is -1."""
+    if len(bvh.prim_idx) == 0:
+        return np.full(len(slot), -1, np.int32)
+    return np.where(slot >= 0, bvh.prim_idx[np.maximum(slot, 0)], -1).astype(np.int32)
+
+
 def scene_bvh(scene) -> Bvh:
     """The BVH of a ``Scene``, built on first use and kept on the scene."""
     from .bvh import build_bvh

@@ -14,7 +14,7 @@ import warp as wp
 
 from ..accel.bvh import Bvh
 from ..geometry.camera import Camera
-from ..accel.device import bvh_arrays, padded_boxes
+from ..accel.device import bvh_arrays, padded_boxes, triangle_ids
 from ..kernels.camera import PinholeCamera
 from ..kernels.packets import camera_kernel
 from ..kernels.render import Materials, PrimaryHits, Shading
@@ -233,13 +233,6 @@ def trace_camera(bvh: Bvh, camera: Camera, width: int, height: int, *, tile: int
     threads = resolve_threads(threads)
     out = camera_packets(bvh, camera, width, height, tile, counters=counters, threads=threads, device=device)
     return hits_from_slots(bvh, out)
-
-
-def triangle_ids(bvh: Bvh, slot: np.ndarray) -> np.ndarray:
-    """(N,) int32 original triangle ids of leaf slots, -1 where ``slot`` is -1."""
-    if len(bvh.prim_idx) == 0:
-        return np.full(len(slot), -1, np.int32)
-    return np.where(slot >= 0, bvh.prim_idx[np.maximum(slot, 0)], -1).astype(np.int32)
 
 
 def split_work(work: wp.array, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

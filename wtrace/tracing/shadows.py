@@ -18,7 +18,8 @@ import warp as wp
 
 from ..accel.bvh import Bvh
 from ..base import limits
-from ..accel.device import bvh_arrays, leaf_ranges, scene_bvh, scene_structs, shading_struct, slot_of_triangle, switches
+from ..accel.device import (bvh_arrays, leaf_ranges, scene_bvh, scene_structs, shading_struct, slot_of_triangle,
+                            switches, triangle_ids)
 from ..kernels import render as rk
 from ..kernels.shadows import light_key_kernel, shadow_kernel
 from ..kernels.occ_keep import OCC_KEEPS
@@ -251,8 +252,7 @@ def trace_shadow_strands(bvh: Bvh, origins: np.ndarray, directions: np.ndarray, 
     c = np.empty((n, 4), np.int32)
     slot[order] = blocked.numpy()
     c[order] = counters.numpy().reshape(-1, 4)
-    tri = np.where(slot >= 0, bvh.prim_idx[np.maximum(slot, 0)] if len(bvh.prim_idx) else -1, -1).astype(np.int32)
-    return Shadows(blocked=slot >= 0, triangle=tri, cached=c[:, 3] != 0,
+    return Shadows(blocked=slot >= 0, triangle=triangle_ids(bvh, slot), cached=c[:, 3] != 0,
                    nodes=np.ascontiguousarray(c[:, 0]), leaves=np.ascontiguousarray(c[:, 1]),
                    tests=np.ascontiguousarray(c[:, 2]), order=order, strand=strand, seconds=seconds,
                    sort_seconds=sort_seconds, occ_cache=occ_cache, shadow_order=shadow_order,
