@@ -21,6 +21,8 @@ from ..base.readonly import ReadOnlyState, frozen
 
 __all__ = ["BuildConfig", "Bvh", "BvhError", "build_bvh", "check_mesh", "STACK_SIZE"]
 
+#: Meshes this large get a build progress bar by default (on a terminal).
+PROGRESS_TRIANGLES = 1_000_000
 #: With several threads, nodes of at least this many triangles are split with bins gathered by all
 #: threads; the subtrees below them build concurrently.  The tree does not depend on it.
 PARALLEL_BUILD_MIN = 65_536
@@ -351,6 +353,8 @@ def build_bvh(
     bins: int = 32,
     config: BuildConfig | None = None,
     threads: int | None = 1,
+    *,
+    progress: bool | None = None,
 ) -> Bvh:
     """Build a binned-SAH BVH over a triangle mesh.
 
@@ -367,6 +371,9 @@ def build_bvh(
         CPU threads (default 1, as every wtrace function; None: all cores).  Every pass over the
         triangles is split over them: the top levels' binning (nodes of ``PARALLEL_BUILD_MIN``
         triangles or more), then the subtrees below.  The tree is the same whatever ``threads`` is.
+    progress : bool or None
+        A progress bar on stderr (:mod:`wtrace.base.progress`); None (auto): only for meshes of
+        ``PROGRESS_TRIANGLES`` or more and only on a terminal.
 
     Returns
     -------
@@ -396,7 +403,13 @@ def build_bvh(
     from .builder import build_tree
     from ..base.parallel import resolve_threads
 
-    nodes, prim_idx = build_tree(vertices, faces, cfg, resolve_threads(threads), PARALLEL_BUILD_MIN)
+    from ..base.progress import bar
+
+    auto = None if len(faces) >= PROGRESS_TRIANGLES else False
+    with bar(len(faces), "BVH build", auto if progress is None else progress, unit="tri", unit_scale=True,
+             delay=0.0) as steps:
+        nodes, prim_idx = build_tree(vertices, faces, cfg, resolve_threads(threads), PARALLEL_BUILD_MIN)
+        steps.update(len(faces))
     if nodes is None:  # every triangle has zero area: one empty leaf
         z = np.zeros((1, 3), np.float32)
         nodes = [z, z.copy(), np.zeros(1, np.int32), np.zeros(1, np.int32)]

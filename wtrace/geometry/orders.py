@@ -7,7 +7,9 @@ when its primary ray hits the same triangle as pixel ``k - 1``.
 All orders are returned as ``int32`` arrays of shape ``(width * height, 2)``
 holding ``(x, y)`` pixel coordinates, ``x`` in ``[0, width)`` and ``y`` in
 ``[0, height)``; ``y = 0`` is the top image row.  Every order is a permutation
-of all pixels.  Everything here is vectorised numpy (no per-pixel Python loop).
+of all pixels.  Everything here is vectorised numpy (no per-pixel Python loop);
+an order is made a block of pixels at a time, so making it takes little
+memory beyond the order itself.
 """
 
 from __future__ import annotations
@@ -176,47 +178,94 @@ def morton_decode(key: np.ndarray, bits: int = 16) -> tuple[np.ndarray, np.ndarr
 
 
 # --------------------------------------------------------------------------- #
-# Orders
+# Orders, made a block at a time
 # --------------------------------------------------------------------------- #
-def _grid(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """Scanline-ordered pixel coordinates, each int64 of shape (W*H,)."""
-    y, x = np.divmod(np.arange(width * height, dtype=np.int64), width)
-    return x, y
+#: Pixels per block an order is made in: memory beyond the (N, 2) int32 result stays this small.
+BLOCK = 1 << 16
+#: Orders of at most this many pixels are cached (larger ones are made again: fast, and not held twice).
+CACHED_PIXELS = 1 << 20
 
 
-def _sort_by_key(x: np.ndarray, y: np.ndarray, key: np.ndarray) -> np.ndarray:
-    idx = np.argsort(key, kind="stable")
-    return np.stack([x[idx], y[idx]], axis=1).astype(np.int32)
+def _curve_blocks(kind: str, width: int, height: int, side: int):
+    """(x, y) int64 of each in-image pixel, in curve order, one aligned ``side x side`` block at a time.
+
+    A curve index ``d`` on the ``n x n`` square splits as block ``d // side**2``
+    and position ``d % side**2`` in it.  Both curves visit aligned blocks
+    whole.  Morton's positions inside a block are the same in every block;
+    Hilbert's are the ``side x side`` curve under one of four symmetries per
+    block (``hilbert_d2xy`` only flips both axes or swaps them), told apart by
+    where the block's first and last points land.  Walking blocks in ``d``
+    order and dropping outside pixels equals sorting the pixels by their key.
+    """
+    n = 1 << _bits_for(max(width, height))
+    side = min(side, n)
+    k = side * side
+    blocks = np.arange((n // side) ** 2, dtype=np.int64)
+    if kind == "morton":
+        bx, by = morton_decode(blocks, bits=_bits_for(n // side))
+        lx, ly = morton_decode(np.arange(k), bits=_bits_for(side))
+        states = np.zeros(len(blocks), np.int64)
+        shapes = [(lx, ly)]
+    else:
+        fx, fy = hilbert_d2xy(n, blocks * k)
+        ex, ey = hilbert_d2xy(n, blocks * k + k - 1)
+        bx, by = fx // side, fy // side
+        lx, ly = hilbert_d2xy(side, np.arange(k))
+        m = side - 1
+        shapes = [(lx, ly), (ly, lx), (m - ly, m - lx), (m - lx, m - ly)]  # id, swap, anti-swap, flip both
+        ends = [((0, 0), (m, 0)), ((0, 0), (0, m)), ((m, m), (m, 0)), ((m, m), (0, m))]
+        f, e = (fx % side, fy % side), (ex % side, ey % side)
+        states = np.full(len(blocks), -1, np.int64)
+        for i, ((a, b), (c, d)) in enumerate(ends):
+            states[(f[0] == a) & (f[1] == b) & (e[0] == c) & (e[1] == d)] = i
+        if side > 1 and (states < 0).any():  # pragma: no cover - a property of the curve
+            raise AssertionError("a Hilbert block matched none of the four symmetries")
+    for b in np.flatnonzero((bx * side < width) & (by * side < height)):
+        sx, sy = shapes[int(states[b])]
+        x, y = bx[b] * side + sx, by[b] * side + sy
+        if (bx[b] + 1) * side > width or (by[b] + 1) * side > height:
+            inside = (x < width) & (y < height)
+            x, y = x[inside], y[inside]
+        yield x, y
+
+
+def _positions(kind: str, width: int, height: int, tile: int, a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) int64 of order positions ``a..b-1`` of the scanline, serpentine or tiled order."""
+    k = np.arange(a, b, dtype=np.int64)
+    if kind in ("scanline", "serpentine"):
+        y, x = np.divmod(k, width)
+        if kind == "serpentine":
+            x = np.where(y % 2 == 1, width - 1 - x, x)
+        return x, y
+    # tiled: rows of tiles (tile * width pixels each), tiles in a row (tile * rows-in-this-row), scanline inside
+    row, k = np.divmod(k, tile * width)
+    th = np.minimum(tile, height - row * tile)
+    col, k = np.divmod(k, tile * th)
+    tw = np.minimum(tile, width - col * tile)
+    ly, lx = np.divmod(k, tw)
+    return col * tile + lx, row * tile + ly
+
+
+def _make_order(kind: str, width: int, height: int, tile: int, block: int = BLOCK) -> np.ndarray:
+    """The (W*H, 2) int32 order, written block by block into the result (no full-size temporaries)."""
+    out = np.empty((width * height, 2), np.int32)
+    if kind in ("hilbert", "morton"):
+        side = 1 << max(0, _bits_for(block) // 2)
+        at = 0
+        for x, y in _curve_blocks(kind, width, height, side):
+            out[at:at + len(x), 0], out[at:at + len(x), 1] = x, y
+            at += len(x)
+        assert at == len(out)
+    else:
+        for a in range(0, len(out), block):
+            b = min(a + block, len(out))
+            out[a:b, 0], out[a:b, 1] = _positions(kind, width, height, tile, a, b)
+    return out
 
 
 @functools.lru_cache(maxsize=16)
 def _cached_order(kind: str, width: int, height: int, tile: int) -> np.ndarray:
-    if kind == "scanline":
-        x, y = _grid(width, height)
-        out = np.stack([x, y], axis=1).astype(np.int32)
-    elif kind == "serpentine":
-        x, y = _grid(width, height)
-        x = np.where(y % 2 == 1, width - 1 - x, x)
-        out = np.stack([x, y], axis=1).astype(np.int32)
-    elif kind == "hilbert":
-        # Cover the enclosing power-of-two square and drop outside pixels.
-        # Computing the key per in-image pixel and sorting is equivalent to
-        # walking d = 0 .. n*n-1 with d2xy and discarding, but never allocates
-        # the (possibly much larger) square.
-        n = 1 << _bits_for(max(width, height))
-        x, y = _grid(width, height)
-        out = _sort_by_key(x, y, hilbert_xy2d(n, x, y))
-    elif kind == "morton":
-        x, y = _grid(width, height)
-        out = _sort_by_key(x, y, morton_encode(x, y, bits=_bits_for(max(width, height))))
-    elif kind == "tiled":
-        x, y = _grid(width, height)
-        tiles_x = -(-width // tile)
-        tile_id = (y // tile) * tiles_x + (x // tile)
-        key = tile_id * (tile * tile) + (y % tile) * tile + (x % tile)
-        out = _sort_by_key(x, y, key)
-    else:  # pragma: no cover - validated by caller
-        raise AssertionError(kind)
+    out = _make_order(kind, width, height, tile)
     out.setflags(write=False)
     return out
 
@@ -259,6 +308,8 @@ def pixel_order(kind: str, width: int, height: int, *, tile: int = 8) -> np.ndar
     if isinstance(tile, bool) or not isinstance(tile, numbers.Integral) or tile < 1:
         raise ValueError(f"tile must be an int >= 1, got {tile!r}")
     tile = int(tile) if kind == "tiled" else 8  # do not fragment the cache
+    if width * height > CACHED_PIXELS:
+        return _make_order(kind, width, height, tile)
     return _cached_order(kind, width, height, tile).copy()
 
 
