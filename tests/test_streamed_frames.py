@@ -19,7 +19,9 @@ from hypothesis import strategies as st
 import wtrace
 from wtrace.study.coherence import trace_strands
 from wtrace.study.frame import Frame
-from wtrace.base.memory import COHERENCE_BYTES_PER_PIXEL
+from wtrace.base import progress as progress_bars
+from wtrace.geometry import orders
+from wtrace.study.coherence import memory_estimate
 
 KEYS = ("triangle", "same", "nodes", "leaves", "tests", "t")
 
@@ -81,7 +83,7 @@ def test_bad_chunk_is_refused(chunk):
 
 
 def test_the_refusal_estimate_bounds_the_measured_growth():
-    """In a fresh process: the estimate is at least the peak memory growth and at most twice it."""
+    """In a fresh process: the estimate (the outputs plus one chunk) is at least the peak growth and at most twice it."""
     code = textwrap.dedent("""
         import json, wtrace
         scene = wtrace.load_scene("sponza")
@@ -95,5 +97,99 @@ def test_the_refusal_estimate_bounds_the_measured_growth():
         print(json.dumps(status("VmHWM") - base))
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
-    grown = json.loads(out.stdout.strip().splitlines()[-1]) / 1024**2
-    assert grown <= COHERENCE_BYTES_PER_PIXEL <= 2 * grown, f"measured {grown:.1f} B per pixel"
+    grown = json.loads(out.stdout.strip().splitlines()[-1])
+    estimate = memory_estimate(1024, 1024)
+    assert grown <= estimate <= 2 * grown, f"measured {grown / 2**20:.1f} MiB, estimated {estimate / 2**20:.1f} MiB"
+
+
+def test_the_refusal_names_the_outputs_estimate(monkeypatch):
+    from wtrace.base import memory
+
+    monkeypatch.setattr(memory, "available_bytes", lambda: 2**30)
+    need = memory_estimate(16384, 16384) / 2**30
+    with pytest.raises(MemoryError, match=f"16384x16384 needs about {need:.1f} GiB"):
+        wtrace.coherence_map("office", 16384, 16384)
+    assert 8.0 <= need <= 8.1  # 32 B per pixel of outputs, one chunk's rays
+
+
+def sorted_order(kind, width, height, tile=8):
+    """The oracle: every pixel's curve / tile key computed at once and sorted (the order's definition)."""
+    y, x = np.divmod(np.arange(width * height, dtype=np.int64), width)
+    n = 1 << max(0, (max(width, height) - 1).bit_length())
+    if kind == "hilbert":
+        key = orders.hilbert_xy2d(n, x, y)
+    elif kind == "morton":
+        key = orders.morton_encode(x, y, bits=max(0, (n - 1).bit_length()))
+    elif kind == "tiled":
+        key = ((y // tile) * -(-width // tile) + x // tile) * tile * tile + (y % tile) * tile + x % tile
+    elif kind == "serpentine":
+        key = y * width + np.where(y % 2 == 1, width - 1 - x, x)
+    else:
+        key = y * width + x
+    idx = np.argsort(key, kind="stable")
+    return np.stack([x[idx], y[idx]], axis=1).astype(np.int32)
+
+
+@settings(max_examples=25, deadline=None)
+@given(width=st.integers(1, 600), height=st.integers(1, 600), kind=st.sampled_from(wtrace.ORDERS),
+       tile=st.integers(1, 20), block=st.sampled_from([1, 4, 64, 1 << 12, 1 << 16]))
+def test_orders_made_a_block_at_a_time_equal_the_sorted_keys(width, height, kind, tile, block):
+    got = orders._make_order(kind, width, height, tile, block=block)
+    np.testing.assert_array_equal(got, sorted_order(kind, width, height, tile))
+
+
+def test_a_large_order_is_not_cached_and_equals_the_sorted_keys():
+    orders._cached_order.cache_clear()
+    got = wtrace.pixel_order("hilbert", 1500, 1100)
+    assert orders._cached_order.cache_info().currsize == 0  # 1.65M pixels: made again, never held twice
+    np.testing.assert_array_equal(got, sorted_order("hilbert", 1500, 1100))
+
+
+# ---------------------------------------------------------------- progress bars
+def test_a_forced_bar_shows_and_changes_nothing(bundled_scene, capsys):
+    scene = bundled_scene("office")
+    quiet = wtrace.coherence_map(scene, 40, 30, "hilbert", chunk=97, progress=False)
+    assert capsys.readouterr().err == ""
+    shown = wtrace.coherence_map(scene, 40, 30, "hilbert", chunk=97, progress=True)
+    err = capsys.readouterr().err
+    assert "coherence 40x30" in err and "1.20k/1.20k" in err, err
+    for key in KEYS:
+        np.testing.assert_array_equal(getattr(shown, key), getattr(quiet, key))
+
+
+def test_auto_bars_stay_quiet_off_a_terminal(bundled_scene, capsys, monkeypatch):
+    """capsys's stderr is not a terminal: auto (None) prints nothing, nor does WTRACE_PROGRESS=0 when forced by env."""
+    scene = bundled_scene("office")
+    wtrace.coherence_map(scene, 40, 30, progress=None)
+    wtrace.shadow_coherence_map(scene, 24, 16)
+    wtrace.build_bvh(scene.vertices, scene.faces)
+    assert capsys.readouterr().err == ""
+    monkeypatch.setenv(progress_bars.ENV, "1")
+    wtrace.coherence_map(scene, 40, 30)
+    assert "coherence 40x30" in capsys.readouterr().err
+    monkeypatch.setenv(progress_bars.ENV, "0")
+    wtrace.coherence_map(scene, 40, 30)
+    assert capsys.readouterr().err == ""
+
+
+def test_shadow_map_and_build_bars_when_forced(bundled_scene, capsys):
+    scene = bundled_scene("office")
+    quiet = wtrace.shadow_coherence_map(scene, 24, 16, progress=False)
+    shown = wtrace.shadow_coherence_map(scene, 24, 16, progress=True)
+    err = capsys.readouterr().err
+    assert "shadow coherence 24x16" in err and "4/4" in err, err
+    for key in ("same", "occluder", "occ", "nodes", "leaves", "tests"):
+        np.testing.assert_array_equal(getattr(shown, key), getattr(quiet, key))
+    a = wtrace.build_bvh(scene.vertices, scene.faces, progress=True)
+    err = capsys.readouterr().err
+    assert "BVH build" in err, err
+    b = wtrace.build_bvh(scene.vertices, scene.faces, progress=False)
+    assert capsys.readouterr().err == ""
+    np.testing.assert_array_equal(a.node_first, b.node_first)
+    np.testing.assert_array_equal(a.prim_idx, b.prim_idx)
+
+
+@pytest.mark.parametrize("bad", [1, "yes", 0.5])
+def test_bad_progress_is_refused(bad):
+    with pytest.raises(ValueError, match="progress must be True, False or None"):
+        wtrace.coherence_map("office", 8, 8, progress=bad)

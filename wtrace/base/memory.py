@@ -7,10 +7,12 @@ import os
 #: Peak bytes per pixel, measured at 2048^2 (render: ~140 B strands only, packets add
 #: per-light shadow arrays), rounded up.
 RENDER_BYTES_PER_PIXEL = 220
-#: coherence_map streams its rays, so it grows by its outputs only: 21 B of per-pixel
-#: results, the (x, y) order it returns (8 B) and the order's making (measured peak ~76 B
-#: at 2048^2, Hilbert), rounded up.
-COHERENCE_BYTES_PER_PIXEL = 100
+#: coherence_map streams its rays and makes its order a block at a time, so it grows by its
+#: outputs: 21 B of per-pixel results and the (x, y) int32 order it returns (8 B), rounded up.
+COHERENCE_BYTES_PER_PIXEL = 32
+#: ... plus one chunk's working set: its rays (float32 origins and directions), their float64
+#: making in ``Camera.rays_at`` and the chunk's pixel ids, per ray of the chunk, rounded up.
+COHERENCE_BYTES_PER_CHUNK_RAY = 160
 
 
 def available_bytes() -> int | None:
@@ -28,9 +30,12 @@ def available_bytes() -> int | None:
         return None
 
 
-def check_fits(what: str, width: int, height: int, bytes_per_pixel: int) -> None:
-    """``MemoryError`` naming the estimate and what is available when ``width x height`` will not fit."""
-    need = width * height * bytes_per_pixel
+def check_fits(what: str, width: int, height: int, bytes_per_pixel: int, extra: int = 0) -> None:
+    """``MemoryError`` naming the estimate and what is available when ``width x height`` will not fit.
+
+    ``extra``: bytes needed beyond the per-pixel ones (a streamed frame's one chunk).
+    """
+    need = width * height * bytes_per_pixel + extra
     have = available_bytes()
     if have is not None and need > have:
         raise MemoryError(

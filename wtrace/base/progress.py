@@ -51,11 +51,12 @@ def bar(total: int | None, desc: str, progress: bool | None = None, *, unit: str
     """A ``tqdm`` bar on stderr following the ``progress`` rule above (a disabled one prints nothing).
 
     Auto bars wait ``delay`` seconds before drawing and vanish when closed;
-    a forced bar draws at once.  Use it as a context manager or close it.
+    a forced bar draws at once and leaves its last line.  Use it as a context
+    manager or close it.
     """
     from tqdm import tqdm
 
     want = wanted(progress)
-    options.setdefault("leave", False)
+    options.setdefault("leave", want is True)
     return tqdm(total=total, desc=desc, unit=unit, disable=None if want is None else not want,
                 delay=delay if want is None else 0.0, dynamic_ncols=True, **options)

@@ -12,10 +12,11 @@ import warp as wp
 from ..accel.device import bvh_arrays, scene_bvh
 from .frame import view
 from ..kernels.coherence import coherence_chunk_kernel, coherence_kernel
-from ..base.memory import COHERENCE_BYTES_PER_PIXEL, check_fits
+from ..base.memory import COHERENCE_BYTES_PER_PIXEL, COHERENCE_BYTES_PER_CHUNK_RAY, check_fits
 from ..base.optimizations import Optimizations, OptimizationsLike
 from ..geometry.orders import check_image_size
 from ..base.parallel import check_strand, launch_strands, resolve_threads
+from ..base.progress import bar, check_progress
 from ..tracing.closest import check_device
 
 
@@ -119,6 +120,16 @@ def trace_strands(bvh, origins, directions, strand, *, pet=True, seed=True, thre
     return tri, same, nodes, leaves, tests, np.where(tri >= 0, t, np.inf).astype(np.float32)
 
 
+def memory_estimate(width: int, height: int, chunk: int = CHUNK_RAYS) -> int:
+    """Bytes a ``width x height`` :func:`coherence_map` grows the process by, at most: what the refusal checks.
+
+    The outputs (:data:`~wtrace.base.memory.COHERENCE_BYTES_PER_PIXEL`: the
+    per-pixel results and the order) plus one chunk's rays and their making.
+    """
+    n = int(width) * int(height)
+    return n * COHERENCE_BYTES_PER_PIXEL + min(int(chunk), n) * COHERENCE_BYTES_PER_CHUNK_RAY
+
+
 def check_chunk(chunk) -> int:
     """Rays per chunk of a streamed frame, a positive int (``ValueError`` otherwise)."""
     if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
@@ -137,7 +148,8 @@ def _outputs(n: int, device: str) -> tuple[list[np.ndarray], list[wp.array]]:
 
 
 def stream_strands(bvh, camera, order_xy: np.ndarray, width: int, height: int, strand: int, *, pet: bool = True,
-                   seed: bool = True, threads: int = 1, chunk: int = CHUNK_RAYS, device: str = "cpu") -> list[np.ndarray]:
+                   seed: bool = True, threads: int = 1, chunk: int = CHUNK_RAYS, device: str = "cpu",
+                   progress: bool | None = None) -> list[np.ndarray]:
     """Trace a frame's primary rays in traversal order, ``chunk`` rays at a time, into per-pixel outputs.
 
     The rays of one chunk are made, traced and dropped before the next; a
@@ -152,11 +164,7 @@ def stream_strands(bvh, camera, order_xy: np.ndarray, width: int, height: int, s
     host, outs = _outputs(n, device)
     carry = [wp.full(2, -1, dtype=wp.int32, device=device) for _ in range(2)]
     arrays = bvh_arrays(bvh, device)
-    from tqdm.auto import tqdm
-
-    # A bar on a terminal only, and only for frames that take more than a few seconds.
-    bar = tqdm(total=n, desc=f"coherence {width}x{height}", unit="ray", unit_scale=True, delay=3.0, disable=None,
-               leave=False)
+    rays = bar(n, f"coherence {width}x{height}", progress, unit="ray", unit_scale=True)
     for a in range(0, n, chunk):
         xy = order_xy[a:a + chunk]
         origins, dirs = camera.rays_at(xy[:, 0], xy[:, 1], width, height)
@@ -169,12 +177,14 @@ def stream_strands(bvh, camera, order_xy: np.ndarray, width: int, height: int, s
         else:
             launch_strands(coherence_chunk_kernel, strands, inputs, outs + [carry[1]], threads, device)
         carry.reverse()
-        bar.update(len(xy))
-    bar.close()
+        rays.update(len(xy))
+    rays.close()
     if not str(device).startswith("cpu"):
         for h, d in zip(host, outs):
             h[:] = d.numpy().view(bool) if h.dtype == bool else d.numpy()
-    host[5][host[0] < 0] = np.inf
+    for a in range(0, n, chunk):  # inf on a miss, a chunk at a time (no full-size mask)
+        t = host[5][a:a + chunk]
+        t[host[0][a:a + chunk] < 0] = np.inf
     return host
 
 
@@ -227,6 +237,7 @@ def coherence_map(
     tile: int = 8,
     device: str = "cpu",
     chunk: int | None = None,
+    progress: bool | None = None,
 ) -> CoherenceResult:
     """Trace a scene's primary rays in ``order`` and mark the coherent pixels.
 
@@ -257,8 +268,11 @@ def coherence_map(
         Tile size of the ``tiled`` order.
     chunk : int
         Rays made and traced at a time (default :data:`CHUNK_RAYS`): the frame
-        is streamed, so memory grows with the per-pixel outputs only.  No
-        result depends on it.
+        is streamed, so memory grows with the per-pixel outputs only
+        (:func:`memory_estimate`, the up-front refusal).  No result depends on it.
+    progress : bool or None
+        A progress bar over the rays (:mod:`wtrace.base.progress`): None
+        (auto) on a terminal once the frame has run a few seconds.
     device : str
         Warp device (default "cpu"); the kernels run unchanged on "cuda" where one exists.
 
@@ -268,18 +282,20 @@ def coherence_map(
     """
     opts = Optimizations.parse(optimizations)
     check_device(device)
-    check_fits("coherence_map", check_image_size("width", width), check_image_size("height", height),
-               COHERENCE_BYTES_PER_PIXEL)
+    check_progress(progress)
+    chunk = CHUNK_RAYS if chunk is None else check_chunk(chunk)
+    width, height = check_image_size("width", width), check_image_size("height", height)
+    check_fits("coherence_map", width, height, COHERENCE_BYTES_PER_PIXEL,
+               extra=min(chunk, width * height) * COHERENCE_BYTES_PER_CHUNK_RAY)
     scene, cam, xy = view(scene, width, height, order, camera=camera, tile=tile)
     n = width * height
     strand = check_strand(n if strand is None else strand, n)
-    chunk = CHUNK_RAYS if chunk is None else check_chunk(chunk)
     threads = resolve_threads(threads)
     bvh = scene_bvh(scene)
     start = time.perf_counter()
     tri, same, nodes, leaves, tests, t = (a.reshape(height, width) for a in stream_strands(
         bvh, cam, xy, width, height, strand, pet=opts.pet, seed=opts.seed, threads=threads, chunk=chunk,
-        device=device))
+        device=device, progress=progress))
     seconds = time.perf_counter() - start
     return CoherenceResult(scene=scene.name, order=order, width=width, height=height, strand=strand, same=same,
                            triangle=tri, nodes=nodes, leaves=leaves, tests=tests, order_xy=xy, seconds=seconds, t=t,

@@ -25,6 +25,7 @@ import numpy as np
 from .frame import Frame
 from ..base.optimizations import Optimizations, OptimizationsLike
 from ..base.parallel import check_strand, resolve_threads
+from ..base.progress import bar, check_progress
 from ..tracing.shadows import check_occ_cache, check_occ_keep, check_shadow_order, shadow_rays, trace_shadow_strands
 from ..tracing.closest import trace
 
@@ -212,6 +213,36 @@ def same_answer(occluder: np.ndarray, strand: int) -> np.ndarray:
     return same
 
 
+def _traced(frame: Frame, light: int, strand, opts, threads: int, occ_cache: str, shadow_order: str, occ_keep: str,
+            device: str, progress: bool | None):
+    """The frame's primary hits, its shadow rays toward ``light`` and their closest blockers and strand trace.
+
+    Returns (sends (N,) bool row-major, seq (R,) row-major pixel of each shadow ray in
+    pixel order, strand, closest blocker (R,), same (R,), the strand trace).
+    """
+    steps = bar(4, f"shadow coherence {frame.width}x{frame.height}", progress, unit="step")
+    bvh = frame.bvh
+    hits = trace(bvh, frame.origins, frame.directions, device=device)
+    steps.update()
+    org, sdir, tmax = shadow_rays(frame.scene, frame.directions, hits, light, device=device)
+    sends_flat = ~np.isnan(org[:, 0])
+    seq = frame.flat[sends_flat[frame.flat]].astype(np.int64)  # row-major pixel of each shadow ray, pixel order
+    r = len(seq)
+    strand = check_strand(max(r, 1) if strand is None else strand, max(r, 1))
+    o, d, t = org[seq], sdir[seq], tmax[seq]
+    steps.update()
+    closest = trace(bvh, o, d, t, device=device).triangle if r else np.zeros(0, np.int32)
+    same = same_answer(closest, strand)
+    steps.update()
+    s = trace_shadow_strands(bvh, o, d, t, optimizations=opts, strand=strand, threads=threads,
+                             occ_cache=occ_cache, shadow_order=shadow_order, occ_keep=occ_keep, device=device)
+    steps.update()
+    steps.close()
+    if not np.array_equal(s.blocked, closest >= 0):  # pragma: no cover - the kernels' contract
+        raise RuntimeError("the shadow strand kernel and the closest-hit trace disagree on a blocked ray")
+    return sends_flat, seq, strand, closest, same, s
+
+
 def shadow_coherence_map(
     scene,
     width: int = 256,
@@ -228,6 +259,7 @@ def shadow_coherence_map(
     tile: int = 8,
     device: str = "cpu",
     occ_keep: str = "first",
+    progress: bool | None = None,
 ) -> ShadowCoherenceResult:
     """Trace the shadow rays of a scene's primary hits toward one light and mark the coherent ones.
 
@@ -268,6 +300,9 @@ def shadow_coherence_map(
         found (with ``set`` the first, the thesis's design), the one
         closest to the ray's origin, or the one closest to the light.  It
         changes the OCC outcomes (``occ_hit_rate``) and counters only.
+    progress : bool or None
+        A bar over the steps (primary hits, shadow rays, blockers, strands) on
+        stderr (:mod:`wtrace.base.progress`); None (auto): on a terminal, after a few seconds.
 
     Returns
     -------
@@ -283,25 +318,15 @@ def shadow_coherence_map(
     check_occ_cache(occ_cache)
     check_shadow_order(shadow_order)
     check_occ_keep(occ_keep)
+    check_progress(progress)
     frame = Frame.of(scene, width, height, order, camera=camera, tile=tile)
     light = check_light(frame.scene, light)
     threads = resolve_threads(threads)
     if strand is not None:
         check_strand(strand, 1 << 62)
-    bvh = frame.bvh
-    hits = trace(bvh, frame.origins, frame.directions, device=device)
-    org, sdir, tmax = shadow_rays(frame.scene, frame.directions, hits, light, device=device)
-    sends_flat = ~np.isnan(org[:, 0])
-    seq = frame.flat[sends_flat[frame.flat]].astype(np.int64)  # row-major pixel of each shadow ray, pixel order
+    sends_flat, seq, strand, closest, same, s = _traced(frame, light, strand, opts, threads, occ_cache, shadow_order,
+                                                        occ_keep, device, progress)
     r = len(seq)
-    strand = check_strand(max(r, 1) if strand is None else strand, max(r, 1))
-    o, d, t = org[seq], sdir[seq], tmax[seq]
-    closest = trace(bvh, o, d, t, device=device).triangle if r else np.zeros(0, np.int32)
-    same = same_answer(closest, strand)
-    s = trace_shadow_strands(bvh, o, d, t, optimizations=opts, strand=strand, threads=threads,
-                             occ_cache=occ_cache, shadow_order=shadow_order, occ_keep=occ_keep, device=device)
-    if not np.array_equal(s.blocked, closest >= 0):  # pragma: no cover - the kernels' contract
-        raise RuntimeError("the shadow strand kernel and the closest-hit trace disagree on a blocked ray")
     code = np.empty(r, np.int8)
     code[s.order] = occ_outcomes(s.blocked[s.order], s.cached[s.order], strand)
 
