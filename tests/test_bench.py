@@ -168,7 +168,7 @@ def test_sweep_plans_have_unique_stable_keys():
         assert keys == [r.key for r in sw.plan(cfg)], name
     scaling = sweeps.SWEEPS["scaling"].plan(sweeps.config(sweeps.SWEEPS["scaling"]))
     assert {r.group for r in scaling} == {"resolution", "triangles", "threads"}
-    assert [r.scene.label for r in scaling if r.group == "triangles"] == ["bunny", "bunny-l1", "bunny-l2"]
+    assert [r.scene.label for r in scaling if r.group == "triangles"] == ["bunny", "bunny-l1", "bunny-l2", "bunny-l3", "bunny-l4"]
     trace = sweeps.SWEEPS["trace"].plan(sweeps.config(sweeps.SWEEPS["trace"], {"scenes": ["bunny"]}))
     assert [r.kind for r in trace] == ["frame", "build"] and trace[1].scene.min_triangles == 1_000_000
 
@@ -283,3 +283,48 @@ def test_each_variant_is_warmed_by_its_own_work_before_it_is_timed():
         assert calls[0][0][:3] == (8, 8, run.order) and seen["timed_loads"] == [], (run.key, seen["timed_loads"])
     again = timed_render_probe(plan[:1])[0]  # the same variant once more: already warm in this process
     assert len(again["calls"]) == plan[0].repeat
+
+
+def test_the_triangle_sweep_builds_and_traces_each_mesh_with_the_three_tracers(tmp_path):
+    """The scaling sweep's mesh runs: builds on 1 and all threads, bytes per triangle, Mrays/s of wtrace, wp, Embree."""
+    from wtrace.bench.report import mesh_figure
+
+    cfg = {"scenes": ["office"], "sizes": [8], "thread_size": 8, "tri_levels": [0, 1], "tri_scene": "office",
+           "tri_size": 12, "threads": [1, 2], "out": str(tmp_path)}
+    rows, sections, _ = bench.run_sweep_config("scaling", cfg, progress=False, plots=True)
+    mesh = [r for r in rows if r["run_kind"] == "mesh"]
+    office = wtrace.load_scene("office").triangle_count
+    assert [r["triangles"] for r in mesh] == [office, 4 * office]  # trimesh splits each triangle in four
+    on_disk = [r for r in read_rows(tmp_path / "results.csv") if r["run_kind"] == "mesh"]
+    assert [r["row_key"] for r in on_disk] == [r["row_key"] for r in mesh]
+    for r in on_disk:
+        assert r["build_threads"] == 2 and r["primary_rays"] == 12 * 12
+        for tracer in ("wtrace", "warp_mesh", "embree"):
+            assert r[f"{tracer}_primary_mrays"] > 0 and r[f"{tracer}_build_s" if tracer != "wtrace" else
+                                                           "wtrace_build_all_s"] > 0, tracer
+        assert r["warp_mesh_primary_agree"] == 1.0 and r["embree_primary_agree"] == 1.0
+        assert r["wtrace_bytes_per_tri"] > 24  # at least the mesh itself: 12 B of vertex ids, >= 12 B of points
+        assert r["wtrace_growth_bytes_per_tri"] > 0
+    scene = wtrace.load_scene("office")
+    tree = wtrace.build_bvh(scene.vertices, scene.faces)
+    assert tree.nbytes / office <= mesh[0]["wtrace_bytes_per_tri"]  # the traced tree holds its traversal copies too
+    text = "\n".join(sections)
+    assert "## Triangle count (office subdivided)" in text and f"| {4 * office} |" in text
+    assert (tmp_path / "triangles.png").stat().st_size > 5000
+    fig = mesh_figure(rows)
+    build, speed = fig.axes
+    assert build.get_xscale() == speed.get_xscale() == build.get_yscale() == "log"
+    assert [line.get_label() for line in speed.get_lines()] == ["wtrace", "wp.Mesh", "Embree"]
+    assert len(build.get_lines()) == 4 and list(build.get_lines()[0].get_xdata()) == [office, 4 * office]
+
+
+def test_sweep_bars_follow_the_progress_rule(capsys):
+    from wtrace.bench.runner import run_plan
+
+    plan = sweeps.cross_product("custom", dict(orders=["hilbert"], opts=["none"], sizes=[8], threads=[1], repeat=1),
+                                scenes=["office"])
+    quiet = run_plan(plan)  # auto: stderr is not a terminal here
+    assert capsys.readouterr().err == ""
+    shown = run_plan(plan, progress=True)
+    assert "custom" in capsys.readouterr().err
+    assert shown[0]["coherence_count"] == quiet[0]["coherence_count"]

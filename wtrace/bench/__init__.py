@@ -43,7 +43,7 @@ def run_sweep(
     threads=(1,),
     repeat: int = 3,
     out_dir=None,
-    progress: bool = True,
+    progress: bool | None = None,
     *,
     peers: bool = False,
     plots: bool = False,
@@ -70,6 +70,8 @@ def run_sweep(
     workers, scheduler : run on a local Dask cluster of ``workers`` processes or on the
         cluster at ``scheduler`` (see :mod:`wtrace.bench.runner`); default in-process.
     resume : keep the rows already in ``out_dir/results.csv``; measure the missing ones.
+    progress : a bar over the runs: None (auto) on a terminal once the sweep has run a few
+        seconds, True always, False never (:mod:`wtrace.base.progress`).
 
     Returns
     -------

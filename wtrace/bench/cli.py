@@ -31,8 +31,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=None, help="output folder for results.csv and report.md (default bench-out)")
     parser.add_argument("--peers", action="store_true",
                         help="also trace each frame with wp.Mesh and Embree (needs embreex)")
-    parser.add_argument("--plots", action="store_true", help="add PNG charts (mrays.png, steps.png) to the report")
+    parser.add_argument("--plots", action="store_true", help="add PNG charts (mrays.png, steps.png; triangles.png for the "
+                        "scaling sweep) to the report")
     parser.add_argument("--no-big", action="store_true", help="trace sweep: skip the 1M-triangle build")
+    parser.add_argument("--tri-levels", nargs="+", type=int, default=None, metavar="L",
+                        help="scaling sweep: subdivision levels of the triangle sweep's mesh (default 0 1 2 3 4: "
+                             "the bunny from 70k to 17.8M triangles)")
     parser.add_argument("--workers", type=int, default=None, metavar="N",
                         help="run the sweep's runs on a local Dask cluster of N worker processes (needs dask[distributed])")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -42,7 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--overwrite", action="store_true",
                         help="replace the results already in OUT, once the new sweep is complete (without it, "
                              "a folder holding results is refused)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar (by default one is drawn when stderr is a terminal)")
 
 
 def _validate(args) -> None:
@@ -58,6 +62,8 @@ def _validate(args) -> None:
     for name, vals in (("sizes", args.sizes), ("threads", args.threads)):
         if vals and any(v < 1 for v in vals):
             raise BenchError(f"--{name} must be positive")
+    if args.tri_levels is not None and min(args.tri_levels) < 0:
+        raise BenchError("--tri-levels must be >= 0")
     if args.repeat is not None and args.repeat < 1:
         raise BenchError("--repeat must be >= 1")
     if args.workers is not None and args.workers < 1:
@@ -73,7 +79,7 @@ def _validate(args) -> None:
 
 
 def run_sweep_config(name: str | None, overrides: dict | None = None, *, workers=None, scheduler=None,
-                     resume: bool = False, progress: bool = True, plots: bool = False, on_row=None,
+                     resume: bool = False, progress: bool | None = None, plots: bool = False, on_row=None,
                      overwrite: bool = False):
     """Run the predefined sweep ``name`` (None: the custom cross product) with ``overrides`` of its defaults.
 
@@ -167,6 +173,8 @@ def run(args) -> int:
     overrides = {k: getattr(args, k) for k in ("scenes", "orders", "opts", "sizes", "threads", "repeat", "out")}
     if args.peers:
         overrides["peers"] = True
+    if args.tri_levels is not None:
+        overrides["tri_levels"] = list(args.tri_levels)
     if args.no_big:
         overrides["big"] = False
     out = Path(args.out or get_sweep(name).defaults["out"])
@@ -175,7 +183,7 @@ def run(args) -> int:
         _validate(args)
         rows, sections, path = run_sweep_config(
             name, overrides, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-            progress=not args.no_progress, plots=args.plots, on_row=new.append, overwrite=args.overwrite,
+            progress=False if args.no_progress else None, plots=args.plots, on_row=new.append, overwrite=args.overwrite,
         )
     except (ValueError, OSError) as exc:  # BenchError, bad switch names, a locked folder, a full disk
         print(f"wtrace bench: {_error_line(exc)}", file=sys.stderr)

@@ -17,7 +17,7 @@ import numpy as np
 from ..base.optimizations import Optimizations
 from .rows import machine_info, machine_kind
 
-__all__ = ["chart_figures", "charts", "markdown_table", "target_lines", "write_report"]
+__all__ = ["chart_figures", "charts", "markdown_table", "mesh_figure", "target_lines", "write_report"]
 
 
 def markdown_table(headers: list[str], rows: list[list]) -> str:
@@ -256,14 +256,71 @@ def chart_figures(rows: list[dict], title: str) -> dict:
     return {name: fig for name, (fig, _ax) in figs.items()}
 
 
+#: The tracers of :func:`mesh_figure`: (label, build column, trace column, colour).
+_TRACERS = [
+    ("wtrace, 1 thread", "wtrace_build_s", "wtrace_primary_mrays", "#3b6ea8"),
+    ("wtrace, all threads", "wtrace_build_all_s", None, "#7fa6d6"),
+    ("wp.Mesh (SAH)", "warp_mesh_build_s", "warp_mesh_primary_mrays", "#d08c2f"),
+    ("Embree (commit: all cores)", "embree_build_s", "embree_primary_mrays", "#5a9e5a"),
+]
+
+
+def mesh_rows(rows: list[dict]) -> list[dict]:
+    """The rows of ``mesh`` runs (the scaling sweep's triangle count), fewest triangles first."""
+    return sorted((r for r in rows if r.get("run_kind") == "mesh"), key=lambda r: int(r["triangles"]))
+
+
+def mesh_figure(rows: list[dict], title: str = "Scaling with triangle count"):
+    """Build seconds and primary Mrays/s against triangles, log-log, for wtrace, ``wp.Mesh`` and Embree (or None).
+
+    Drawn from the ``mesh`` rows of a results CSV (:func:`~wtrace.bench.rows.read_rows`),
+    those of the most common machine kind only.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    rows = mesh_rows(rows)
+    if not rows:
+        return None
+    kind = Counter(machine_kind(r) for r in rows).most_common(1)[0][0]
+    rows = [r for r in rows if machine_kind(r) == kind]
+    tris = [int(r["triangles"]) for r in rows]
+    fig, (build, speed) = plt.subplots(1, 2, figsize=(10, 4.2), layout="constrained")
+    for label, bcol, tcol, color in _TRACERS:
+        b = [_num(r, bcol) for r in rows]
+        if not all(math.isnan(x) for x in b):
+            build.plot(tris, b, "o-", color=color, label=label)
+        if tcol is not None:
+            t = [_num(r, tcol) for r in rows]
+            if not all(math.isnan(x) for x in t):
+                speed.plot(tris, t, "o-", color=color, label=label.split(",")[0].split(" (")[0])
+    build.set_ylabel("BVH build, seconds")
+    speed.set_ylabel(f"primary rays, Mrays/s (one thread, {rows[0]['size']}² {rows[0]['order']})")
+    for ax, what in ((build, "build time"), (speed, "trace speed")):
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("triangles")
+        ax.set_title(what, fontsize=10)
+        ax.grid(which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"{title}\n{kind}", fontsize=10)
+    return fig
+
+
 def charts(rows: list[dict], out: Path, title: str) -> list[str]:
-    """Write :func:`chart_figures` as PNGs into ``out``; the file names."""
+    """Write :func:`chart_figures` (and :func:`mesh_figure` for mesh rows) as PNGs into ``out``; the file names."""
     import matplotlib.pyplot as plt
 
     from ..output.io import atomic_write
 
     made = []
-    for name, fig in chart_figures(rows, title).items():
+    figs = chart_figures(rows, title)
+    tri = mesh_figure(rows, f"{title}: triangle count")
+    if tri is not None:
+        figs["triangles.png"] = tri
+    for name, fig in figs.items():
         try:
             with atomic_write(Path(out) / name) as fh:
                 fig.savefig(fh, format="png", dpi=120)
@@ -310,8 +367,8 @@ def write_report(rows: list[dict], out_dir, *, title: str = "wtrace benchmark sw
             parts += ["## Targets", ""] + tl + [""]
     for s in sections or []:
         parts += [s, ""]
-    if plots and rr:
-        made = charts(rr, out, title)
+    if plots and (rr or mesh_rows(rows)):
+        made = charts(rows, out, title)
         parts += ["## Charts", ""] + [f"![{m}]({m})" for m in made] + [""]
     from ..output.io import write_text
 

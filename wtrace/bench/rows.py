@@ -64,8 +64,9 @@ _TIMING = {"seconds", "seconds_min", "seconds_max", "mrays_per_s", "build_second
 
 
 def is_timing(column: str) -> bool:
-    """True for wall times, throughputs and who-measured-it columns; every other column is reproducible."""
-    return column in _TIMING or column.endswith(("_mrays", "_build_s", "_build2_s"))
+    """True for wall times, throughputs, memory growth and who-measured-it columns; every other column is reproducible."""
+    return column in _TIMING or column.endswith(("_mrays", "_build_s", "_build2_s", "_build_all_s",
+                                                 "_growth_bytes_per_tri"))
 
 
 # ----------------------------------------------------------------- machine

@@ -46,6 +46,7 @@ def sweep_id(runs: list[Run]) -> str:
 def columns_for(runs: list[Run]) -> list[str]:
     """The ``results.csv`` header of a plan: meta columns, then each run kind's columns."""
     from .frames import frame_columns
+    from .meshes import MESH_COLUMNS
 
     cols: list[str] = list(META_COLUMNS)
     for run in runs:
@@ -53,6 +54,8 @@ def columns_for(runs: list[Run]) -> list[str]:
             add = RENDER_COLUMNS + (frame_columns() if run.peers else [])
         elif run.kind == "frame":
             add = FRAME_HEAD + frame_columns()
+        elif run.kind == "mesh":
+            add = MESH_COLUMNS
         else:
             add = BUILD_COLUMNS
         cols += [c for c in add if c not in cols]
@@ -132,7 +135,7 @@ def run_plan(
     workers: int | None = None,
     scheduler: str | None = None,
     resume: bool = False,
-    progress: bool = True,
+    progress: bool | None = None,
     retries: int = 2,
     on_row: Callable[[dict], None] | None = None,
 ) -> list[dict]:
@@ -152,7 +155,7 @@ def run_plan(
     list of dict, one per run, in plan order; read back from ``results`` when given
     (cells typed back as int / float / str), so resumed rows are included.
     """
-    from tqdm.auto import tqdm
+    from ..base.progress import bar as progress_bar
 
     _check_workers(workers)
     keys = [r.key for r in runs]
@@ -162,8 +165,8 @@ def run_plan(
     sink = ResultsFile(results, columns_for(runs), resume) if results is not None else _Memory()
     with sink:
         todo = [r for r in runs if r.key not in sink.done]
-        bar = tqdm(total=len(runs), initial=len(runs) - len(todo), desc=runs[0].sweep if runs else "bench",
-                   unit="run", disable=not progress, dynamic_ncols=True)
+        bar = progress_bar(len(runs), runs[0].sweep if runs else "bench", progress, unit="run",
+                           initial=len(runs) - len(todo))
 
         def arrived(row: dict) -> None:
             if sink.append(row) and on_row is not None:

@@ -17,6 +17,9 @@ Run kinds:
 * ``frame``: raw throughput on one frame (the ``trace`` sweep): the wtrace
   variants with the thesis switches, the peers and the BVH build times.
 * ``build``: BVH build times of a (subdivided) mesh.
+* ``mesh``: one mesh size of the scaling sweep: builds on 1 and ``threads``
+  threads, bytes per triangle and primary-ray throughput of wtrace, ``wp.Mesh``
+  and Embree (:mod:`.meshes`).
 """
 
 from __future__ import annotations
@@ -62,7 +65,7 @@ class Run:
     """Everything a worker needs to measure one row."""
 
     sweep: str
-    kind: str  # "render", "frame" or "build"
+    kind: str  # "render", "frame", "build" or "mesh"
     scene: SceneSpec
     order: str = "hilbert"
     optimizations: str = "all"
@@ -162,6 +165,10 @@ def execute(run: Run, sweep_id: str = "") -> dict:
         body = _frame_row(run)
     elif run.kind == "build":
         body = _build_row(run)
+    elif run.kind == "mesh":
+        from .meshes import mesh_row
+
+        body = mesh_row(run.scene.load(), run.size, run.order, run.repeat, run.threads)  # not cached: big
     else:
         raise ValueError(f"unknown run kind {run.kind!r}")
     row.update(row_machine(name, nthreads))

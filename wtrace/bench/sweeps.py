@@ -9,7 +9,8 @@ table1     coherent primary rays, scanline vs Hilbert, next to the thesis
 ablation   PET / seed / OCC / SET: steps per ray kind and time, per order
 peers      the same frames by wtrace, ``wp.mesh_query_ray`` and Embree, with
            the targets (primary PET+seed >= 1.5x wp, shadow OCC+SET >= Embree)
-scaling    resolution, triangle count (the bunny subdivided), threads
+scaling    resolution, triangle count (the bunny subdivided to 17M: builds,
+           bytes per triangle and trace speed vs the peers), threads
 trace      raw ray throughput vs the peers and BVH build times (1M triangles)
 =========  ==================================================================
 
@@ -165,13 +166,32 @@ TABLE1 = Sweep(
 # ----------------------------------------------------------------- scaling
 def _scaling_plan(cfg: dict) -> list[Run]:
     sc, orders, rep = cfg["scenes"][:1], cfg["orders"][:1], int(cfg["repeat"])
+    meshes = [Run("scaling", "mesh", SceneSpec(cfg.get("tri_scene", "bunny"), levels=int(lv)), orders[0], "none",
+                  int(cfg["tri_size"]), max(int(t) for t in cfg["threads"]), rep, group="triangles")
+              for lv in cfg["tri_levels"]]
     return (
         cross_product("scaling", cfg, scenes=sc, orders=orders, threads=[1], group="resolution")
-        + cross_product("scaling", cfg, scenes=[SceneSpec("bunny", levels=lv) for lv in cfg["tri_levels"]],
-                        orders=orders, sizes=[cfg["tri_size"]], threads=[1], group="triangles")
+        + meshes
         + cross_product("scaling", cfg, scenes=sc, orders=orders, sizes=[cfg["thread_size"]],
                         threads=sorted(set(cfg["threads"]) | {1}), repeat=max(rep, 2), group="threads")
     )
+
+
+def mesh_table(rows: list[dict]) -> str:
+    """The triangle sweep: builds (1 and all threads), bytes per triangle, primary Mrays/s of the three tracers."""
+    def g(r, k):
+        v = r.get(k, "")
+        return float(v) if v not in ("", None) else math.nan
+
+    body = [[r["triangles"], g(r, "wtrace_build_s"), f"{g(r, 'wtrace_build_all_s'):.3g} ({r['build_threads']})",
+             g(r, "warp_mesh_build_s"), g(r, "embree_build_s"),
+             g(r, "wtrace_build_s") / g(r, "warp_mesh_build_s"), g(r, "wtrace_build_all_s") / g(r, "embree_build_s"),
+             g(r, "wtrace_bytes_per_tri"), g(r, "wtrace_growth_bytes_per_tri"), g(r, "wtrace_primary_mrays"),
+             g(r, "warp_mesh_primary_mrays"), g(r, "embree_primary_mrays"),
+             min(g(r, "warp_mesh_primary_agree"), g(r, "embree_primary_agree"))] for r in rows]
+    return markdown_table(["triangles", "wtrace build 1t s", "wtrace build all s (threads)", "wp.Mesh build s",
+                           "Embree commit s", "wtrace 1t / wp", "wtrace all / Embree", "tree B/tri",
+                           "growth B/tri", "wtrace Mrays/s", "wp.Mesh Mrays/s", "Embree Mrays/s", "id agree"], body)
 
 
 def _scaling_table(rows: list[dict]) -> str:
@@ -184,10 +204,12 @@ def _scaling_table(rows: list[dict]) -> str:
 
 def _scaling_sections(rows: list[dict], cfg: dict) -> list[str]:
     out = []
-    for group, heading in (("resolution", "Resolution"), ("triangles", "Triangle count (bunny subdivided)"),
-                           ("threads", "Threads")):
+    tri = f"Triangle count ({cfg.get('tri_scene', 'bunny')} subdivided)"
+    for group, heading in (("resolution", "Resolution"), ("triangles", tri), ("threads", "Threads")):
         g = [r for r in rows if r.get("group") == group]
-        if g:
+        if g and group == "triangles":
+            out += [f"## {heading}", "", mesh_table(g), "", MESH_NOTE, ""]
+        elif g:
             out += [f"## {heading}", "", _scaling_table(g), ""]
     tl = target_lines([r for r in rows if r.get("group") == "threads"])
     if tl:
@@ -195,10 +217,20 @@ def _scaling_sections(rows: list[dict], cfg: dict) -> list[str]:
     return out
 
 
+#: What the triangle table's columns are.
+MESH_NOTE = (
+    "Primary rays of the scene's camera in the sweep's order, each tracer on one thread (`trace()`, "
+    "`wp.mesh_query_ray`, embreex's ray loop); Embree's commit uses every core, `wp.Mesh` (SAH) one. "
+    "tree B/tri: `Bvh.nbytes` / triangles after the first trace (mesh, tree and traversal copies); growth B/tri: "
+    "the process's peak memory growth for build + upload + first trace. id agree: the lower of the peers' "
+    "fractions of rays with wtrace's triangle id."
+)
+
 SCALING = Sweep(
     "scaling", "Scaling: resolution, triangles, threads",
     dict(scenes=["sponza"], orders=["hilbert"], opts=["all"], sizes=[128, 256, 512, 1024, 2048], threads=[1, 2],
-         repeat=1, out="bench-out/scaling", tri_levels=[0, 1, 2], tri_size=256, thread_size=512),
+         repeat=1, out="bench-out/scaling", tri_levels=[0, 1, 2, 3, 4], tri_scene="bunny", tri_size=512,
+         thread_size=512),
     _scaling_plan,
     _scaling_sections,
 )
