@@ -110,9 +110,11 @@ def mesh_row(scene, size: int, order: str, repeat: int, threads: int) -> dict:
     row["wtrace_build_all_s"] = _timed(lambda: build_bvh(v, f, threads=threads), repeat)
     peers = [("warp_mesh", WarpMeshPeer)] + ([("embree", EmbreePeer)] if embree_available() else [])
     for name, make in peers:
-        builds, peer = [], None
-        for _ in range(max(1, repeat)):
-            peer = None  # one peer in memory at a time
+        gc.collect()
+        peer = make(v, f)
+        builds = [peer.build_seconds]
+        for _ in range(max(1, repeat) - 1):
+            del peer  # one peer in memory at a time
             gc.collect()
             peer = make(v, f)
             builds.append(peer.build_seconds)

@@ -216,8 +216,8 @@ def _curve_blocks(kind: str, width: int, height: int, side: int):
         ends = [((0, 0), (m, 0)), ((0, 0), (0, m)), ((m, m), (m, 0)), ((m, m), (0, m))]
         f, e = (fx % side, fy % side), (ex % side, ey % side)
         states = np.full(len(blocks), -1, np.int64)
-        for i, ((a, b), (c, d)) in enumerate(ends):
-            states[(f[0] == a) & (f[1] == b) & (e[0] == c) & (e[1] == d)] = i
+        for i, ((f0, f1), (e0, e1)) in enumerate(ends):
+            states[(f[0] == f0) & (f[1] == f1) & (e[0] == e0) & (e[1] == e1)] = i
         if side > 1 and (states < 0).any():  # pragma: no cover - a property of the curve
             raise AssertionError("a Hilbert block matched none of the four symmetries")
     for b in np.flatnonzero((bx * side < width) & (by * side < height)):
