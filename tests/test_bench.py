@@ -310,6 +310,7 @@ def test_the_triangle_sweep_builds_and_traces_each_mesh_with_the_three_tracers(t
     assert tree.nbytes / office <= mesh[0]["wtrace_bytes_per_tri"]  # the traced tree holds its traversal copies too
     text = "\n".join(sections)
     assert "## Triangle count (office subdivided)" in text and f"| {4 * office} |" in text
+    assert text.count("| 0 / 0 of 144 |") == 2  # every ray names the triangle wtrace names, in both peers
     assert (tmp_path / "triangles.png").stat().st_size > 5000
     fig = mesh_figure(rows)
     build, speed = fig.axes

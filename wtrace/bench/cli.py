@@ -36,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-big", action="store_true", help="trace sweep: skip the 1M-triangle build")
     parser.add_argument("--tri-levels", nargs="+", type=int, default=None, metavar="L",
                         help="scaling sweep: subdivision levels of the triangle sweep's mesh (default 0 1 2 3 4: "
-                             "the bunny from 70k to 17.8M triangles)")
+                             "the bunny from 72k to 18.4M triangles)")
     parser.add_argument("--workers", type=int, default=None, metavar="N",
                         help="run the sweep's runs on a local Dask cluster of N worker processes (needs dask[distributed])")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",

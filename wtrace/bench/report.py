@@ -270,7 +270,7 @@ def mesh_rows(rows: list[dict]) -> list[dict]:
     return sorted((r for r in rows if r.get("run_kind") == "mesh"), key=lambda r: int(r["triangles"]))
 
 
-def mesh_figure(rows: list[dict], title: str = "Scaling with triangle count"):
+def mesh_figure(rows: list[dict], title: str = "BVH build and trace speed vs triangle count"):
     """Build seconds and primary Mrays/s against triangles, log-log, for wtrace, ``wp.Mesh`` and Embree (or None).
 
     Drawn from the ``mesh`` rows of a results CSV (:func:`~wtrace.bench.rows.read_rows`),
@@ -298,9 +298,14 @@ def mesh_figure(rows: list[dict], title: str = "Scaling with triangle count"):
                 speed.plot(tris, t, "o-", color=color, label=label.split(",")[0].split(" (")[0])
     build.set_ylabel("BVH build, seconds")
     speed.set_ylabel(f"primary rays, Mrays/s (one thread, {rows[0]['size']}² {rows[0]['order']})")
+    from matplotlib.ticker import FuncFormatter
+
     for ax, what in ((build, "build time"), (speed, "trace speed")):
         ax.set_xscale("log")
         ax.set_yscale("log")
+        for axis in (ax.yaxis,):
+            axis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+            axis.set_minor_formatter(FuncFormatter(lambda v, _pos: f"{v:g}" if f"{v:.1g}"[0] in "25" else ""))
         ax.set_xlabel("triangles")
         ax.set_title(what, fontsize=10)
         ax.grid(which="both", alpha=0.3)
@@ -317,7 +322,7 @@ def charts(rows: list[dict], out: Path, title: str) -> list[str]:
 
     made = []
     figs = chart_figures(rows, title)
-    tri = mesh_figure(rows, f"{title}: triangle count")
+    tri = mesh_figure(rows)
     if tri is not None:
         figs["triangles.png"] = tri
     for name, fig in figs.items():

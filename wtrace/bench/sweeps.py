@@ -9,7 +9,7 @@ table1     coherent primary rays, scanline vs Hilbert, next to the thesis
 ablation   PET / seed / OCC / SET: steps per ray kind and time, per order
 peers      the same frames by wtrace, ``wp.mesh_query_ray`` and Embree, with
            the targets (primary PET+seed >= 1.5x wp, shadow OCC+SET >= Embree)
-scaling    resolution, triangle count (the bunny subdivided to 17M: builds,
+scaling    resolution, triangle count (the bunny subdivided to 18.4M: builds,
            bytes per triangle and trace speed vs the peers), threads
 trace      raw ray throughput vs the peers and BVH build times (1M triangles)
 =========  ==================================================================
@@ -183,15 +183,20 @@ def mesh_table(rows: list[dict]) -> str:
         v = r.get(k, "")
         return float(v) if v not in ("", None) else math.nan
 
+    def unlike(r, peer):  # rays whose triangle id differs from wtrace's
+        a = g(r, f"{peer}_primary_agree")
+        return "n/a" if math.isnan(a) else str(round((1 - a) * int(r["primary_rays"])))
+
     body = [[r["triangles"], g(r, "wtrace_build_s"), f"{g(r, 'wtrace_build_all_s'):.3g} ({r['build_threads']})",
              g(r, "warp_mesh_build_s"), g(r, "embree_build_s"),
              g(r, "wtrace_build_s") / g(r, "warp_mesh_build_s"), g(r, "wtrace_build_all_s") / g(r, "embree_build_s"),
              g(r, "wtrace_bytes_per_tri"), g(r, "wtrace_growth_bytes_per_tri"), g(r, "wtrace_primary_mrays"),
              g(r, "warp_mesh_primary_mrays"), g(r, "embree_primary_mrays"),
-             min(g(r, "warp_mesh_primary_agree"), g(r, "embree_primary_agree"))] for r in rows]
+             f"{unlike(r, 'warp_mesh')} / {unlike(r, 'embree')} of {r['primary_rays']}"] for r in rows]
     return markdown_table(["triangles", "wtrace build 1t s", "wtrace build all s (threads)", "wp.Mesh build s",
                            "Embree commit s", "wtrace 1t / wp", "wtrace all / Embree", "tree B/tri",
-                           "growth B/tri", "wtrace Mrays/s", "wp.Mesh Mrays/s", "Embree Mrays/s", "id agree"], body)
+                           "growth B/tri", "wtrace Mrays/s", "wp.Mesh Mrays/s", "Embree Mrays/s",
+                           "ids unlike wtrace's (wp / Embree)"], body)
 
 
 def _scaling_table(rows: list[dict]) -> str:
@@ -222,8 +227,8 @@ MESH_NOTE = (
     "Primary rays of the scene's camera in the sweep's order, each tracer on one thread (`trace()`, "
     "`wp.mesh_query_ray`, embreex's ray loop); Embree's commit uses every core, `wp.Mesh` (SAH) one. "
     "tree B/tri: `Bvh.nbytes` / triangles after the first trace (mesh, tree and traversal copies); growth B/tri: "
-    "the process's peak memory growth for build + upload + first trace. id agree: the lower of the peers' "
-    "fractions of rays with wtrace's triangle id."
+    "the process's peak memory growth for build + upload + first trace (small meshes reuse memory the "
+    "process already holds). Ids unlike wtrace's: rays where a peer names another triangle (edge hits)."
 )
 
 SCALING = Sweep(
