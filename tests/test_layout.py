@@ -1,6 +1,7 @@
 """The package's layout: the layers hold (import-linter's contract in pyproject.toml), no module
 imports itself back through others, and the module paths the README and docs name still work."""
 
+import ast
 import importlib
 import re
 import subprocess
@@ -149,3 +150,93 @@ def test_shared_constants_have_one_home() -> None:
     assert (limits.SHADOW_SHORTEN, limits.SURFACE_OFFSET, limits.LIGHT_GRID) == (1e-4, 1e-4, 1 << 15)
     assert rk.SHADOW_SHORTEN == limits.SHADOW_SHORTEN and packets.SHADOW_TMAX == float(np.float32(1.0 - 1e-4))
     assert ks.LIGHT_GRID == shadows.LIGHT_GRID == limits.LIGHT_GRID
+
+
+def _ruff(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess:
+    """``ruff`` (the test extra installs it) with pyproject.toml's [tool.ruff] configuration."""
+    return subprocess.run([sys.executable, "-m", "ruff", *args], cwd=ROOT, input=stdin, capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_the_code_is_lint_clean() -> None:
+    # A missing ruff fails here too (its error is shown): it is part of the test command, not optional.
+    proc = _ruff("check", "--no-cache", "--output-format", "concise")
+    assert proc.returncode == 0, f"ruff check found:\n{proc.stdout[-6000:]}{proc.stderr[-2000:]}"
+
+
+def test_the_lint_reads_every_python_file() -> None:
+    """[tool.ruff] include names the package, tests, benchmarks, docs scripts, examples and setup.py: none left out."""
+    proc = _ruff("check", "--no-cache", "--show-files")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    seen = {Path(line.strip()).resolve() for line in proc.stdout.splitlines() if line.strip()}
+    ours = {p.resolve() for folder in ("wtrace", "tests", "benchmarks") for p in (ROOT / folder).rglob("*.py")}
+    ours |= {p.resolve() for p in (ROOT / "docs").glob("*.py")} | {(ROOT / "setup.py").resolve()}
+    assert ours - seen == set()
+    assert (ROOT / "wtrace" / "kernels" / "packets.py").resolve() in seen
+
+
+def test_the_lint_flags_a_bug_and_allows_the_kernel_idioms() -> None:
+    """An unused import is reported; a Warp kernel's typed local ``float(0.0)`` and loop are not."""
+    kernel = ("import warp as wp\n\n\n@wp.kernel\ndef total(a: wp.array(dtype=float), out: wp.array(dtype=float)):\n"
+              "    s = float(0.0)\n    for j in range(a.shape[0]):\n        s += a[j]\n    out[wp.tid()] = s\n")
+    fine = _ruff("check", "--no-cache", "--stdin-filename", "wtrace/kernels/probe.py", "-", stdin=kernel)
+    assert fine.returncode == 0, fine.stdout
+    bad = _ruff("check", "--no-cache", "--output-format", "concise", "--stdin-filename", "wtrace/kernels/probe.py",
+                "-", stdin="import os\n" + kernel)
+    assert bad.returncode == 1 and "F401" in bad.stdout, bad.stdout + bad.stderr
+
+
+MAX_FUNCTION_LINES = 80
+MAX_CLASS_LINES = 300
+
+#: Functions other branches are splitting now (module -> qualified names, a factory beside its nested kernel).
+#: To be emptied as those branches merge; the test fails on an entry that is no longer too long.
+LONG_FOR_NOW = {
+    "wtrace/kernels/packets.py": {"camera_kernel", "camera_kernel.kernel"},
+    "wtrace/kernels/shadow_packets.py": {"shadow_kernel", "shadow_kernel.kernel"},
+    "wtrace/kernels/render.py": {"render_kernel", "render_kernel.kernel"},
+    "wtrace/rendering/renderer.py": {"render"},
+    "wtrace/study/secondary.py": {"secondary_coherence_map"},
+}
+
+
+def _too_long(tree: ast.AST, prefix: str = "") -> dict[str, int]:
+    """Every function (nested ones too) over MAX_FUNCTION_LINES and class over MAX_CLASS_LINES: qualified name -> lines.
+
+    A definition's lines run from its ``def``/``class`` line to its last line, docstring and nested
+    definitions included."""
+    found = {}
+    for node in ast.iter_child_nodes(tree):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+            name = prefix + node.name
+            lines = node.end_lineno - node.lineno + 1
+            if lines > (MAX_CLASS_LINES if isinstance(node, ast.ClassDef) else MAX_FUNCTION_LINES):
+                found[name] = lines
+            found |= _too_long(node, name + ".")
+        else:
+            found |= _too_long(node, prefix)
+    return found
+
+
+def test_functions_and_classes_fit_on_a_screen() -> None:
+    """No function over 80 lines and no class over 300 anywhere in the package (bar the allow-list, exactly)."""
+    long = {}
+    for path in sorted((ROOT / "wtrace").rglob("*.py")):
+        for name, lines in _too_long(ast.parse(path.read_text(), str(path))).items():
+            long[f"{path.relative_to(ROOT).as_posix()}: {name}"] = lines
+    allowed = {f"{mod}: {name}" for mod, names in LONG_FOR_NOW.items() for name in names}
+    over = [f"{k} ({n} lines)" for k, n in long.items() if k not in allowed]
+    assert over == [], "split into named helpers:\n" + "\n".join(over)
+    stale = sorted(allowed - set(long))
+    assert stale == [], "short enough now, remove from LONG_FOR_NOW:\n" + "\n".join(stale)
+
+
+def test_size_rule_counts_nested_definitions_and_classes() -> None:
+    def factory(kernel_lines: int) -> str:
+        """A factory: its ``def``, a nested kernel of ``kernel_lines`` lines, its ``return``."""
+        return "def factory():\n    def kernel():\n" + "        x = 1\n" * (kernel_lines - 1) + "    return kernel\n"
+
+    big = "class Big:\n" + "".join(f"    a{i} = {i}\n" for i in range(300))
+    assert _too_long(ast.parse("def short():\n    pass\n" + factory(79) + big)) == {"factory": 81, "Big": 301}
+    assert _too_long(ast.parse(factory(81))) == {"factory": 83, "factory.kernel": 81}
+    assert _too_long(ast.parse(factory(78) + "class Small:\n    pass\n")) == {}

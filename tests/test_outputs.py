@@ -103,7 +103,10 @@ def test_sigint_during_an_overwrite_keeps_the_earlier_sweep(earlier_sweep, tmp_p
     before = snapshot(out)
     proc = wtrace_proc("bench", "--scenes", "bunny", "--sizes", "16", "--orders", "hilbert", "scanline", "morton",
                        "--opts", "none", "pet", "all", "--repeat", "2", "--no-progress", "--overwrite", "--out", str(out))
-    staged = lambda: [p for p in out.glob(".wtrace-staging-*/results.csv") if len(p.read_bytes().splitlines()) >= 2]
+
+    def staged() -> list[Path]:
+        return [p for p in out.glob(".wtrace-staging-*/results.csv") if len(p.read_bytes().splitlines()) >= 2]
+
     wait_for(lambda: staged() or proc.poll() is not None, what="the first staged row")
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)

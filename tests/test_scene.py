@@ -476,7 +476,7 @@ def _finishes(fn, seconds: float = 20.0):
     def target() -> None:
         try:
             out["value"] = fn()
-        except BaseException as exc:  # noqa: BLE001 - handed to the test
+        except BaseException as exc:  # any error, handed to the test
             out["error"] = exc
 
     th = threading.Thread(target=target, daemon=True)

@@ -134,7 +134,7 @@ def test_any_hit_matches_brute_force_occlusion(small):
         mism = np.flatnonzero(clear & ((h.triangle >= 0) != occ))
         # Remaining disagreements must be grazing rays (see assert_hits_match's ambiguity rule).
         if len(mism):
-            sub = lambda a: a[mism]  # noqa: E731
+            sub = lambda a: a[mism]  # noqa: E731, B023 (used in this iteration)
             ref_t = np.where(occ[mism], bt_hi[mism], np.inf)
             ref_id = np.where(occ[mism], 0, -1)
             ours_t = np.where(h.triangle[mism] >= 0, h.t[mism], np.inf)

@@ -248,7 +248,7 @@ def chart_figures(rows: list[dict], title: str) -> dict:
     ax.legend(title="ray kind", fontsize=8)
     figs["steps.png"] = (fig, ax)
 
-    for fig, ax in figs.values():
+    for _fig, ax in figs.values():
         ax.set_yticks(y, labels, fontsize=8)
         ax.invert_yaxis()
         ax.set_ylabel(ylabel, fontsize=8)

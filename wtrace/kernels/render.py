@@ -21,10 +21,10 @@ from .intersect import make_ray
 from .strands import occlusion_query, strand_range
 from .traverse import traverse
 from .types import MISS, T_FAR, BvhArrays, Hit, Switches
+from .wide import traverse_wide, WideArrays
 
 #: A shadow answer the packet pass left to the render kernel (a tile too sparse or too incoherent to pay).
 HANDED_BACK = wp.constant(-2)
-from .wide import traverse_wide, WideArrays
 
 
 MAX_LIGHTS = wp.constant(limits.MAX_LIGHTS)

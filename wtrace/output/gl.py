@@ -96,7 +96,7 @@ def configure_headless() -> bool:
         os.environ.setdefault(key, value)
     pv = sys.modules.get("pyvista")
     if pv is not None:
-        setattr(pv, "OFF_SCREEN", True)  # pyvista's module-level switch (not in its type stubs)
+        setattr(pv, "OFF_SCREEN", True)  # noqa: B010 - pyvista's module-level switch (not in its type stubs)
     return True
 
 
