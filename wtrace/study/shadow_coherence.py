@@ -212,23 +212,10 @@ def same_answer(occluder: np.ndarray, strand: int) -> np.ndarray:
     return same
 
 
-def shadow_coherence_map(
-    scene,
-    width: int = 256,
-    height: int = 256,
-    order: str = "hilbert",
-    light: int = 0,
-    *,
-    strand: int | None = None,
-    optimizations: OptimizationsLike = "thesis",
-    camera=None,
-    threads: int | None = 1,
-    occ_cache: str = "triangle",
-    shadow_order: str = "pixel",
-    tile: int = 8,
-    device: str = "cpu",
-    occ_keep: str = "first",
-) -> ShadowCoherenceResult:
+def shadow_coherence_map(scene, width: int = 256, height: int = 256, order: str = "hilbert", light: int = 0, *,
+                         strand: int | None = None, optimizations: OptimizationsLike = "thesis", camera=None,
+                         threads: int | None = 1, occ_cache: str = "triangle", shadow_order: str = "pixel",
+                         tile: int = 8, device: str = "cpu", occ_keep: str = "first") -> ShadowCoherenceResult:
     """Trace the shadow rays of a scene's primary hits toward one light and mark the coherent ones.
 
     Parameters
@@ -289,21 +276,44 @@ def shadow_coherence_map(
     if strand is not None:
         check_strand(strand, 1 << 62)
     bvh = frame.bvh
+    sends, seq, rays = _shadow_rays_in_pixel_order(frame, bvh, light, device)
+    strand = check_strand(max(len(seq), 1) if strand is None else strand, max(len(seq), 1))
+    closest, s, code = _trace_both_ways(bvh, rays, strand, opts, threads=threads, occ_cache=occ_cache,
+                                        shadow_order=shadow_order, occ_keep=occ_keep, device=device)
+    return _result(frame, sends, seq, closest, code, s, order=order, light=light, strand=strand,
+                   optimizations=str(opts), occ_cache=occ_cache, shadow_order=shadow_order, occ_keep=occ_keep)
+
+
+def _shadow_rays_in_pixel_order(frame: Frame, bvh, light: int, device: str):
+    """The shadow rays of the frame's primary hits toward ``light``, in pixel order.
+
+    Returns (sends (H, W) bool, sequence (R,) int64 row-major pixel of each ray, (origins, directions, tmax)).
+    """
     hits = trace(bvh, frame.origins, frame.directions, device=device)
     org, sdir, tmax = shadow_rays(frame.scene, frame.directions, hits, light, device=device)
     sends_flat = ~np.isnan(org[:, 0])
     seq = frame.flat[sends_flat[frame.flat]].astype(np.int64)  # row-major pixel of each shadow ray, pixel order
-    r = len(seq)
-    strand = check_strand(max(r, 1) if strand is None else strand, max(r, 1))
-    o, d, t = org[seq], sdir[seq], tmax[seq]
-    closest = trace(bvh, o, d, t, device=device).triangle if r else np.zeros(0, np.int32)
-    same = same_answer(closest, strand)
-    s = trace_shadow_strands(bvh, o, d, t, optimizations=opts, strand=strand, threads=threads,
-                             occ_cache=occ_cache, shadow_order=shadow_order, occ_keep=occ_keep, device=device)
+    return sends_flat.reshape(frame.height, frame.width), seq, (org[seq], sdir[seq], tmax[seq])
+
+
+def _trace_both_ways(bvh, rays: tuple, strand: int, opts: Optimizations, **settings):
+    """The rays' closest blockers (the answers, whatever the switches) and the strand kernel's run of them.
+
+    ``settings``: the kernel's threads, occ_cache, shadow_order, occ_keep and device.  Returns (closest
+    (R,) int32, the kernel's :class:`~wtrace.tracing.shadows.Shadows`, OCC codes (R,) int8, rays in pixel order).
+    """
+    r = len(rays[0])
+    closest = trace(bvh, *rays, device=settings["device"]).triangle if r else np.zeros(0, np.int32)
+    s = trace_shadow_strands(bvh, *rays, optimizations=opts, strand=strand, **settings)
     if not np.array_equal(s.blocked, closest >= 0):  # pragma: no cover - the kernels' contract
         raise RuntimeError("the shadow strand kernel and the closest-hit trace disagree on a blocked ray")
     code = np.empty(r, np.int8)
     code[s.order] = occ_outcomes(s.blocked[s.order], s.cached[s.order], strand)
+    return closest, s, code
+
+
+def _result(frame: Frame, sends, seq, closest, code, s, **run) -> ShadowCoherenceResult:
+    """The per-ray answers (rays in pixel order, ``seq`` their pixels) as images, with the run's settings."""
 
     def image(values: np.ndarray, fill) -> np.ndarray:
         out = np.full(frame.pixels, fill, values.dtype)
@@ -311,11 +321,10 @@ def shadow_coherence_map(
         return out.reshape(frame.height, frame.width)
 
     return ShadowCoherenceResult(
-        scene=frame.scene.name, order=order, light=light, width=frame.width, height=frame.height,
-        strand=strand, optimizations=str(opts), occ_cache=occ_cache, shadow_order=shadow_order,
-        sends=sends_flat.reshape(frame.height, frame.width), same=image(same, False),
+        scene=frame.scene.name, width=frame.width, height=frame.height, **run,
+        sends=sends, same=image(same_answer(closest, run["strand"]), False),
         occluder=image(closest.astype(np.int32), -1), blocked=image(closest >= 0, False),
         occ=image(code, np.int8(NO_RAY)), nodes=image(s.nodes, 0), leaves=image(s.leaves, 0),
         tests=image(s.tests, 0), order_xy=frame.order_xy, sequence=seq, trace_order=cast(np.ndarray, s.order),  # strands always set it
-        seconds=s.seconds, occ_keep=occ_keep,
+        seconds=s.seconds,
     )
