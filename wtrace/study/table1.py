@@ -202,9 +202,7 @@ def table1(
     """
     from tqdm.auto import tqdm
 
-    from ..accel.device import bvh_arrays, scene_bvh
     from ..base.parallel import resolve_threads
-    from ..scene import load_scene
 
     poses = _check_count(poses, "poses", 0)
     size = _check_count(size, "size", 1)
@@ -215,55 +213,76 @@ def table1(
     with ThreadPoolExecutor(max_workers=workers) as pool, tqdm(total=total, desc="table1", unit="view", disable=not progress) as bar:
         for name in scenes:
             bar.set_postfix_str(str(name))
-            scene = load_scene(name)
-            if not spheres:
-                scene = bare_mesh(scene)
-            bvh_arrays(scene_bvh(scene))  # build and upload once, before the threads share it
-
-            def trace(order: str, camera=None, scene=scene) -> CoherenceResult:
-                return coherence_map(scene, size, size, order, camera=camera, threads=1)
-
-            scan, hil = pool.map(trace, ("scanline", "hilbert"))
-            maps = {"scanline": scan, "hilbert": hil}
+            scene, trace = _scene_views(name, size, spheres)
+            row = _default_view_row(pool, scene, trace, size, spheres)
             bar.update(1)
-            row = Row(
-                scene=scene.name,
-                triangles=scene.triangle_count,
-                pixels=size * size,
-                scanline=scan.count,
-                hilbert=hil.count,
-                scanline_hits=scan.hit_count,
-                hilbert_hits=hil.hit_count,
-                maps=maps,
-                spheres=bool(spheres),
-                camera=scene.camera,
-            )
-
-            def pose(cam: Camera, trace=trace) -> tuple[int, int | None]:
-                """(scanline count, Hilbert count or None when the view is degenerate)."""
-                s = trace("scanline", cam)
-                if degenerate_view(s.triangle):
-                    return s.count, None
-                return s.count, trace("hilbert", cam).count
-
-            # Up to 5 candidates per pose: a jitter can put the eye inside a wall.
-            # Candidates are traced ``workers`` at a time and used in order, so
-            # the accepted poses are the same whatever the thread count.
-            candidates = jittered_poses(scene.camera, 5 * poses, seed=seed)
-            k = 0
-            while len(row.poses) < poses and k < len(candidates):
-                batch = candidates[k : k + max(1, min(workers, poses - len(row.poses)))]
-                k += len(batch)
-                for scan_count, h in pool.map(pose, batch):
-                    if len(row.poses) == poses:
-                        break
-                    if h is None:
-                        row.rejected_poses += 1
-                        continue
-                    row.poses.append((100.0 * h / (size * size), gain(scan_count, h)))
-                    bar.update(1)
+            _add_poses(row, pool, trace, scene.camera, poses, seed, workers, bar)
             rows.append(row)
     return rows
+
+
+def _scene_views(name, size: int, spheres: bool):
+    """The scene (its bare mesh unless ``spheres``), its tree built and uploaded once, and
+    ``trace(order, camera=None)``: the :class:`CoherenceResult` of one view of it, traced as one strand."""
+    from ..accel.device import bvh_arrays, scene_bvh
+    from ..scene import load_scene
+
+    scene = load_scene(name)
+    if not spheres:
+        scene = bare_mesh(scene)
+    bvh_arrays(scene_bvh(scene))  # build and upload once, before the threads share it
+
+    def trace(order: str, camera=None) -> CoherenceResult:
+        return coherence_map(scene, size, size, order, camera=camera, threads=1)
+
+    return scene, trace
+
+
+def _default_view_row(pool: ThreadPoolExecutor, scene: Scene, trace, size: int, spheres: bool) -> Row:
+    """The scene's row for its own camera, its scanline and Hilbert views traced side by side."""
+    scan, hil = pool.map(trace, ("scanline", "hilbert"))
+    return Row(
+        scene=scene.name,
+        triangles=scene.triangle_count,
+        pixels=size * size,
+        scanline=scan.count,
+        hilbert=hil.count,
+        scanline_hits=scan.hit_count,
+        hilbert_hits=hil.hit_count,
+        maps={"scanline": scan, "hilbert": hil},
+        spheres=bool(spheres),
+        camera=scene.camera,
+    )
+
+
+def _add_poses(row: Row, pool: ThreadPoolExecutor, trace, camera: Camera, poses: int, seed: int, workers: int,
+               bar) -> None:
+    """Appends ``poses`` poses jittered around ``camera`` (coherence %, Hilbert gain) to ``row``, counting the
+    degenerate candidates it rejects; ``bar`` advances once per pose kept."""
+
+    def pose(cam: Camera) -> tuple[int, int | None]:
+        """(scanline count, Hilbert count or None when the view is degenerate)."""
+        s = trace("scanline", cam)
+        if degenerate_view(s.triangle):
+            return s.count, None
+        return s.count, trace("hilbert", cam).count
+
+    # Up to 5 candidates per pose: a jitter can put the eye inside a wall.
+    # Candidates are traced ``workers`` at a time and used in order, so
+    # the accepted poses are the same whatever the thread count.
+    candidates = jittered_poses(camera, 5 * poses, seed=seed)
+    k = 0
+    while len(row.poses) < poses and k < len(candidates):
+        batch = candidates[k : k + max(1, min(workers, poses - len(row.poses)))]
+        k += len(batch)
+        for scan_count, h in pool.map(pose, batch):
+            if len(row.poses) == poses:
+                break
+            if h is None:
+                row.rejected_poses += 1
+                continue
+            row.poses.append((100.0 * h / row.pixels, gain(scan_count, h)))
+            bar.update(1)
 
 
 def markdown(rows: list[Row]) -> str:
