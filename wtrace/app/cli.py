@@ -292,21 +292,29 @@ def build_parser() -> argparse.ArgumentParser:
     import warp
 
     from .. import __version__
-    from ..base.optimizations import OPTIMIZATIONS
-    from ..geometry.orders import ORDERS
 
-    orders = ", ".join(ORDERS)
-    opts_help = f'optimization switches: "all" (default), "none", "thesis" or a list such as pet,occ of {", ".join(OPTIMIZATIONS)}'
     parser = _Parser(prog="wtrace", description=DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"wtrace {__version__} (warp {warp.__version__})",
                         help="print the wtrace and Warp versions and exit")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add_command in (_add_info, _add_coherence, _add_table1, _add_render, _add_view, _add_bench):
+        add_command(sub)
+    return parser
 
+
+def _add_info(sub: argparse._SubParsersAction) -> None:
+    """``wtrace info``: a scene's numbers."""
     p = sub.add_parser("info", help="triangles, bounds, BVH stats and build time of a scene",
                        description="Triangles, bounds, camera, lights, materials and BVH statistics of a scene.")
     _scene_arg(p)
     p.set_defaults(func=cmd_info)
 
+
+def _add_coherence(sub: argparse._SubParsersAction) -> None:
+    """``wtrace coherence``: primary, shadow (``--shadow``) or secondary (``--depth``) ray coherence."""
+    from ..geometry.orders import ORDERS
+
+    orders = ", ".join(ORDERS)
     p = sub.add_parser("coherence", help="primary-ray coherence map of one scene and order",
                        description="Count the pixels whose primary ray hits the same triangle as the previous pixel "
                                    "in the traversal order (a miss counts as triangle -1).")
@@ -340,6 +348,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "<scene>_<order>_depth<N>[_<kind>][_<sort>].npz and .png)")
     p.set_defaults(func=cmd_coherence)
 
+
+def _add_table1(sub: argparse._SubParsersAction) -> None:
+    """``wtrace table1``: the thesis's table, locally, threaded or on Dask."""
     p = sub.add_parser("table1", help="the thesis's Table 1: five scenes, scanline vs Hilbert",
                        description="Scanline and Hilbert coherence of the five bundled scenes, beside the thesis's "
                                    "figures. The bare meshes are traced unless --with-spheres is given.")
@@ -358,6 +369,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder for table1.md, table1.csv, the maps (.npz, .png) and the figures")
     p.set_defaults(func=cmd_table1)
 
+
+def _add_render(sub: argparse._SubParsersAction) -> None:
+    """``wtrace render``: an image with the optimization switches."""
+    from ..base.optimizations import OPTIMIZATIONS
+    from ..geometry.orders import ORDERS
+
+    orders = ", ".join(ORDERS)
+    opts_help = f'optimization switches: "all" (default), "none", "thesis" or a list such as pet,occ of {", ".join(OPTIMIZATIONS)}'
     p = sub.add_parser("render", help="Whitted render with the optimization switches",
                        description="Whitted render (shadows, mirrors, glass) and the work per ray kind.")
     _scene_arg(p)
@@ -374,24 +393,26 @@ def build_parser() -> argparse.ArgumentParser:
                    help="image file: .png (8-bit sRGB), .npy (float32 linear image) or .npz (image, per-pixel arrays, metadata)")
     p.set_defaults(func=cmd_render)
 
+
+def _add_view(sub: argparse._SubParsersAction) -> None:
+    """``wtrace view``: the viewer's options are its own (:func:`wtrace.app.viewer.add_arguments`)."""
     from . import viewer
 
     p = sub.add_parser("view", help="interactive pyvista viewer (or --screenshot FILE headless)")
     viewer.add_arguments(p)
     p.set_defaults(func=cmd_view)
 
-    for name, module, help_text in (
-        ("bench", "bench", "benchmark sweeps: CSV and Markdown report"),
-    ):
-        p = sub.add_parser(name, help=help_text)
-        try:
-            mod = __import__(f"wtrace.{module}", fromlist=["add_arguments", "run"])
-        except ImportError as e:  # pragma: no cover - optional pieces
-            p.set_defaults(func=lambda args, e=e: _unavailable(e))
-            continue
-        mod.add_arguments(p)
-        p.set_defaults(func=mod.run)
-    return parser
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    """``wtrace bench``, its options from :mod:`wtrace.bench` (a one-line error in its place if that cannot load)."""
+    p = sub.add_parser("bench", help="benchmark sweeps: CSV and Markdown report")
+    try:
+        mod = __import__("wtrace.bench", fromlist=["add_arguments", "run"])
+    except ImportError as e:  # pragma: no cover - optional pieces
+        p.set_defaults(func=lambda args, e=e: _unavailable(e))
+        return
+    mod.add_arguments(p)
+    p.set_defaults(func=mod.run)
 
 
 def _unavailable(e: Exception) -> int:
