@@ -1,6 +1,7 @@
 """Multi-hit traversal (Gribble, Naveros, Kerzner, JCGT 3(1), 2014): every triangle a ray crosses, nearest first.
 
-One walk of the 4-wide tree per ray fills a buffer of the ``capacity`` nearest hits
+One walk of the 4-wide tree per ray (``wide.wide_walk`` with the visitor
+``MULTI_HIT``) fills a buffer of the ``capacity`` nearest hits
 kept sorted by (t, triangle id).  Once the buffer is full its last entry bounds
 the walk exactly as a closest hit bounds PET: a box that starts beyond it
 cannot hold one of the nearest ``capacity`` hits.  A ray that fills its buffer
@@ -21,10 +22,10 @@ vertices, or reversed, is two hits.
 
 import warp as wp
 
-from .intersect import edge_functions, make_ray, sheared, slab_entry, triangle_hit
-from .traverse import rounding_slack, widen
-from .types import T_FAR, BvhArrays, DistStack, NodeStack, Ray
-from .wide import NO_CHILD, WideArrays, children_by_entry
+from .intersect import edge_functions, make_ray, sheared, triangle_hit
+from .traverse import Visitor
+from .types import T_FAR, BvhArrays, Ray
+from .wide import WideArrays, wide_walk
 
 
 #: Flag bits of a buffered hit.
@@ -75,13 +76,30 @@ def precedes(t0: float, p0: int, t1: float, p1: int) -> bool:
     return t0 < t1 or (t0 == t1 and p0 < p1)
 
 
+@wp.struct
+class HitBuffer:
+    """Buffer row ``k`` of a multi-hit walk, and what its leaf step reads (``lo`` is the walk's ``t_min``)."""
+
+    faces: wp.array(dtype=wp.vec3i)
+    t_buf: wp.array2d(dtype=float)
+    id_buf: wp.array2d(dtype=wp.int32)
+    flag_buf: wp.array2d(dtype=wp.int32)
+    k: int
+    hi: float
+    rel_tol: float
+
+
 @wp.func
-def buffer_leaf(
-    bvh: BvhArrays, faces: wp.array(dtype=wp.vec3i), ray: Ray, first: int, count: int, lo: float, hi: float,
-    rel_tol: float, t_eps: float, k: int, t_buf: wp.array2d(dtype=float), id_buf: wp.array2d(dtype=wp.int32),
-    flag_buf: wp.array2d(dtype=wp.int32), n: int,
-) -> int:
-    """Test a leaf's slots and merge their hits into buffer row ``k`` (``n`` entries); return the new count."""
+def buffer_leaf(bvh: BvhArrays, ray: Ray, first: int, count: int, lo: float, t_eps: float, buf: HitBuffer,
+                n: int) -> int:
+    """Test a leaf's slots and merge their hits into buffer row ``buf.k`` (``n`` entries); return the new count."""
+    faces = buf.faces
+    t_buf = buf.t_buf
+    id_buf = buf.id_buf
+    flag_buf = buf.flag_buf
+    k = buf.k
+    hi = buf.hi
+    rel_tol = buf.rel_tol
     cap = t_buf.shape[1]
     for slot in range(first, first + count):
         # Full buffer: only hits up to its last entry (inclusive, for ties) can enter.
@@ -130,6 +148,28 @@ def buffer_leaf(
     return n
 
 
+@wp.func
+def buffer_node(n: int) -> int:
+    return n
+
+
+@wp.func
+def buffer_done(buf: HitBuffer, n: int) -> bool:
+    return False
+
+
+@wp.func
+def buffer_reach(buf: HitBuffer, n: int) -> float:
+    """Once the buffer is full its last entry bounds the walk, as a closest hit bounds PET."""
+    if n == buf.t_buf.shape[1]:
+        return buf.t_buf[buf.k, n - 1]
+    return buf.hi
+
+
+#: The multi-hit visitor: the nearest ``capacity`` hits, one per surface crossing.
+MULTI_HIT = Visitor("multi_hit", HitBuffer, int, buffer_leaf, buffer_node, buffer_done, buffer_reach)
+
+
 @wp.kernel(enable_backward=False)
 def multi_hit_kernel(
     # In:
@@ -151,40 +191,16 @@ def multi_hit_kernel(
     """Buffer row ``k`` receives the nearest hits of ray ``rows[k]``, walking the 4-wide tree."""
     k = wp.tid()
     i = rows[k]
-    cap = t_buf.shape[1]
     ray = make_ray(origins[i], directions[i])
     n = int(0)
-    lo = t_min[i]
-    hi = t_max[i]
     if ray.valid != 0 and bvh.tri_a.shape[0] > 0:
-        t_eps = rounding_slack(ray, bvh.root_lo, bvh.root_hi)
-        bound = widen(hi, t_eps)
-        node_stack = NodeStack()
-        dist_stack = DistStack()
-        sp = int(0)
-        node = int(NO_CHILD)
-        if slab_entry(ray, bvh.root_lo, bvh.root_hi, lo, bound) < T_FAR:
-            node = wide.root
-        while node != NO_CHILD:
-            if node < NO_CHILD:
-                link = wide.leaf[-node - 2]
-                n = buffer_leaf(bvh, faces, ray, link[0], link[1], lo, hi, rel_tol, t_eps, k,
-                                t_buf, id_buf, flag_buf, n)
-                if n == cap:
-                    bound = widen(t_buf[k, n - 1], t_eps)
-                node = NO_CHILD
-            else:
-                o = children_by_entry(ray, wide.boxes[node], wide.child[node], lo, bound)
-                node = NO_CHILD
-                if o.t[0] < T_FAR:
-                    node = o.ref[0]
-                    for j in range(3, 0, -1):
-                        if o.t[j] < T_FAR:
-                            node_stack[sp] = o.ref[j]
-                            dist_stack[sp] = o.t[j]
-                            sp += 1
-            while node == NO_CHILD and sp > 0:
-                sp -= 1
-                if dist_stack[sp] <= bound:
-                    node = node_stack[sp]
+        buf = HitBuffer()
+        buf.faces = faces
+        buf.t_buf = t_buf
+        buf.id_buf = id_buf
+        buf.flag_buf = flag_buf
+        buf.k = k
+        buf.hi = t_max[i]
+        buf.rel_tol = rel_tol
+        n = wp.static(wide_walk(MULTI_HIT))(bvh, wide, ray, t_min[i], buf, n)
     count_out[k] = n

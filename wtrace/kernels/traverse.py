@@ -1,20 +1,51 @@
-"""BVH traversal: closest-hit and any-hit, near child first, with per-ray counters.
+"""BVH traversal: one walk per tree shape, whose leaf step is a compile-time visitor.
 
-One readable loop serves every variant; the switches are plain arguments:
-``pet`` bounds box tests by the current closest hit (otherwise by the ray's
-``t_max``: the naive "find every intersected triangle, keep the closest"),
-``any_hit`` stops at the first blocker, and ``seed_slot`` is a triangle
-tested before traversal starts (-1 for none).
+:func:`binary_walk` (here) and :func:`wtrace.kernels.wide.wide_walk` are the
+single-ray tree loops, as madmann91/bvh's ``Bvh::intersect<IsAnyHit, ...,
+LeafFn>``: near child first, the farther ones pushed, and one culling rule,
+written once per loop: a box whose entry lies beyond ``widen(reach)`` is
+skipped, when tested and when popped.  A :class:`Visitor` says what a leaf
+does, when the walk is done and how far hits still matter (``reach``); its
+functions are compiled into the walk with ``wp.static``.
+
+``NEAREST`` is the closest- and any-hit visitor behind :func:`traverse`,
+whose switches are plain arguments: ``pet`` bounds box tests by the current
+closest hit (otherwise by the ray's ``t_max``: the naive "find every
+intersected triangle, keep the closest"), ``any_hit`` stops at the first
+blocker, and ``seed_slot`` is a triangle tested before traversal starts (-1
+for none).  The multi-hit visitor lives in ``multihit.py``.
 
 Ties in t are broken by the lower triangle id, so the closest hit is the
 minimum of (t, id) over all hits: the same triangle whatever tree was built
 and whatever order it is walked in, seeded or not, culled or not.
 """
 
+import functools
+from typing import Any, NamedTuple
+
 import warp as wp
 
 from .intersect import slab_entry, triangle_hit
 from .types import MISS, T_FAR, BvhArrays, DistStack, Hit, NodeStack, Ray
+
+
+class Visitor(NamedTuple):
+    """What a walk does at its leaves, each rule a ``wp.func`` compiled into the walk.
+
+    ``leaf(bvh, ray, first, count, t_min, t_eps, ctx, state) -> state`` visits
+    slots ``[first, first + count)``; ``node(state) -> state`` records an
+    interior node; ``done(ctx, state) -> bool`` ends the walk (any hit);
+    ``reach(ctx, state) -> float``: no hit beyond it matters, so a box
+    entered beyond it (widened by rounding slack) is culled.
+    """
+
+    name: str  # names the generated walks
+    context: Any  # wp.struct type of the read-only inputs
+    state: Any  # type the walk carries from leaf to leaf and returns
+    leaf: Any
+    node: Any
+    done: Any
+    reach: Any
 
 
 @wp.func
@@ -75,93 +106,142 @@ def widen(t: float, t_eps: float) -> float:
 
 
 @wp.struct
+class HitQuery:
+    """The switches of a closest- or any-hit walk (1 = on)."""
+
+    t_max: float
+    pet: int  # cull by the closest hit so far, not by t_max
+    any_hit: int  # stop at the first blocker
+
+
+@wp.func
+def nearest_leaf(bvh: BvhArrays, ray: Ray, first: int, count: int, t_min: float, t_eps: float,
+                 q: HitQuery, h: Hit) -> Hit:
+    return test_leaf(bvh, ray, first, count, t_min, h)
+
+
+@wp.func
+def nearest_node(h: Hit) -> Hit:
+    h.nodes += 1
+    return h
+
+
+@wp.func
+def nearest_done(q: HitQuery, h: Hit) -> bool:
+    return q.any_hit != 0 and h.slot >= 0
+
+
+@wp.func
+def nearest_reach(q: HitQuery, h: Hit) -> float:
+    if q.pet != 0:
+        return h.t
+    return q.t_max
+
+
+#: The closest-hit (and, with ``any_hit``, any-hit) visitor.
+NEAREST = Visitor("nearest", HitQuery, Hit, nearest_leaf, nearest_node, nearest_done, nearest_reach)
+
+
+@wp.struct
 class Start:
-    """Where a walk starts: the hit so far (the seed's), the culling slack and bound, and whether to walk."""
+    """Where a closest- or any-hit walk starts: the hit so far (the seed's), and whether to walk."""
 
     h: Hit
-    t_eps: float
-    bound: float
     walk: int
 
 
 @wp.func
-def start_walk(
-    bvh: BvhArrays, ray: Ray, t_min: float, t_max: float, seed_slot: int, pet: int, any_hit: int
-) -> Start:
-    """The part every tree walk shares: invalid rays, the seed, the bound, the root box."""
+def start_walk(bvh: BvhArrays, ray: Ray, t_min: float, seed_slot: int, q: HitQuery) -> Start:
+    """What every closest- or any-hit walk does first: invalid rays and empty trees miss, the seed is tested."""
     s = Start()
-    s.h = empty_hit(t_max)
+    s.h = empty_hit(q.t_max)
     s.walk = 0
     if ray.valid == 0 or bvh.tri_a.shape[0] == 0:
         return s
     if seed_slot >= 0:
         s.h = test_triangle(bvh, ray, seed_slot, t_min, s.h)
-        if any_hit != 0 and s.h.slot >= 0:
-            return s
-    # The box bound: the current hit with PET, the ray's own t_max without,
-    # widened by rounding slack so no box holding a tied hit is culled.
-    s.t_eps = rounding_slack(ray, bvh.root_lo, bvh.root_hi)
-    s.bound = widen(t_max, s.t_eps)
-    if pet != 0:
-        s.bound = widen(s.h.t, s.t_eps)
-    if slab_entry(ray, bvh.root_lo, bvh.root_hi, t_min, s.bound) < T_FAR:
+    if not nearest_done(q, s.h):
         s.walk = 1
     return s
+
+
+@wp.func
+def hit_query(t_max: float, pet: int, any_hit: int) -> HitQuery:
+    q = HitQuery()
+    q.t_max = t_max
+    q.pet = pet
+    q.any_hit = any_hit
+    return q
+
+
+@functools.lru_cache(maxsize=None)
+def binary_walk(v: Visitor):
+    """The binary tree's walk with visitor ``v``: ``walk(bvh, ray, t_min, ctx, state) -> state``.
+
+    For a valid ray over a non-empty tree (the caller checks); the root box is tested here.
+    """
+
+    def walk(bvh: BvhArrays, ray: Ray, t_min: float, ctx: v.context, s: v.state) -> v.state:
+        t_eps = rounding_slack(ray, bvh.root_lo, bvh.root_hi)
+        bound = widen(wp.static(v.reach)(ctx, s), t_eps)
+        if slab_entry(ray, bvh.root_lo, bvh.root_hi, t_min, bound) >= T_FAR:
+            return s
+        node_stack = NodeStack()
+        dist_stack = DistStack()
+        sp = int(0)
+        node = int(0)
+        while node >= 0:
+            link = bvh.node_link[node]
+            first = link[0]
+            count = link[1]
+            if count > 0:
+                s = wp.static(v.leaf)(bvh, ray, first, count, t_min, t_eps, ctx, s)
+                if wp.static(v.done)(ctx, s):
+                    return s
+                bound = widen(wp.static(v.reach)(ctx, s), t_eps)
+                node = -1
+            else:
+                # Interior: test both children, go to the nearer, push the farther.
+                s = wp.static(v.node)(s)
+                left = node + 1
+                right = first
+                boxes = bvh.child_box[node]
+                t_left = slab_entry(ray, boxes[0], boxes[1], t_min, bound)
+                t_right = slab_entry(ray, boxes[2], boxes[3], t_min, bound)
+                if t_left < T_FAR and t_right < T_FAR:
+                    if t_right < t_left:
+                        node_stack[sp] = left
+                        dist_stack[sp] = t_left
+                        node = right
+                    else:
+                        node_stack[sp] = right
+                        dist_stack[sp] = t_right
+                        node = left
+                    sp += 1
+                elif t_left < T_FAR:
+                    node = left
+                elif t_right < T_FAR:
+                    node = right
+                else:
+                    node = -1
+            # Pop; drop entries whose box starts beyond the bound (with PET, the current hit).
+            while node < 0 and sp > 0:
+                sp -= 1
+                if dist_stack[sp] <= bound:
+                    node = node_stack[sp]
+        return s
+
+    walk.__name__ = walk.__qualname__ = f"binary_walk_{v.name}"
+    return wp.func(walk)
 
 
 @wp.func
 def traverse(
     bvh: BvhArrays, ray: Ray, t_min: float, t_max: float, seed_slot: int, pet: int, any_hit: int
 ) -> Hit:
-    """Walk the tree from the root; see the module docstring for the switches."""
-    s = start_walk(bvh, ray, t_min, t_max, seed_slot, pet, any_hit)
-    h = s.h
+    """Closest (or any) hit on the binary tree; see the module docstring for the switches."""
+    q = hit_query(t_max, pet, any_hit)
+    s = start_walk(bvh, ray, t_min, seed_slot, q)
     if s.walk == 0:
-        return h
-    t_eps = s.t_eps
-    bound = s.bound
-    node_stack = NodeStack()
-    dist_stack = DistStack()
-    sp = int(0)
-    node = int(0)
-    while node >= 0:
-        link = bvh.node_link[node]
-        first = link[0]
-        count = link[1]
-        if count > 0:
-            h = test_leaf(bvh, ray, first, count, t_min, h)
-            if any_hit != 0 and h.slot >= 0:
-                return h
-            if pet != 0:
-                bound = widen(h.t, t_eps)
-            node = -1
-        else:
-            # Interior: test both children, go to the nearer, push the farther.
-            h.nodes += 1
-            left = node + 1
-            right = first
-            boxes = bvh.child_box[node]
-            t_left = slab_entry(ray, boxes[0], boxes[1], t_min, bound)
-            t_right = slab_entry(ray, boxes[2], boxes[3], t_min, bound)
-            if t_left < T_FAR and t_right < T_FAR:
-                if t_right < t_left:
-                    node_stack[sp] = left
-                    dist_stack[sp] = t_left
-                    node = right
-                else:
-                    node_stack[sp] = right
-                    dist_stack[sp] = t_right
-                    node = left
-                sp += 1
-            elif t_left < T_FAR:
-                node = left
-            elif t_right < T_FAR:
-                node = right
-            else:
-                node = -1
-        # Pop; with PET, drop entries whose box starts beyond the current hit.
-        while node < 0 and sp > 0:
-            sp -= 1
-            if dist_stack[sp] <= bound:
-                node = node_stack[sp]
-    return h
+        return s.h
+    return wp.static(binary_walk(NEAREST))(bvh, ray, t_min, q, s.h)

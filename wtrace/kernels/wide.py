@@ -4,14 +4,17 @@ A wide node stores its four children's boxes structure-of-arrays (rows
 lo x, lo y, lo z, hi x, hi y, hi z; one column per child), so one load
 serves four straight-line slab tests.  The children hit are sorted by entry
 distance with a five-swap network; the nearest is visited next and the
-others pushed farthest first.  Leaves, PET bounds, the seed and the tie rule
-are those of ``traverse.py``: the same hit, in fewer, wider steps.
+others pushed farthest first.  :func:`wide_walk` takes the visitors of
+``traverse.py`` (and ``multihit.py``); leaves, PET bounds, the seed and the
+tie rule are theirs: the same hit, in fewer, wider steps.
 """
+
+import functools
 
 import warp as wp
 
 from .intersect import slab_entry
-from .traverse import start_walk, test_leaf, widen
+from .traverse import NEAREST, Visitor, hit_query, rounding_slack, start_walk, widen
 from .types import T_FAR, BvhArrays, DistStack, Hit, NodeStack, Ray
 
 
@@ -98,45 +101,60 @@ def children_by_entry(ray: Ray, b: WideBoxes, c: wp.vec4i, t_min: float, bound: 
     return o
 
 
+@functools.lru_cache(maxsize=None)
+def wide_walk(v: Visitor):
+    """The 4-wide tree's walk with visitor ``v``: ``walk(bvh, wide, ray, t_min, ctx, state) -> state``.
+
+    For a valid ray over a non-empty tree (the caller checks); the root box is tested here.
+    """
+
+    def walk(bvh: BvhArrays, wide: WideArrays, ray: Ray, t_min: float, ctx: v.context, s: v.state) -> v.state:
+        t_eps = rounding_slack(ray, bvh.root_lo, bvh.root_hi)
+        bound = widen(wp.static(v.reach)(ctx, s), t_eps)
+        if slab_entry(ray, bvh.root_lo, bvh.root_hi, t_min, bound) >= T_FAR:
+            return s
+        node_stack = NodeStack()
+        dist_stack = DistStack()
+        sp = int(0)
+        node = wide.root
+        while node != NO_CHILD:
+            if node < NO_CHILD:
+                link = wide.leaf[-node - 2]
+                s = wp.static(v.leaf)(bvh, ray, link[0], link[1], t_min, t_eps, ctx, s)
+                if wp.static(v.done)(ctx, s):
+                    return s
+                bound = widen(wp.static(v.reach)(ctx, s), t_eps)
+                node = NO_CHILD
+            else:
+                # Wide node: go to the nearest child hit, push the others farthest first.
+                s = wp.static(v.node)(s)
+                o = children_by_entry(ray, wide.boxes[node], wide.child[node], t_min, bound)
+                node = NO_CHILD
+                if o.t[0] < T_FAR:
+                    node = o.ref[0]
+                    for j in range(3, 0, -1):
+                        if o.t[j] < T_FAR:
+                            node_stack[sp] = o.ref[j]
+                            dist_stack[sp] = o.t[j]
+                            sp += 1
+            # Pop; drop entries whose box starts beyond the bound (with PET, the current hit).
+            while node == NO_CHILD and sp > 0:
+                sp -= 1
+                if dist_stack[sp] <= bound:
+                    node = node_stack[sp]
+        return s
+
+    walk.__name__ = walk.__qualname__ = f"wide_walk_{v.name}"
+    return wp.func(walk)
+
+
 @wp.func
 def traverse_wide(
     bvh: BvhArrays, wide: WideArrays, ray: Ray, t_min: float, t_max: float, seed_slot: int, pet: int, any_hit: int
 ) -> Hit:
     """``traverse`` on the wide tree; ``nodes`` counts wide nodes, ``leaves`` leaves."""
-    s = start_walk(bvh, ray, t_min, t_max, seed_slot, pet, any_hit)
-    h = s.h
+    q = hit_query(t_max, pet, any_hit)
+    s = start_walk(bvh, ray, t_min, seed_slot, q)
     if s.walk == 0:
-        return h
-    t_eps = s.t_eps
-    bound = s.bound
-    node_stack = NodeStack()
-    dist_stack = DistStack()
-    sp = int(0)
-    node = wide.root
-    while node != NO_CHILD:
-        if node < NO_CHILD:
-            link = wide.leaf[-node - 2]
-            h = test_leaf(bvh, ray, link[0], link[1], t_min, h)
-            if any_hit != 0 and h.slot >= 0:
-                return h
-            if pet != 0:
-                bound = widen(h.t, t_eps)
-            node = NO_CHILD
-        else:
-            # Wide node: go to the nearest child hit, push the others farthest first.
-            h.nodes += 1
-            o = children_by_entry(ray, wide.boxes[node], wide.child[node], t_min, bound)
-            node = NO_CHILD
-            if o.t[0] < T_FAR:
-                node = o.ref[0]
-                for j in range(3, 0, -1):
-                    if o.t[j] < T_FAR:
-                        node_stack[sp] = o.ref[j]
-                        dist_stack[sp] = o.t[j]
-                        sp += 1
-        # Pop; with PET, drop entries whose box starts beyond the current hit.
-        while node == NO_CHILD and sp > 0:
-            sp -= 1
-            if dist_stack[sp] <= bound:
-                node = node_stack[sp]
-    return h
+        return s.h
+    return wp.static(wide_walk(NEAREST))(bvh, wide, ray, t_min, q, s.h)
