@@ -8,6 +8,7 @@ float64 brute force on the rays whose answer is clear-cut.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import trimesh
 import warp as wp
 
@@ -99,3 +100,10 @@ def test_walks_are_cached_and_named_per_shape_and_visitor() -> None:
     assert binary_walk(NEAREST) is binary_walk(NEAREST) and wide_walk(COUNT) is wide_walk(COUNT)
     keys = {w.key for w in (binary_walk(NEAREST), wide_walk(NEAREST), binary_walk(COUNT), wide_walk(COUNT))}
     assert len(keys) == 4
+    with pytest.raises(ValueError, match="test_count"):
+        binary_walk(COUNT._replace(reach=count_reach_half))
+
+
+@wp.func
+def count_reach_half(c: Segment, n: int) -> float:
+    return 0.5 * c.t_max

@@ -150,11 +150,13 @@ def buffer_leaf(bvh: BvhArrays, ray: Ray, first: int, count: int, lo: float, t_e
 
 @wp.func
 def buffer_node(n: int) -> int:
+    """Interior nodes are not counted."""
     return n
 
 
 @wp.func
 def buffer_done(buf: HitBuffer, n: int) -> bool:
+    """A multi-hit walk never stops early: its bound does the culling."""
     return False
 
 

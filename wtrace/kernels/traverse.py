@@ -117,22 +117,26 @@ class HitQuery:
 @wp.func
 def nearest_leaf(bvh: BvhArrays, ray: Ray, first: int, count: int, t_min: float, t_eps: float,
                  q: HitQuery, h: Hit) -> Hit:
+    """Keep the closest of the leaf's hits (``t_eps`` unused: ties are exact)."""
     return test_leaf(bvh, ray, first, count, t_min, h)
 
 
 @wp.func
 def nearest_node(h: Hit) -> Hit:
+    """Count the interior node."""
     h.nodes += 1
     return h
 
 
 @wp.func
 def nearest_done(q: HitQuery, h: Hit) -> bool:
+    """An any-hit walk ends at its first blocker."""
     return q.any_hit != 0 and h.slot >= 0
 
 
 @wp.func
 def nearest_reach(q: HitQuery, h: Hit) -> float:
+    """With PET the closest hit so far bounds the walk, without it the ray's ``t_max``."""
     if q.pet != 0:
         return h.t
     return q.t_max
@@ -167,11 +171,23 @@ def start_walk(bvh: BvhArrays, ray: Ray, t_min: float, seed_slot: int, q: HitQue
 
 @wp.func
 def hit_query(t_max: float, pet: int, any_hit: int) -> HitQuery:
+    """The :class:`HitQuery` of :func:`traverse`'s arguments."""
     q = HitQuery()
     q.t_max = t_max
     q.pet = pet
     q.any_hit = any_hit
     return q
+
+
+_WALKS: dict = {}
+
+
+def walk_name(shape: str, v: Visitor) -> str:
+    """The Warp key of a generated walk; two different visitors may not share a name (the key is the name)."""
+    name = f"{shape}_walk_{v.name}"
+    if _WALKS.setdefault(name, v) != v:
+        raise ValueError(f"two different visitors are named {v.name!r}: give each its own name")
+    return name
 
 
 @functools.lru_cache(maxsize=None)
@@ -231,7 +247,7 @@ def binary_walk(v: Visitor):
                     node = node_stack[sp]
         return s
 
-    walk.__name__ = walk.__qualname__ = f"binary_walk_{v.name}"
+    walk.__name__ = walk.__qualname__ = walk_name("binary", v)
     return wp.func(walk)
 
 

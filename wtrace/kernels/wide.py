@@ -14,7 +14,7 @@ import functools
 import warp as wp
 
 from .intersect import slab_entry
-from .traverse import NEAREST, Visitor, hit_query, rounding_slack, start_walk, widen
+from .traverse import NEAREST, Visitor, hit_query, rounding_slack, start_walk, walk_name, widen
 from .types import T_FAR, BvhArrays, DistStack, Hit, NodeStack, Ray
 
 
@@ -144,7 +144,7 @@ def wide_walk(v: Visitor):
                     node = node_stack[sp]
         return s
 
-    walk.__name__ = walk.__qualname__ = f"wide_walk_{v.name}"
+    walk.__name__ = walk.__qualname__ = walk_name("wide", v)
     return wp.func(walk)
 
 
