@@ -18,7 +18,7 @@ import warp as wp
 from ..base import limits
 from .camera import PinholeCamera, camera_direction
 from .intersect import make_ray
-from .strands import occlusion_query, strand_range
+from .strands import ShadowAnswer, occlusion_query, strand_range
 from .traverse import traverse
 from .types import MISS, T_FAR, BvhArrays, Hit, Switches
 
@@ -310,9 +310,189 @@ def primary_shadow_rays_kernel(
         t_max_out[i] = r.t_max
 
 
+@wp.struct
+class PacketPass:
+    """What the packet passes left for the render kernel, per pixel (row-major); empty arrays without packets."""
+
+    slot: wp.array(dtype=wp.int32)  # primary hit's leaf slot, -1 on a miss
+    t: wp.array(dtype=float)
+    u: wp.array(dtype=float)
+    v: wp.array(dtype=float)
+    work: wp.array(dtype=wp.vec3i)  # primary work; empty when the packets kept no counters
+    s_slot: wp.array2d(dtype=wp.int32)  # (light, pixel): the blocker's slot, -1 unblocked, HANDED_BACK
+    s_cached: wp.array2d(dtype=wp.int32)  # (light, pixel): 1 when answered by OCC
+    s_work: wp.array2d(dtype=wp.vec3i)  # (light, pixel), or (light, 0) without counters
+
+
+@wp.struct
+class PixelOut:
+    """The render kernel's outputs, per pixel (row-major)."""
+
+    image: wp.array(dtype=wp.vec3)
+    prim: wp.array(dtype=wp.int32)  # primary triangle, -1 on a miss
+    primary: wp.array(dtype=wp.vec3i)  # nodes, leaves, tests
+    shadow: wp.array(dtype=wp.vec4i)  # nodes, leaves, tests, rays
+    secondary: wp.array(dtype=wp.vec4i)
+    occ: wp.array(dtype=wp.int32)  # shadow rays answered by OCC
+    t: wp.array(dtype=float)  # primary hit distance, T_FAR on a miss
+
+
+@wp.func
+def packet_hit(pk: PacketPass, px: int) -> Hit:
+    """Pixel ``px``'s primary hit as the packet pass left it (work zero when it kept no counters)."""
+    h = Hit()
+    h.slot = pk.slot[px]
+    h.t = pk.t[px]
+    h.u = pk.u[px]
+    h.v = pk.v[px]
+    if pk.work.shape[0] > 0:
+        w = pk.work[px]
+        h.nodes = w[0]
+        h.leaves = w[1]
+        h.tests = w[2]
+    return h
+
+
+@wp.func
+def trace_at_depth(bvh: BvhArrays, wide: WideArrays, sw: Switches, org: wp.vec3, dir: wp.vec3, depth: int,
+                   prev_slot: int) -> Hit:
+    """Closest hit of a ray of the tree, seeded (``sw.seed``) by ``prev_slot``: primary rays on the binary tree."""
+    seed_slot = wp.where(sw.seed != 0, prev_slot, MISS)
+    if depth == 0:
+        return traverse(bvh, make_ray(org, dir), 0.0, T_FAR, seed_slot, sw.pet, 0)
+    return trace_single(bvh, wide, sw, org, dir, seed_slot)
+
+
+@functools.lru_cache(maxsize=None)
+def hit_step(packet: bool):
+    """The hit step (a ``wp.func``): with ``packet``, primary hits are read from the packet pass, not traced."""
+
+    def hit(bvh: BvhArrays, wide: WideArrays, sw: Switches, pk: PacketPass, org: wp.vec3, dir: wp.vec3, depth: int,
+            prev_slot: int, px: int) -> Hit:
+        if wp.static(packet):
+            if depth == 0:
+                return packet_hit(pk, px)
+        return trace_at_depth(bvh, wide, sw, org, dir, depth, prev_slot)
+
+    hit.__name__ = hit.__qualname__ = f"hit_{'packet' if packet else 'strand'}"
+    return wp.func(hit)
+
+
+@wp.struct
+class Lit:
+    """Local light at a hit, and the strand's shadow state after its shadow rays."""
+
+    color: wp.vec3  # ambient + Lambert + Phong from each unshadowed light
+    occluder: SlotPerLight  # each light's last occluder (OCC)
+    occ_hits: int  # shadow rays the cache answered
+    shad: Counters  # shadow work so far
+
+
+@wp.func
+def packet_shadow(pk: PacketPass, l: int, px: int) -> ShadowAnswer:
+    """The packet pass's answer for light ``l`` at pixel ``px`` (work zero when it kept no counters)."""
+    a = ShadowAnswer()
+    a.blocked = wp.where(pk.s_slot[l, px] >= 0, 1, 0)
+    a.cached = pk.s_cached[l, px]
+    if pk.s_work.shape[1] > 0:
+        w = pk.s_work[l, px]
+        a.nodes = w[0]
+        a.leaves = w[1]
+        a.tests = w[2]
+    return a
+
+
+@functools.lru_cache(maxsize=None)
+def direct_light(packet: bool, occ_cache: str):
+    """The local-light step (a ``wp.func``): ambient, then each light unless its shadow ray is blocked.
+
+    With ``packet`` the shadow answers of primary hits come from the packet
+    pass unless it handed them back; every other shadow ray is an OCC/SET
+    query on ``occ_cache``, carrying each light's occluder along the strand.
+    """
+    query = occlusion_query(occ_cache)
+
+    def light(bvh: BvhArrays, leaf_range: wp.array(dtype=wp.vec2i), lights: Lights, sw: Switches, shading: Shading,
+              s: Surface, dir: wp.vec3, depth: int, px: int, pk: PacketPass, occluder: SlotPerLight,
+              shad: Counters) -> Lit:
+        above = s.p + shading.eps * s.n
+        lit = shading.ambient * s.base
+        occ = occluder
+        occ_hits = int(0)
+        shad_c = shad
+        for l in range(wp.min(lights.position.shape[0], MAX_LIGHTS)):
+            r = shadow_ray(above, s.n, lights.position[l], shading.eps)
+            if r.ok == 0:
+                continue
+            packet_answer = False  # the packet pass answered this ray (not handed back)
+            if wp.static(packet) and depth == 0:
+                packet_answer = pk.s_slot[l, px] != HANDED_BACK
+            ans = ShadowAnswer()
+            if packet_answer:
+                ans = packet_shadow(pk, l, px)
+            else:
+                ans = wp.static(query)(bvh, leaf_range, make_ray(r.org, r.dir), r.t_max, occ[l], sw)
+                occ[l] = ans.occluder
+            occ_hits += ans.cached
+            shad_c = count(shad_c, ans.nodes, ans.leaves, ans.tests)
+            if ans.blocked == 0:
+                lit += phong(s, r, lights.intensity[l], dir)
+        out = Lit()
+        out.color = lit
+        out.occluder = occ
+        out.occ_hits = occ_hits
+        out.shad = shad_c
+        return out
+
+    light.__name__ = f"direct_light_{'packet' if packet else 'strand'}_{occ_cache}"
+    light.__qualname__ = light.__name__
+    return wp.func(light)
+
+
+@wp.func
+def no_occluders() -> SlotPerLight:
+    """Every light's occluder cache empty."""
+    occ = SlotPerLight()
+    for l in range(MAX_LIGHTS):
+        occ[l] = MISS
+    return occ
+
+
+@wp.func
+def no_seeds() -> SlotPerDepth:
+    """No previous ray at any depth."""
+    seeds = SlotPerDepth()
+    for d in range(MAX_DEPTH + 1):
+        seeds[d] = MISS
+    return seeds
+
+
+@wp.func
+def work_of(c: Counters) -> wp.vec4i:
+    """Nodes, leaves, tests, rays."""
+    return wp.vec4i(c.nodes, c.leaves, c.tests, c.rays)
+
+
+@wp.func
+def write_pixel(out: PixelOut, px: int, bvh: BvhArrays, color: wp.vec3, first: Hit, prim_c: Counters, shad: Counters,
+                sec_c: Counters, occ_hits: int):
+    """One pixel's colour and record: primary triangle and distance (from its hit ``first``), work per ray kind."""
+    out.image[px] = color
+    out.prim[px] = MISS
+    out.t[px] = T_FAR
+    if first.slot >= 0:
+        out.prim[px] = bvh.prim_id[first.slot]
+        out.t[px] = first.t
+    out.primary[px] = wp.vec3i(prim_c.nodes, prim_c.leaves, prim_c.tests)
+    out.shadow[px] = work_of(shad)
+    out.secondary[px] = work_of(sec_c)
+    out.occ[px] = occ_hits
+
+
 @functools.lru_cache(maxsize=None)
 def render_kernel(packet: bool, occ_cache: str = "triangle"):
     """The render kernel; with ``packet`` it reads the primary hits and their shadow answers; OCC re-tests ``occ_cache``."""
+    hit, light = hit_step(packet), direct_light(packet, occ_cache)
 
     def kernel(
         # In:
@@ -325,133 +505,47 @@ def render_kernel(packet: bool, occ_cache: str = "triangle"):
         shading: Shading,
         cam: PinholeCamera,  # primary rays are made here, bit for bit as Camera.rays
         pixel: wp.array(dtype=wp.int32),  # flat pixel index of each ray, in traversal order
-        # In (packet variant, per pixel): primary hits and work, primary shadow answers and work per light
-        p_slot: wp.array(dtype=wp.int32),
-        p_t: wp.array(dtype=float),
-        p_u: wp.array(dtype=float),
-        p_v: wp.array(dtype=float),
-        p_work: wp.array(dtype=wp.vec3i),  # empty when the packets kept no counters
-        s_slot: wp.array2d(dtype=wp.int32),  # (light, pixel): the blocker's slot, -1 when unblocked
-        s_cached: wp.array2d(dtype=wp.int32),  # (light, pixel): 1 when answered by OCC
-        s_work: wp.array2d(dtype=wp.vec3i),  # (light, pixel), or (light, 0) without counters
+        pk: PacketPass,  # read by the packet variant
+        out: PixelOut,
         strand: int,
         strand_offset: int,  # this launch runs strands offset, offset + stride, ...
         strand_stride: int,
-        # Out (per pixel):
-        image_out: wp.array(dtype=wp.vec3),
-        prim_out: wp.array(dtype=wp.int32),
-        primary_out: wp.array(dtype=wp.vec3i),  # nodes, leaves, tests
-        shadow_out: wp.array(dtype=wp.vec4i),  # nodes, leaves, tests, rays
-        secondary_out: wp.array(dtype=wp.vec4i),
-        occ_out: wp.array(dtype=wp.int32),
-        t_out: wp.array(dtype=float),  # primary hit distance, T_FAR on a miss
     ):
         rays = strand_range(wp.tid(), strand, strand_offset, strand_stride, pixel.shape[0])
-        n_lights = wp.min(lights.position.shape[0], MAX_LIGHTS)
-
-        prev_primary = int(MISS)
-        prev_secondary = SlotPerDepth()
-        occluder = SlotPerLight()
-        for d in range(MAX_DEPTH + 1):
-            prev_secondary[d] = MISS
-        for l in range(MAX_LIGHTS):
-            occluder[l] = MISS
-
+        seeds = no_seeds()  # previous ray's slot at each depth (0: primary)
+        occluder = no_occluders()
         for k in range(rays[0], rays[1]):
             px = pixel[k]
             color = wp.vec3(0.0)
-            prim_c = Counters()
-            shad_c = Counters()
-            sec_c = Counters()
+            first, prim_c, sec_c = Hit(), Counters(), Counters()
+            lit = Lit()  # carries the shadow state from light step to light step
+            lit.occluder = occluder
             occ_hits = int(0)
-            first_prim = int(MISS)
-            first_t = float(T_FAR)
-
             # Depth-first ray tree of this pixel.
-            st_org = Vec3Stack()
-            st_dir = Vec3Stack()
-            st_w = Vec3Stack()
-            st_depth = IntStack()
+            st_org, st_dir, st_w, st_depth = Vec3Stack(), Vec3Stack(), Vec3Stack(), IntStack()
             st_org[0] = cam.eye
             st_dir[0] = camera_direction(cam, px % cam.width, px // cam.width)
             st_w[0] = wp.vec3(1.0)
-            st_depth[0] = 0
             sp = int(1)
             while sp > 0:
                 sp -= 1
-                org = st_org[sp]
-                dir = st_dir[sp]
-                weight = st_w[sp]
-                depth = st_depth[sp]
-
-                h = Hit()
-                if wp.static(packet) and depth == 0:
-                    h.slot = p_slot[px]
-                    h.t = p_t[px]
-                    h.u = p_u[px]
-                    h.v = p_v[px]
-                    if p_work.shape[0] > 0:
-                        w = p_work[px]
-                        h.nodes = w[0]
-                        h.leaves = w[1]
-                        h.tests = w[2]
-                else:
-                    seed_slot = int(MISS)
-                    if sw.seed != 0:
-                        if depth == 0:
-                            seed_slot = prev_primary
-                        else:
-                            seed_slot = prev_secondary[depth]
-                    if depth == 0:
-                        h = traverse(bvh, make_ray(org, dir), 0.0, T_FAR, seed_slot, sw.pet, 0)
-                    else:
-                        h = trace_single(bvh, wide, sw, org, dir, seed_slot)
+                dir, weight, depth = st_dir[sp], st_w[sp], st_depth[sp]
+                h = wp.static(hit)(bvh, wide, sw, pk, st_org[sp], dir, depth, seeds[depth], px)
+                seeds[depth] = h.slot
                 if depth == 0:
+                    first = h
                     prim_c = count(prim_c, h.nodes, h.leaves, h.tests)
-                    prev_primary = h.slot
-                    if h.slot >= 0:
-                        first_prim = bvh.prim_id[h.slot]
-                        first_t = h.t
                 else:
                     sec_c = count(sec_c, h.nodes, h.leaves, h.tests)
-                    prev_secondary[depth] = h.slot
                 if h.slot < 0:
                     color += wp.cw_mul(weight, shading.background)
                     continue
-
                 s = surface_at(bvh, mats, h.slot, h.u, h.v, dir)
-
-                # Local shading: ambient + Lambert + Phong from each unshadowed light.
-                above = s.p + shading.eps * s.n
                 if s.local > 0.0:
-                    lit = shading.ambient * s.base
-                    for l in range(n_lights):
-                        r = shadow_ray(above, s.n, lights.position[l], shading.eps)
-                        if r.ok == 0:
-                            continue
-                        blocked = int(0)
-                        packet_answer = False  # the packet pass answered this ray (not handed back)
-                        if wp.static(packet) and depth == 0:
-                            packet_answer = s_slot[l, px] != HANDED_BACK
-                        if packet_answer:
-                            blocked = wp.where(s_slot[l, px] >= 0, 1, 0)
-                            occ_hits += s_cached[l, px]
-                            if s_work.shape[1] > 0:
-                                sw_work = s_work[l, px]
-                                shad_c = count(shad_c, sw_work[0], sw_work[1], sw_work[2])
-                            else:
-                                shad_c = count(shad_c, 0, 0, 0)
-                        else:
-                            ans = wp.static(occlusion_query(occ_cache))(bvh, leaf_range, make_ray(r.org, r.dir), r.t_max, occluder[l], sw)
-                            occluder[l] = ans.occluder
-                            occ_hits += ans.cached
-                            blocked = ans.blocked
-                            shad_c = count(shad_c, ans.nodes, ans.leaves, ans.tests)
-                        if blocked == 0:
-                            lit += phong(s, r, lights.intensity[l], dir)
-                    color += wp.cw_mul(weight, lit) * s.local
-
-                # Secondary rays.
+                    lit = wp.static(light)(bvh, leaf_range, lights, sw, shading, s, dir, depth, px, pk, lit.occluder,
+                                           lit.shad)
+                    occ_hits += lit.occ_hits
+                    color += wp.cw_mul(weight, lit.color) * s.local
                 if depth + 1 > shading.max_depth:
                     continue
                 b = bounce(s, dir, weight, shading.eps)
@@ -461,14 +555,8 @@ def render_kernel(packet: bool, occ_cache: str = "triangle"):
                     st_w[sp] = wp.where(j == 0, b.w0, b.w1)
                     st_depth[sp] = depth + 1
                     sp += 1
-
-            image_out[px] = color
-            prim_out[px] = first_prim
-            primary_out[px] = wp.vec3i(prim_c.nodes, prim_c.leaves, prim_c.tests)
-            shadow_out[px] = wp.vec4i(shad_c.nodes, shad_c.leaves, shad_c.tests, shad_c.rays)
-            secondary_out[px] = wp.vec4i(sec_c.nodes, sec_c.leaves, sec_c.tests, sec_c.rays)
-            occ_out[px] = occ_hits
-            t_out[px] = first_t
+            occluder = lit.occluder
+            write_pixel(out, px, bvh, color, first, prim_c, lit.shad, sec_c, occ_hits)
 
     kernel.__name__ = f"render_{'packet' if packet else 'strand'}_{occ_cache}"
     kernel.__qualname__ = kernel.__name__

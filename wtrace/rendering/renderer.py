@@ -210,25 +210,9 @@ def render(
     scene = as_scene(scene)
     opts = Optimizations.parse(optimizations)
     stats = check_flag(stats, "stats")
-    if isinstance(max_depth, bool) or not isinstance(max_depth, (int, np.integer)) or not 0 <= max_depth <= MAX_DEPTH:
-        raise ValueError(f"max_depth must be an int in 0..{MAX_DEPTH}, got {max_depth!r}")
-    if len(scene.lights) > MAX_LIGHTS:
-        raise ValueError(f"at most {MAX_LIGHTS} lights are supported, scene has {len(scene.lights)}")
-    threads = resolve_threads(threads)
+    frame = _frame(scene, width, height, order, max_depth, strand, threads, camera, tile, device)
+    width, height, n, cam = frame["width"], frame["height"], frame["n"], frame["camera"]
     packet_tile = check_tile(packet_tile, "packet_tile")
-    check_device(device)
-    width = check_image_size("width", width)
-    height = check_image_size("height", height)
-    check_fits("render", width, height, RENDER_BYTES_PER_PIXEL)
-    xy = pixel_order(order, width, height, tile=tile)
-    n = width * height
-    if strand is None:
-        strand = max(MIN_STRAND, -(-n // STRANDS))
-    strand = check_strand(strand, n)
-    cam = camera if camera is not None else scene.camera
-    if not isinstance(cam, Camera):
-        raise TypeError(f"camera must be a wtrace.Camera, got {type(cam).__name__}")
-    flat = order_index(xy, width)
     bvh = scene_bvh(scene)
     mats, lights = scene_structs(scene, bvh, device)
     shading = shading_struct(scene, max_depth, ambient, background)
@@ -241,58 +225,72 @@ def render(
     pin = pinhole(cam, width, height, device)
     counted = bool(stats) or not packets
     passes = _packet_passes(scene, bvh, cam, pin, width, height, packet_tile, opts, mats, shading, counted,
-                            threads, device) if packets else _no_packet_passes(device)
-    # Every pixel's outputs are written by the strand that traces it: no serial zero-fill first.
-    outs = [
-        wp.empty(n, dtype=wp.vec3, device=device),
-        wp.empty(n, dtype=wp.int32, device=device),
-        wp.empty(n, dtype=wp.vec3i, device=device),
-        wp.empty(n, dtype=wp.vec4i, device=device),
-        wp.empty(n, dtype=wp.vec4i, device=device),
-        wp.empty(n, dtype=wp.int32, device=device),
-        wp.empty(n, dtype=float, device=device),
-    ]
-    inputs = [
-        bvh_arrays(bvh, device),
-        wide,
-        mats,
-        lights,
-        switches(opts),
-        leaf_ranges(bvh, device),
-        shading,
-        pin,
-        wp.array(flat, dtype=wp.int32, device=device),
-        *passes,
-        strand,
-    ]
-    launch_strands(kernel, -(-n // strand), inputs, outs, threads, device)
+                            frame["threads"], device) if packets else _no_packet_passes(device)
+    out = _pixel_out(n, device)
+    inputs = [bvh_arrays(bvh, device), wide, mats, lights, switches(opts), leaf_ranges(bvh, device), shading, pin,
+              wp.array(frame["flat"], dtype=wp.int32, device=device), passes, out, frame["strand"]]
+    launch_strands(kernel, -(-n // frame["strand"]), inputs, [], frame["threads"], device)
     wp.synchronize_device(device)
     seconds = time.perf_counter() - start
-    image, tri, prim, shadow, secondary, occ, t = (a.numpy() for a in outs)
-    shape = (height, width)
-    result = RenderResult(
-        scene=scene.name,
-        order=order,
-        optimizations=str(opts),
-        width=width,
-        height=height,
-        image=image.reshape(*shape, 3),
+    result = _result(scene, order, opts, frame, out, seconds, counted, packets)
+    result.stats = _stats(result)
+    return result
+
+
+def _frame(scene, width, height, order, max_depth, strand, threads, camera, tile, device) -> dict:
+    """Check the frame's arguments; its size, pixel order (``flat``), strand length, threads and camera."""
+    if isinstance(max_depth, bool) or not isinstance(max_depth, (int, np.integer)) or not 0 <= max_depth <= MAX_DEPTH:
+        raise ValueError(f"max_depth must be an int in 0..{MAX_DEPTH}, got {max_depth!r}")
+    if len(scene.lights) > MAX_LIGHTS:
+        raise ValueError(f"at most {MAX_LIGHTS} lights are supported, scene has {len(scene.lights)}")
+    threads = resolve_threads(threads)
+    check_device(device)
+    width = check_image_size("width", width)
+    height = check_image_size("height", height)
+    check_fits("render", width, height, RENDER_BYTES_PER_PIXEL)
+    xy = pixel_order(order, width, height, tile=tile)
+    n = width * height
+    if strand is None:
+        strand = max(MIN_STRAND, -(-n // STRANDS))
+    strand = check_strand(strand, n)
+    cam = camera if camera is not None else scene.camera
+    if not isinstance(cam, Camera):
+        raise TypeError(f"camera must be a wtrace.Camera, got {type(cam).__name__}")
+    return dict(width=width, height=height, n=n, flat=order_index(xy, width), strand=strand, threads=threads,
+                camera=cam)
+
+
+def _pixel_out(n: int, device: str) -> "rk.PixelOut":
+    """The render kernel's per-pixel outputs; each is written by the strand that traces the pixel (no zero-fill)."""
+    out = rk.PixelOut()
+    out.image = wp.empty(n, dtype=wp.vec3, device=device)
+    out.prim = wp.empty(n, dtype=wp.int32, device=device)
+    out.primary = wp.empty(n, dtype=wp.vec3i, device=device)
+    out.shadow = wp.empty(n, dtype=wp.vec4i, device=device)
+    out.secondary = wp.empty(n, dtype=wp.vec4i, device=device)
+    out.occ = wp.empty(n, dtype=wp.int32, device=device)
+    out.t = wp.empty(n, dtype=float, device=device)
+    return out
+
+
+def _result(scene, order, opts, frame, out, seconds, counted, packets) -> RenderResult:
+    """The render's outputs read back as (H, W) images and maps."""
+    shape = (frame["height"], frame["width"])
+    tri, shadow, secondary = out.prim.numpy(), out.shadow.numpy(), out.secondary.numpy()
+    return RenderResult(
+        scene=scene.name, order=order, optimizations=str(opts), width=frame["width"], height=frame["height"],
+        image=out.image.numpy().reshape(*shape, 3),
         triangle=tri.reshape(shape),
-        primary=prim.reshape(*shape, 3),
+        primary=out.primary.numpy().reshape(*shape, 3),
         shadow=shadow[:, :3].reshape(*shape, 3),
         secondary=secondary[:, :3].reshape(*shape, 3),
         shadow_rays=shadow[:, 3].reshape(shape),
         secondary_rays=secondary[:, 3].reshape(shape),
-        occ_hits=occ.reshape(shape),
-        seconds=seconds,
-        threads=threads,
-        strand=strand,
-        t=np.where(tri >= 0, t, np.inf).astype(np.float32).reshape(shape),
-        counted=counted,
-        packets=packets,
+        occ_hits=out.occ.numpy().reshape(shape),
+        seconds=seconds, threads=frame["threads"], strand=frame["strand"],
+        t=np.where(tri >= 0, out.t.numpy(), np.inf).astype(np.float32).reshape(shape),
+        counted=counted, packets=packets,
     )
-    result.stats = _stats(result)
-    return result
 
 
 #: Frames smaller than this trace every ray one at a time, ``packet`` or not: the packet
@@ -338,22 +336,20 @@ def _probe_coherent(bvh, camera: Camera, width: int, height: int) -> bool:
     return bool((tri[0] == tri[1])[hit].mean() >= PROBE_COHERENT)
 
 
-def _no_packet_passes(device: str) -> list:
+def _no_packet_passes(device: str) -> "rk.PacketPass":
     """Empty packet inputs for the strand-only kernel."""
-    return [
-        wp.empty(0, dtype=wp.int32, device=device),
-        wp.empty(0, dtype=float, device=device),
-        wp.empty(0, dtype=float, device=device),
-        wp.empty(0, dtype=float, device=device),
-        wp.empty(0, dtype=wp.vec3i, device=device),
-        wp.empty((0, 0), dtype=wp.int32, device=device),
-        wp.empty((0, 0), dtype=wp.int32, device=device),
-        wp.empty((0, 0), dtype=wp.vec3i, device=device),
-    ]
+    pk = rk.PacketPass()
+    pk.slot = wp.empty(0, dtype=wp.int32, device=device)
+    pk.t, pk.u, pk.v = (wp.empty(0, dtype=float, device=device) for _ in range(3))
+    pk.work = wp.empty(0, dtype=wp.vec3i, device=device)
+    pk.s_slot = wp.empty((0, 0), dtype=wp.int32, device=device)
+    pk.s_cached = wp.empty((0, 0), dtype=wp.int32, device=device)
+    pk.s_work = wp.empty((0, 0), dtype=wp.vec3i, device=device)
+    return pk
 
 
 def _packet_passes(scene, bvh, cam, pin, width, height, tile, opts, mats, shading, counters, threads,
-                   device) -> list:
+                   device) -> "rk.PacketPass":
     """Primary rays, then each light's shadow rays from their hits, as tile packets (inputs of the render kernel).
 
     Everything stays in Warp arrays: the shadow kernel makes each pixel's
@@ -372,7 +368,10 @@ def _packet_passes(scene, bvh, cam, pin, width, height, tile, opts, mats, shadin
         rows = {"slot": s_slot[l], "cached": s_cached[l], "work": s_work[l] if counters else None}
         shadow_packets(bvh, None, None, None, light.position, width, height, tile, occ=opts.occ, counters=counters,
                        threads=threads, device=device, out=rows, hits=hits)
-    return [prim["slot"], prim["t"], prim["u"], prim["v"], prim["work"], s_slot, s_cached, s_work]
+    pk = rk.PacketPass()
+    pk.slot, pk.t, pk.u, pk.v, pk.work = prim["slot"], prim["t"], prim["u"], prim["v"], prim["work"]
+    pk.s_slot, pk.s_cached, pk.s_work = s_slot, s_cached, s_work
+    return pk
 
 
 def optics(d: np.ndarray, n: np.ndarray, eta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
