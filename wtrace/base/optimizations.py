@@ -9,14 +9,30 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import Iterable, Union
 
-__all__ = ["Optimizations", "OPTIMIZATIONS", "THESIS", "OptimizationsLike"]
+__all__ = ["Optimizations", "OPTIMIZATIONS", "SWITCHES", "THESIS", "SORT_KEYS", "DEFAULT_SORT_KEY",
+           "OptimizationsLike", "check_sort_key"]
 
 OPTIMIZATIONS: tuple[str, ...] = ("pet", "seed", "occ", "set", "packet", "wide")
-"""Switch names of :class:`Optimizations`, in canonical order."""
+"""The switches that pay, in canonical order: what "all" turns on."""
+#: Every switch of :class:`Optimizations`: the ones that pay, then ``sort``, measured not to
+#: (docs/secondary_coherence.md, the renderer's wavefront pass), so "all" leaves it off and
+#: "every" turns it on too.
+SWITCHES: tuple[str, ...] = OPTIMIZATIONS + ("sort",)
 #: The thesis's four switches (the ones a strand of single rays can use).
 THESIS: tuple[str, ...] = ("pet", "seed", "occ", "set")
+#: Keys the ``sort`` switch can order a bounce's batch by (``render(..., sort_key=...)``).
+SORT_KEYS: tuple[str, ...] = ("morton", "direction", "parent")
+#: The key that restores the most coherence (docs/secondary_coherence.md).
+DEFAULT_SORT_KEY = "direction"
 
-_HELP = "all, none, thesis, or a combination such as 'pet,occ' or 'pet+occ' of " + ", ".join(OPTIMIZATIONS)
+_HELP = "all, every, none, thesis, or a combination such as 'pet,occ' or 'pet+occ' of " + ", ".join(SWITCHES)
+
+
+def check_sort_key(key) -> str | None:
+    """A sort key of :data:`SORT_KEYS`, or None (the wavefront's batches in pixel order)."""
+    if key is not None and (not isinstance(key, str) or key not in SORT_KEYS):
+        raise ValueError(f"unknown sort_key {key!r}; valid: {', '.join(SORT_KEYS)} or None (pixel order)")
+    return key
 
 
 @dataclass(frozen=True)
@@ -31,6 +47,8 @@ class Optimizations:
     set : shadow early termination: stop a shadow ray at its first blocker.
     packet : trace primary and shadow rays as screen-tile packets.
     wide : trace single (secondary, incoherent) rays through the 4-wide BVH.
+    sort : render secondary rays as a batch per bounce (a wavefront pass), sorted by a key
+        (``render(..., sort_key=...)``); not in "all", as it does not pay (only in "every").
     """
 
     pet: bool = False
@@ -39,6 +57,7 @@ class Optimizations:
     set: bool = False
     packet: bool = False
     wide: bool = False
+    sort: bool = False
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -48,8 +67,13 @@ class Optimizations:
     # ----------------------------------------------------------- construction
     @classmethod
     def all(cls) -> "Optimizations":
-        """Every switch on."""
+        """Every switch that pays on (:data:`OPTIMIZATIONS`: all but ``sort``)."""
         return cls(**{name: True for name in OPTIMIZATIONS})
+
+    @classmethod
+    def every(cls) -> "Optimizations":
+        """Literally every switch on (:data:`SWITCHES`), ``sort`` included."""
+        return cls(**{name: True for name in SWITCHES})
 
     @classmethod
     def none(cls) -> "Optimizations":
@@ -58,7 +82,7 @@ class Optimizations:
 
     @classmethod
     def parse(cls, value: "OptimizationsLike", name: str = "optimizations") -> "Optimizations":
-        """Read "all", "none", "thesis", "pet,occ", "pet+occ", an iterable of names or an ``Optimizations``.
+        """Read "all", "every", "none", "thesis", "pet,occ", "pet+occ", an iterable of names or an ``Optimizations``.
 
         Raises
         ------
@@ -75,6 +99,8 @@ class Optimizations:
             text = value.strip().lower()
             if text == "all":
                 return cls.all()
+            if text == "every":
+                return cls.every()
             if text == "none":
                 return cls.none()
             if text == "thesis":
@@ -90,7 +116,7 @@ class Optimizations:
                 names.append(p.strip().lower())
         else:
             raise TypeError(f"{name} must be a str, a list of switch names or an Optimizations, got {type(value).__name__}")
-        unknown = sorted(set(names) - set(OPTIMIZATIONS))
+        unknown = sorted(set(names) - set(SWITCHES))
         if unknown:
             raise ValueError(f"unknown {name} {unknown}; valid: {_HELP}")
         return cls(**{n: True for n in names})
@@ -99,23 +125,25 @@ class Optimizations:
     @property
     def names(self) -> frozenset[str]:
         """The switches that are on."""
-        return frozenset(n for n in OPTIMIZATIONS if getattr(self, n))
+        return frozenset(n for n in SWITCHES if getattr(self, n))
 
     def __contains__(self, name: str) -> bool:
         return name in self.names
 
     def __str__(self) -> str:
-        """Canonical name: "none", "all" or e.g. "pet+occ"."""
+        """Canonical name: "none", "all", "every" or e.g. "pet+occ"."""
         on = self.names
         if not on:
             return "none"
         if on == frozenset(OPTIMIZATIONS):
             return "all"
-        return "+".join(n for n in OPTIMIZATIONS if n in on)
+        if on == frozenset(SWITCHES):
+            return "every"
+        return "+".join(n for n in SWITCHES if n in on)
 
     def replace(self, **changes: bool) -> "Optimizations":
         """A copy with some switches changed."""
-        current = {n: getattr(self, n) for n in OPTIMIZATIONS}
+        current = {n: getattr(self, n) for n in SWITCHES}
         current.update(changes)
         return Optimizations(**current)
 

@@ -489,9 +489,49 @@ def write_pixel(out: PixelOut, px: int, bvh: BvhArrays, color: wp.vec3, first: H
     out.occ[px] = occ_hits
 
 
+@wp.struct
+class Children:
+    """Rays a batch spawns, two slots per parent ``i``: ``2 i`` is the one the depth-first kernel traces first."""
+
+    org: wp.array(dtype=wp.vec3)
+    dir: wp.array(dtype=wp.vec3)
+    w: wp.array(dtype=wp.vec3)  # the ray's weight in its pixel's colour
+    parent: wp.array(dtype=wp.int32)  # triangle the parent ray hit (the "parent" sort key)
+    live: wp.array(dtype=wp.int32)  # 1 where a ray was spawned
+
+
+@wp.func
+def clear_children(kids: Children, i: int):
+    """Parent ``i`` spawns nothing (yet)."""
+    kids.live[2 * i] = 0
+    kids.live[2 * i + 1] = 0
+
+
+@wp.func
+def set_child(kids: Children, j: int, org: wp.vec3, dir: wp.vec3, w: wp.vec3, parent: int):
+    kids.org[j] = org
+    kids.dir[j] = dir
+    kids.w[j] = w
+    kids.parent[j] = parent
+    kids.live[j] = 1
+
+
+@wp.func
+def emit_children(kids: Children, i: int, b: Bounce, parent: int):
+    """Parent ``i``'s bounce rays in the depth-first kernel's pop order (it pushes ray 0, then ray 1)."""
+    if b.count == 2:
+        set_child(kids, 2 * i, b.org1, b.dir1, b.w1, parent)
+        set_child(kids, 2 * i + 1, b.org0, b.dir0, b.w0, parent)
+    elif b.count == 1:
+        set_child(kids, 2 * i, b.org0, b.dir0, b.w0, parent)
+
+
 @functools.lru_cache(maxsize=None)
-def render_kernel(packet: bool, occ_cache: str = "triangle"):
-    """The render kernel; with ``packet`` it reads the primary hits and their shadow answers; OCC re-tests ``occ_cache``."""
+def render_kernel(packet: bool, occ_cache: str = "triangle", wavefront: bool = False):
+    """The render kernel; with ``packet`` it reads the primary hits and their shadow answers; OCC re-tests ``occ_cache``.
+
+    With ``wavefront`` it shades the primary hits only and leaves their bounce rays in ``kids`` (``kernels/wavefront.py``).
+    """
     hit, light = hit_step(packet), direct_light(packet, occ_cache)
 
     def kernel(
@@ -507,6 +547,7 @@ def render_kernel(packet: bool, occ_cache: str = "triangle"):
         pixel: wp.array(dtype=wp.int32),  # flat pixel index of each ray, in traversal order
         pk: PacketPass,  # read by the packet variant
         out: PixelOut,
+        kids: Children,  # the wavefront variant's bounce rays, 2 slots per pixel
         strand: int,
         strand_offset: int,  # this launch runs strands offset, offset + stride, ...
         strand_stride: int,
@@ -527,6 +568,8 @@ def render_kernel(packet: bool, occ_cache: str = "triangle"):
             st_dir[0] = camera_direction(cam, px % cam.width, px // cam.width)
             st_w[0] = wp.vec3(1.0)
             sp = int(1)
+            if wp.static(wavefront):
+                clear_children(kids, px)
             while sp > 0:
                 sp -= 1
                 dir, weight, depth = st_dir[sp], st_w[sp], st_depth[sp]
@@ -549,6 +592,9 @@ def render_kernel(packet: bool, occ_cache: str = "triangle"):
                 if depth + 1 > shading.max_depth:
                     continue
                 b = bounce(s, dir, weight, shading.eps)
+                if wp.static(wavefront):
+                    emit_children(kids, px, b, bvh.prim_id[h.slot])
+                    continue
                 for j in range(b.count):
                     st_org[sp] = wp.where(j == 0, b.org0, b.org1)
                     st_dir[sp] = wp.where(j == 0, b.dir0, b.dir1)
@@ -558,7 +604,7 @@ def render_kernel(packet: bool, occ_cache: str = "triangle"):
             occluder = lit.occluder
             write_pixel(out, px, bvh, color, first, prim_c, lit.shad, sec_c, occ_hits)
 
-    kernel.__name__ = f"render_{'packet' if packet else 'strand'}_{occ_cache}"
+    kernel.__name__ = f"render_{'packet' if packet else 'strand'}_{occ_cache}{'_wavefront' if wavefront else ''}"
     kernel.__qualname__ = kernel.__name__
     return wp.kernel(kernel, enable_backward=False, module="unique")
 

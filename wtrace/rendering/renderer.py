@@ -11,6 +11,7 @@ import warp as wp
 from ..geometry.camera import Camera
 from ..accel.device import (
     bvh_arrays,
+    scene_bounds,
     leaf_ranges,
     no_wide,
     scene_bvh,
@@ -20,12 +21,13 @@ from ..accel.device import (
     wide_arrays,
 )
 from ..kernels import render as rk
+from . import wavefront as wf
 from ..base.limits import MAX_DEPTH, MAX_LIGHTS
 from ..base.memory import RENDER_BYTES_PER_PIXEL, check_fits
 from ..geometry.orders import check_image_size, order_index, pixel_order
 from ..tracing.packets import camera_packets, check_flag, check_tile, pinhole, shadow_packets
 from ..base.parallel import check_strand, launch_strands, resolve_threads
-from ..base.optimizations import Optimizations, OptimizationsLike
+from ..base.optimizations import DEFAULT_SORT_KEY, Optimizations, OptimizationsLike, check_sort_key
 from ..scene import as_scene
 from ..tracing.closest import check_device, trace
 from ..tracing.shadows import check_occ_cache
@@ -61,6 +63,8 @@ class RenderResult:
     counted : False when packet-traced rays ran without counters
         (``render(..., stats=False)`` with ``packet``): ``primary`` and
         ``shadow`` then hold only the rays traced one at a time.
+    wavefront : with ``sort``, the wavefront pass's record: ``rays`` per
+        bounce, ``sort_seconds`` and ``trace_seconds`` (wall); else empty.
     """
 
     scene: str
@@ -83,6 +87,7 @@ class RenderResult:
     stats: dict = field(default_factory=dict)
     counted: bool = True
     packets: bool = False
+    wavefront: dict = field(default_factory=dict)
 
     def __repr__(self) -> str:
         return (f"RenderResult({self.scene!r}, {self.width}x{self.height}, order={self.order!r}, "
@@ -155,6 +160,7 @@ def render(
     ambient: float = 0.08,
     occ_cache: str = "triangle",
     stats: bool = False,
+    sort_key: str | None = DEFAULT_SORT_KEY,
     device: str = "cpu",
 ) -> RenderResult:
     """Render ``scene`` with Whitted ray tracing.
@@ -167,39 +173,38 @@ def render(
     order : str
         Pixel traversal order (:data:`wtrace.ORDERS`); strands follow it.
     optimizations : str or Optimizations
-        "all", "none", "thesis" (pet, seed, occ, set) or a combination such
-        as "pet,occ".  No combination changes a pixel, only the traversal
-        counters and time.  With ``packet`` the primary rays and their
-        shadow rays are traced as ``packet_tile`` packets (any-hit, with
-        ``occ`` at tile level) before the strands shade, on frames where
-        packets pay (:func:`packets_pay`; ``RenderResult.packets`` says
-        whether they ran); ``wide`` sends secondary rays through the
-        4-wide BVH.
+        "all" (every switch that pays), "every" (``sort`` too), "none",
+        "thesis" (pet, seed, occ, set) or a combination such as "pet,occ".
+        No combination changes a pixel, only the counters and time.  With
+        ``packet`` the primary rays and their shadow rays are traced as
+        ``packet_tile`` packets before the strands shade, on frames where
+        they pay (:func:`packets_pay`; ``RenderResult.packets``); ``wide``
+        sends secondary rays through the 4-wide BVH; ``sort`` traces them
+        as a batch per bounce (``rendering/wavefront.py``) in ``sort_key``
+        order (see ``RenderResult.wavefront``).
     max_depth : int
         Bounces of reflection/refraction, 0..8.
     strand : int, optional
         Pixels per Warp thread; default ``STRANDS`` strands of at least
         ``MIN_STRAND`` pixels, whatever the thread count (so the counters
-        never depend on it).  Seed and occluder state is carried along each
-        strand.
+        never depend on it).  Seed and occluder state run along each strand.
     threads : int or None
         CPU threads (default 1, as every wtrace function; None: all cores).
     camera : Camera, optional
         Overrides the scene's camera.
-    tile : int
-        Tile side of the ``tiled`` order.
-    packet_tile : int
-        Packet side, one of 4, 8, 16.
+    tile, packet_tile : int
+        Tile side of the ``tiled`` order; packet side, one of 4, 8, 16.
     background, ambient :
         Colour of rays that miss, and the ambient term.
     occ_cache : {"triangle", "leaf"}
         OCC re-tests the light's last occluder, or its whole BVH leaf (same image).
     stats : bool
-        Count the work of packet-traced rays too (the packet kernels' counted
-        variant, 3-7 % slower).  Rays traced one at a time are always
-        counted.  Without it, a render with ``packet`` carries no primary or
-        shadow counters (``RenderResult.counted`` is False and
-        ``step_map`` refuses those kinds); the image is the same either way.
+        Count the work of packet-traced rays too (3-7 % slower); without it
+        a render with ``packet`` carries no primary or shadow counters
+        (``RenderResult.counted`` is False).  The image is the same.
+    sort_key : {"direction", "morton", "parent"} or None
+        The ``sort`` switch's key (:data:`wtrace.base.optimizations.SORT_KEYS`);
+        None traces each batch in pixel order.
     device : str
         Warp device ("cpu", or "cuda" where one exists); the image does not depend on it.
 
@@ -209,30 +214,43 @@ def render(
     """
     scene = as_scene(scene)
     opts = Optimizations.parse(optimizations)
-    stats = check_flag(stats, "stats")
     frame = _frame(scene, width, height, order, max_depth, strand, threads, camera, tile, device)
-    width, height, n, cam = frame["width"], frame["height"], frame["n"], frame["camera"]
-    packet_tile = check_tile(packet_tile, "packet_tile")
+    frame.update(order=order, max_depth=max_depth, packet_tile=check_tile(packet_tile, "packet_tile"),
+                 stats=check_flag(stats, "stats"), occ_cache=check_occ_cache(occ_cache),
+                 sort_key=check_sort_key(sort_key), device=device)
+    return _render(scene, opts, frame, shading_struct(scene, max_depth, ambient, background))
+
+
+def _render(scene, opts: Optimizations, frame: dict, shading) -> RenderResult:
+    """Packet passes (``packet``), the render kernel, the wavefront pass (``sort``); timed, compile excluded."""
+    n, cam, device, threads = frame["n"], frame["camera"], frame["device"], frame["threads"]
     bvh = scene_bvh(scene)
     mats, lights = scene_structs(scene, bvh, device)
-    shading = shading_struct(scene, max_depth, ambient, background)
-    packets = opts.packet and packets_pay(bvh, cam, width, height)
-    kernel = rk.render_kernel(packets, check_occ_cache(occ_cache))
+    packets = opts.packet and packets_pay(bvh, cam, frame["width"], frame["height"])
+    kernel = rk.render_kernel(packets, frame["occ_cache"], opts.sort)
     wp.load_module(kernel.module, device=device)
     wide = wide_arrays(bvh, device) if opts.wide else no_wide(device)  # collapsed once per BVH, not timed
 
     start = time.perf_counter()
-    pin = pinhole(cam, width, height, device)
-    counted = bool(stats) or not packets
-    passes = _packet_passes(scene, bvh, cam, pin, width, height, packet_tile, opts, mats, shading, counted,
-                            frame["threads"], device) if packets else _no_packet_passes(device)
+    pin = pinhole(cam, frame["width"], frame["height"], device)
+    counted = frame["stats"] or not packets
+    passes = _packet_passes(scene, bvh, cam, pin, frame["width"], frame["height"], frame["packet_tile"], opts, mats,
+                            shading, counted, threads, device) if packets else _no_packet_passes(device)
     out = _pixel_out(n, device)
-    inputs = [bvh_arrays(bvh, device), wide, mats, lights, switches(opts), leaf_ranges(bvh, device), shading, pin,
-              wp.array(frame["flat"], dtype=wp.int32, device=device), passes, out, frame["strand"]]
-    launch_strands(kernel, -(-n // frame["strand"]), inputs, [], frame["threads"], device)
+    kids = wf.children(n, device) if opts.sort else wf.no_children(device)
+    common = [bvh_arrays(bvh, device), wide, mats, lights, switches(opts), leaf_ranges(bvh, device)]
+    inputs = common + [shading, pin, wp.array(frame["flat"], dtype=wp.int32, device=device), passes, out, kids,
+                       frame["strand"]]
+    launch_strands(kernel, -(-n // frame["strand"]), inputs, [], threads, device)
+    wave = {}
+    if opts.sort:
+        wave = wf.secondary_passes(common, shading, kids, out, max_depth=frame["max_depth"],
+                                   sort_key=frame["sort_key"], bounds=scene_bounds(scene), occ_cache=frame["occ_cache"],
+                                   strands=STRANDS, min_strand=MIN_STRAND, threads=threads, device=device)
     wp.synchronize_device(device)
     seconds = time.perf_counter() - start
-    result = _result(scene, order, opts, frame, out, seconds, counted, packets)
+    result = _result(scene, frame["order"], opts, frame, out, seconds, counted, packets)
+    result.wavefront = wave
     result.stats = _stats(result)
     return result
 
