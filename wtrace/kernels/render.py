@@ -21,10 +21,10 @@ from .intersect import make_ray
 from .strands import ShadowAnswer, occlusion_query, strand_range
 from .traverse import traverse
 from .types import MISS, T_FAR, BvhArrays, Hit, Switches
+from .wide import WideArrays, traverse_wide
 
 #: A shadow answer the packet pass left to the render kernel (a tile too sparse or too incoherent to pay).
 HANDED_BACK = wp.constant(-2)
-from .wide import traverse_wide, WideArrays
 
 
 MAX_LIGHTS = wp.constant(limits.MAX_LIGHTS)
@@ -239,15 +239,6 @@ def count(c: Counters, nodes: int, leaves: int, tests: int) -> Counters:
     return c
 
 
-@wp.func
-def trace_single(bvh: BvhArrays, wide: WideArrays, sw: Switches, org: wp.vec3, dir: wp.vec3, seed_slot: int) -> Hit:
-    """Closest hit of one ray: the binary tree, or the 4-wide one for incoherent rays when ``sw.wide``."""
-    ray = make_ray(org, dir)
-    if sw.wide != 0:
-        return traverse_wide(bvh, wide, ray, 0.0, T_FAR, seed_slot, sw.pet, 0)
-    return traverse(bvh, ray, 0.0, T_FAR, seed_slot, sw.pet, 0)
-
-
 @wp.struct
 class PrimaryHits:
     """Primary hits as the packet shadow pass reads them, to make each pixel's shadow ray itself."""
@@ -356,26 +347,13 @@ def packet_hit(pk: PacketPass, px: int) -> Hit:
 @wp.func
 def trace_at_depth(bvh: BvhArrays, wide: WideArrays, sw: Switches, org: wp.vec3, dir: wp.vec3, depth: int,
                    prev_slot: int) -> Hit:
-    """Closest hit of a ray of the tree, seeded (``sw.seed``) by ``prev_slot``: primary rays on the binary tree."""
+    """Closest hit of a ray of the tree, seeded (``sw.seed``) by ``prev_slot``; ``sw.wide`` sends secondary rays
+    (``depth`` > 0, incoherent) through the 4-wide BVH, primary rays always take the binary one."""
     seed_slot = wp.where(sw.seed != 0, prev_slot, MISS)
-    if depth == 0:
-        return traverse(bvh, make_ray(org, dir), 0.0, T_FAR, seed_slot, sw.pet, 0)
-    return trace_single(bvh, wide, sw, org, dir, seed_slot)
-
-
-@functools.lru_cache(maxsize=None)
-def hit_step(packet: bool):
-    """The hit step (a ``wp.func``): with ``packet``, primary hits are read from the packet pass, not traced."""
-
-    def hit(bvh: BvhArrays, wide: WideArrays, sw: Switches, pk: PacketPass, org: wp.vec3, dir: wp.vec3, depth: int,
-            prev_slot: int, px: int) -> Hit:
-        if wp.static(packet):
-            if depth == 0:
-                return packet_hit(pk, px)
-        return trace_at_depth(bvh, wide, sw, org, dir, depth, prev_slot)
-
-    hit.__name__ = hit.__qualname__ = f"hit_{'packet' if packet else 'strand'}"
-    return wp.func(hit)
+    ray = make_ray(org, dir)
+    if depth > 0 and sw.wide != 0:
+        return traverse_wide(bvh, wide, ray, 0.0, T_FAR, seed_slot, sw.pet, 0)
+    return traverse(bvh, ray, 0.0, T_FAR, seed_slot, sw.pet, 0)
 
 
 @wp.struct
@@ -501,13 +479,6 @@ class Children:
 
 
 @wp.func
-def clear_children(kids: Children, i: int):
-    """Parent ``i`` spawns nothing (yet)."""
-    kids.live[2 * i] = 0
-    kids.live[2 * i + 1] = 0
-
-
-@wp.func
 def set_child(kids: Children, j: int, org: wp.vec3, dir: wp.vec3, w: wp.vec3, parent: int):
     kids.org[j] = org
     kids.dir[j] = dir
@@ -528,11 +499,9 @@ def emit_children(kids: Children, i: int, b: Bounce, parent: int):
 
 @functools.lru_cache(maxsize=None)
 def render_kernel(packet: bool, occ_cache: str = "triangle", wavefront: bool = False):
-    """The render kernel; with ``packet`` it reads the primary hits and their shadow answers; OCC re-tests ``occ_cache``.
-
-    With ``wavefront`` it shades the primary hits only and leaves their bounce rays in ``kids`` (``kernels/wavefront.py``).
-    """
-    hit, light = hit_step(packet), direct_light(packet, occ_cache)
+    """The render kernel; with ``packet`` it reads the primary hits and their shadow answers; OCC re-tests ``occ_cache``;
+    with ``wavefront`` it shades the primary hits only and leaves their bounce rays in ``kids`` (``kernels/wavefront.py``)."""
+    light = direct_light(packet, occ_cache)
 
     def kernel(
         # In:
@@ -547,7 +516,7 @@ def render_kernel(packet: bool, occ_cache: str = "triangle", wavefront: bool = F
         pixel: wp.array(dtype=wp.int32),  # flat pixel index of each ray, in traversal order
         pk: PacketPass,  # read by the packet variant
         out: PixelOut,
-        kids: Children,  # the wavefront variant's bounce rays, 2 slots per pixel
+        kids: Children,  # the wavefront variant's bounce rays, 2 slots per pixel (``live`` zeroed beforehand)
         strand: int,
         strand_offset: int,  # this launch runs strands offset, offset + stride, ...
         strand_stride: int,
@@ -568,12 +537,14 @@ def render_kernel(packet: bool, occ_cache: str = "triangle", wavefront: bool = F
             st_dir[0] = camera_direction(cam, px % cam.width, px // cam.width)
             st_w[0] = wp.vec3(1.0)
             sp = int(1)
-            if wp.static(wavefront):
-                clear_children(kids, px)
             while sp > 0:
                 sp -= 1
                 dir, weight, depth = st_dir[sp], st_w[sp], st_depth[sp]
-                h = wp.static(hit)(bvh, wide, sw, pk, st_org[sp], dir, depth, seeds[depth], px)
+                h = Hit()
+                if wp.static(packet) and depth == 0:
+                    h = packet_hit(pk, px)
+                else:
+                    h = trace_at_depth(bvh, wide, sw, st_org[sp], dir, depth, seeds[depth])
                 seeds[depth] = h.slot
                 if depth == 0:
                     first = h
@@ -604,8 +575,7 @@ def render_kernel(packet: bool, occ_cache: str = "triangle", wavefront: bool = F
             occluder = lit.occluder
             write_pixel(out, px, bvh, color, first, prim_c, lit.shad, sec_c, occ_hits)
 
-    kernel.__name__ = f"render_{'packet' if packet else 'strand'}_{occ_cache}{'_wavefront' if wavefront else ''}"
-    kernel.__qualname__ = kernel.__name__
+    kernel.__name__ = kernel.__qualname__ = f"render_{'packet' if packet else 'strand'}_{occ_cache}{'_wavefront' * wavefront}"
     return wp.kernel(kernel, enable_backward=False, module="unique")
 
 

@@ -30,7 +30,6 @@ from .render import (
     count,
     direct_light,
     emit_children,
-    clear_children,
     no_occluders,
     surface_at,
     trace_at_depth,
@@ -80,7 +79,7 @@ def bounce_kernel(occ_cache: str = "triangle"):
         depth: int,  # of the batch's rays (1: spawned at the primary hits)
         # Out:
         rays_out: RayOut,
-        kids: Children,  # 2 slots per ray of the batch
+        kids: Children,  # 2 slots per ray of the batch, ``live`` zeroed beforehand
         strand: int,
         strand_offset: int,
         strand_stride: int,
@@ -97,7 +96,6 @@ def bounce_kernel(occ_cache: str = "triangle"):
             lit.occluder = occluder
             color = wp.cw_mul(weight, shading.background)
             adds = int(1)
-            clear_children(kids, i)
             if h.slot >= 0:
                 s = surface_at(bvh, mats, h.slot, h.u, h.v, dir)
                 adds = 0

@@ -28,11 +28,11 @@ _MODES = {"morton": sk.SORT_MORTON, "direction": sk.SORT_DIRECTION, "parent": sk
 
 
 def children(parents: int, device: str) -> rk.Children:
-    """Two bounce-ray slots for each of ``parents`` rays."""
+    """Two bounce-ray slots for each of ``parents`` rays, none live yet."""
     kids = rk.Children()
     kids.org, kids.dir, kids.w = (wp.empty(2 * parents, dtype=wp.vec3, device=device) for _ in range(3))
     kids.parent = wp.empty(2 * parents, dtype=wp.int32, device=device)
-    kids.live = wp.empty(2 * parents, dtype=wp.int32, device=device)
+    kids.live = wp.zeros(2 * parents, dtype=wp.int32, device=device)
     return kids
 
 
