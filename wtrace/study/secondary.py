@@ -21,10 +21,12 @@ import warp as wp
 
 from ..accel.device import bvh_arrays, scene_bounds, scene_bvh, scene_structs, shading_struct
 from ..base.limits import MAX_DEPTH
-from ..base.optimizations import Optimizations, OptimizationsLike
+from ..base.optimizations import SORT_KEYS, Optimizations, OptimizationsLike
 from ..base.parallel import check_strand, resolve_threads
 from ..geometry.orders import check_image_size
 from ..kernels import secondary as sk
+from ..kernels import wavefront as wk
+from ..rendering.wavefront import sort_order
 from ..tracing.closest import check_device
 from .coherence import trace_strands
 from .frame import view
@@ -33,9 +35,8 @@ __all__ = ["SECONDARY_KINDS", "SORT_KEYS", "SecondaryCoherenceResult", "secondar
 
 SECONDARY_KINDS: tuple[str, ...] = ("all", "reflection", "refraction")
 """Values of ``kind=``: every ray of the bounce, only reflected rays (mirrors, glass, total internal reflection) or only refracted ones."""
-SORT_KEYS: tuple[str, ...] = ("morton", "direction", "parent")
-"""Values of ``sort=`` besides None (pixel order)."""
-_MODES = {"morton": sk.SORT_MORTON, "direction": sk.SORT_DIRECTION, "parent": sk.SORT_PARENT}
+#: Values of ``sort=`` besides None (pixel order): the renderer's ``sort_key`` values.
+SORT_KEYS = SORT_KEYS
 
 
 @dataclass(repr=False)
@@ -233,23 +234,16 @@ def sort_rays(origins: np.ndarray, directions: np.ndarray, parent: np.ndarray, k
     (R,) int64
         Index of each sorted ray in the input.
     """
-    if key not in _MODES:
+    if key not in SORT_KEYS:
         raise ValueError(f"unknown sort key {key!r}; valid: {', '.join(SORT_KEYS)}")
     n = len(origins)
     if n == 0:
         return np.empty(0, np.int64)
-    lo = np.asarray(bounds[0], np.float64)
-    side = np.asarray(bounds[1], np.float64) - lo
-    inv = 1.0 / np.maximum(side, 1e-30)
-    keys = wp.empty(2 * n, dtype=wp.int64, device=device)
-    values = wp.empty(2 * n, dtype=wp.int32, device=device)
-    wp.launch(sk.sort_keys_kernel, dim=n,
-              inputs=[wp.array(origins, dtype=wp.vec3, device=device), wp.array(directions, dtype=wp.vec3, device=device),
-                      wp.array(np.ascontiguousarray(parent, np.int32), dtype=wp.int32, device=device),
-                      wp.vec3(*lo), wp.vec3(*inv), int(_MODES[key])],
-              outputs=[keys, values], device=device)
-    wp.utils.radix_sort_pairs(keys, values, n)
-    return values.numpy()[:n].astype(np.int64)
+    batch = wk.Batch()
+    batch.org = wp.array(origins, dtype=wp.vec3, device=device)
+    batch.dir = wp.array(directions, dtype=wp.vec3, device=device)
+    parents = wp.array(np.ascontiguousarray(parent, np.int32), dtype=wp.int32, device=device)
+    return sort_order(batch, parents, n, key, bounds, device).numpy().astype(np.int64)
 
 
 def secondary_coherence_map(
@@ -299,14 +293,9 @@ def secondary_coherence_map(
         Rays per Warp thread; default the whole batch (one strand, exactly
         the sequential coherence test).
     max_depth : int
-        The render's ``max_depth`` (0..8, default 4 as :func:`wtrace.render`):
-        ``depth`` may not exceed it.
-    camera : Camera, optional
-        Overrides the scene's camera.
-    tile : int
-        Tile side of the ``tiled`` order.
-    device : str
-        Warp device.
+        The render's ``max_depth`` (0..8, default 4 as :func:`wtrace.render`).
+    camera, tile, device :
+        Overrides the scene's camera; tile side of the ``tiled`` order; Warp device.
 
     Returns
     -------
@@ -326,33 +315,55 @@ def secondary_coherence_map(
     if strand is not None:
         check_strand(strand, 1)  # refused before any work
     start = time.perf_counter()
-    org, dirs, pixel, parent, ray_kind = spawn_rays(scene, cam, xy, width, height, depth, device)
-    if kind != "all":
-        keep = np.flatnonzero(ray_kind == SECONDARY_KINDS.index(kind) - 1)
-        org, dirs, pixel, parent, ray_kind = (a[keep] for a in (org, dirs, pixel, parent, ray_kind))
-        org, dirs = np.ascontiguousarray(org), np.ascontiguousarray(dirs)
+    rays = _spawn_kind(scene, cam, xy, width, height, depth, kind, device)
     spawn_seconds = time.perf_counter() - start
-    n = len(org)
-    perm = np.arange(n, dtype=np.int64)
-    sort_seconds = 0.0
-    if sort is not None and n:
-        lo, hi = scene_bounds(scene)
-        start = time.perf_counter()
-        perm = sort_rays(org, dirs, parent, sort, (lo, hi), device)
-        org, dirs = org[perm], dirs[perm]
-        sort_seconds = time.perf_counter() - start
-        pixel, parent, ray_kind = pixel[perm], parent[perm], ray_kind[perm]
+    rays, perm, sort_seconds = _sorted(scene, rays, sort, device)
+    strand, hits, seconds = _trace(scene, rays, strand, opts, threads, device)
+    return SecondaryCoherenceResult(
+        scene=scene.name, order=order, width=width, height=height, depth=depth, kind=kind, sort=sort, strand=strand,
+        optimizations=str(opts), pixel=rays["pixel"], parent=rays["parent"], ray_kind=rays["kind"],
+        origins=rays["org"], directions=rays["dir"], trace_order=perm, order_xy=xy, seconds=seconds,
+        sort_seconds=sort_seconds, spawn_seconds=spawn_seconds, **hits)
+
+
+def _trace(scene, rays: dict, strand, opts, threads, device) -> tuple[int, dict, float]:
+    """The batch traced in strands (one strand by default): strand length, per-ray hits and counters, wall time."""
+    n = len(rays["org"])
     strand = check_strand(max(n, 1) if strand is None else strand, max(n, 1))
     start = time.perf_counter()
     if n:
-        tri, same, nodes, leaves, tests, t = trace_strands(scene_bvh(scene), org, dirs, strand, pet=opts.pet,
-                                                           seed=opts.seed, threads=threads, device=device)
+        tri, same, nodes, leaves, tests, t = trace_strands(scene_bvh(scene), rays["org"], rays["dir"], strand,
+                                                           pet=opts.pet, seed=opts.seed, threads=threads, device=device)
     else:
         tri, same, nodes, leaves, tests = (np.empty(0, np.int32) for _ in range(5))
         t = np.empty(0, np.float32)
     seconds = time.perf_counter() - start
-    return SecondaryCoherenceResult(
-        scene=scene.name, order=order, width=width, height=height, depth=depth, kind=kind, sort=sort, strand=strand,
-        optimizations=str(opts), pixel=pixel, triangle=tri, same=same.astype(bool), nodes=nodes, leaves=leaves,
-        tests=tests, t=t, parent=parent, ray_kind=ray_kind, origins=org, directions=dirs, trace_order=perm,
-        order_xy=xy, seconds=seconds, sort_seconds=sort_seconds, spawn_seconds=spawn_seconds)
+    hits = dict(triangle=tri, same=same.astype(bool), nodes=nodes, leaves=leaves, tests=tests, t=t)
+    return strand, hits, seconds
+
+
+_RAY_FIELDS = ("org", "dir", "pixel", "parent", "kind")
+
+
+def _spawn_kind(scene, cam, xy, width, height, depth, kind, device) -> dict:
+    """The bounce's rays in pixel order (:func:`spawn_rays`), only those of ``kind`` unless "all"."""
+    rays = dict(zip(_RAY_FIELDS, spawn_rays(scene, cam, xy, width, height, depth, device)))
+    if kind != "all":
+        keep = np.flatnonzero(rays["kind"] == SECONDARY_KINDS.index(kind) - 1)
+        rays = {k: np.ascontiguousarray(v[keep]) for k, v in rays.items()}
+    return rays
+
+
+def _sorted(scene, rays: dict, sort, device) -> tuple[dict, np.ndarray, float]:
+    """The rays in ``sort`` order, the permutation and the sort's wall time (identity and 0 without ``sort``)."""
+    n = len(rays["org"])
+    if sort is None or not n:
+        return rays, np.arange(n, dtype=np.int64), 0.0
+    lo, hi = scene_bounds(scene)
+    start = time.perf_counter()
+    perm = sort_rays(rays["org"], rays["dir"], rays["parent"], sort, (lo, hi), device)
+    org, dirs = rays["org"][perm], rays["dir"][perm]
+    seconds = time.perf_counter() - start
+    rays = {k: v[perm] for k, v in rays.items()}
+    rays["org"], rays["dir"] = org, dirs
+    return rays, perm, seconds
