@@ -97,7 +97,7 @@ CALLS = {
     "Material": (Material, lambda: dict(name="m", kind="diffuse", color=(0.5, 0.5, 0.5), specular=0.2,
                                         shininess=32.0, reflectivity=0.0, ior=1.0)),
     "Optimizations": (Optimizations, lambda: dict(pet=True, seed=False, occ=False, set=False, packet=False,
-                                                  wide=False)),
+                                                  wide=False, sort=False)),
     "Optimizations.parse": (Optimizations.parse, lambda: dict(value="pet", name="optimizations")),
     "Scene": (Scene, scene_kwargs),
     "coherence_map": (coherence_map, lambda: dict(scene=SCENE, width=4, height=4, order="scanline", strand=None,
@@ -106,7 +106,7 @@ CALLS = {
     "render": (render, lambda: dict(scene=SCENE, width=4, height=4, order="hilbert", optimizations="all",
                                     max_depth=2, strand=None, threads=1, camera=None, tile=8, packet_tile=8,
                                     background=(0.1, 0.1, 0.1), ambient=0.08, occ_cache="triangle", stats=True,
-                                    device="cpu")),
+                                    sort_key="direction", device="cpu")),
     "shadow_coherence_map": (wtrace.shadow_coherence_map, lambda: dict(
         scene=SCENE, width=4, height=4, order="hilbert", light=0, strand=None, optimizations="thesis", camera=None,
         threads=1, occ_cache="triangle", shadow_order="pixel", tile=8, device="cpu", occ_keep="first")),
@@ -190,7 +190,7 @@ spec("Camera", {"eye": (VEC3,), "target": (VEC3,), "up": (VEC3,), "fov": (FLOAT,
 spec("Light", {"position": (VEC3,), "intensity": (VEC3,)})
 spec("Material", {"name": (OBJECT + [b"m"],), "kind": (NAME,), "color": (VEC3,), "specular": (FLOAT,),
                   "shininess": (FLOAT,), "reflectivity": (FLOAT,), "ior": (FLOAT,)})
-spec("Optimizations", {k: (BOOL,) for k in ("pet", "seed", "occ", "set", "packet", "wide")})
+spec("Optimizations", {k: (BOOL,) for k in ("pet", "seed", "occ", "set", "packet", "wide", "sort")})
 spec("Optimizations.parse", {"value": (NAME + [[1, 2]], "optimizations"), "name": (OBJECT,)})
 spec("Scene", {"name": (OBJECT,), "vertices": (ARRAY,), "faces": (ARRAY,), "camera": (OBJECT + ["x"],),
                "lights": (OBJECT + ["x", [1]],), "materials": (OBJECT + ["x", [1]],),
@@ -205,7 +205,7 @@ spec("render", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": 
                 "max_depth": (INT,), "strand": (no_none(INT),), "threads": (no_none(INT),),
                 "camera": (no_none(OBJECT) + ["x"],), "tile": (INT,), "packet_tile": (INT,),
                 "background": (VEC3 + [b"abc"],), "ambient": (FLOAT,), "occ_cache": (NAME,), "stats": (BOOL,),
-                "device": (DEVICE,)})
+                "sort_key": (no_none(NAME),), "device": (DEVICE,)})
 spec("shadow_coherence_map", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,),
                               "light": (INT,), "strand": (no_none(INT),), "optimizations": (NAME,),
                               "camera": (no_none(OBJECT) + ["x"],), "threads": (no_none(INT),),

@@ -122,23 +122,24 @@ def secondary_passes(common: list, shading, kids: rk.Children, out: rk.PixelOut,
     n = out.image.shape[0]
     roots = wp.empty(n, dtype=wp.vec2i, device=device)
     parents, links, base, rounds = n, roots, 0, []
-    record = {"rays": [], "sort_seconds": 0.0, "trace_seconds": 0.0}
+    counts: list[int] = []
+    sort_seconds = trace_seconds = 0.0
     for depth in range(1, max_depth + 2):
         batch, parent, rays = _pack(kids, parents, base, links, device)
         if rays == 0 or depth > max_depth:
             break
         start = time.perf_counter()
         batch.order = sort_order(batch, parent, rays, sort_key, bounds, device)
-        record["sort_seconds"] += time.perf_counter() - start
+        sort_seconds += time.perf_counter() - start
         ray_out, kids, links = _ray_out(rays, device), children(rays, device), wp.empty(rays, dtype=wp.vec2i,
                                                                                           device=device)
         strand = max(min_strand, -(-rays // strands))
         start = time.perf_counter()
         launch_strands(kernel, -(-rays // strand), common + [shading, batch, depth, ray_out, kids, strand], [],
                        threads, device)
-        record["trace_seconds"] += time.perf_counter() - start
+        trace_seconds += time.perf_counter() - start
         rounds.append((ray_out, links))
-        record["rays"].append(rays)
+        counts.append(rays)
         parents, base = rays, base + rays
     _gather(roots, rounds, out, device)
-    return record
+    return {"rays": counts, "sort_seconds": sort_seconds, "trace_seconds": trace_seconds}
