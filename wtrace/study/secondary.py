@@ -242,7 +242,7 @@ def sort_rays(origins: np.ndarray, directions: np.ndarray, parent: np.ndarray, k
     batch = wk.Batch()
     batch.org = wp.array(origins, dtype=wp.vec3, device=device)
     batch.dir = wp.array(directions, dtype=wp.vec3, device=device)
-    parent_ids = wp.array(np.ascontiguousarray(parent, np.int32), dtype=wp.int32, device=device)
+    parent_ids: wp.array = wp.array(np.ascontiguousarray(parent, np.int32), dtype=wp.int32, device=device)
     return sort_order(batch, parent_ids, n, key, bounds, device).numpy().astype(np.int64)
 
 
