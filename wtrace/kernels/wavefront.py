@@ -59,6 +59,8 @@ class RayOut:
     work: wp.array(dtype=wp.vec4i)  # its own nodes, leaves, tests, 1
     shadow: wp.array(dtype=wp.vec4i)  # its shadow rays' nodes, leaves, tests, rays
     occ: wp.array(dtype=wp.int32)  # of those, answered by OCC
+    prim: wp.array(dtype=wp.int32)  # the ray's hit triangle, -1 on a miss
+    t: wp.array(dtype=float)  # its hit distance (T_FAR on a miss)
 
 
 @functools.lru_cache(maxsize=None)
@@ -112,6 +114,8 @@ def bounce_kernel(occ_cache: str = "triangle"):
             rays_out.work[i] = work_of(count(Counters(), h.nodes, h.leaves, h.tests))
             rays_out.shadow[i] = work_of(lit.shad)
             rays_out.occ[i] = lit.occ_hits
+            rays_out.prim[i] = wp.where(h.slot >= 0, bvh.prim_id[wp.max(h.slot, 0)], MISS)
+            rays_out.t[i] = h.t
 
     kernel.__name__ = kernel.__qualname__ = f"bounce_{occ_cache}"
     return wp.kernel(kernel, enable_backward=False, module="unique")

@@ -54,6 +54,8 @@ def _ray_out(rays: int, device: str) -> wk.RayOut:
     r.work = wp.empty(rays, dtype=wp.vec4i, device=device)
     r.shadow = wp.empty(rays, dtype=wp.vec4i, device=device)
     r.occ = wp.empty(rays, dtype=wp.int32, device=device)
+    r.prim = wp.empty(rays, dtype=wp.int32, device=device)
+    r.t = wp.empty(rays, dtype=float, device=device)
     return r
 
 
@@ -87,9 +89,8 @@ def sort_order(batch: wk.Batch, parent: wp.array, rays: int, key: str | None, bo
 
 
 def _concat(parts: list, device: str) -> wp.array:
-    """One array of the parts end to end."""
-    total = sum(p.shape[0] for p in parts)
-    out = wp.empty(total, dtype=parts[0].dtype if parts else wp.int32, device=device)
+    """One array of the (non-empty list of) parts end to end."""
+    out = wp.empty(sum(p.shape[0] for p in parts), dtype=parts[0].dtype, device=device)
     at = 0
     for p in parts:
         if p.shape[0]:
@@ -100,22 +101,25 @@ def _concat(parts: list, device: str) -> wp.array:
 
 def _gather(roots: wp.array, rounds: list, out: rk.PixelOut, device: str) -> None:
     """Each pixel's terms summed over its ray tree, depth first (``kernels/wavefront.gather_kernel``)."""
-    rays = wk.RayOut()
-    for name in ("color", "adds", "work", "shadow", "occ"):
-        setattr(rays, name, _concat([getattr(r, name) for r, _ in rounds], device))
-    links = _concat([l for _, l in rounds], device) if rounds else wp.empty(0, dtype=wp.vec2i, device=device)
+    rays, links = _ray_out(0, device), wp.empty(0, dtype=wp.vec2i, device=device)
+    if rounds:
+        for name in wk.RayOut.vars:
+            setattr(rays, name, _concat([getattr(r, name) for r, _ in rounds], device))
+        links = _concat([l for _, l in rounds], device)
     wp.launch(wk.gather_kernel, dim=roots.shape[0], inputs=[roots, links, rays], outputs=[out], device=device)
 
 
 def secondary_passes(common: list, shading, kids: rk.Children, out: rk.PixelOut, *, max_depth: int,
                      sort_key: str | None, bounds, occ_cache: str, strands: int, min_strand: int, threads: int,
-                     device: str) -> dict:
+                     device: str, keep_rays: bool = False) -> dict:
     """Trace every bounce as a batch from the primary kernel's ``kids``, then complete ``out`` per pixel.
 
     ``common`` are the bounce kernel's first inputs (bvh, wide, mats,
     lights, switches, leaf ranges).  Each batch runs in strands of
     ``max(min_strand, R / strands)`` rays, whatever the thread count.
-    Returns the pass's record: rays per bounce, sort and trace seconds.
+    Returns the pass's record: rays per bounce, sort and trace seconds;
+    with ``keep_rays`` (for tests) also each bounce's rays (pixel order),
+    hit triangles and distances and the order they were traced in.
     """
     kernel = wk.bounce_kernel(occ_cache)
     wp.load_module(kernel.module, device=device)
@@ -123,6 +127,7 @@ def secondary_passes(common: list, shading, kids: rk.Children, out: rk.PixelOut,
     roots = wp.empty(n, dtype=wp.vec2i, device=device)
     parents, links, base, rounds = n, roots, 0, []
     counts: list[int] = []
+    kept: list[dict] = []
     sort_seconds = trace_seconds = 0.0
     for depth in range(1, max_depth + 2):
         batch, parent, rays = _pack(kids, parents, base, links, device)
@@ -140,6 +145,12 @@ def secondary_passes(common: list, shading, kids: rk.Children, out: rk.PixelOut,
         trace_seconds += time.perf_counter() - start
         rounds.append((ray_out, links))
         counts.append(rays)
+        if keep_rays:
+            kept.append({"org": batch.org.numpy(), "dir": batch.dir.numpy(), "triangle": ray_out.prim.numpy(),
+                         "t": ray_out.t.numpy(), "order": batch.order.numpy()})
         parents, base = rays, base + rays
     _gather(roots, rounds, out, device)
-    return {"rays": counts, "sort_seconds": sort_seconds, "trace_seconds": trace_seconds}
+    record: dict = {"rays": counts, "sort_seconds": sort_seconds, "trace_seconds": trace_seconds}
+    if keep_rays:
+        record["batches"] = kept
+    return record
