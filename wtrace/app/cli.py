@@ -130,8 +130,8 @@ def cmd_coherence(args: argparse.Namespace) -> int:
     if args.threads != 1 and args.strand is None and (args.shadow is not None or args.depth is not None):
         raise ValueError("--threads with --shadow or --depth needs --strand: without it the rays are one strand, "
                          "traced by one thread")
-    if args.shadow is None and (args.occ_cache is not None or args.shadow_order is not None):
-        raise ValueError("--occ-cache and --shadow-order need --shadow LIGHT")
+    if args.shadow is None and (args.occ_cache is not None or args.shadow_order is not None or args.occ_keep is not None):
+        raise ValueError("--occ-cache, --shadow-order and --occ-keep need --shadow LIGHT")
     if args.depth is None and (args.sort is not None or args.kind is not None):
         raise ValueError("--sort and --kind need --depth N")
     if args.depth is not None and args.shadow is not None:
@@ -180,10 +180,10 @@ def _shadow_coherence(args: argparse.Namespace, scene) -> int:
     _warm("build", "trace", "shadows")
     r = shadow_coherence_map(scene, args.size, args.size, args.order, args.shadow, strand=args.strand,
                              threads=args.threads, occ_cache=args.occ_cache or "triangle",
-                             shadow_order=args.shadow_order or "pixel")
+                             shadow_order=args.shadow_order or "pixel", occ_keep=args.occ_keep or "first")
     print(f"{r.scene} {r.order} {r.width}x{r.height} light {r.light}: {r.count} / {r.rays} shadow rays coherent "
           f"({100 * r.fraction:.1f}%), {100 * r.blocked_fraction:.1f}% blocked; OCC ({r.optimizations}, "
-          f"{r.occ_cache} cache, {r.shadow_order} order) answered {100 * r.occ_hit_rate:.1f}% of the rays, "
+          f"{r.occ_cache} cache, {r.shadow_order} order, keeps {r.occ_keep}) answered {100 * r.occ_hit_rate:.1f}% of the rays, "
           f"missed {r.miss_after_unblocked} after an unblocked ray and {r.miss_changed} where the occluder changed; "
           f"{r.steps_per_ray:.1f} steps/ray, {r.seconds:.3f} s")
     if args.out is not None:
@@ -326,6 +326,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --shadow: OCC re-tests the last occluder's triangle (default) or its whole BVH leaf")
     p.add_argument("--shadow-order", default=None, choices=("pixel", "light"),
                    help="with --shadow: trace shadow rays in pixel order (default) or sorted by direction from the light")
+    p.add_argument("--occ-keep", default=None, choices=("first", "closest", "light"),
+                   help="with --shadow: the blocker OCC keeps after a traversal: the first found (default), the "
+                        "closest to the ray's origin or the closest to the light")
     p.add_argument("--depth", type=_positive_int, default=None, metavar="N",
                    help="secondary-ray coherence instead: the mirror and glass rays spawned at bounce N (1..4, "
                         "the render's default max depth), each against the ray traced before it")
