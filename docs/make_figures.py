@@ -1,7 +1,7 @@
 """Regenerate the README figures in this folder.
 
     PYTHONPATH=. .venv/bin/python docs/make_figures.py          # all figures
-    PYTHONPATH=. .venv/bin/python docs/make_figures.py viewer   # only some: coherence, heatmap, viewer, table1
+    PYTHONPATH=. .venv/bin/python docs/make_figures.py viewer   # only some: coherence, heatmap, viewer, table1, secondary
 
 Works headless (off-screen EGL rendering, see wtrace.output.gl).  tests/test_viz.py
 redraws every figure and fails when a committed one no longer matches what the
@@ -72,7 +72,26 @@ def table1(folder: Path = DOCS) -> Path:
     return folder / "table1_grid.png"
 
 
-FIGURES: dict[str, Callable[..., Path]] = {"coherence": coherence, "heatmap": heatmap, "viewer": viewer, "table1": table1}
+def secondary(folder: Path = DOCS) -> Path:
+    """Sponza's depth-1 mirror and glass rays, 256 x 256: coherent in pixel order (left) vs sorted by direction (right)."""
+    import numpy as np
+
+    from wtrace.output import viz
+    from wtrace.output.png import write_png
+    from wtrace.study.secondary import secondary_coherence_map
+
+    out = Path(folder) / "secondary_coherence_sponza.png"
+    panels = []
+    for sort in (None, "direction"):
+        p = viz.secondary_coherence_plot(secondary_coherence_map("sponza", 256, 256, 1, sort=sort), scale=2)
+        panels.append(np.ascontiguousarray(p.screenshot(None, return_img=True)[..., :3]))
+        p.close()
+    write_png(out, np.concatenate(panels, axis=1))
+    return out
+
+
+FIGURES: dict[str, Callable[..., Path]] = {"coherence": coherence, "heatmap": heatmap, "viewer": viewer, "table1": table1,
+                                           "secondary": secondary}
 
 
 def main(argv: list[str]) -> int:
