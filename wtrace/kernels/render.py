@@ -9,6 +9,12 @@ their shadow rays were traced beforehand, a tile at a time
 them.  The switches only change how much work a query takes, never its
 answer, and shading is the same code either way, so every combination
 renders the same image bit for bit.
+
+The kernel is made of named steps: ``trace_at_depth`` (or ``packet_hit``),
+``surface_at``, ``direct_light`` (the shadow rays, OCC state carried in
+``Lit``), ``bounce`` and ``write_pixel``.  Its wavefront variant (the
+``sort`` switch) stops after the primary hit's ``bounce`` and leaves the
+rays in ``Children`` for ``kernels/wavefront.py``, which reuses the steps.
 """
 
 import functools
