@@ -194,9 +194,6 @@ MAX_CLASS_LINES = 300
 LONG_FOR_NOW = {
     "wtrace/kernels/packets.py": {"camera_kernel", "camera_kernel.kernel"},
     "wtrace/kernels/shadow_packets.py": {"shadow_kernel", "shadow_kernel.kernel"},
-    "wtrace/kernels/render.py": {"render_kernel", "render_kernel.kernel"},
-    "wtrace/rendering/renderer.py": {"render"},
-    "wtrace/study/secondary.py": {"secondary_coherence_map"},
 }
 
 
