@@ -103,7 +103,7 @@ def _gather(roots: wp.array, rounds: list, out: rk.PixelOut, device: str) -> Non
     """Each pixel's terms summed over its ray tree, depth first (``kernels/wavefront.gather_kernel``)."""
     rays, links = _ray_out(0, device), wp.empty(0, dtype=wp.vec2i, device=device)
     if rounds:
-        for name in wk.RayOut.vars:
+        for name in ("color", "adds", "work", "shadow", "occ", "prim", "t"):  # the RayOut fields
             setattr(rays, name, _concat([getattr(r, name) for r, _ in rounds], device))
         links = _concat([l for _, l in rounds], device)
     wp.launch(wk.gather_kernel, dim=roots.shape[0], inputs=[roots, links, rays], outputs=[out], device=device)
