@@ -90,26 +90,27 @@ CALLS = {
                                                                 optimizations="thesis", strand=None, threads=1,
                                                                 occ_cache="triangle", shadow_order="pixel",
                                                                 occ_keep="first", device="cpu")),
-    "build_bvh": (build_bvh, lambda: dict(vertices=V, faces=F, leaf_size=4, bins=32, config=None, threads=1)),
+    "build_bvh": (build_bvh, lambda: dict(vertices=V, faces=F, leaf_size=4, bins=32, config=None, threads=1,
+                                          progress=None)),
     "BuildConfig": (BuildConfig, lambda: dict(leaf_size=4, bins=32, traversal_cost=1.0, intersection_cost=1.0)),
     "Camera": (Camera, lambda: dict(eye=(0.0, 0.0, 3.0), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0), fov=45.0)),
     "Light": (Light, lambda: dict(position=(0.0, 1.0, 0.0), intensity=(1.0, 1.0, 1.0))),
     "Material": (Material, lambda: dict(name="m", kind="diffuse", color=(0.5, 0.5, 0.5), specular=0.2,
                                         shininess=32.0, reflectivity=0.0, ior=1.0)),
     "Optimizations": (Optimizations, lambda: dict(pet=True, seed=False, occ=False, set=False, packet=False,
-                                                  wide=False)),
+                                                  wide=False, sort=False)),
     "Optimizations.parse": (Optimizations.parse, lambda: dict(value="pet", name="optimizations")),
     "Scene": (Scene, scene_kwargs),
     "coherence_map": (coherence_map, lambda: dict(scene=SCENE, width=4, height=4, order="scanline", strand=None,
                                                   camera=None, threads=1, optimizations="pet,seed", tile=8,
-                                                  device="cpu", chunk=None)),
+                                                  device="cpu", chunk=None, progress=None)),
     "render": (render, lambda: dict(scene=SCENE, width=4, height=4, order="hilbert", optimizations="all",
                                     max_depth=2, strand=None, threads=1, camera=None, tile=8, packet_tile=8,
                                     background=(0.1, 0.1, 0.1), ambient=0.08, occ_cache="triangle", stats=True,
-                                    device="cpu")),
+                                    sort_key="direction", device="cpu")),
     "shadow_coherence_map": (wtrace.shadow_coherence_map, lambda: dict(
         scene=SCENE, width=4, height=4, order="hilbert", light=0, strand=None, optimizations="thesis", camera=None,
-        threads=1, occ_cache="triangle", shadow_order="pixel", tile=8, device="cpu", occ_keep="first")),
+        threads=1, occ_cache="triangle", shadow_order="pixel", tile=8, device="cpu", occ_keep="first", progress=None)),
     "secondary_coherence_map": (wtrace.secondary_coherence_map, lambda: dict(
         scene=SCENE, width=4, height=4, depth=1, kind="all", order="hilbert", sort="morton", optimizations="pet,seed",
         threads=1, strand=None, max_depth=4, camera=None, tile=8, device="cpu")),
@@ -183,14 +184,15 @@ spec("trace_shadow_strands", {"bvh": (OBJECT,), "origins": (ARRAY,), "directions
                               "occ_cache": (NAME,), "shadow_order": (NAME,), "occ_keep": (NAME,),
                               "device": (DEVICE,)})
 spec("build_bvh", {"vertices": (ARRAY,), "faces": (ARRAY + [np.full((1, 3), 0.5)],), "leaf_size": (INT,),
-                   "bins": (INT,), "config": (no_none(OBJECT) + ["x"],), "threads": (no_none(INT),)})
+                   "bins": (INT,), "config": (no_none(OBJECT) + ["x"],), "threads": (no_none(INT),),
+                   "progress": (no_none(BOOL),)})
 spec("BuildConfig", {"leaf_size": (INT,), "bins": (INT,), "traversal_cost": (FLOAT,),
                      "intersection_cost": (FLOAT,)})
 spec("Camera", {"eye": (VEC3,), "target": (VEC3,), "up": (VEC3,), "fov": (FLOAT,)})
 spec("Light", {"position": (VEC3,), "intensity": (VEC3,)})
 spec("Material", {"name": (OBJECT + [b"m"],), "kind": (NAME,), "color": (VEC3,), "specular": (FLOAT,),
                   "shininess": (FLOAT,), "reflectivity": (FLOAT,), "ior": (FLOAT,)})
-spec("Optimizations", {k: (BOOL,) for k in ("pet", "seed", "occ", "set", "packet", "wide")})
+spec("Optimizations", {k: (BOOL,) for k in ("pet", "seed", "occ", "set", "packet", "wide", "sort")})
 spec("Optimizations.parse", {"value": (NAME + [[1, 2]], "optimizations"), "name": (OBJECT,)})
 spec("Scene", {"name": (OBJECT,), "vertices": (ARRAY,), "faces": (ARRAY,), "camera": (OBJECT + ["x"],),
                "lights": (OBJECT + ["x", [1]],), "materials": (OBJECT + ["x", [1]],),
@@ -200,17 +202,17 @@ spec("Scene", {"name": (OBJECT,), "vertices": (ARRAY,), "faces": (ARRAY,), "came
 spec("coherence_map", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,),
                        "strand": (no_none(INT),), "camera": (no_none(OBJECT) + ["x"],),
                        "threads": (no_none(INT),), "optimizations": (NAME,), "tile": (INT,), "device": (DEVICE,),
-                       "chunk": (no_none(INT),)})
+                       "chunk": (no_none(INT),), "progress": (no_none(BOOL),)})
 spec("render", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,), "optimizations": (NAME,),
                 "max_depth": (INT,), "strand": (no_none(INT),), "threads": (no_none(INT),),
                 "camera": (no_none(OBJECT) + ["x"],), "tile": (INT,), "packet_tile": (INT,),
                 "background": (VEC3 + [b"abc"],), "ambient": (FLOAT,), "occ_cache": (NAME,), "stats": (BOOL,),
-                "device": (DEVICE,)})
+                "sort_key": (no_none(NAME),), "device": (DEVICE,)})
 spec("shadow_coherence_map", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,),
                               "light": (INT,), "strand": (no_none(INT),), "optimizations": (NAME,),
                               "camera": (no_none(OBJECT) + ["x"],), "threads": (no_none(INT),),
                               "occ_cache": (NAME,), "shadow_order": (NAME,), "tile": (INT,), "device": (DEVICE,),
-                              "occ_keep": (NAME,)})
+                              "occ_keep": (NAME,), "progress": (no_none(BOOL),)})
 spec("secondary_coherence_map", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "depth": (INT,),
                                  "kind": (NAME,), "order": (NAME,), "sort": (no_none(NAME),),
                                  "optimizations": (NAME,), "threads": (no_none(INT),), "strand": (no_none(INT),),

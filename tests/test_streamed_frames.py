@@ -177,7 +177,7 @@ def test_shadow_map_and_build_bars_when_forced(bundled_scene, capsys):
     quiet = wtrace.shadow_coherence_map(scene, 24, 16, progress=False)
     shown = wtrace.shadow_coherence_map(scene, 24, 16, progress=True)
     err = capsys.readouterr().err
-    assert "shadow coherence 24x16" in err and "4/4" in err, err
+    assert "shadow coherence 24x16" in err and "2/2" in err, err
     for key in ("same", "occluder", "occ", "nodes", "leaves", "tests"):
         np.testing.assert_array_equal(getattr(shown, key), getattr(quiet, key))
     a = wtrace.build_bvh(scene.vertices, scene.faces, progress=True)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import gc
 import math
 import time
+from functools import partial
 
 import numpy as np
 
@@ -102,25 +103,26 @@ def mesh_row(scene, size: int, order: str, repeat: int, threads: int) -> dict:
     (bvh, hits), grown = peak_growth(first_trace)
     row["wtrace_growth_bytes_per_tri"] = grown / n
     row["wtrace_bytes_per_tri"] = bvh.nbytes / n
-    secs, _ = median_seconds(lambda: trace(bvh, o, d), repeat)
-    row["wtrace_primary_mrays"] = mrays(len(o), secs)
+    row["wtrace_primary_mrays"] = mrays(len(o), median_seconds(partial(trace, bvh, o, d), repeat)[0])
     ref = hits.triangle
-    del bvh, hits
-    row["wtrace_build_s"] = _timed(lambda: build_bvh(v, f, threads=1), repeat)
-    row["wtrace_build_all_s"] = _timed(lambda: build_bvh(v, f, threads=threads), repeat)
+    bvh = hits = None  # the peers are built without wtrace's tree in memory
+    row["wtrace_build_s"] = _timed(partial(build_bvh, v, f, threads=1), repeat)
+    row["wtrace_build_all_s"] = _timed(partial(build_bvh, v, f, threads=threads), repeat)
     peers = [("warp_mesh", WarpMeshPeer)] + ([("embree", EmbreePeer)] if embree_available() else [])
     for name, make in peers:
-        gc.collect()
-        peer = make(v, f)
-        builds = [peer.build_seconds]
-        for _ in range(max(1, repeat) - 1):
-            del peer  # one peer in memory at a time
-            gc.collect()
-            peer = make(v, f)
-            builds.append(peer.build_seconds)
-        row[f"{name}_build_s"] = float(np.median(builds))
-        secs, (_t, face) = median_seconds(lambda: peer.closest(o, d), repeat)
-        row[f"{name}_primary_mrays"] = mrays(len(o), secs)
-        row[f"{name}_primary_agree"] = _agree(face, ref)
-        del peer
+        row.update(_peer_figures(name, make, scene, o, d, ref, repeat))
     return row
+
+
+def _peer_figures(name: str, make, scene, o: np.ndarray, d: np.ndarray, ref: np.ndarray, repeat: int) -> dict:
+    """Median build seconds, primary Mrays/s and id agreement of one peer; one peer in memory at a time."""
+    builds, peer = [], None
+    for _ in range(max(1, repeat)):
+        peer = None  # the last one goes before the next is built
+        gc.collect()
+        peer = make(scene.vertices, scene.faces)
+        builds.append(peer.build_seconds)
+    assert peer is not None
+    secs, (_t, face) = median_seconds(partial(peer.closest, o, d), repeat)
+    return {f"{name}_build_s": float(np.median(builds)), f"{name}_primary_mrays": mrays(len(o), secs),
+            f"{name}_primary_agree": _agree(face, ref)}
