@@ -280,6 +280,7 @@ def mesh_figure(rows: list[dict], title: str = "BVH build and trace speed vs tri
 
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
 
     rows = mesh_rows(rows)
     if not rows:
@@ -298,14 +299,11 @@ def mesh_figure(rows: list[dict], title: str = "BVH build and trace speed vs tri
                 speed.plot(tris, t, "o-", color=color, label=label.split(",")[0].split(" (")[0])
     build.set_ylabel("BVH build, seconds")
     speed.set_ylabel(f"primary rays, Mrays/s (one thread, {rows[0]['size']}² {rows[0]['order']})")
-    from matplotlib.ticker import FuncFormatter
-
     for ax, what in ((build, "build time"), (speed, "trace speed")):
         ax.set_xscale("log")
         ax.set_yscale("log")
-        for axis in (ax.yaxis,):
-            axis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
-            axis.set_minor_formatter(FuncFormatter(lambda v, _pos: f"{v:g}" if f"{v:.1g}"[0] in "25" else ""))
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))  # 0.1, 1, 10, not 10^-1 ...
+        ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _pos: f"{v:g}" if f"{v:.1g}"[0] in "25" else ""))
         ax.set_xlabel("triangles")
         ax.set_title(what, fontsize=10)
         ax.grid(which="both", alpha=0.3)

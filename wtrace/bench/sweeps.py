@@ -228,7 +228,7 @@ MESH_NOTE = (
     "`wp.mesh_query_ray`, embreex's ray loop); Embree's commit uses every core, `wp.Mesh` (SAH) one. "
     "tree B/tri: `Bvh.nbytes` / triangles after the first trace (mesh, tree and traversal copies); growth B/tri: "
     "the process's peak memory growth for build + upload + first trace (small meshes reuse memory the "
-    "process already holds). Ids unlike wtrace's: rays where a peer names another triangle (edge hits)."
+    "process already holds). Ids unlike wtrace's: rays for which a peer names another triangle than wtrace."
 )
 
 SCALING = Sweep(
