@@ -28,18 +28,237 @@ import warp as wp
 
 from .camera import PinholeCamera, camera_direction
 from .intersect import fmax, make_ray
-from .tile import (FLOATS, INTS, RETIRED, PacketNode, TileStack, axes, compact_bits, enters, hull_misses, in_ray_frame,
-                   max3, min3, misses_tile, permuted, same_signs, tile_pixel, watertight)
+from .tile import (FLOATS, INTS, RETIRED, PacketNode, TileRays, TileStack, add_ray, box_search, close_hull,
+                   compact_bits, descend, enters, in_ray_frame, misses_tile, no_rays, permuted, pop, read, stack_start,
+                   tile_corner, tile_pixel, watertight)
 from .traverse import rounding_slack, widen
 from .types import MISS, T_FAR, BvhArrays
+
+
+@wp.struct
+class Cone:
+    """The directions through a tile's four corner pixels: every ray of the tile lies in their cone."""
+
+    c0: wp.vec3
+    c1: wp.vec3
+    c2: wp.vec3
+    c3: wp.vec3
+
+
+def variant(count: bool) -> str:
+    return "counted" if count else "lean"
+
+
+@functools.lru_cache(maxsize=None)
+def camera_setup(tile: int):
+    """The func that sets a tile's rays up: per ray inverse direction, shear, axes, slack and bound; the hull.
+
+    A ray outside the image or invalid is retired (bound RETIRED) and never
+    joins the hull; the tile's directions are made first, in a branch-free
+    loop of their own (so the compiler vectorises it).
+    """
+    TT = tile * tile
+    VF = FLOATS[tile]
+    VI = INTS[tile]
+
+    def set_up_rays(cam: PinholeCamera, bvh: BvhArrays, corner: wp.vec2i, ix: wp.ref[VF], iy: wp.ref[VF],
+                    iz: wp.ref[VF], sx: wp.ref[VF], sy: wp.ref[VF], sz: wp.ref[VF], best: wp.ref[VF],
+                    bnd: wp.ref[VF], eps: wp.ref[VF], slot: wp.ref[VI], perm: wp.ref[VI]) -> TileRays:
+        width = cam.width
+        height = cam.height
+        x0 = corner[0]
+        y0 = corner[1]
+        rays = no_rays()
+        empty = bvh.tri_a.shape[0] == 0
+        dxs = VF()
+        dys = VF()
+        dzs = VF()
+        for i in range(TT):
+            dd = camera_direction(cam, wp.min(x0 + compact_bits(i), width - 1), wp.min(y0 + compact_bits(i >> 1), height - 1))
+            dxs[i] = dd[0]
+            dys[i] = dd[1]
+            dzs[i] = dd[2]
+        for i in range(TT):
+            slot[i] = MISS
+            best[i] = RETIRED
+            bnd[i] = RETIRED
+            px = tile_pixel(i, x0, y0, width, height)
+            if px >= 0 and not empty:
+                ray = make_ray(cam.eye, wp.vec3(dxs[i], dys[i], dzs[i]))
+                if ray.valid != 0:
+                    ix[i] = ray.inv_dir[0]
+                    iy[i] = ray.inv_dir[1]
+                    iz[i] = ray.inv_dir[2]
+                    sx[i] = ray.shear[0]
+                    sy[i] = ray.shear[1]
+                    sz[i] = ray.shear[2]
+                    p = ray.kx | (ray.ky << 2) | (ray.kz << 4)
+                    perm[i] = p
+                    e = rounding_slack(ray, bvh.root_lo, bvh.root_hi)
+                    eps[i] = e
+                    best[i] = T_FAR
+                    b0 = widen(T_FAR, e)
+                    bnd[i] = b0
+                    rays.bound = fmax(rays.bound, b0)  # the largest bound of any ray: the hull's
+                    add_ray(rays, ray.inv_dir, p, ray.dir)
+        close_hull(rays)
+        return rays
+
+    return wp.func(set_up_rays, name=f"camera_set_up_rays_{tile}", module="unique")
+
+
+@functools.lru_cache(maxsize=None)
+def camera_cone(tile: int):
+    """The func that gives the tile's corner directions (the last row and column clipped to the image)."""
+
+    def corner_cone(cam: PinholeCamera, corner: wp.vec2i) -> Cone:
+        xh = wp.min(corner[0] + wp.static(tile - 1), cam.width - 1)
+        yh = wp.min(corner[1] + wp.static(tile - 1), cam.height - 1)
+        cone = Cone()
+        cone.c0 = camera_direction(cam, corner[0], corner[1])
+        cone.c1 = camera_direction(cam, xh, corner[1])
+        cone.c2 = camera_direction(cam, corner[0], yh)
+        cone.c3 = camera_direction(cam, xh, yh)
+        return cone
+
+    return wp.func(corner_cone, name=f"camera_corner_cone_{tile}", module="unique")
+
+
+@functools.lru_cache(maxsize=None)
+def camera_keep(tile: int):
+    """The func that keeps a triangle's hit on ray ``i`` when it is closer by ``trace()``'s rule (t, then triangle id).
+
+    It counts the ray's first hit (``unhit``) and flags the hull's bound as
+    ``stale`` when the ray that set it moves closer.
+    """
+    VF = FLOATS[tile]
+    VI = INTS[tile]
+
+    def keep_closer(bvh: BvhArrays, i: int, s: int, r: wp.vec4, eps: wp.ref[VF], best: wp.ref[VF], bnd: wp.ref[VF],
+                    uu: wp.ref[VF], vv: wp.ref[VF], slot: wp.ref[VI], rays: wp.ref[TileRays], unhit: wp.ref[int],
+                    stale: wp.ref[int]):
+        t = r[0]
+        bt = read(best[i])
+        if r[3] == 0.0 or not (t > 0.0 and t <= bt):
+            return
+        closer = t < bt
+        if t == bt:
+            cur = read(slot[i])
+            closer = cur < 0 or bvh.prim_id[s] < bvh.prim_id[cur]
+        if closer:
+            if read(slot[i]) < 0:
+                unhit -= 1
+            if read(bnd[i]) >= rays.bound:
+                stale = 1
+            slot[i] = s
+            best[i] = t
+            uu[i] = r[1]
+            vv[i] = r[2]
+            bnd[i] = widen(t, read(eps[i]))
+
+    return wp.func(keep_closer, name=f"camera_keep_closer_{tile}", module="unique")
+
+
+@functools.lru_cache(maxsize=None)
+def camera_leaf(tile: int, count: bool):
+    """The func that visits a leaf the walk reached with ray ``found``.
+
+    Which rays enter its box (their bounds carry the PET cull), then each
+    triangle, set up once for the tile (relative to the eye, on the shared
+    axes) unless it lies outside the tile's cone, against those rays.  Once
+    every ray has a hit the hull's bound is re-taken when its ray moved closer.
+    """
+    TT = tile * tile
+    VF = FLOATS[tile]
+    VI = INTS[tile]
+    keep_closer = camera_keep(tile)
+
+    def visit_leaf(bvh: BvhArrays, eye: wp.vec3, a: wp.vec3, b: wp.vec3, link: wp.vec2i, found: int,
+                   rays: wp.ref[TileRays], cone: Cone, ix: wp.ref[VF], iy: wp.ref[VF], iz: wp.ref[VF], sx: wp.ref[VF], sy: wp.ref[VF], sz: wp.ref[VF], eps: wp.ref[VF],
+                   perm: wp.ref[VI], best: wp.ref[VF], bnd: wp.ref[VF], uu: wp.ref[VF], vv: wp.ref[VF], slot: wp.ref[VI],
+                   n_leaf: wp.ref[VI], n_tri: wp.ref[VI], unhit: wp.ref[int], stale: wp.ref[int]):
+        enter = VI()
+        for i in range(found, TT):
+            bi = read(bnd[i])
+            en = int(0)
+            if bi >= 0.0:
+                if i == found:
+                    en = 1
+                else:
+                    if wp.static(count):
+                        n_leaf[i] = read(n_leaf[i]) + 1
+                    if enters(a, b, read(ix[i]), read(iy[i]), read(iz[i]), bi):
+                        en = 1
+            enter[i] = en
+        for j in range(link[1]):
+            s = link[0] + j
+            qa = bvh.tri_a[s] - eye
+            qb = bvh.tri_b[s] - eye
+            qc = bvh.tri_c[s] - eye
+            if misses_tile(qa, qb, qc, cone.c0, cone.c1, cone.c2, cone.c3):
+                continue  # outside the tile's cone of directions, by far more than rounding
+            pa = permuted(qa, rays.k0)
+            pb = permuted(qb, rays.k0)
+            pc = permuted(qc, rays.k0)
+            for i in range(found, TT):
+                if enter[i] == 0:
+                    continue
+                if wp.static(count):
+                    n_tri[i] = read(n_tri[i]) + 1
+                p = read(perm[i])
+                A = in_ray_frame(qa, pa, rays.uni, p)
+                B = in_ray_frame(qb, pb, rays.uni, p)
+                C = in_ray_frame(qc, pc, rays.uni, p)
+                r = watertight(A, B, C, read(sx[i]), read(sy[i]), read(sz[i]))
+                keep_closer(bvh, i, s, r, eps, best, bnd, uu, vv, slot, rays, unhit, stale)
+        # The hull's bound matters once every ray has a hit: re-take it when its ray moved closer.
+        if stale != 0 and unhit == 0:
+            stale = 0
+            nb = float(RETIRED)
+            for i in range(TT):
+                nb = fmax(nb, read(bnd[i]))
+            rays.bound = nb
+
+    return wp.func(visit_leaf, name=f"camera_visit_leaf_{tile}_{variant(count)}", module="unique")
+
+
+@functools.lru_cache(maxsize=None)
+def camera_results(tile: int, count: bool):
+    """The func that writes a tile's hits (a miss as T_FAR, 0, 0) and, with ``count``, its rays' counters."""
+    TT = tile * tile
+    VF = FLOATS[tile]
+    VI = INTS[tile]
+
+    def write_hits(width: int, height: int, corner: wp.vec2i, slot: wp.ref[VI], best: wp.ref[VF], uu: wp.ref[VF], vv: wp.ref[VF], n_node: wp.ref[VI],
+                   n_leaf: wp.ref[VI], n_tri: wp.ref[VI], t_out: wp.array(dtype=float), slot_out: wp.array(dtype=wp.int32),
+                   u_out: wp.array(dtype=float), v_out: wp.array(dtype=float), work_out: wp.array(dtype=wp.vec3i)):
+        for i in range(TT):
+            px = tile_pixel(i, corner[0], corner[1], width, height)
+            if px >= 0:
+                s = read(slot[i])
+                slot_out[px] = s
+                if s >= 0:
+                    t_out[px] = read(best[i])
+                    u_out[px] = read(uu[i])
+                    v_out[px] = read(vv[i])
+                else:
+                    t_out[px] = T_FAR
+                    u_out[px] = 0.0
+                    v_out[px] = 0.0
+                if wp.static(count):
+                    work_out[px] = wp.vec3i(read(n_node[i]), read(n_leaf[i]), read(n_tri[i]))
+
+    return wp.func(write_hits, name=f"camera_write_hits_{tile}_{variant(count)}", module="unique")
 
 
 @functools.lru_cache(maxsize=None)
 def camera_kernel(tile: int, count: bool):
     """The camera-packet kernel for one tile side, with or without per-ray counters (compiled once each)."""
-    TT = tile * tile
     VF = FLOATS[tile]
     VI = INTS[tile]
+    set_up_rays, corner_cone = camera_setup(tile), camera_cone(tile)
+    first_entering, push_children = box_search(tile, count), descend(tile, count)
+    visit_leaf, write_hits = camera_leaf(tile, count), camera_results(tile, count)
 
     def kernel(
         # In:
@@ -58,233 +277,38 @@ def camera_kernel(tile: int, count: bool):
         tile_out: wp.array(dtype=wp.vec2i),
     ):
         tl = first_tile + wp.tid() * tile_stride
-        width = cam.width
-        height = cam.height
-        tiles_x = (width + wp.static(tile - 1)) // wp.static(tile)
-        x0 = (tl % tiles_x) * wp.static(tile)
-        y0 = (tl // tiles_x) * wp.static(tile)
+        corner = tile_corner(tl, cam.width, wp.static(tile))
         eye = cam.eye
-
-        # Set-up: each ray's inverse direction, shear, axes and bound; the tile's hull.
-        ix = VF()
-        iy = VF()
-        iz = VF()
-        sx = VF()
-        sy = VF()
-        sz = VF()
-        best = VF()
-        bnd = VF()
-        eps = VF()
-        uu = VF()
-        vv = VF()
-        slot = VI()
-        perm = VI()
-        ilo = wp.vec3(T_FAR)
-        ihi = wp.vec3(-T_FAR)
-        hb = float(RETIRED)  # the largest bound of any ray: the hull's
-        perm0 = int(-1)
-        uni = int(1)  # every ray of the tile shares perm0
-        alive = int(0)
-        dc = wp.vec3(0.0)  # sum of the directions: only an order hint
-        empty = bvh.tri_a.shape[0] == 0
-        # The tile's directions first, in a loop of its own (branch-free, so the compiler vectorises it).
-        dxs = VF()
-        dys = VF()
-        dzs = VF()
-        for i in range(TT):
-            dd = camera_direction(cam, wp.min(x0 + compact_bits(i), width - 1), wp.min(y0 + compact_bits(i >> 1), height - 1))
-            dxs[i] = dd[0]
-            dys[i] = dd[1]
-            dzs[i] = dd[2]
-        # The tile's corner directions: every ray of the tile lies in their cone.
-        xl = x0
-        yl = y0
-        xh = wp.min(x0 + wp.static(tile - 1), width - 1)
-        yh = wp.min(y0 + wp.static(tile - 1), height - 1)
-        c0 = camera_direction(cam, xl, yl)
-        c1 = camera_direction(cam, xh, yl)
-        c2 = camera_direction(cam, xl, yh)
-        c3 = camera_direction(cam, xh, yh)
-        for i in range(TT):
-            slot[i] = MISS
-            best[i] = RETIRED
-            bnd[i] = RETIRED
-            px = tile_pixel(i, x0, y0, width, height)
-            if px >= 0 and not empty:
-                ray = make_ray(eye, wp.vec3(dxs[i], dys[i], dzs[i]))
-                if ray.valid != 0:
-                    ix[i] = ray.inv_dir[0]
-                    iy[i] = ray.inv_dir[1]
-                    iz[i] = ray.inv_dir[2]
-                    sx[i] = ray.shear[0]
-                    sy[i] = ray.shear[1]
-                    sz[i] = ray.shear[2]
-                    p = ray.kx | (ray.ky << 2) | (ray.kz << 4)
-                    perm[i] = p
-                    if perm0 < 0:
-                        perm0 = p
-                    elif p != perm0:
-                        uni = 0
-                    e = rounding_slack(ray, bvh.root_lo, bvh.root_hi)
-                    eps[i] = e
-                    best[i] = T_FAR
-                    b0 = widen(T_FAR, e)
-                    bnd[i] = b0
-                    hb = fmax(hb, b0)
-                    ilo = min3(ilo, ray.inv_dir)
-                    ihi = max3(ihi, ray.inv_dir)
-                    alive += 1
-                    dc = dc + ray.dir
-        same = same_signs(ilo, ihi)
-        k0 = axes(perm0)
-        unhit = alive  # rays without a hit yet: the hull's bound stays T_FAR until none is left
+        ix, iy, iz, sx, sy, sz = VF(), VF(), VF(), VF(), VF(), VF()  # per ray: inverse direction, shear
+        best, bnd, eps, uu, vv = VF(), VF(), VF(), VF(), VF()  # closest t, bound, slack, barycentrics
+        slot, perm = VI(), VI()  # closest leaf slot, packed watertight axes
+        n_node, n_leaf, n_tri = VI(), VI(), VI()
+        rays = set_up_rays(cam, bvh, corner, ix, iy, iz, sx, sy, sz, best, bnd, eps, slot, perm)
+        cone = corner_cone(cam, corner)
+        unhit = rays.alive  # rays without a hit yet: the hull's bound stays T_FAR until none is left
         stale = int(0)  # a ray that set the hull's bound moved closer
-        visits = int(0)
-        active = int(0)
-        n_node = VI()
-        n_leaf = VI()
-        n_tri = VI()
-
-        stk_node = TileStack()
-        stk_first = TileStack()
-        sp = int(0)
-        if alive > 0:
-            stk_node[0] = 0
-            stk_first[0] = 0
-            sp = 1
+        visits = wp.vec2i(0)
+        stk_node, stk_first = TileStack(), TileStack()
+        sp = stack_start(stk_node, stk_first, rays.alive)
         while sp > 0:
-            sp -= 1
-            node = stk_node[sp]
-            f = stk_first[sp]
-            nd = nodes[node]
+            top = pop(stk_node, stk_first, sp)  # (node, first active ray)
+            nd = nodes[top[0]]
             a = nd.lo - eye
             b = nd.hi - eye
-            link = nd.link
-            leaf = link[1] > 0
-            # The box, once: the first active ray, then the hull, then the other rays.
-            found = int(-1)
-            bf = bnd[f]
-            if wp.static(count):
-                if bf >= 0.0:
-                    if leaf:
-                        n_leaf[f] = n_leaf[f] + 1
-                    else:
-                        n_node[f] = n_node[f] + 1
-            if bf >= 0.0 and enters(a, b, ix[f], iy[f], iz[f], bf):
-                found = f
-            elif not hull_misses(a, b, ilo, ihi, same, hb):
-                m = int(TT)
-                for i in range(TT):
-                    bi = bnd[i]
-                    live = wp.where(bi >= 0.0, 1, 0) & wp.where(i > f, 1, 0)
-                    hit = wp.where(enters(a, b, ix[i], iy[i], iz[i], bi), 1, 0) & live
-                    m = wp.min(m, wp.where(hit != 0, i, TT))
-                    if wp.static(count):
-                        if leaf:
-                            n_leaf[i] = n_leaf[i] + live
-                        else:
-                            n_node[i] = n_node[i] + live
-                if m < TT:
-                    found = m
+            leaf = nd.link[1] > 0
+            found = first_entering(a, b, top[1], leaf, rays, ix, iy, iz, bnd, n_node, n_leaf)
             if found < 0:
                 continue
             if not leaf:
-                # Interior: both children from the found ray on, the nearer on top.
-                if wp.static(count):
-                    visits += 1
-                    active += TT - found
-                left = node + 1
-                right = link[0]
-                if wp.dot(nd.gap, dc) >= 0.0:
-                    stk_node[sp] = right
-                    stk_node[sp + 1] = left
-                else:
-                    stk_node[sp] = left
-                    stk_node[sp + 1] = right
-                stk_first[sp] = found
-                stk_first[sp + 1] = found
-                sp += 2
+                push_children(stk_node, stk_first, sp, top[0], nd, rays.dc, found, visits)
                 continue
-            # Leaf: which rays enter its box (their bounds carry the cull) ...
-            enter = VI()
-            for i in range(found, TT):
-                bi = bnd[i]
-                en = int(0)
-                if bi >= 0.0:
-                    if i == found:
-                        en = 1
-                    else:
-                        if wp.static(count):
-                            n_leaf[i] = n_leaf[i] + 1
-                        if enters(a, b, ix[i], iy[i], iz[i], bi):
-                            en = 1
-                enter[i] = en
-            # ... then each triangle, set up once for the tile, against those rays.
-            for j in range(link[1]):
-                s = link[0] + j
-                qa = bvh.tri_a[s] - eye
-                qb = bvh.tri_b[s] - eye
-                qc = bvh.tri_c[s] - eye
-                if misses_tile(qa, qb, qc, c0, c1, c2, c3):
-                    continue  # outside the tile's cone of directions, by far more than rounding
-                pa = permuted(qa, k0)
-                pb = permuted(qb, k0)
-                pc = permuted(qc, k0)
-                for i in range(found, TT):
-                    if enter[i] == 0:
-                        continue
-                    if wp.static(count):
-                        n_tri[i] = n_tri[i] + 1
-                    p = perm[i]
-                    A = in_ray_frame(qa, pa, uni, p)
-                    B = in_ray_frame(qb, pb, uni, p)
-                    C = in_ray_frame(qc, pc, uni, p)
-                    r = watertight(A, B, C, sx[i], sy[i], sz[i])
-                    t = r[0]
-                    bt = best[i]
-                    if r[3] == 0.0 or not (t > 0.0 and t <= bt):
-                        continue
-                    closer = t < bt
-                    if t == bt:
-                        cur = slot[i]
-                        closer = cur < 0 or bvh.prim_id[s] < bvh.prim_id[cur]
-                    if closer:
-                        if slot[i] < 0:
-                            unhit -= 1
-                        if bnd[i] >= hb:
-                            stale = 1
-                        slot[i] = s
-                        best[i] = t
-                        uu[i] = r[1]
-                        vv[i] = r[2]
-                        bnd[i] = widen(t, eps[i])
-            # The hull's bound matters once every ray has a hit: re-take it when its ray moved closer.
-            if stale != 0 and unhit == 0:
-                stale = 0
-                nb = float(RETIRED)
-                for i in range(TT):
-                    nb = fmax(nb, bnd[i])
-                hb = nb
-
-        # Results, and the tile's counters, written once.
-        for i in range(TT):
-            px = tile_pixel(i, x0, y0, width, height)
-            if px >= 0:
-                s = slot[i]
-                slot_out[px] = s
-                if s >= 0:
-                    t_out[px] = best[i]
-                    u_out[px] = uu[i]
-                    v_out[px] = vv[i]
-                else:
-                    t_out[px] = T_FAR
-                    u_out[px] = 0.0
-                    v_out[px] = 0.0
-                if wp.static(count):
-                    work_out[px] = wp.vec3i(n_node[i], n_leaf[i], n_tri[i])
+            visit_leaf(bvh, eye, a, b, nd.link, found, rays, cone, ix, iy, iz, sx, sy, sz, eps, perm, best, bnd, uu,
+                       vv, slot, n_leaf, n_tri, unhit, stale)
+        write_hits(cam.width, cam.height, corner, slot, best, uu, vv, n_node, n_leaf, n_tri, t_out, slot_out, u_out,
+                   v_out, work_out)
         if wp.static(count):
-            tile_out[tl] = wp.vec2i(visits, active)
+            tile_out[tl] = visits
 
-    kernel.__name__ = f"camera_packet_{tile}_{'counted' if count else 'lean'}"
+    kernel.__name__ = f"camera_packet_{tile}_{variant(count)}"
     kernel.__qualname__ = kernel.__name__
     return wp.kernel(kernel, enable_backward=False, module="unique")

@@ -10,6 +10,8 @@ functions per ray, the same float operations in the same order, so the bits
 match the single-ray test.
 """
 
+import functools
+
 import warp as wp
 
 from .intersect import SLAB_EPS, fmax, fmin, pick
@@ -197,3 +199,170 @@ def misses_tile(a: wp.vec3, b: wp.vec3, c: wp.vec3, c0: wp.vec3, c1: wp.vec3, c2
     """No ray whose direction lies in the corners' cone can hit triangle abc (vertices relative to the eye)."""
     return beyond_edge(a, b, c, c0, c1, c2, c3) or beyond_edge(b, c, a, c0, c1, c2, c3) or beyond_edge(
         c, a, b, c0, c1, c2, c3)
+
+
+@wp.func
+def read(x: wp.ref[wp.float32]) -> wp.float32:
+    """Element ``v[i]`` of a vector passed by reference, read alone.
+
+    The packet steps take the tile's vectors by reference (by value each call
+    would copy them); a plain ``v[i]`` on a reference loads the whole vector
+    first, ``read(v[i])`` only its element.
+    """
+    return x
+
+
+@wp.func
+def read(x: wp.ref[wp.int32]) -> wp.int32:
+    """Element ``v[i]`` of an int vector passed by reference, read alone."""
+    return x
+
+
+@wp.struct
+class TileRays:
+    """A tile's live rays as a whole: the hull of their inverse directions, their shared axes, their mean direction."""
+
+    ilo: wp.vec3  # per axis the smallest inverse direction of a live ray
+    ihi: wp.vec3  # ... and the largest
+    same: wp.vec3i  # per axis 1 when every live inverse direction has one sign (see same_signs)
+    bound: float  # no live ray reaches a box further away: the hull's bound
+    perm0: int  # the first live ray's watertight axes, packed
+    uni: int  # 1 while every live ray has perm0
+    k0: wp.vec3i  # perm0 unpacked: the axes a triangle is set up on once for the tile
+    alive: int  # live rays
+    dc: wp.vec3  # sum of the live rays' directions: only an order hint
+
+
+@wp.func
+def no_rays() -> TileRays:
+    """An empty tile: no live ray, an inside-out hull."""
+    rays = TileRays()
+    rays.ilo = wp.vec3(T_FAR)
+    rays.ihi = wp.vec3(-T_FAR)
+    rays.same = wp.vec3i(0)
+    rays.bound = RETIRED
+    rays.perm0 = -1
+    rays.uni = 1
+    rays.k0 = wp.vec3i(0)
+    rays.alive = 0
+    rays.dc = wp.vec3(0.0)
+    return rays
+
+
+@wp.func
+def add_ray(rays: wp.ref[TileRays], inv: wp.vec3, p: int, d: wp.vec3):
+    """A live ray with inverse direction ``inv``, packed axes ``p`` and direction ``d`` joins the tile."""
+    if rays.perm0 < 0:
+        rays.perm0 = p
+    elif p != rays.perm0:
+        rays.uni = 0
+    rays.ilo = min3(rays.ilo, inv)
+    rays.ihi = max3(rays.ihi, inv)
+    rays.alive += 1
+    rays.dc = rays.dc + d
+
+
+@wp.func
+def close_hull(rays: wp.ref[TileRays]):
+    """Every ray has joined: the hull's sign pattern and the shared axes."""
+    rays.same = same_signs(rays.ilo, rays.ihi)
+    rays.k0 = axes(rays.perm0)
+
+
+@wp.func
+def tile_corner(tl: int, width: int, tile: int) -> wp.vec2i:
+    """Pixel (x, y) of the top-left corner of tile ``tl`` (tiles row-major over an image ``width`` wide)."""
+    tiles_x = (width + tile - 1) // tile
+    return wp.vec2i((tl % tiles_x) * tile, (tl // tiles_x) * tile)
+
+
+@wp.func
+def stack_start(stk_node: wp.ref[TileStack], stk_first: wp.ref[TileStack], alive: int) -> int:
+    """The walk's stack pointer: the root, from ray 0 on, pushed when any ray of the tile is live."""
+    if alive == 0:
+        return 0
+    stk_node[0] = 0
+    stk_first[0] = 0
+    return 1
+
+
+@wp.func
+def pop(stk_node: wp.ref[TileStack], stk_first: wp.ref[TileStack], sp: wp.ref[int]) -> wp.vec2i:
+    """The top of the stack, taken off: (node, first active ray)."""
+    top = sp - 1
+    sp = top
+    return wp.vec2i(read(stk_node[top]), read(stk_first[top]))
+
+
+@functools.lru_cache(maxsize=None)
+def descend(tile: int, count: bool):
+    """The func that pushes an interior node's children (both from the found ray on), counting the visit.
+
+    The nearer child along the tile's mean direction goes on top; with
+    ``count`` the visit and the rays from the found one on are added to
+    ``visits`` (interior visits, active rays summed over them).
+    """
+
+    def push_children(stk_node: wp.ref[TileStack], stk_first: wp.ref[TileStack], sp: wp.ref[int], node: int,
+                      nd: PacketNode, dc: wp.vec3, found: int, visits: wp.ref[wp.vec2i]):
+        if wp.static(count):
+            visits[0] += 1
+            visits[1] += wp.static(tile * tile) - found
+        left = node + 1
+        right = nd.link[0]
+        if wp.dot(nd.gap, dc) >= 0.0:
+            stk_node[sp] = right
+            stk_node[sp + 1] = left
+        else:
+            stk_node[sp] = left
+            stk_node[sp + 1] = right
+        stk_first[sp] = found
+        stk_first[sp + 1] = found
+        sp += 2
+
+    return wp.func(push_children, name=f"push_children_{tile}_{'counted' if count else 'lean'}", module="unique")
+
+
+@functools.lru_cache(maxsize=None)
+def box_search(tile: int, count: bool):
+    """The func that tests a popped node's box once for the tile: the first ray from ``f`` on that enters it, or -1.
+
+    First ray ``f`` alone (in a coherent tile this one test accepts the node
+    for the whole tile); only when it misses the tile's hull, and only when
+    the hull does not cull the box the other rays, branch-free, all at once.
+    With ``count`` each box test is counted on its ray, as a leaf or an
+    interior test.
+    """
+    TT = tile * tile
+    VF = FLOATS[tile]
+    VI = INTS[tile]
+
+    def first_entering(a: wp.vec3, b: wp.vec3, f: int, leaf: bool, rays: wp.ref[TileRays], ix: wp.ref[VF], iy: wp.ref[VF], iz: wp.ref[VF],
+                       bnd: wp.ref[VF], n_node: wp.ref[VI], n_leaf: wp.ref[VI]) -> int:
+        bf = read(bnd[f])
+        if wp.static(count):
+            if bf >= 0.0:
+                if leaf:
+                    n_leaf[f] = read(n_leaf[f]) + 1
+                else:
+                    n_node[f] = read(n_node[f]) + 1
+        if bf >= 0.0 and enters(a, b, read(ix[f]), read(iy[f]), read(iz[f]), bf):
+            return f
+        if hull_misses(a, b, rays.ilo, rays.ihi, rays.same, rays.bound):
+            return -1
+        m = int(TT)
+        for i in range(TT):
+            bi = read(bnd[i])
+            live = wp.where(bi >= 0.0, 1, 0) & wp.where(i > f, 1, 0)
+            hit = wp.where(enters(a, b, read(ix[i]), read(iy[i]), read(iz[i]), bi), 1, 0) & live
+            m = wp.min(m, wp.where(hit != 0, i, TT))
+            if wp.static(count):
+                if leaf:
+                    n_leaf[i] = read(n_leaf[i]) + live
+                else:
+                    n_node[i] = read(n_node[i]) + live
+        if m < TT:
+            return m
+        return -1
+
+    return wp.func(first_entering, name=f"first_entering_{tile}_{'counted' if count else 'lean'}", module="unique")
