@@ -25,8 +25,9 @@ import warp as wp
 
 from .intersect import make_ray, pick, safe_inverse
 from .render import HANDED_BACK, PrimaryHits, primary_shadow_ray
-from .tile import (FLOATS, INTS, RETIRED, PacketNode, TileStack, axes, enters, hull_misses, in_ray_frame, max3, min3,
-                   permuted, same_signs, tile_pixel, watertight)
+from .tile import (FLOATS, INTS, RETIRED, PacketNode, TileRays, TileStack, add_ray, box_search, close_hull, descend,
+                   enters, hull_misses, in_ray_frame, max3, min3, no_rays, permuted, pop, read, stack_start,
+                   tile_corner, tile_pixel, watertight)
 from .types import MISS, T_FAR, BvhArrays
 
 
@@ -58,6 +59,219 @@ def remember(cache: OccCache, s: int) -> OccCache:
     return OccCache(s, cache[0], cache[1], cache[2])
 
 
+def variant(occ: bool, count: bool, from_hits: bool) -> str:
+    return f"{'occ' if occ else 'plain'}_{'counted' if count else 'lean'}{'_from_hits' if from_hits else ''}"
+
+
+@functools.lru_cache(maxsize=None)
+def shadow_setup(tile: int, from_hits: bool):
+    """The func that sets a tile's shadow rays up; the tile's hull of their light-side inverse directions.
+
+    Per ray: the light-side inverse direction (box tests from the light),
+    the permuted origin, shear and axes (triangle tests), ``t_max``.  A pixel
+    without a ray is retired.  With ``from_hits`` each ray is made from the
+    pixel's primary hit, and a tile with too few rays for a packet to pay
+    hands them back to the render kernel (``HANDED_BACK``), traced one at a time.
+    """
+    TT = tile * tile
+    VF = FLOATS[tile]
+    VI = INTS[tile]
+
+    def set_up_rays(bvh: BvhArrays, origins: wp.array(dtype=wp.vec3), directions: wp.array(dtype=wp.vec3),
+                    t_max: wp.array(dtype=float), hits: PrimaryHits, light: wp.vec3, width: int, height: int,
+                    corner: wp.vec2i, ix: wp.ref[VF], iy: wp.ref[VF], iz: wp.ref[VF], pox: wp.ref[VF],
+                    poy: wp.ref[VF], poz: wp.ref[VF], sx: wp.ref[VF], sy: wp.ref[VF], sz: wp.ref[VF],
+                    tm: wp.ref[VF], bnd: wp.ref[VF], perm: wp.ref[VI], slot: wp.ref[VI]) -> TileRays:
+        rays = no_rays()
+        empty = bvh.tri_a.shape[0] == 0
+        for i in range(TT):
+            slot[i] = MISS
+            bnd[i] = RETIRED
+            px = tile_pixel(i, corner[0], corner[1], width, height)
+            if px >= 0 and not empty:
+                o = wp.vec3(0.0)
+                dd = wp.vec3(0.0)
+                tmax = float(0.0)
+                if wp.static(from_hits):
+                    sr = primary_shadow_ray(bvh, hits, light, px)
+                    if sr.ok != 0:
+                        o = sr.org
+                        dd = sr.dir
+                        tmax = sr.t_max
+                else:
+                    o = origins[px]
+                    dd = directions[px]
+                    tmax = t_max[px]
+                ray = make_ray(o, dd)
+                if ray.valid != 0 and tmax > 0.0:
+                    D = o - light
+                    inv = wp.vec3(safe_inverse(D[0]), safe_inverse(D[1]), safe_inverse(D[2]))
+                    ix[i] = inv[0]
+                    iy[i] = inv[1]
+                    iz[i] = inv[2]
+                    p = ray.kx | (ray.ky << 2) | (ray.kz << 4)
+                    perm[i] = p
+                    pox[i] = pick(o, ray.kx)
+                    poy[i] = pick(o, ray.ky)
+                    poz[i] = pick(o, ray.kz)
+                    sx[i] = ray.shear[0]
+                    sy[i] = ray.shear[1]
+                    sz[i] = ray.shear[2]
+                    tm[i] = tmax
+                    bnd[i] = LIGHT_S_MAX
+                    add_ray(rays, inv, p, D)  # D, light -> start: the order hint
+        if wp.static(from_hits):
+            if rays.alive * wp.static(SPARSE) < TT:
+                for i in range(TT):
+                    if read(bnd[i]) >= 0.0:
+                        slot[i] = HANDED_BACK
+                        bnd[i] = RETIRED
+                rays.alive = 0
+        rays.bound = LIGHT_S_MAX  # every ray ends at the light
+        close_hull(rays)
+        return rays
+
+    return wp.func(set_up_rays, name=f"shadow_set_up_rays_{tile}{'_from_hits' if from_hits else ''}",
+                   module="unique")
+
+
+@functools.lru_cache(maxsize=None)
+def shadow_block(tile: int, count: bool):
+    """The func that tests triangle slot ``s`` (its vertices set up once for the tile) on live ray ``i``.
+
+    A blocked ray keeps ``s`` and retires; ``ray_ok`` is 0 when ray ``i`` is
+    not live (then nothing is tested).  Returns 1 when the ray was blocked.
+    """
+    VF = FLOATS[tile]
+    VI = INTS[tile]
+
+    def block_ray(i: int, s: int, va: wp.vec3, vb: wp.vec3, vc: wp.vec3, pa: wp.vec3, pb: wp.vec3, pc: wp.vec3,
+                  rays: wp.ref[TileRays], pox: wp.ref[VF], poy: wp.ref[VF], poz: wp.ref[VF], sx: wp.ref[VF],
+                  sy: wp.ref[VF], sz: wp.ref[VF], tm: wp.ref[VF], perm: wp.ref[VI], bnd: wp.ref[VF],
+                  slot: wp.ref[VI], n_tri: wp.ref[VI]) -> int:
+        if read(bnd[i]) < 0.0:
+            return 0
+        if wp.static(count):
+            n_tri[i] = read(n_tri[i]) + 1
+        p = read(perm[i])
+        A = in_ray_frame(va, pa, rays.uni, p)
+        B = in_ray_frame(vb, pb, rays.uni, p)
+        C = in_ray_frame(vc, pc, rays.uni, p)
+        po = wp.vec3(read(pox[i]), read(poy[i]), read(poz[i]))
+        if not blocks(A, B, C, po, read(sx[i]), read(sy[i]), read(sz[i]), read(tm[i])):
+            return 0
+        slot[i] = s
+        bnd[i] = RETIRED
+        rays.alive -= 1
+        return 1
+
+    return wp.func(block_ray, name=f"shadow_block_ray_{tile}_{'counted' if count else 'lean'}", module="unique")
+
+
+@functools.lru_cache(maxsize=None)
+def shadow_cache(tile: int, count: bool):
+    """The func of the OCC pre-pass: the strand's last blockers, on every live ray whose hull may reach them."""
+    TT = tile * tile
+    VF = FLOATS[tile]
+    VI = INTS[tile]
+    block_ray = shadow_block(tile, count)
+
+    def test_cache(cache: OccCache, bvh: BvhArrays, light: wp.vec3, grow: wp.vec3, rays: wp.ref[TileRays],
+                   pox: wp.ref[VF], poy: wp.ref[VF], poz: wp.ref[VF], sx: wp.ref[VF], sy: wp.ref[VF],
+                   sz: wp.ref[VF], tm: wp.ref[VF], perm: wp.ref[VI], bnd: wp.ref[VF], slot: wp.ref[VI],
+                   hit_by_cache: wp.ref[VI], n_tri: wp.ref[VI]):
+        for c in range(4):
+            s = cache[c]
+            if s >= 0 and rays.alive > 0:
+                va = bvh.tri_a[s]
+                vb = bvh.tri_b[s]
+                vc = bvh.tri_c[s]
+                lo = min3(min3(va, vb), vc) - light - grow
+                hi = max3(max3(va, vb), vc) - light + grow
+                if not hull_misses(lo, hi, rays.ilo, rays.ihi, rays.same, LIGHT_S_MAX):
+                    pa = permuted(va, rays.k0)
+                    pb = permuted(vb, rays.k0)
+                    pc = permuted(vc, rays.k0)
+                    for i in range(TT):
+                        if block_ray(i, s, va, vb, vc, pa, pb, pc, rays, pox, poy, poz, sx, sy, sz, tm, perm, bnd,
+                                     slot, n_tri) != 0:
+                            hit_by_cache[i] = 1
+
+    return wp.func(test_cache, name=f"shadow_test_cache_{tile}_{'counted' if count else 'lean'}", module="unique")
+
+
+@functools.lru_cache(maxsize=None)
+def shadow_leaf(tile: int, count: bool):
+    """The func that visits a leaf the walk reached with ray ``found``.
+
+    A branch-free mask of the rays entering its box, compacted into a list
+    (few rays of a shadow tile enter a leaf), then each triangle, set up
+    once for the tile, against the listed rays still live.
+    """
+    TT = tile * tile
+    VF = FLOATS[tile]
+    VI = INTS[tile]
+    block_ray = shadow_block(tile, count)
+
+    def visit_leaf(bvh: BvhArrays, a: wp.vec3, b: wp.vec3, link: wp.vec2i, found: int, rays: wp.ref[TileRays],
+                   ix: wp.ref[VF], iy: wp.ref[VF], iz: wp.ref[VF], pox: wp.ref[VF], poy: wp.ref[VF],
+                   poz: wp.ref[VF], sx: wp.ref[VF], sy: wp.ref[VF], sz: wp.ref[VF], tm: wp.ref[VF],
+                   perm: wp.ref[VI], bnd: wp.ref[VF], slot: wp.ref[VI], n_leaf: wp.ref[VI], n_tri: wp.ref[VI]):
+        enter = VI()
+        for i in range(TT):
+            bi = read(bnd[i])
+            live = wp.where(bi >= 0.0, 1, 0) & wp.where(i > found, 1, 0)
+            enter[i] = wp.where(enters(a, b, read(ix[i]), read(iy[i]), read(iz[i]), bi), 1, 0) & live
+            if wp.static(count):
+                n_leaf[i] = read(n_leaf[i]) + live
+        enter[found] = 1
+        listed = VI()
+        m = int(0)
+        for i in range(found, TT):
+            listed[m] = i
+            m += enter[i]
+        for j in range(link[1]):
+            s = link[0] + j
+            va = bvh.tri_a[s]
+            vb = bvh.tri_b[s]
+            vc = bvh.tri_c[s]
+            pa = permuted(va, rays.k0)
+            pb = permuted(vb, rays.k0)
+            pc = permuted(vc, rays.k0)
+            for q in range(m):
+                block_ray(listed[q], s, va, vb, vc, pa, pb, pc, rays, pox, poy, poz, sx, sy, sz, tm, perm, bnd, slot,
+                          n_tri)
+
+    return wp.func(visit_leaf, name=f"shadow_visit_leaf_{tile}_{'counted' if count else 'lean'}", module="unique")
+
+
+@functools.lru_cache(maxsize=None)
+def shadow_results(tile: int, occ: bool, count: bool):
+    """The func that writes a tile's blockers (and, with ``count``, its counters); returns the strand's cache after it."""
+    TT = tile * tile
+    VI = INTS[tile]
+
+    def write_blockers(cache: OccCache, width: int, height: int, corner: wp.vec2i, slot: wp.ref[VI],
+                       hit_by_cache: wp.ref[VI], n_node: wp.ref[VI], n_leaf: wp.ref[VI], n_tri: wp.ref[VI],
+                       slot_out: wp.array(dtype=wp.int32), cached_out: wp.array(dtype=wp.int32),
+                       work_out: wp.array(dtype=wp.vec3i)) -> OccCache:
+        kept = cache
+        for i in range(TT):
+            s = read(slot[i])
+            if wp.static(occ):
+                kept = remember(kept, s)
+            px = tile_pixel(i, corner[0], corner[1], width, height)
+            if px >= 0:
+                slot_out[px] = s
+                cached_out[px] = read(hit_by_cache[i])
+                if wp.static(count):
+                    work_out[px] = wp.vec3i(read(n_node[i]), read(n_leaf[i]), read(n_tri[i]))
+        return kept
+
+    return wp.func(write_blockers, name=f"shadow_write_blockers_{tile}_{variant(occ, count, False)}",
+                   module="unique")
+
+
 @functools.lru_cache(maxsize=None)
 def shadow_kernel(tile: int, occ: bool, count: bool, from_hits: bool = False):
     """The shadow-packet kernel for one tile side, with or without the occluder cache and counters.
@@ -66,9 +280,11 @@ def shadow_kernel(tile: int, occ: bool, count: bool, from_hits: bool = False):
     primary hit (the renderer's own rule, ``render.primary_shadow_ray``)
     instead of being loaded from ``origins``, ``directions``, ``t_max``.
     """
-    TT = tile * tile
     VF = FLOATS[tile]
     VI = INTS[tile]
+    set_up_rays, test_cache = shadow_setup(tile, from_hits), shadow_cache(tile, count)
+    first_entering, push_children = box_search(tile, count), descend(tile, count)
+    visit_leaf, write_blockers = shadow_leaf(tile, count), shadow_results(tile, occ, count)
 
     def kernel(
         # In:
@@ -92,240 +308,44 @@ def shadow_kernel(tile: int, occ: bool, count: bool, from_hits: bool = False):
         tile_out: wp.array(dtype=wp.vec2i),
     ):
         strand = first_strand + wp.tid() * strand_stride
-        tiles_x = (width + wp.static(tile - 1)) // wp.static(tile)
-        n_tiles = tiles_x * ((height + wp.static(tile - 1)) // wp.static(tile))
-        t_end = wp.min((strand + 1) * wp.static(TILES_PER_STRAND), n_tiles)
+        n_tiles = ((width + wp.static(tile - 1)) // wp.static(tile)) * ((height + wp.static(tile - 1)) // wp.static(tile))
         cache = OccCache(MISS, MISS, MISS, MISS)
         grow = wp.vec3(pad)
-        empty = bvh.tri_a.shape[0] == 0
-        for tl in range(strand * wp.static(TILES_PER_STRAND), t_end):
-            x0 = (tl % tiles_x) * wp.static(tile)
-            y0 = (tl // tiles_x) * wp.static(tile)
-            # Set-up: per ray the light-side inverse direction (box tests), the permuted
-            # origin, shear and axes (triangle tests); the tile's hull of the former.
-            ix = VF()
-            iy = VF()
-            iz = VF()
-            pox = VF()
-            poy = VF()
-            poz = VF()
-            sx = VF()
-            sy = VF()
-            sz = VF()
-            tm = VF()
-            bnd = VF()  # LIGHT_S_MAX while the ray is live
-            perm = VI()
-            slot = VI()
-            hit_by_cache = VI()
-            ilo = wp.vec3(T_FAR)
-            ihi = wp.vec3(-T_FAR)
-            perm0 = int(-1)
-            uni = int(1)
-            alive = int(0)
-            dc = wp.vec3(0.0)  # sum of light -> start: only an order hint
-            for i in range(TT):
-                slot[i] = MISS
-                bnd[i] = RETIRED
-                px = tile_pixel(i, x0, y0, width, height)
-                if px >= 0 and not empty:
-                    o = wp.vec3(0.0)
-                    dd = wp.vec3(0.0)
-                    tmax = float(0.0)
-                    if wp.static(from_hits):
-                        sr = primary_shadow_ray(bvh, hits, light, px)
-                        if sr.ok != 0:
-                            o = sr.org
-                            dd = sr.dir
-                            tmax = sr.t_max
-                    else:
-                        o = origins[px]
-                        dd = directions[px]
-                        tmax = t_max[px]
-                    ray = make_ray(o, dd)
-                    if ray.valid != 0 and tmax > 0.0:
-                        D = o - light
-                        inv = wp.vec3(safe_inverse(D[0]), safe_inverse(D[1]), safe_inverse(D[2]))
-                        ix[i] = inv[0]
-                        iy[i] = inv[1]
-                        iz[i] = inv[2]
-                        p = ray.kx | (ray.ky << 2) | (ray.kz << 4)
-                        perm[i] = p
-                        if perm0 < 0:
-                            perm0 = p
-                        elif p != perm0:
-                            uni = 0
-                        pox[i] = pick(o, ray.kx)
-                        poy[i] = pick(o, ray.ky)
-                        poz[i] = pick(o, ray.kz)
-                        sx[i] = ray.shear[0]
-                        sy[i] = ray.shear[1]
-                        sz[i] = ray.shear[2]
-                        tm[i] = tmax
-                        bnd[i] = LIGHT_S_MAX
-                        ilo = min3(ilo, inv)
-                        ihi = max3(ihi, inv)
-                        alive += 1
-                        dc = dc + D
-            if wp.static(from_hits):
-                # A tile with too few rays for a packet to pay: they go back to the render
-                # kernel, traced one at a time.
-                if alive * wp.static(SPARSE) < TT:
-                    for i in range(TT):
-                        if bnd[i] >= 0.0:
-                            slot[i] = HANDED_BACK
-                            bnd[i] = RETIRED
-                    alive = 0
-            same = same_signs(ilo, ihi)
-            k0 = axes(perm0)
-            visits = int(0)
-            active = int(0)
-            n_node = VI()
-            n_leaf = VI()
-            n_tri = VI()
-
-            # Occluder cache: the strand's last blockers, on every live ray whose hull may reach them.
+        for tl in range(strand * wp.static(TILES_PER_STRAND), wp.min((strand + 1) * wp.static(TILES_PER_STRAND), n_tiles)):
+            corner = tile_corner(tl, width, wp.static(tile))
+            ix, iy, iz, pox, poy, poz = VF(), VF(), VF(), VF(), VF(), VF()  # light-side inverse direction, origin
+            sx, sy, sz, tm, bnd = VF(), VF(), VF(), VF(), VF()  # shear, t_max, LIGHT_S_MAX while the ray is live
+            perm, slot, hit_by_cache = VI(), VI(), VI()
+            n_node, n_leaf, n_tri = VI(), VI(), VI()
+            rays = set_up_rays(bvh, origins, directions, t_max, hits, light, width, height, corner, ix, iy, iz, pox,
+                               poy, poz, sx, sy, sz, tm, bnd, perm, slot)
             if wp.static(occ):
-                for c in range(4):
-                    s = cache[c]
-                    if s >= 0 and alive > 0:
-                        va = bvh.tri_a[s]
-                        vb = bvh.tri_b[s]
-                        vc = bvh.tri_c[s]
-                        lo = min3(min3(va, vb), vc) - light - grow
-                        hi = max3(max3(va, vb), vc) - light + grow
-                        if not hull_misses(lo, hi, ilo, ihi, same, LIGHT_S_MAX):
-                            pa = permuted(va, k0)
-                            pb = permuted(vb, k0)
-                            pc = permuted(vc, k0)
-                            for i in range(TT):
-                                if bnd[i] < 0.0:
-                                    continue
-                                if wp.static(count):
-                                    n_tri[i] = n_tri[i] + 1
-                                p = perm[i]
-                                A = in_ray_frame(va, pa, uni, p)
-                                B = in_ray_frame(vb, pb, uni, p)
-                                C = in_ray_frame(vc, pc, uni, p)
-                                if blocks(A, B, C, wp.vec3(pox[i], poy[i], poz[i]), sx[i], sy[i], sz[i], tm[i]):
-                                    slot[i] = s
-                                    bnd[i] = RETIRED
-                                    hit_by_cache[i] = 1
-                                    alive -= 1
-
-            stk_node = TileStack()
-            stk_first = TileStack()
-            sp = int(0)
-            if alive > 0:
-                stk_node[0] = 0
-                stk_first[0] = 0
-                sp = 1
+                test_cache(cache, bvh, light, grow, rays, pox, poy, poz, sx, sy, sz, tm, perm, bnd, slot,
+                           hit_by_cache, n_tri)
+            visits = wp.vec2i(0)
+            stk_node, stk_first = TileStack(), TileStack()
+            sp = stack_start(stk_node, stk_first, rays.alive)
             while sp > 0:
-                sp -= 1
-                node = stk_node[sp]
-                f = stk_first[sp]
-                nd = nodes[node]
+                top = pop(stk_node, stk_first, sp)  # (node, first active ray)
+                nd = nodes[top[0]]
                 a = nd.lo - light - grow
                 b = nd.hi - light + grow
-                link = nd.link
-                leaf = link[1] > 0
-                # The box, once: the first active ray, then the hull, then the other rays.
-                found = int(-1)
-                bf = bnd[f]
-                if wp.static(count):
-                    if bf >= 0.0:
-                        if leaf:
-                            n_leaf[f] = n_leaf[f] + 1
-                        else:
-                            n_node[f] = n_node[f] + 1
-                if bf >= 0.0 and enters(a, b, ix[f], iy[f], iz[f], LIGHT_S_MAX):
-                    found = f
-                elif not hull_misses(a, b, ilo, ihi, same, LIGHT_S_MAX):
-                    m = int(TT)
-                    for i in range(TT):
-                        bi = bnd[i]
-                        live = wp.where(bi >= 0.0, 1, 0) & wp.where(i > f, 1, 0)
-                        hit = wp.where(enters(a, b, ix[i], iy[i], iz[i], bi), 1, 0) & live
-                        m = wp.min(m, wp.where(hit != 0, i, TT))
-                        if wp.static(count):
-                            if leaf:
-                                n_leaf[i] = n_leaf[i] + live
-                            else:
-                                n_node[i] = n_node[i] + live
-                    if m < TT:
-                        found = m
+                leaf = nd.link[1] > 0
+                found = first_entering(a, b, top[1], leaf, rays, ix, iy, iz, bnd, n_node, n_leaf)
                 if found < 0:
                     continue
                 if not leaf:
-                    if wp.static(count):
-                        visits += 1
-                        active += TT - found
-                    left = node + 1
-                    right = link[0]
-                    if wp.dot(nd.gap, dc) >= 0.0:
-                        stk_node[sp] = right
-                        stk_node[sp + 1] = left
-                    else:
-                        stk_node[sp] = left
-                        stk_node[sp + 1] = right
-                    stk_first[sp] = found
-                    stk_first[sp + 1] = found
-                    sp += 2
+                    push_children(stk_node, stk_first, sp, top[0], nd, rays.dc, found, visits)
                     continue
-                # Leaf: a branch-free mask of the rays entering its box, compacted into a list ...
-                enter = VI()
-                for i in range(TT):
-                    bi = bnd[i]
-                    live = wp.where(bi >= 0.0, 1, 0) & wp.where(i > found, 1, 0)
-                    enter[i] = wp.where(enters(a, b, ix[i], iy[i], iz[i], bi), 1, 0) & live
-                    if wp.static(count):
-                        n_leaf[i] = n_leaf[i] + live
-                enter[found] = 1
-                rays = VI()
-                m = int(0)
-                for i in range(found, TT):
-                    rays[m] = i
-                    m += enter[i]
-                # ... then each triangle against the listed rays still live.
-                for j in range(link[1]):
-                    s = link[0] + j
-                    va = bvh.tri_a[s]
-                    vb = bvh.tri_b[s]
-                    vc = bvh.tri_c[s]
-                    pa = permuted(va, k0)
-                    pb = permuted(vb, k0)
-                    pc = permuted(vc, k0)
-                    for q in range(m):
-                        i = rays[q]
-                        if bnd[i] < 0.0:
-                            continue
-                        if wp.static(count):
-                            n_tri[i] = n_tri[i] + 1
-                        p = perm[i]
-                        A = in_ray_frame(va, pa, uni, p)
-                        B = in_ray_frame(vb, pb, uni, p)
-                        C = in_ray_frame(vc, pc, uni, p)
-                        if blocks(A, B, C, wp.vec3(pox[i], poy[i], poz[i]), sx[i], sy[i], sz[i], tm[i]):
-                            slot[i] = s
-                            bnd[i] = RETIRED
-                            alive -= 1
-                if alive == 0:
+                visit_leaf(bvh, a, b, nd.link, found, rays, ix, iy, iz, pox, poy, poz, sx, sy, sz, tm, perm, bnd,
+                           slot, n_leaf, n_tri)
+                if rays.alive == 0:
                     break
-
-            # Results; this tile's blockers into the strand's cache.
-            for i in range(TT):
-                s = slot[i]
-                if wp.static(occ):
-                    cache = remember(cache, s)
-                px = tile_pixel(i, x0, y0, width, height)
-                if px >= 0:
-                    slot_out[px] = s
-                    cached_out[px] = hit_by_cache[i]
-                    if wp.static(count):
-                        work_out[px] = wp.vec3i(n_node[i], n_leaf[i], n_tri[i])
+            cache = write_blockers(cache, width, height, corner, slot, hit_by_cache, n_node, n_leaf, n_tri, slot_out,
+                                   cached_out, work_out)
             if wp.static(count):
-                tile_out[tl] = wp.vec2i(visits, active)
+                tile_out[tl] = visits
 
-    kernel.__name__ = (f"shadow_packet_{tile}_{'occ' if occ else 'plain'}_{'counted' if count else 'lean'}"
-                       f"{'_from_hits' if from_hits else ''}")
+    kernel.__name__ = f"shadow_packet_{tile}_{variant(occ, count, from_hits)}"
     kernel.__qualname__ = kernel.__name__
     return wp.kernel(kernel, enable_backward=False, module="unique")
