@@ -28,9 +28,9 @@ import warp as wp
 
 from .camera import PinholeCamera, camera_direction
 from .intersect import fmax, make_ray
-from .tile import (FLOATS, INTS, RETIRED, PacketNode, TileRays, TileStack, add_ray, box_search, close_hull,
+from .tile import (RETIRED, PacketNode, TileRays, TileStack, add_ray, box_search, close_hull,
                    compact_bits, descend, enters, in_ray_frame, misses_tile, no_rays, permuted, pop, read, stack_start,
-                   tile_corner, tile_pixel, watertight)
+                   tile_corner, tile_pixel, tile_types, watertight)
 from .traverse import rounding_slack, widen
 from .types import MISS, T_FAR, BvhArrays
 
@@ -57,13 +57,11 @@ def camera_setup(tile: int):
     joins the hull; the tile's directions are made first, in a branch-free
     loop of their own (so the compiler vectorises it).
     """
-    TT = tile * tile
-    VF = FLOATS[tile]
-    VI = INTS[tile]
+    TT, VF, VI, RF, RI = tile_types(tile)
 
-    def set_up_rays(cam: PinholeCamera, bvh: BvhArrays, corner: wp.vec2i, ix: wp.ref[VF], iy: wp.ref[VF],
-                    iz: wp.ref[VF], sx: wp.ref[VF], sy: wp.ref[VF], sz: wp.ref[VF], best: wp.ref[VF],
-                    bnd: wp.ref[VF], eps: wp.ref[VF], slot: wp.ref[VI], perm: wp.ref[VI]) -> TileRays:
+    def set_up_rays(cam: PinholeCamera, bvh: BvhArrays, corner: wp.vec2i, ix: RF, iy: RF,
+                    iz: RF, sx: RF, sy: RF, sz: RF, best: RF,
+                    bnd: RF, eps: RF, slot: RI, perm: RI) -> TileRays:
         width = cam.width
         height = cam.height
         x0 = corner[0]
@@ -74,7 +72,9 @@ def camera_setup(tile: int):
         dys = VF()
         dzs = VF()
         for i in range(TT):
-            dd = camera_direction(cam, wp.min(x0 + compact_bits(i), width - 1), wp.min(y0 + compact_bits(i >> 1), height - 1))
+            x = wp.min(x0 + compact_bits(i), width - 1)  # past the image edge: a copy of the last pixel
+            y = wp.min(y0 + compact_bits(i >> 1), height - 1)
+            dd = camera_direction(cam, x, y)
             dxs[i] = dd[0]
             dys[i] = dd[1]
             dzs[i] = dd[2]
@@ -131,11 +131,10 @@ def camera_keep(tile: int):
     It counts the ray's first hit (``unhit``) and flags the hull's bound as
     ``stale`` when the ray that set it moves closer.
     """
-    VF = FLOATS[tile]
-    VI = INTS[tile]
+    TT, VF, VI, RF, RI = tile_types(tile)
 
-    def keep_closer(bvh: BvhArrays, i: int, s: int, r: wp.vec4, eps: wp.ref[VF], best: wp.ref[VF], bnd: wp.ref[VF],
-                    uu: wp.ref[VF], vv: wp.ref[VF], slot: wp.ref[VI], rays: wp.ref[TileRays], unhit: wp.ref[int],
+    def keep_closer(bvh: BvhArrays, i: int, s: int, r: wp.vec4, eps: RF, best: RF, bnd: RF,
+                    uu: RF, vv: RF, slot: RI, rays: wp.ref[TileRays], unhit: wp.ref[int],
                     stale: wp.ref[int]):
         t = r[0]
         bt = read(best[i])
@@ -168,15 +167,13 @@ def camera_leaf(tile: int, count: bool):
     axes) unless it lies outside the tile's cone, against those rays.  Once
     every ray has a hit the hull's bound is re-taken when its ray moved closer.
     """
-    TT = tile * tile
-    VF = FLOATS[tile]
-    VI = INTS[tile]
+    TT, VF, VI, RF, RI = tile_types(tile)
     keep_closer = camera_keep(tile)
 
     def visit_leaf(bvh: BvhArrays, eye: wp.vec3, a: wp.vec3, b: wp.vec3, link: wp.vec2i, found: int,
-                   rays: wp.ref[TileRays], cone: Cone, ix: wp.ref[VF], iy: wp.ref[VF], iz: wp.ref[VF], sx: wp.ref[VF], sy: wp.ref[VF], sz: wp.ref[VF], eps: wp.ref[VF],
-                   perm: wp.ref[VI], best: wp.ref[VF], bnd: wp.ref[VF], uu: wp.ref[VF], vv: wp.ref[VF], slot: wp.ref[VI],
-                   n_leaf: wp.ref[VI], n_tri: wp.ref[VI], unhit: wp.ref[int], stale: wp.ref[int]):
+                   rays: wp.ref[TileRays], cone: Cone, ix: RF, iy: RF, iz: RF, sx: RF, sy: RF, sz: RF, eps: RF,
+                   perm: RI, best: RF, bnd: RF, uu: RF, vv: RF, slot: RI,
+                   n_leaf: RI, n_tri: RI, unhit: wp.ref[int], stale: wp.ref[int]):
         enter = VI()
         for i in range(found, TT):
             bi = read(bnd[i])
@@ -225,12 +222,10 @@ def camera_leaf(tile: int, count: bool):
 @functools.lru_cache(maxsize=None)
 def camera_results(tile: int, count: bool):
     """The func that writes a tile's hits (a miss as T_FAR, 0, 0) and, with ``count``, its rays' counters."""
-    TT = tile * tile
-    VF = FLOATS[tile]
-    VI = INTS[tile]
+    TT, VF, VI, RF, RI = tile_types(tile)
 
-    def write_hits(width: int, height: int, corner: wp.vec2i, slot: wp.ref[VI], best: wp.ref[VF], uu: wp.ref[VF], vv: wp.ref[VF], n_node: wp.ref[VI],
-                   n_leaf: wp.ref[VI], n_tri: wp.ref[VI], t_out: wp.array(dtype=float), slot_out: wp.array(dtype=wp.int32),
+    def write_hits(width: int, height: int, corner: wp.vec2i, slot: RI, best: RF, uu: RF, vv: RF, n_node: RI,
+                   n_leaf: RI, n_tri: RI, t_out: wp.array(dtype=float), slot_out: wp.array(dtype=wp.int32),
                    u_out: wp.array(dtype=float), v_out: wp.array(dtype=float), work_out: wp.array(dtype=wp.vec3i)):
         for i in range(TT):
             px = tile_pixel(i, corner[0], corner[1], width, height)
@@ -254,8 +249,7 @@ def camera_results(tile: int, count: bool):
 @functools.lru_cache(maxsize=None)
 def camera_kernel(tile: int, count: bool):
     """The camera-packet kernel for one tile side, with or without per-ray counters (compiled once each)."""
-    VF = FLOATS[tile]
-    VI = INTS[tile]
+    TT, VF, VI, RF, RI = tile_types(tile)
     set_up_rays, corner_cone = camera_setup(tile), camera_cone(tile)
     first_entering, push_children = box_search(tile, count), descend(tile, count)
     visit_leaf, write_hits = camera_leaf(tile, count), camera_results(tile, count)

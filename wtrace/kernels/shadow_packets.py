@@ -25,10 +25,10 @@ import warp as wp
 
 from .intersect import make_ray, pick, safe_inverse
 from .render import HANDED_BACK, PrimaryHits, primary_shadow_ray
-from .tile import (FLOATS, INTS, RETIRED, PacketNode, TileRays, TileStack, add_ray, box_search, close_hull, descend,
+from .tile import (RETIRED, PacketNode, TileRays, TileStack, add_ray, box_search, close_hull, descend,
                    enters, hull_misses, in_ray_frame, max3, min3, no_rays, permuted, pop, read, stack_start,
-                   tile_corner, tile_pixel, watertight)
-from .types import MISS, T_FAR, BvhArrays
+                   tile_corner, tile_pixel, tile_types, watertight)
+from .types import MISS, BvhArrays
 
 
 #: Tiles a Warp thread traces in a row, carrying its occluder cache along (a
@@ -73,15 +73,13 @@ def shadow_setup(tile: int, from_hits: bool):
     pixel's primary hit, and a tile with too few rays for a packet to pay
     hands them back to the render kernel (``HANDED_BACK``), traced one at a time.
     """
-    TT = tile * tile
-    VF = FLOATS[tile]
-    VI = INTS[tile]
+    TT, VF, VI, RF, RI = tile_types(tile)
 
     def set_up_rays(bvh: BvhArrays, origins: wp.array(dtype=wp.vec3), directions: wp.array(dtype=wp.vec3),
                     t_max: wp.array(dtype=float), hits: PrimaryHits, light: wp.vec3, width: int, height: int,
-                    corner: wp.vec2i, ix: wp.ref[VF], iy: wp.ref[VF], iz: wp.ref[VF], pox: wp.ref[VF],
-                    poy: wp.ref[VF], poz: wp.ref[VF], sx: wp.ref[VF], sy: wp.ref[VF], sz: wp.ref[VF],
-                    tm: wp.ref[VF], bnd: wp.ref[VF], perm: wp.ref[VI], slot: wp.ref[VI]) -> TileRays:
+                    corner: wp.vec2i, ix: RF, iy: RF, iz: RF, pox: RF,
+                    poy: RF, poz: RF, sx: RF, sy: RF, sz: RF,
+                    tm: RF, bnd: RF, perm: RI, slot: RI) -> TileRays:
         rays = no_rays()
         empty = bvh.tri_a.shape[0] == 0
         for i in range(TT):
@@ -142,13 +140,12 @@ def shadow_block(tile: int, count: bool):
     A blocked ray keeps ``s`` and retires; ``ray_ok`` is 0 when ray ``i`` is
     not live (then nothing is tested).  Returns 1 when the ray was blocked.
     """
-    VF = FLOATS[tile]
-    VI = INTS[tile]
+    TT, VF, VI, RF, RI = tile_types(tile)
 
     def block_ray(i: int, s: int, va: wp.vec3, vb: wp.vec3, vc: wp.vec3, pa: wp.vec3, pb: wp.vec3, pc: wp.vec3,
-                  rays: wp.ref[TileRays], pox: wp.ref[VF], poy: wp.ref[VF], poz: wp.ref[VF], sx: wp.ref[VF],
-                  sy: wp.ref[VF], sz: wp.ref[VF], tm: wp.ref[VF], perm: wp.ref[VI], bnd: wp.ref[VF],
-                  slot: wp.ref[VI], n_tri: wp.ref[VI]) -> int:
+                  rays: wp.ref[TileRays], pox: RF, poy: RF, poz: RF, sx: RF,
+                  sy: RF, sz: RF, tm: RF, perm: RI, bnd: RF,
+                  slot: RI, n_tri: RI) -> int:
         if read(bnd[i]) < 0.0:
             return 0
         if wp.static(count):
@@ -171,15 +168,13 @@ def shadow_block(tile: int, count: bool):
 @functools.lru_cache(maxsize=None)
 def shadow_cache(tile: int, count: bool):
     """The func of the OCC pre-pass: the strand's last blockers, on every live ray whose hull may reach them."""
-    TT = tile * tile
-    VF = FLOATS[tile]
-    VI = INTS[tile]
+    TT, VF, VI, RF, RI = tile_types(tile)
     block_ray = shadow_block(tile, count)
 
     def test_cache(cache: OccCache, bvh: BvhArrays, light: wp.vec3, grow: wp.vec3, rays: wp.ref[TileRays],
-                   pox: wp.ref[VF], poy: wp.ref[VF], poz: wp.ref[VF], sx: wp.ref[VF], sy: wp.ref[VF],
-                   sz: wp.ref[VF], tm: wp.ref[VF], perm: wp.ref[VI], bnd: wp.ref[VF], slot: wp.ref[VI],
-                   hit_by_cache: wp.ref[VI], n_tri: wp.ref[VI]):
+                   pox: RF, poy: RF, poz: RF, sx: RF, sy: RF,
+                   sz: RF, tm: RF, perm: RI, bnd: RF, slot: RI,
+                   hit_by_cache: RI, n_tri: RI):
         for c in range(4):
             s = cache[c]
             if s >= 0 and rays.alive > 0:
@@ -208,15 +203,13 @@ def shadow_leaf(tile: int, count: bool):
     (few rays of a shadow tile enter a leaf), then each triangle, set up
     once for the tile, against the listed rays still live.
     """
-    TT = tile * tile
-    VF = FLOATS[tile]
-    VI = INTS[tile]
+    TT, VF, VI, RF, RI = tile_types(tile)
     block_ray = shadow_block(tile, count)
 
     def visit_leaf(bvh: BvhArrays, a: wp.vec3, b: wp.vec3, link: wp.vec2i, found: int, rays: wp.ref[TileRays],
-                   ix: wp.ref[VF], iy: wp.ref[VF], iz: wp.ref[VF], pox: wp.ref[VF], poy: wp.ref[VF],
-                   poz: wp.ref[VF], sx: wp.ref[VF], sy: wp.ref[VF], sz: wp.ref[VF], tm: wp.ref[VF],
-                   perm: wp.ref[VI], bnd: wp.ref[VF], slot: wp.ref[VI], n_leaf: wp.ref[VI], n_tri: wp.ref[VI]):
+                   ix: RF, iy: RF, iz: RF, pox: RF, poy: RF,
+                   poz: RF, sx: RF, sy: RF, sz: RF, tm: RF,
+                   perm: RI, bnd: RF, slot: RI, n_leaf: RI, n_tri: RI):
         enter = VI()
         for i in range(TT):
             bi = read(bnd[i])
@@ -247,12 +240,11 @@ def shadow_leaf(tile: int, count: bool):
 
 @functools.lru_cache(maxsize=None)
 def shadow_results(tile: int, occ: bool, count: bool):
-    """The func that writes a tile's blockers (and, with ``count``, its counters); returns the strand's cache after it."""
-    TT = tile * tile
-    VI = INTS[tile]
+    """The func that writes a tile's blockers (with ``count`` its counters too); returns the strand's cache after it."""
+    TT, VF, VI, RF, RI = tile_types(tile)
 
-    def write_blockers(cache: OccCache, width: int, height: int, corner: wp.vec2i, slot: wp.ref[VI],
-                       hit_by_cache: wp.ref[VI], n_node: wp.ref[VI], n_leaf: wp.ref[VI], n_tri: wp.ref[VI],
+    def write_blockers(cache: OccCache, width: int, height: int, corner: wp.vec2i, slot: RI,
+                       hit_by_cache: RI, n_node: RI, n_leaf: RI, n_tri: RI,
                        slot_out: wp.array(dtype=wp.int32), cached_out: wp.array(dtype=wp.int32),
                        work_out: wp.array(dtype=wp.vec3i)) -> OccCache:
         kept = cache
@@ -280,8 +272,7 @@ def shadow_kernel(tile: int, occ: bool, count: bool, from_hits: bool = False):
     primary hit (the renderer's own rule, ``render.primary_shadow_ray``)
     instead of being loaded from ``origins``, ``directions``, ``t_max``.
     """
-    VF = FLOATS[tile]
-    VI = INTS[tile]
+    TT, VF, VI, RF, RI = tile_types(tile)
     set_up_rays, test_cache = shadow_setup(tile, from_hits), shadow_cache(tile, count)
     first_entering, push_children = box_search(tile, count), descend(tile, count)
     visit_leaf, write_blockers = shadow_leaf(tile, count), shadow_results(tile, occ, count)
@@ -308,10 +299,12 @@ def shadow_kernel(tile: int, occ: bool, count: bool, from_hits: bool = False):
         tile_out: wp.array(dtype=wp.vec2i),
     ):
         strand = first_strand + wp.tid() * strand_stride
-        n_tiles = ((width + wp.static(tile - 1)) // wp.static(tile)) * ((height + wp.static(tile - 1)) // wp.static(tile))
+        tiles_x = (width + wp.static(tile - 1)) // wp.static(tile)
+        n_tiles = tiles_x * ((height + wp.static(tile - 1)) // wp.static(tile))
+        t_end = wp.min((strand + 1) * wp.static(TILES_PER_STRAND), n_tiles)
         cache = OccCache(MISS, MISS, MISS, MISS)
         grow = wp.vec3(pad)
-        for tl in range(strand * wp.static(TILES_PER_STRAND), wp.min((strand + 1) * wp.static(TILES_PER_STRAND), n_tiles)):
+        for tl in range(strand * wp.static(TILES_PER_STRAND), t_end):
             corner = tile_corner(tl, width, wp.static(tile))
             ix, iy, iz, pox, poy, poz = VF(), VF(), VF(), VF(), VF(), VF()  # light-side inverse direction, origin
             sx, sy, sz, tm, bnd = VF(), VF(), VF(), VF(), VF()  # shear, t_max, LIGHT_S_MAX while the ray is live

@@ -29,6 +29,15 @@ INTS = {t: wp.types.vector(length=t * t, dtype=wp.int32) for t in TILE_SIZES}
 TileStack = wp.types.vector(length=64, dtype=wp.int32)
 
 
+def tile_types(tile: int) -> tuple:
+    """(rays per tile, float vector, int vector, and the two by reference): the types a tile side's steps use.
+
+    The steps take the tile's vectors by reference (``wp.ref``): by value each
+    call would copy them, and a step that writes them must reach the caller's.
+    """
+    return tile * tile, FLOATS[tile], INTS[tile], wp.ref[FLOATS[tile]], wp.ref[INTS[tile]]
+
+
 @wp.struct
 class PacketNode:
     """One node in 48 bytes: its box (one ulp out), the children's centre gap (interior), (right | first slot, count)."""
@@ -213,7 +222,7 @@ def read(x: wp.ref[wp.float32]) -> wp.float32:
 
 
 @wp.func
-def read(x: wp.ref[wp.int32]) -> wp.int32:
+def read(x: wp.ref[wp.int32]) -> wp.int32:  # noqa: F811 (a Warp overload of the float read)
     """Element ``v[i]`` of an int vector passed by reference, read alone."""
     return x
 
@@ -333,12 +342,10 @@ def box_search(tile: int, count: bool):
     With ``count`` each box test is counted on its ray, as a leaf or an
     interior test.
     """
-    TT = tile * tile
-    VF = FLOATS[tile]
-    VI = INTS[tile]
+    TT, VF, VI, RF, RI = tile_types(tile)
 
-    def first_entering(a: wp.vec3, b: wp.vec3, f: int, leaf: bool, rays: wp.ref[TileRays], ix: wp.ref[VF], iy: wp.ref[VF], iz: wp.ref[VF],
-                       bnd: wp.ref[VF], n_node: wp.ref[VI], n_leaf: wp.ref[VI]) -> int:
+    def first_entering(a: wp.vec3, b: wp.vec3, f: int, leaf: bool, rays: wp.ref[TileRays], ix: RF, iy: RF, iz: RF,
+                       bnd: RF, n_node: RI, n_leaf: RI) -> int:
         bf = read(bnd[f])
         if wp.static(count):
             if bf >= 0.0:
