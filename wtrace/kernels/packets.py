@@ -12,7 +12,10 @@ lying clearly outside one of their edge planes through the eye for all
 four corner rays of the tile (so for every ray of the tile).
 
 Per-tile ray state (inverse direction, shear, bound, best hit) lives in
-local vectors; the tile's counters are locals written once at the end.
+local vectors; the tile's counters are locals written once at the end.  The
+kernel is the walk; its steps are funcs: ray set-up, the corner cone, the box
+search and child push (``tile.py``, shared with the shadow walk), the leaf
+visit with its hit rule, the result write.
 Every ray gets exactly ``trace()``'s hit: culls are conservative and hits
 are kept by the same (t, triangle id) rule.
 
@@ -59,9 +62,8 @@ def camera_setup(tile: int):
     """
     TT, VF, VI, RF, RI = tile_types(tile)
 
-    def set_up_rays(cam: PinholeCamera, bvh: BvhArrays, corner: wp.vec2i, ix: RF, iy: RF,
-                    iz: RF, sx: RF, sy: RF, sz: RF, best: RF,
-                    bnd: RF, eps: RF, slot: RI, perm: RI) -> TileRays:
+    def set_up_rays(cam: PinholeCamera, bvh: BvhArrays, corner: wp.vec2i, ix: RF, iy: RF, iz: RF, sx: RF, sy: RF,
+                    sz: RF, best: RF, bnd: RF, eps: RF, slot: RI, perm: RI) -> TileRays:
         width = cam.width
         height = cam.height
         x0 = corner[0]
@@ -133,9 +135,8 @@ def camera_keep(tile: int):
     """
     TT, VF, VI, RF, RI = tile_types(tile)
 
-    def keep_closer(bvh: BvhArrays, i: int, s: int, r: wp.vec4, eps: RF, best: RF, bnd: RF,
-                    uu: RF, vv: RF, slot: RI, rays: wp.ref[TileRays], unhit: wp.ref[int],
-                    stale: wp.ref[int]):
+    def keep_closer(bvh: BvhArrays, i: int, s: int, r: wp.vec4, eps: RF, best: RF, bnd: RF, uu: RF, vv: RF, slot: RI,
+                    rays: wp.ref[TileRays], unhit: wp.ref[int], stale: wp.ref[int]):
         t = r[0]
         bt = read(best[i])
         if r[3] == 0.0 or not (t > 0.0 and t <= bt):
@@ -172,8 +173,8 @@ def camera_leaf(tile: int, count: bool):
 
     def visit_leaf(bvh: BvhArrays, eye: wp.vec3, a: wp.vec3, b: wp.vec3, link: wp.vec2i, found: int,
                    rays: wp.ref[TileRays], cone: Cone, ix: RF, iy: RF, iz: RF, sx: RF, sy: RF, sz: RF, eps: RF,
-                   perm: RI, best: RF, bnd: RF, uu: RF, vv: RF, slot: RI,
-                   n_leaf: RI, n_tri: RI, unhit: wp.ref[int], stale: wp.ref[int]):
+                   perm: RI, best: RF, bnd: RF, uu: RF, vv: RF, slot: RI, n_leaf: RI, n_tri: RI, unhit: wp.ref[int],
+                   stale: wp.ref[int]):
         enter = VI()
         for i in range(found, TT):
             bi = read(bnd[i])

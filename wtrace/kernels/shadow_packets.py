@@ -14,6 +14,11 @@ the tile stops when every ray has.
 With ``occ`` the strand's last blockers (up to four distinct triangles, from
 the previous tiles) are tested on every ray of a tile before its walk.
 
+The kernel is the strand's loop over tiles and the walk; its steps are
+funcs: ray set-up (with the renderer's hand-back), the OCC pre-pass, the box
+search and child push (``tile.py``, shared with the camera walk), the leaf
+visit, one ray's blocker test, the result write.
+
 Counters (``count`` variant) per ray: ``nodes`` box tests of interior
 nodes, ``leaves`` of leaves, ``tests`` triangle tests (cache tests
 included); per tile, interior visits and active rays summed over them.
@@ -77,8 +82,7 @@ def shadow_setup(tile: int, from_hits: bool):
 
     def set_up_rays(bvh: BvhArrays, origins: wp.array(dtype=wp.vec3), directions: wp.array(dtype=wp.vec3),
                     t_max: wp.array(dtype=float), hits: PrimaryHits, light: wp.vec3, width: int, height: int,
-                    corner: wp.vec2i, ix: RF, iy: RF, iz: RF, pox: RF,
-                    poy: RF, poz: RF, sx: RF, sy: RF, sz: RF,
+                    corner: wp.vec2i, ix: RF, iy: RF, iz: RF, pox: RF, poy: RF, poz: RF, sx: RF, sy: RF, sz: RF,
                     tm: RF, bnd: RF, perm: RI, slot: RI) -> TileRays:
         rays = no_rays()
         empty = bvh.tri_a.shape[0] == 0
@@ -143,9 +147,8 @@ def shadow_block(tile: int, count: bool):
     TT, VF, VI, RF, RI = tile_types(tile)
 
     def block_ray(i: int, s: int, va: wp.vec3, vb: wp.vec3, vc: wp.vec3, pa: wp.vec3, pb: wp.vec3, pc: wp.vec3,
-                  rays: wp.ref[TileRays], pox: RF, poy: RF, poz: RF, sx: RF,
-                  sy: RF, sz: RF, tm: RF, perm: RI, bnd: RF,
-                  slot: RI, n_tri: RI) -> int:
+                  rays: wp.ref[TileRays], pox: RF, poy: RF, poz: RF, sx: RF, sy: RF, sz: RF, tm: RF, perm: RI,
+                  bnd: RF, slot: RI, n_tri: RI) -> int:
         if read(bnd[i]) < 0.0:
             return 0
         if wp.static(count):
@@ -171,10 +174,9 @@ def shadow_cache(tile: int, count: bool):
     TT, VF, VI, RF, RI = tile_types(tile)
     block_ray = shadow_block(tile, count)
 
-    def test_cache(cache: OccCache, bvh: BvhArrays, light: wp.vec3, grow: wp.vec3, rays: wp.ref[TileRays],
-                   pox: RF, poy: RF, poz: RF, sx: RF, sy: RF,
-                   sz: RF, tm: RF, perm: RI, bnd: RF, slot: RI,
-                   hit_by_cache: RI, n_tri: RI):
+    def test_cache(cache: OccCache, bvh: BvhArrays, light: wp.vec3, grow: wp.vec3, rays: wp.ref[TileRays], pox: RF,
+                   poy: RF, poz: RF, sx: RF, sy: RF, sz: RF, tm: RF, perm: RI, bnd: RF, slot: RI, hit_by_cache: RI,
+                   n_tri: RI):
         for c in range(4):
             s = cache[c]
             if s >= 0 and rays.alive > 0:
@@ -206,10 +208,9 @@ def shadow_leaf(tile: int, count: bool):
     TT, VF, VI, RF, RI = tile_types(tile)
     block_ray = shadow_block(tile, count)
 
-    def visit_leaf(bvh: BvhArrays, a: wp.vec3, b: wp.vec3, link: wp.vec2i, found: int, rays: wp.ref[TileRays],
-                   ix: RF, iy: RF, iz: RF, pox: RF, poy: RF,
-                   poz: RF, sx: RF, sy: RF, sz: RF, tm: RF,
-                   perm: RI, bnd: RF, slot: RI, n_leaf: RI, n_tri: RI):
+    def visit_leaf(bvh: BvhArrays, a: wp.vec3, b: wp.vec3, link: wp.vec2i, found: int, rays: wp.ref[TileRays], ix: RF,
+                   iy: RF, iz: RF, pox: RF, poy: RF, poz: RF, sx: RF, sy: RF, sz: RF, tm: RF, perm: RI, bnd: RF,
+                   slot: RI, n_leaf: RI, n_tri: RI):
         enter = VI()
         for i in range(TT):
             bi = read(bnd[i])
@@ -243,10 +244,9 @@ def shadow_results(tile: int, occ: bool, count: bool):
     """The func that writes a tile's blockers (with ``count`` its counters too); returns the strand's cache after it."""
     TT, VF, VI, RF, RI = tile_types(tile)
 
-    def write_blockers(cache: OccCache, width: int, height: int, corner: wp.vec2i, slot: RI,
-                       hit_by_cache: RI, n_node: RI, n_leaf: RI, n_tri: RI,
-                       slot_out: wp.array(dtype=wp.int32), cached_out: wp.array(dtype=wp.int32),
-                       work_out: wp.array(dtype=wp.vec3i)) -> OccCache:
+    def write_blockers(cache: OccCache, width: int, height: int, corner: wp.vec2i, slot: RI, hit_by_cache: RI,
+                       n_node: RI, n_leaf: RI, n_tri: RI, slot_out: wp.array(dtype=wp.int32),
+                       cached_out: wp.array(dtype=wp.int32), work_out: wp.array(dtype=wp.vec3i)) -> OccCache:
         kept = cache
         for i in range(TT):
             s = read(slot[i])

@@ -8,6 +8,12 @@ vertex relative to the origin and the watertight axis permutation once per
 tile (when the tile's rays share one permutation), the shear and edge
 functions per ray, the same float operations in the same order, so the bits
 match the single-ray test.
+
+Both walks are built from the steps here: ``TileRays`` (the hull and shared
+axes of a tile's live rays), the stack (``stack_start``, ``pop``), the box
+test at a pop (``box_search``) and the child push (``descend``).  The steps
+take the tile's vectors by reference (``tile_types``) and read them with
+``read``, so no step copies a vector.
 """
 
 import functools
