@@ -192,8 +192,6 @@ MAX_CLASS_LINES = 300
 #: Functions other branches are splitting now (module -> qualified names, a factory beside its nested kernel).
 #: To be emptied as those branches merge; the test fails on an entry that is no longer too long.
 LONG_FOR_NOW = {
-    "wtrace/kernels/packets.py": {"camera_kernel", "camera_kernel.kernel"},
-    "wtrace/kernels/shadow_packets.py": {"shadow_kernel", "shadow_kernel.kernel"},
     "wtrace/kernels/render.py": {"render_kernel", "render_kernel.kernel"},
     "wtrace/rendering/renderer.py": {"render"},
     "wtrace/study/secondary.py": {"secondary_coherence_map"},

@@ -301,19 +301,3 @@ def test_shadow_counters_equal_hand_counted_work() -> None:
             lean = trace_shadows(bvh, pts, light, 1, 1, tile=tile, occ=occ, counters=False)
             assert lean.blocked.tolist() == [True] and lean.tile_visits is None and not lean.tests.any()
 
-
-# --------------------------------------------------------------------------- #
-# The kernels fit on a screen (issue 21)
-# --------------------------------------------------------------------------- #
-@pytest.mark.parametrize("module", ["packets.py", "shadow_packets.py", "tile.py"])
-def test_packet_kernel_functions_fit_on_a_screen(module: str) -> None:
-    """Every function of the packet modules, a factory counted with its nested kernel or step, is at most 80 lines."""
-    import ast
-    import pathlib
-
-    path = pathlib.Path(wtrace.__file__).parent / "kernels" / module
-    tree = ast.parse(path.read_text())
-    long = {n.name: n.end_lineno - n.lineno + 1 for n in ast.walk(tree)
-            if isinstance(n, ast.FunctionDef) and n.end_lineno - n.lineno + 1 > 80}
-    assert not long, f"{module}: {long}"
-    assert any(isinstance(n, ast.FunctionDef) for n in ast.walk(tree))

@@ -149,7 +149,7 @@ def camera_keep(tile: int):
             if read(slot[i]) < 0:
                 unhit -= 1
             if read(bnd[i]) >= rays.bound:
-                stale = 1
+                stale = 1  # noqa: F841 (a wp.ref: the caller's flag)
             slot[i] = s
             best[i] = t
             uu[i] = r[1]
