@@ -139,10 +139,10 @@ def shadow_setup(tile: int, from_hits: bool):
 
 @functools.lru_cache(maxsize=None)
 def shadow_block(tile: int, count: bool):
-    """The func that tests triangle slot ``s`` (its vertices set up once for the tile) on live ray ``i``.
+    """The func that tests triangle slot ``s`` (its vertices set up once for the tile) on ray ``i``.
 
-    A blocked ray keeps ``s`` and retires; ``ray_ok`` is 0 when ray ``i`` is
-    not live (then nothing is tested).  Returns 1 when the ray was blocked.
+    A retired ray is not tested; a blocked one keeps ``s`` and retires.
+    Returns 1 when the ray was blocked here.
     """
     TT, VF, VI, RF, RI = tile_types(tile)
 
