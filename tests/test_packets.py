@@ -300,4 +300,3 @@ def test_shadow_counters_equal_hand_counted_work() -> None:
             assert s.tile_visits.tolist() == [1] and s.tile_active.tolist() == [tile * tile]
             lean = trace_shadows(bvh, pts, light, 1, 1, tile=tile, occ=occ, counters=False)
             assert lean.blocked.tolist() == [True] and lean.tile_visits is None and not lean.tests.any()
-
