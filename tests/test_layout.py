@@ -191,10 +191,7 @@ MAX_CLASS_LINES = 300
 
 #: Functions other branches are splitting now (module -> qualified names, a factory beside its nested kernel).
 #: To be emptied as those branches merge; the test fails on an entry that is no longer too long.
-LONG_FOR_NOW = {
-    "wtrace/kernels/packets.py": {"camera_kernel", "camera_kernel.kernel"},
-    "wtrace/kernels/shadow_packets.py": {"shadow_kernel", "shadow_kernel.kernel"},
-}
+LONG_FOR_NOW: dict[str, set[str]] = {}
 
 
 def _too_long(tree: ast.AST, prefix: str = "") -> dict[str, int]:
