@@ -189,10 +189,6 @@ def test_the_lint_flags_a_bug_and_allows_the_kernel_idioms() -> None:
 MAX_FUNCTION_LINES = 80
 MAX_CLASS_LINES = 300
 
-#: Functions other branches are splitting now (module -> qualified names, a factory beside its nested kernel).
-#: To be emptied as those branches merge; the test fails on an entry that is no longer too long.
-LONG_FOR_NOW: dict[str, set[str]] = {}
-
 
 def _too_long(tree: ast.AST, prefix: str = "") -> dict[str, int]:
     """Every function (nested ones too) over MAX_FUNCTION_LINES and class over MAX_CLASS_LINES: qualified name -> lines.
@@ -213,16 +209,13 @@ def _too_long(tree: ast.AST, prefix: str = "") -> dict[str, int]:
 
 
 def test_functions_and_classes_fit_on_a_screen() -> None:
-    """No function over 80 lines and no class over 300 anywhere in the package (bar the allow-list, exactly)."""
+    """No function over 80 lines and no class over 300 anywhere in the package."""
     long = {}
     for path in sorted((ROOT / "wtrace").rglob("*.py")):
         for name, lines in _too_long(ast.parse(path.read_text(), str(path))).items():
             long[f"{path.relative_to(ROOT).as_posix()}: {name}"] = lines
-    allowed = {f"{mod}: {name}" for mod, names in LONG_FOR_NOW.items() for name in names}
-    over = [f"{k} ({n} lines)" for k, n in long.items() if k not in allowed]
+    over = [f"{k} ({n} lines)" for k, n in long.items()]
     assert over == [], "split into named helpers:\n" + "\n".join(over)
-    stale = sorted(allowed - set(long))
-    assert stale == [], "short enough now, remove from LONG_FOR_NOW:\n" + "\n".join(stale)
 
 
 def test_size_rule_counts_nested_definitions_and_classes() -> None:

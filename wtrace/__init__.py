@@ -15,7 +15,7 @@ from .accel.bvh import BuildConfig, Bvh, build_bvh  # noqa: E402
 from .geometry.camera import Camera  # noqa: E402
 from .study.coherence import CoherenceResult, coherence_map  # noqa: E402
 from .geometry.orders import ORDERS as _ORDERS, pixel_order  # noqa: E402
-from .base.optimizations import OPTIMIZATIONS as _OPTIMIZATIONS, Optimizations  # noqa: E402
+from .base.optimizations import OPTIMIZATIONS as _OPTIMIZATIONS, SWITCHES as _SWITCHES, Optimizations  # noqa: E402
 from .rendering.renderer import RenderResult, render  # noqa: E402
 from .scene import Light, Material, Scene, SceneError, list_scenes, load_scene  # noqa: E402
 from .tracing.closest import Hits, trace  # noqa: E402
@@ -31,7 +31,9 @@ from .engines.ray_mesh import RayMeshIntersector  # noqa: E402
 ORDERS: tuple[str, ...] = _ORDERS
 """Names accepted by :func:`pixel_order` and every ``order=`` argument, e.g. ``"hilbert"``."""
 OPTIMIZATIONS: tuple[str, ...] = _OPTIMIZATIONS
-"""Switch names of :class:`Optimizations`, in canonical order (``"pet"``, ``"seed"``, ... ``"wide"``)."""
+"""Switch names of :class:`Optimizations` that pay, in canonical order (``"pet"``, ``"seed"``, ... ``"wide"``): what "all" turns on."""
+SWITCHES: tuple[str, ...] = _SWITCHES
+"""Every switch name of :class:`Optimizations`: :data:`OPTIMIZATIONS` and ``"sort"`` (what "every" turns on)."""
 
 
 from .base.version import installed_version as _installed_version  # noqa: E402
@@ -42,6 +44,7 @@ __version__ = _installed_version()
 __all__ = [
     "ORDERS",
     "OPTIMIZATIONS",
+    "SWITCHES",
     "AllHits",
     "BuildConfig",
     "Bvh",

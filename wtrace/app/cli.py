@@ -375,11 +375,12 @@ def _add_table1(sub: argparse._SubParsersAction) -> None:
 
 def _add_render(sub: argparse._SubParsersAction) -> None:
     """``wtrace render``: an image with the optimization switches."""
-    from ..base.optimizations import OPTIMIZATIONS
+    from ..base.optimizations import SWITCHES
     from ..geometry.orders import ORDERS
 
     orders = ", ".join(ORDERS)
-    opts_help = f'optimization switches: "all" (default), "none", "thesis" or a list such as pet,occ of {", ".join(OPTIMIZATIONS)}'
+    opts_help = ('optimization switches: "all" (default: every switch that pays), "every" (sort too), "none", '
+                 f'"thesis" or a list such as pet,occ of {", ".join(SWITCHES)}')
     p = sub.add_parser("render", help="Whitted render with the optimization switches",
                        description="Whitted render (shadows, mirrors, glass) and the work per ray kind.")
     _scene_arg(p)
