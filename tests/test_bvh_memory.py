@@ -15,7 +15,7 @@ from wtrace.accel.device import bvh_arrays, node_boxes, wide_arrays
 from wtrace.kernels.types import BvhArrays
 from wtrace.base.memory import held_bytes
 
-HOST_FIELDS = ("node_lo", "node_hi", "node_first", "node_count", "prim_idx", "vertices", "faces")
+HOST_FIELDS = ("node_link", "child_box", "root_box", "prim_idx", "vertices", "faces")  # what a tree stores
 
 
 def mesh(n: int = 300, seed: int = 1):
@@ -41,6 +41,10 @@ def test_held_bytes_counts_shared_memory_once():
 
 def test_nbytes_of_an_untraced_tree_is_its_arrays():
     bvh = wtrace.build_bvh(*mesh())
+    assert bvh.nbytes == host_bytes(bvh)
+    n, v, f = bvh.node_count_total, *mesh()
+    assert bvh.nbytes == (8 + 48) * n + 24 + 4 * len(bvh.prim_idx) + v.nbytes + 3 * 4 * len(f)  # nodes stored once
+    bvh.node_lo, bvh.node_first, bvh.stats()  # the per-node views are made on access, not kept
     assert bvh.nbytes == host_bytes(bvh)
 
 
@@ -80,11 +84,12 @@ def test_cpu_traversal_arrays_are_one_copy():
     bvh = wtrace.build_bvh(*mesh(500, seed=3))
     host = bvh.nbytes
     s = bvh_arrays(bvh)
-    assert s.prim_id.ptr == bvh.prim_idx.ctypes.data  # the ids are not copied
+    for name, field in (("prim_id", "prim_idx"), ("node_link", "node_link"), ("child_box", "child_box")):
+        assert getattr(s, name).ptr == getattr(bvh, field).ctypes.data, f"{name} is a copy"
     p, n = len(bvh.prim_idx), bvh.node_count_total
-    assert bvh.nbytes == host + 3 * 12 * p + 8 * n + 48 * n  # per-slot vertices, links, children's boxes
+    assert bvh.nbytes == host + 3 * 12 * p  # only the per-slot vertices are new
     lo, hi = node_boxes(bvh)
-    assert bvh.nbytes == host + 3 * 12 * p + 8 * n + 48 * n + 24 * n  # padded boxes, held once (numpy + Warp)
+    assert bvh.nbytes == host + 3 * 12 * p + 24 * n  # padded boxes, held once (numpy + Warp)
     assert bvh_arrays(bvh) is s  # made once
 
 

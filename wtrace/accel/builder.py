@@ -25,6 +25,7 @@ import numpy as np
 import warp as wp
 
 from ..base.limits import STACK_SIZE
+from ..kernels.types import ChildBoxes
 
 __all__ = ["build_tree"]
 
@@ -50,12 +51,10 @@ class _Job:
             wp.array(stack, dtype=wp.int32, device=dev),
             wp.array(box, dtype=wp.vec3, device=dev),
         ]
-        # Node outputs live in numpy memory the kernel writes through: pages past the nodes written
-        # are never touched, so the tree can keep views of them without a copy.
-        self.host = [np.empty((cap, 3), np.float32), np.empty((cap, 3), np.float32), np.empty(cap, np.int32),
-                     np.empty(cap, np.int32)]
-        types = (wp.vec3, wp.vec3, wp.int32, wp.int32)
-        self.out: list = [wp.array(h, dtype=t, device=dev, copy=False) for h, t in zip(self.host, types)]
+        # Node outputs (links and children's boxes, the kernels' layout) live in numpy memory the kernel
+        # writes through: pages past the nodes written are never touched, so the tree can keep views of them.
+        self.host = [np.empty((cap, 2), np.int32), np.empty((cap, 4, 3), np.float32)]
+        self.out: list = [wp.array(h, dtype=t, device=dev, copy=False) for h, t in zip(self.host, (wp.vec2i, ChildBoxes))]
         self.out.append(wp.zeros(2, dtype=wp.int32, device=dev))
 
     def run(self, cfg, shared: list, max_nodes: int = 2**31 - 1, prebinned: bool = False) -> None:
@@ -67,10 +66,10 @@ class _Job:
 
     def size(self) -> int:
         """Nodes written by the last launch."""
-        return int(self.out[4].numpy()[0])
+        return int(self.out[2].numpy()[0])
 
     def nodes(self) -> list[np.ndarray]:
-        """(lo, hi, first, count) of the nodes written, numbered from 0: read-only views, not copies."""
+        """(links, children's boxes) of the nodes written, numbered from 0: read-only views, not copies."""
         n = self.size()
         for h in self.host:
             h.flags.writeable = False  # the job is done: nothing writes here any more
@@ -78,7 +77,7 @@ class _Job:
 
     def pending(self) -> list[tuple[int, int, int, np.ndarray]]:
         """(start, count, depth, bounds) of the children left on the stack by a one-node launch: left, right."""
-        left = int(self.out[4].numpy()[1])
+        left = int(self.out[2].numpy()[1])
         stack, box = self.scratch[4].numpy(), self.scratch[5].numpy()
         return [(int(stack[k, 0]), int(stack[k, 1]), int(stack[k, 3]), box[k].copy()) for k in range(left)][::-1]
 
@@ -92,7 +91,11 @@ class _Top:
 
 
 def _prep(vertices: np.ndarray, faces: np.ndarray, threads: int):
-    """Ids (in id order), boxes and bounds of the triangles of nonzero area, computed by slices of the faces."""
+    """Ids (in id order), boxes and bounds of the triangles of nonzero area, computed by slices of the faces.
+
+    Returns the kernels' ``[ids, lo, hi]``, the (4, 3) box and centroid box of the root, and the ids'
+    numpy memory.
+    """
     from ..kernels.build import count_indexed_kernel, gather_boxes_kernel
 
     v: wp.array = wp.array(vertices, dtype=wp.vec3, device=_DEVICE, copy=False)
@@ -108,7 +111,8 @@ def _prep(vertices: np.ndarray, faces: np.ndarray, threads: int):
     _each(count, slices)
     at = np.concatenate([[0], np.cumsum(counts.numpy())]).astype(int)
     m = int(at[-1])
-    order = wp.empty(m, dtype=wp.int32, device=_DEVICE)
+    ids = np.empty(m, np.int32)  # permuted into leaf order by the build, then kept by the tree as it is
+    order = wp.array(ids, dtype=wp.int32, device=_DEVICE, copy=False)
     lo = wp.empty(m, dtype=wp.vec3, device=_DEVICE)
     hi = wp.empty(m, dtype=wp.vec3, device=_DEVICE)
     bounds = wp.empty((slices, 4), dtype=wp.vec3, device=_DEVICE)
@@ -120,7 +124,7 @@ def _prep(vertices: np.ndarray, faces: np.ndarray, threads: int):
     _each(gather, slices)
     b = bounds.numpy()
     root = np.stack([b[:, 0].min(0), b[:, 1].max(0), b[:, 2].min(0), b[:, 3].max(0)]).astype(np.float32)
-    return [order, lo, hi], root
+    return [order, lo, hi], root, ids
 
 
 def _each(fn, n: int) -> None:
@@ -224,26 +228,32 @@ def _size(part) -> int:
 
 
 def _stitch(part, out: list[np.ndarray], offset: int) -> int:
-    """Write ``part``'s nodes into ``out`` from ``offset`` on, in depth-first order; return their count."""
+    """Move ``part``'s nodes into ``out`` from ``offset`` on, in depth-first order; return their count.
+
+    Each job's buffers are let go once copied, so the build holds at most one job's nodes twice.
+    """
     if isinstance(part, _Job):
         n = part.size()
         for dst, src in zip(out, part.host):
             dst[offset:offset + n] = src[:n]
-        first, count = out[2][offset:offset + n], out[3][offset:offset + n]
-        first[count == 0] += offset  # right-child ids shift; leaf starts are absolute
+        part.host = part.out = []
+        link = out[0][offset:offset + n]
+        link[link[:, 1] == 0, 0] += offset  # right-child ids shift; leaf starts are absolute
         return n
     for dst, src in zip(out, part.row):
         dst[offset] = src[0]  # a one-node job's row
     size = 1
     for k, child in enumerate(part.children):
         if k == 1:
-            out[2][offset] = offset + size  # the right child follows the left subtree
+            out[0][offset, 0] = offset + size  # the right child follows the left subtree
         size += _stitch(child, out, offset + size)
     return size
 
 
 def build_tree(vertices: np.ndarray, faces: np.ndarray, cfg, threads: int, parallel_min: int):
-    """Node arrays ``[lo, hi, first, count]`` (None when no triangle has area) and the leaf-order ids.
+    """``[node_link, child_box]`` in the kernels' layout, the exact (2, 3) root box and the leaf-order ids.
+
+    The node arrays are None when no triangle has area.
 
     With ``threads > 1``, nodes of ``parallel_min`` triangles or more are split
     one at a time (the first levels with bins gathered by all threads) and
@@ -253,18 +263,18 @@ def build_tree(vertices: np.ndarray, faces: np.ndarray, cfg, threads: int, paral
 
     for k in (kernels.build_kernel, kernels.count_indexed_kernel):
         wp.load_module(k.module, device=_DEVICE)  # compile before threads start
-    shared, root = _prep(vertices, faces, threads)
-    m = shared[0].shape[0]
+    shared, root, ids = _prep(vertices, faces, threads)
+    m = len(ids)
     if m == 0:
-        return None, np.zeros(0, np.int32)
+        return None, np.zeros((2, 3), np.float32), ids
     item = (0, m, 0, root)
     if threads <= 1 or m < parallel_min:
         job = _Job(*item, cfg)
         job.run(cfg, shared)
-        return job.nodes(), shared[0].numpy().copy()
+        return job.nodes(), root[:2], ids
     top = _split_wide(item, cfg, shared, _Binner(cfg, threads), parallel_min)
     with ThreadPoolExecutor(max_workers=threads) as pool:
         top = _resolve(_submit(top, cfg, shared, parallel_min, pool))
     out = [np.empty((_size(top),) + a.shape[1:], a.dtype) for a in top.row]
     _stitch(top, out, 0)
-    return out, shared[0].numpy().copy()
+    return out, root[:2], ids

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numbers
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -18,6 +18,7 @@ import numpy as np
 from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO
 from ..base.limits import STACK_SIZE  # the kernels' traversal stack; trees must be shallower
 from ..base.readonly import ReadOnlyState, frozen
+from .layout import node_layout, node_rows
 
 __all__ = ["BuildConfig", "Bvh", "BvhError", "build_bvh", "check_mesh", "STACK_SIZE"]
 
@@ -25,9 +26,11 @@ __all__ = ["BuildConfig", "Bvh", "BvhError", "build_bvh", "check_mesh", "STACK_S
 #: threads; the subtrees below them build concurrently.  The tree does not depend on it.
 PARALLEL_BUILD_MIN = 65_536
 _ARRAY_FIELDS = {
-    "node_lo": np.float32, "node_hi": np.float32, "node_first": np.int32, "node_count": np.int32,
+    "node_link": np.int32, "child_box": np.float32, "root_box": np.float32,
     "prim_idx": np.int32, "vertices": np.float32, "faces": np.int32,
 }  # fmt: skip
+#: The per-node arrays, made from the stored ones on access (:mod:`wtrace.accel.layout`).
+_NODE_VIEWS = {"node_lo": np.float32, "node_hi": np.float32, "node_first": np.int32, "node_count": np.int32}
 
 
 class BvhError(ValueError):
@@ -73,7 +76,6 @@ class BuildConfig:
         object.__setattr__(self, "bins", int(self.bins))
 
 
-@dataclass
 class Bvh(ReadOnlyState):
     """A flattened BVH over a triangle mesh; its arrays are read-only.
 
@@ -85,6 +87,13 @@ class Bvh(ReadOnlyState):
     Pickle and ``copy.deepcopy`` work at any time: the device cache stays
     behind (rebuilt on first use) and the copy's arrays are read-only too.
 
+    The nodes are stored once, in the layout the traversal kernels read
+    (``node_link``, ``child_box``, ``root_box``; see :mod:`wtrace.accel.layout`);
+    the per-node arrays below are views made from it on each access (the
+    boxes are gathered: read them once per use, not per node).  Assigning one
+    lays the tree out anew.  ``Bvh(node_lo, node_hi, node_first, node_count, ...)``
+    builds a tree from per-node arrays.
+
     Attributes
     ----------
     node_lo, node_hi:
@@ -94,6 +103,10 @@ class Bvh(ReadOnlyState):
         the next node), first position in ``prim_idx`` for leaves.
     node_count:
         (N,) int32: triangles in a leaf, 0 for interior nodes.
+    node_link, child_box, root_box:
+        The stored nodes: (N, 2) int32 (first, count), (N, 4, 3) float32
+        children's boxes padded one float outward (zeros for leaves) and the
+        (2, 3) float32 root box.
     prim_idx:
         (P,) int32 original triangle id of each leaf slot.  Zero-area
         triangles are left out: they can never be hit.
@@ -105,24 +118,65 @@ class Bvh(ReadOnlyState):
         Wall time of :func:`build_bvh`.
     """
 
-    node_lo: np.ndarray
-    node_hi: np.ndarray
-    node_first: np.ndarray
-    node_count: np.ndarray
-    prim_idx: np.ndarray
-    vertices: np.ndarray
-    faces: np.ndarray
-    config: BuildConfig
-    build_seconds: float = 0.0
-    _device_cache: dict = field(default_factory=dict, repr=False, compare=False)
     _TRANSIENT = {"_device_cache": dict}  # Warp arrays cannot travel; rebuilt on demand
+
+    def __init__(self, node_lo: np.ndarray, node_hi: np.ndarray, node_first: np.ndarray, node_count: np.ndarray,
+                 prim_idx: np.ndarray, vertices: np.ndarray, faces: np.ndarray, config: BuildConfig,
+                 build_seconds: float = 0.0) -> None:
+        self._device_cache: dict = {}
+        self._set_nodes(node_lo, node_hi, node_first, node_count)
+        self._set_rest(prim_idx, vertices, faces, config, build_seconds)
+
+    @classmethod
+    def from_layout(cls, node_link: np.ndarray, child_box: np.ndarray, root_box: np.ndarray, prim_idx: np.ndarray,
+                    vertices: np.ndarray, faces: np.ndarray, config: BuildConfig, build_seconds: float = 0.0) -> "Bvh":
+        """A tree from its stored arrays (as the builder writes them), kept without a copy when read-only."""
+        bvh = cls.__new__(cls)
+        bvh._device_cache = {}
+        bvh.node_link, bvh.child_box, bvh.root_box = node_link, child_box, root_box
+        bvh._set_rest(prim_idx, vertices, faces, config, build_seconds)
+        return bvh
+
+    def _set_rest(self, prim_idx, vertices, faces, config, build_seconds) -> None:
+        self.prim_idx, self.vertices, self.faces = prim_idx, vertices, faces
+        self.config, self.build_seconds = config, build_seconds
+
+    def _set_nodes(self, lo, hi, first, count) -> None:
+        arrays = (frozen(a, _NODE_VIEWS[k]) for k, a in zip(_NODE_VIEWS, (lo, hi, first, count)))
+        self.node_link, self.child_box, self.root_box = node_layout(*arrays)
 
     def __setattr__(self, key: str, value: object) -> None:
         # Arrays are stored read-only (copied unless nothing can write to them); replacing one drops the device copies.
+        if key in _NODE_VIEWS:
+            nodes = {k: getattr(self, k) for k in _NODE_VIEWS}
+            nodes[key] = value
+            self._set_nodes(*nodes.values())
+            return
         if key in _ARRAY_FIELDS:
             value = frozen(value, _ARRAY_FIELDS[key])
             self.__dict__.get("_device_cache", {}).clear()
         super().__setattr__(key, value)
+
+    # ------------------------------------------------------ per-node views
+    @property
+    def node_first(self) -> np.ndarray:
+        """(N,) int32 right child (interior) or first slot (leaf): a view of ``node_link``."""
+        return self.node_link[:, 0]
+
+    @property
+    def node_count(self) -> np.ndarray:
+        """(N,) int32 triangles of a leaf, 0 for interior nodes: a view of ``node_link``."""
+        return self.node_link[:, 1]
+
+    @property
+    def node_lo(self) -> np.ndarray:
+        """(N, 3) float32 exact lower corner of every node's box (gathered from ``child_box``)."""
+        return node_rows(self.node_link, self.child_box, self.root_box, 0, padded=False)
+
+    @property
+    def node_hi(self) -> np.ndarray:
+        """(N, 3) float32 exact upper corner of every node's box (gathered from ``child_box``)."""
+        return node_rows(self.node_link, self.child_box, self.root_box, 1, padded=False)
 
     def __repr__(self) -> str:
         return (
@@ -396,30 +450,24 @@ def build_bvh(
     from .builder import build_tree
     from ..base.parallel import resolve_threads
 
-    nodes, prim_idx = build_tree(vertices, faces, cfg, resolve_threads(threads), PARALLEL_BUILD_MIN)
+    nodes, root_box, prim_idx = build_tree(vertices, faces, cfg, resolve_threads(threads), PARALLEL_BUILD_MIN)
     if nodes is None:  # every triangle has zero area: one empty leaf
-        z = np.zeros((1, 3), np.float32)
-        nodes = [z, z.copy(), np.zeros(1, np.int32), np.zeros(1, np.int32)]
-    for arr in (*nodes, prim_idx):
+        nodes = [np.zeros((1, 2), np.int32), np.zeros((1, 4, 3), np.float32)]
+    for arr in (*nodes, root_box, prim_idx):
         arr.flags.writeable = False  # the builder's own arrays: kept, not copied
-    bvh = Bvh(nodes[0], nodes[1], nodes[2], nodes[3], prim_idx, vertices, faces, cfg)
+    bvh = Bvh.from_layout(nodes[0], nodes[1], root_box, prim_idx, vertices, faces, cfg)
     bvh.build_seconds = time.perf_counter() - start
     return bvh
 
 
 def padded_boxes(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
-    """Every node's box grown by one float32 ulp outward: the boxes every kernel tests.
+    """Every node's box grown by one float32 ulp outward: the boxes every kernel tests, (N, 3) lo and hi.
 
     A ray lying in a box face's plane, with a zero direction component there,
     gets ``(hi - o) * 1e30 = 0`` from the slab test: the box would end at t = 0
     and the ray would miss the triangles whose edges it runs along.  One ulp
     out puts such a ray strictly inside the slab.  Boxes only grow, so no hit
-    is lost; the ``Bvh`` keeps its exact boxes.
+    is lost.  The tree stores them padded (``child_box``); these are gathered
+    from it on each call (read-only, not cached).
     """
-    cached = bvh._device_cache.get("padded")
-    if cached is None:
-        lo = np.nextafter(bvh.node_lo, np.float32(-np.inf)).astype(np.float32)
-        hi = np.nextafter(bvh.node_hi, np.float32(np.inf)).astype(np.float32)
-        lo.flags.writeable = hi.flags.writeable = False
-        cached = bvh._device_cache["padded"] = (lo, hi)
-    return cached
+    return tuple(node_rows(bvh.node_link, bvh.child_box, bvh.root_box, side, padded=True) for side in (0, 1))

@@ -26,23 +26,20 @@ def wrap(host: np.ndarray, dtype, device: str) -> wp.array:
 
 
 def bvh_arrays(bvh: Bvh, device: str = "cpu") -> BvhArrays:
-    """Return the Warp struct of ``bvh``'s arrays on ``device`` (made once; on the CPU it shares host memory)."""
+    """Return the Warp struct of ``bvh``'s arrays on ``device`` (made once).
+
+    On the CPU it shares the tree's memory: the nodes are stored in this
+    layout; only the per-slot vertices are new.
+    """
     cached = bvh._device_cache.get(device)
     if cached is not None:
         return cached
-    n = bvh.node_count_total
-    down, up = np.float32(-np.inf), np.float32(np.inf)
-    interior = np.flatnonzero(~bvh.leaf_mask)
-    boxes = np.zeros((n, 4, 3), np.float32)
-    # The padded boxes of padded_boxes(), made per child row: no full padded copy is held meanwhile.
-    for row, child in enumerate((interior + 1, bvh.node_first[interior])):
-        boxes[interior, 2 * row] = np.nextafter(bvh.node_lo[child], down)
-        boxes[interior, 2 * row + 1] = np.nextafter(bvh.node_hi[child], up)
+    root_lo, root_hi = np.nextafter(bvh.root_box, np.float32([[-np.inf], [np.inf]]))  # padded as child_box is
     s = BvhArrays()
-    s.root_lo = wp.vec3(*np.nextafter(bvh.node_lo[0], down).tolist())
-    s.root_hi = wp.vec3(*np.nextafter(bvh.node_hi[0], up).tolist())
-    s.node_link = wrap(np.stack([bvh.node_first, bvh.node_count], axis=1), wp.vec2i, device)
-    s.child_box = wrap(boxes, ChildBoxes, device)
+    s.root_lo = wp.vec3(*root_lo.tolist())
+    s.root_hi = wp.vec3(*root_hi.tolist())
+    s.node_link = wrap(bvh.node_link, wp.vec2i, device)
+    s.child_box = wrap(bvh.child_box, ChildBoxes, device)
     s.tri_a, s.tri_b, s.tri_c = (wrap(bvh.vertices[bvh.faces[bvh.prim_idx, k]], wp.vec3, device) for k in range(3))
     s.prim_id = wrap(bvh.prim_idx, wp.int32, device)
     bvh._device_cache[device] = s

@@ -2,9 +2,11 @@
 
 Warp runs a CPU launch on one thread; a one-thread launch gives compiled
 speed to an inherently sequential top-down build without C++ of our own.
-Nodes are emitted depth-first: popping the left child right after its
-parent makes it node ``parent + 1``; the right child's id is written back
-into its parent's ``node_first`` when it is popped.  The kernel can stop
+Nodes are emitted depth-first, straight into the layout the traversal
+kernels read: popping the left child right after its parent makes it node
+``parent + 1``; the right child's id is written back into its parent's
+``node_link`` when it is popped, and a split writes both children's boxes,
+padded one float outward, into the parent's ``child_box``.  The kernel can stop
 after one node's split, so that the top levels are split one node at a time
 with their bins gathered over several threads (``bin_slice_kernel``), and the
 subtrees below build concurrently from Python threads (Warp releases the
@@ -16,6 +18,7 @@ pass over a node's triangles reads memory sequentially.
 import warp as wp
 
 from ..base.limits import STACK_SIZE, T_FAR
+from .types import ChildBoxes
 
 
 #: Empty-box sentinel (boxes are finite: inputs are validated).
@@ -33,6 +36,40 @@ def vmin(a: wp.vec3, b: wp.vec3) -> wp.vec3:
 @wp.func
 def vmax(a: wp.vec3, b: wp.vec3) -> wp.vec3:
     return wp.vec3(wp.where(a[0] > b[0], a[0], b[0]), wp.where(a[1] > b[1], a[1], b[1]), wp.where(a[2] > b[2], a[2], b[2]))
+
+
+#: A padded box face moves by 0.625 of its coordinate's ulp (5 * 2^-26 relative; at least 0.625 of the
+#: smallest subnormal), computed in float64: rounding back to float32 then lands on the neighbouring float.
+PAD_REL = wp.constant(wp.float64(5.0 * 2.0**-26))
+PAD_MIN = wp.constant(wp.float64(5.0 * 2.0**-152))
+
+
+@wp.func
+def pad_step(x: float) -> wp.float64:
+    d = wp.abs(wp.float64(x)) * PAD_REL
+    return wp.where(d > PAD_MIN, d, PAD_MIN)
+
+
+@wp.func
+def pad_down(x: float) -> float:
+    """numpy's ``nextafter(x, -inf)`` for finite float32 ``x``: the largest float below it."""
+    return wp.float32(wp.float64(x) - pad_step(x))
+
+
+@wp.func
+def pad_up(x: float) -> float:
+    """numpy's ``nextafter(x, inf)`` for finite float32 ``x``: the smallest float above it."""
+    return wp.float32(wp.float64(x) + pad_step(x))
+
+
+@wp.func
+def padded_lo(v: wp.vec3) -> wp.vec3:
+    return wp.vec3(pad_down(v[0]), pad_down(v[1]), pad_down(v[2]))
+
+
+@wp.func
+def padded_hi(v: wp.vec3) -> wp.vec3:
+    return wp.vec3(pad_up(v[0]), pad_up(v[1]), pad_up(v[2]))
 
 
 @wp.func
@@ -304,11 +341,9 @@ def build_kernel(
     right_area: wp.array(dtype=float),
     stack: wp.array2d(dtype=wp.int32),
     bounds: wp.array2d(dtype=wp.vec3),
-    # Out:
-    node_lo: wp.array(dtype=wp.vec3),
-    node_hi: wp.array(dtype=wp.vec3),
-    node_first: wp.array(dtype=wp.int32),
-    node_count: wp.array(dtype=wp.int32),
+    # Out, in the traversal kernels' layout (``BvhArrays``):
+    node_link: wp.array(dtype=wp.vec2i),  # (right child, 0) for interior nodes, (first slot, count) for leaves
+    child_box: wp.array(dtype=ChildBoxes),  # padded children's boxes of interior nodes, zeros for leaves
     total_out: wp.array(dtype=wp.int32),  # nodes written, stack entries left
     # In: stop after this many nodes (1: split the root only, for parallel subtrees).
     max_nodes: int,
@@ -331,11 +366,9 @@ def build_kernel(
         node = nodes
         nodes += 1
         if parent >= 0:
-            node_first[parent] = node  # this is parent's right child
-        node_lo[node] = lo
-        node_hi[node] = hi
-        node_first[node] = start
-        node_count[node] = count
+            node_link[parent] = wp.vec2i(node, 0)  # this is parent's right child
+        node_link[node] = wp.vec2i(start, count)
+        child_box[node] = ChildBoxes()
         if count <= 1 or depth >= MAX_BUILD_DEPTH:
             continue
 
@@ -353,7 +386,8 @@ def build_kernel(
             continue
 
         ch = partition(start, start + count, split, nb, clo, scale, order, tri_lo, tri_hi)
-        node_count[node] = 0
+        node_link[node] = wp.vec2i(start, 0)  # the right child's id is written when it is popped
+        child_box[node] = wp.matrix_from_rows(padded_lo(ch.l_lo), padded_hi(ch.l_hi), padded_lo(ch.r_lo), padded_hi(ch.r_hi))
         # Push right first so the left child is popped next (node + 1).
         push(stack, bounds, sp, ch.mid, start + count - ch.mid, node, depth + 1, ch.r_lo, ch.r_hi, ch.r_clo, ch.r_chi)
         push(stack, bounds, sp + 1, start, ch.mid - start, -1, depth + 1, ch.l_lo, ch.l_hi, ch.l_clo, ch.l_chi)
