@@ -134,7 +134,7 @@ def far_origins(o: np.ndarray, bvh: Bvh | None = None) -> str | None:
         return None
     a = np.abs(o)
     biggest = float(np.where(np.isfinite(a), a, 0.0).max())
-    extent = float((bvh.node_hi[0] - bvh.node_lo[0]).max()) if bvh is not None else 0.0
+    extent = float((bvh.root_box[1] - bvh.root_box[0]).max()) if bvh is not None else 0.0
     if biggest <= MAX_COORDINATE and (extent == 0.0 or extent >= MIN_EXTENT_RATIO * biggest):
         return None
     return (

@@ -147,7 +147,7 @@ def _no_hits(device: str) -> PrimaryHits:
 
 def light_pad(bvh: Bvh, light) -> float:
     """Growth of the boxes tested from ``light``: LIGHT_PAD_REL of the largest |coordinate| of the scene and light."""
-    scale = max(float(np.abs(bvh.node_lo[0]).max()), float(np.abs(bvh.node_hi[0]).max()),
+    scale = max(float(np.abs(bvh.root_box[0]).max()), float(np.abs(bvh.root_box[1]).max()),
                 float(np.abs(np.asarray(light, np.float64)).max()))
     return LIGHT_PAD_REL * scale
 
