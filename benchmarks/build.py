@@ -1,6 +1,7 @@
 """BVH build: wtrace's builder on 1 and all threads against ``wp.Mesh`` (SAH) and Embree, same meshes, one run.
 
     python -m benchmarks.build [--repeat 3] [--big 1000000] [--out out/build]
+    python -m benchmarks.build --memory 4400000 [--out out/build]
 
 Meshes: the five bundled scenes and sponza subdivided to ``--big`` triangles.
 Columns: build seconds (best of ``--repeat``; wtrace on 1 thread and on every
@@ -8,12 +9,21 @@ core, ``wp.Mesh(bvh_constructor="sah")``, Embree upload + commit through
 embreex when installed), wtrace's SAH cost, and ``Bvh.nbytes`` per triangle
 once the traversal arrays are made.  The tree is checked to be the same on 1
 and all threads.  Writes ``build.md``.
+
+``--memory N``: the process's memory growth for build + upload + first trace
+(256x256 camera rays) of sponza subdivided to N triangles, on 1 and all
+threads, each in a fresh process whose mesh is loaded (read-only, as a
+``Scene`` holds it) and kernels compiled before the baseline: resident bytes
+after and at the peak, per triangle, beside ``Bvh.nbytes``.  Writes ``memory.md``.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
+import json
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -24,6 +34,7 @@ import wtrace
 from wtrace.bench.peers import EmbreePeer, WarpMeshPeer, embree_available
 from wtrace.bench.runs import subdivided_scene
 from wtrace.accel.device import bvh_arrays
+from wtrace.base.memory import process_memory, reset_peak
 from wtrace.output.io import write_text
 
 TREE = ("node_lo", "node_hi", "node_first", "node_count", "prim_idx")
@@ -62,13 +73,59 @@ def _markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _measure_memory(path: Path, threads: int) -> dict:
+    """In this fresh process: bytes per triangle grown by build + upload + first trace, after and at the peak."""
+    data = np.load(path)
+    v, f, o, d = (data[k].copy() for k in ("vertices", "faces", "origins", "directions"))  # arrays of their own
+    v.flags.writeable = f.flags.writeable = False  # as a Scene holds them: the tree shares them
+    wtrace.trace(wtrace.build_bvh(v, f[:2000], threads=threads), o, d)  # kernels compiled and loaded
+    gc.collect()
+    reset_peak()
+    base = process_memory()["rss"]
+    bvh = wtrace.build_bvh(v, f, threads=threads)
+    wtrace.trace(bvh, o, d)
+    now = process_memory()
+    n = len(f)
+    return {"triangles": n, "threads": threads, "B per triangle": (now["rss"] - base) / n,
+            "peak B per triangle": (now["peak"] - base) / n, "Bvh.nbytes per triangle": bvh.nbytes / n,
+            "build s": bvh.build_seconds}
+
+
+def _memory_rows(triangles: int, out: Path, cores: int) -> list[dict]:
+    """One fresh process per thread count over the mesh saved once to ``out``."""
+    scene = subdivided_scene(wtrace.load_scene("sponza"), triangles)
+    o, d = scene.camera.rays(256, 256)
+    path = out / "memory_mesh.npz"
+    np.savez(path, vertices=scene.vertices, faces=scene.faces, origins=o, directions=d)
+    del scene
+    rows = []
+    for threads in sorted({1, cores}):
+        cmd = [sys.executable, "-m", "benchmarks.build", "--memory-child", str(path), str(threads)]
+        res = subprocess.run(cmd, capture_output=True, text=True, check=True)
+        rows.append(json.loads(res.stdout.strip().splitlines()[-1]))
+        print(_markdown(rows[-1:]).splitlines()[-1], flush=True)
+    path.unlink()
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--big", type=int, default=1_000_000, help="triangles of the subdivided sponza")
     p.add_argument("--out", type=Path, default=Path("out/build"))
+    p.add_argument("--memory", type=int, metavar="N", help="measure memory at N triangles instead of build times")
+    p.add_argument("--memory-child", nargs=2, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     cores = os.cpu_count() or 1
+    if args.memory_child:
+        print(json.dumps(_measure_memory(Path(args.memory_child[0]), int(args.memory_child[1]))))
+        return 0
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.memory:
+        table = _markdown(_memory_rows(args.memory, args.out, cores))
+        write_text(args.out / "memory.md", "# BVH memory\n\n" + table)
+        print(table)
+        return 0
     meshes = {name: wtrace.load_scene(name) for name in ("bunny", "conference", "office", "sibenik", "sponza")}
     meshes[f"sponza x{args.big:,}"] = subdivided_scene(meshes["sponza"], args.big)
     wtrace.build_bvh(meshes["office"].vertices, meshes["office"].faces, threads=cores)  # compile outside the timings
@@ -77,7 +134,6 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(_row(name, np.asarray(sc.vertices), np.asarray(sc.faces), args.repeat, cores))
         print(_markdown(rows[-1:]).splitlines()[-1], flush=True)
     table = _markdown(rows)
-    args.out.mkdir(parents=True, exist_ok=True)
     write_text(args.out / "build.md", "# BVH build\n\n" + table)
     print(table)
     return 0

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import warp as wp
@@ -27,7 +28,7 @@ import warp as wp
 from ..base.limits import STACK_SIZE
 from ..kernels.types import ChildBoxes
 
-__all__ = ["build_tree"]
+__all__ = ["Tree", "build_tree"]
 
 _DEVICE = "cpu"
 
@@ -55,7 +56,7 @@ class _Job:
         # writes through: pages past the nodes written are never touched, so the tree can keep views of them.
         self.host = [np.empty((cap, 2), np.int32), np.empty((cap, 4, 3), np.float32)]
         self.out: list = [wp.array(h, dtype=t, device=dev, copy=False) for h, t in zip(self.host, (wp.vec2i, ChildBoxes))]
-        self.out.append(wp.zeros(2, dtype=wp.int32, device=dev))
+        self.out.append(wp.zeros(3, dtype=wp.int32, device=dev))
 
     def run(self, cfg, shared: list, max_nodes: int = 2**31 - 1, prebinned: bool = False) -> None:
         from ..kernels.build import build_kernel
@@ -67,6 +68,10 @@ class _Job:
     def size(self) -> int:
         """Nodes written by the last launch."""
         return int(self.out[2].numpy()[0])
+
+    def depth(self) -> int:
+        """Depth (in the whole tree) of the deepest node the last launch wrote."""
+        return int(self.out[2].numpy()[2])
 
     def nodes(self) -> list[np.ndarray]:
         """(links, children's boxes) of the nodes written, numbered from 0: read-only views, not copies."""
@@ -84,10 +89,11 @@ class _Job:
 
 @dataclass
 class _Top:
-    """A node split in the top phase: its one row of node arrays and its two subtrees (none for a leaf)."""
+    """A node split in the top phase: its one row of node arrays, its two subtrees (none for a leaf), its depth."""
 
     row: list[np.ndarray]
     children: list
+    depth: int
 
 
 def _prep(vertices: np.ndarray, faces: np.ndarray, threads: int):
@@ -177,7 +183,7 @@ def _split_one(item: tuple, cfg, shared: list, binner: _Binner | None = None) ->
     if prebinned and binner is not None:
         binner(job, start, count, bounds, cfg, shared)
     job.run(cfg, shared, max_nodes=1, prebinned=prebinned)
-    return _Top(job.nodes(), job.pending())
+    return _Top(job.nodes(), job.pending(), job.depth())
 
 
 def _subtree(item: tuple, cfg, shared: list, parallel_min: int, pool: ThreadPoolExecutor):
@@ -227,6 +233,10 @@ def _size(part) -> int:
     return part.size() if isinstance(part, _Job) else 1 + sum(_size(c) for c in part.children)
 
 
+def _depth(part) -> int:
+    return part.depth() if isinstance(part, _Job) else max([part.depth] + [_depth(c) for c in part.children])
+
+
 def _stitch(part, out: list[np.ndarray], offset: int) -> int:
     """Move ``part``'s nodes into ``out`` from ``offset`` on, in depth-first order; return their count.
 
@@ -250,10 +260,18 @@ def _stitch(part, out: list[np.ndarray], offset: int) -> int:
     return size
 
 
-def build_tree(vertices: np.ndarray, faces: np.ndarray, cfg, threads: int, parallel_min: int):
-    """``[node_link, child_box]`` in the kernels' layout, the exact (2, 3) root box and the leaf-order ids.
+class Tree(NamedTuple):
+    """What the builder hands the ``Bvh``: its stored arrays, in the kernels' layout, and the tree's depth."""
 
-    The node arrays are None when no triangle has area.
+    node_link: np.ndarray  # (N, 2) int32
+    child_box: np.ndarray  # (N, 4, 3) float32, padded
+    root_box: np.ndarray  # (2, 3) float32, exact
+    prim_idx: np.ndarray  # (P,) int32, leaf order
+    depth: int
+
+
+def build_tree(vertices: np.ndarray, faces: np.ndarray, cfg, threads: int, parallel_min: int) -> Tree:
+    """The tree over the triangles of nonzero area: one empty leaf when there are none.
 
     With ``threads > 1``, nodes of ``parallel_min`` triangles or more are split
     one at a time (the first levels with bins gathered by all threads) and
@@ -266,15 +284,17 @@ def build_tree(vertices: np.ndarray, faces: np.ndarray, cfg, threads: int, paral
     shared, root, ids = _prep(vertices, faces, threads)
     m = len(ids)
     if m == 0:
-        return None, np.zeros((2, 3), np.float32), ids
+        empty = [np.zeros((1, 2), np.int32), np.zeros((1, 4, 3), np.float32)]
+        return Tree(*empty, np.zeros((2, 3), np.float32), ids, 0)
     item = (0, m, 0, root)
     if threads <= 1 or m < parallel_min:
         job = _Job(*item, cfg)
         job.run(cfg, shared)
-        return job.nodes(), root[:2], ids
+        return Tree(*job.nodes(), root[:2].copy(), ids, job.depth())
     top = _split_wide(item, cfg, shared, _Binner(cfg, threads), parallel_min)
     with ThreadPoolExecutor(max_workers=threads) as pool:
         top = _resolve(_submit(top, cfg, shared, parallel_min, pool))
+    depth = _depth(top)
     out = [np.empty((_size(top),) + a.shape[1:], a.dtype) for a in top.row]
     _stitch(top, out, 0)
-    return out, root[:2], ids
+    return Tree(*out, root[:2].copy(), ids, depth)

@@ -15,10 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO
 from ..base.limits import STACK_SIZE  # the kernels' traversal stack; trees must be shallower
+from ..base.memory import held_bytes, release_free_memory
 from ..base.readonly import ReadOnlyState, frozen
 from .layout import node_layout, node_rows
+from .mesh import check_mesh, range_problem, referenced  # noqa: F401  (their home before; still offered here)
 
 __all__ = ["BuildConfig", "Bvh", "BvhError", "build_bvh", "check_mesh", "STACK_SIZE"]
 
@@ -203,8 +204,6 @@ class Bvh(ReadOnlyState):
         Memory shared between them (a CPU Warp array wrapping a host array) is
         counted once; it grows on first trace, when the traversal arrays are made.
         """
-        from ..base.memory import held_bytes
-
         return held_bytes(self.__dict__)
 
     @property
@@ -231,8 +230,11 @@ class Bvh(ReadOnlyState):
 
     @property
     def depth(self) -> int:
-        """Longest root-to-leaf path in edges."""
-        return int(self.depths().max())
+        """Longest root-to-leaf path in edges (worked out once; the builder hands it over)."""
+        depth = self._device_cache.get("depth")
+        if depth is None:
+            depth = self._device_cache["depth"] = int(self.depths().max())
+        return depth
 
     def leaf_size_histogram(self) -> dict[int, int]:
         """Map leaf size -> number of leaves of that size."""
@@ -307,7 +309,8 @@ class Bvh(ReadOnlyState):
         tri = self.vertices[self.faces[ids[slots]]]  # (P, 3, 3)
         _require(np.all(tri.min(axis=1) >= lo[owner]) and np.all(tri.max(axis=1) <= hi[owner]),
                  "triangle outside its leaf's box")
-        _require(self.depth < STACK_SIZE, f"depth {self.depth} exceeds the traversal stack ({STACK_SIZE})")
+        depth = int(self.depths().max())  # worked out again: the check trusts nothing kept
+        _require(depth < STACK_SIZE, f"depth {depth} exceeds the traversal stack ({STACK_SIZE})")
 
 
 def _require(ok: object, what: str) -> None:
@@ -334,68 +337,6 @@ def _triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     v = vertices.astype(np.float64)
     a, b, c = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
     return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
-
-
-def check_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Validate and convert a mesh to (float32 (V, 3), int32 (F, 3)); raise ``ValueError`` naming the argument.
-
-    Only the vertices that faces reference are checked (a vertex no face uses
-    can never be hit, so a NaN or a far-away point there changes nothing).
-    Values are checked after the cast: float64 vertices beyond float32's range
-    would become inf and their triangles would silently vanish.
-    """
-    vertices = np.asarray(vertices)
-    faces = np.asarray(faces)
-    if vertices.dtype.kind not in "fiu":
-        raise ValueError(f"vertices must be real numbers, got dtype {vertices.dtype}")
-    if vertices.ndim != 2 or vertices.shape[1] != 3:
-        raise ValueError(f"vertices must have shape (V, 3), got {vertices.shape}")
-    if faces.ndim != 2 or faces.shape[1] != 3:
-        raise ValueError(f"faces must have shape (F, 3), got {faces.shape}")
-    if faces.dtype.kind not in "iu":
-        raise ValueError(f"faces must be integers, got dtype {faces.dtype}")
-    if len(faces) == 0:
-        raise ValueError("faces is empty: a BVH needs at least one triangle")
-    if faces.min() < 0 or faces.max() >= len(vertices):
-        raise ValueError(f"faces index vertices out of range 0..{len(vertices) - 1}")
-    used = referenced(len(vertices), faces)
-    if not np.all(np.isfinite(vertices[used])):
-        raise ValueError("vertices that faces use contain NaN or infinite values")
-    with np.errstate(over="ignore", invalid="ignore"):
-        v32 = np.ascontiguousarray(vertices, np.float32)
-    if not np.all(np.isfinite(v32[used])):
-        raise ValueError("vertices overflow float32 (|coordinate| > 3.4e38)")
-    problem = range_problem(v32[used])
-    if problem:
-        raise ValueError(f"vertices out of the traceable range: {problem}")
-    return v32, np.ascontiguousarray(faces, np.int32)
-
-
-def referenced(n_vertices: int, faces: np.ndarray) -> np.ndarray:
-    """(V,) bool mask of the vertices that ``faces`` use (a mask, not a gather of 3F rows)."""
-    used = np.zeros(n_vertices, bool)
-    used[np.asarray(faces).reshape(-1)] = True
-    return used
-
-
-def range_problem(points: np.ndarray) -> str | None:
-    """Why the float32 tracer would lose hits on a mesh with these (finite) vertices, or None.
-
-    The tracer's rule, measured in :mod:`wtrace.base.limits`: |coordinates| up to
-    ``MAX_COORDINATE`` and an extent of at least ``MIN_EXTENT_RATIO`` times
-    the largest |coordinate|.  A mesh of extent 0 passes: all its triangles
-    have zero area and are never hit anyway.
-    """
-    p = np.asarray(points, np.float64)
-    lo, hi = p.min(axis=0), p.max(axis=0)
-    extent, biggest = float((hi - lo).max()), float(np.abs(p).max())
-    if biggest <= MAX_COORDINATE and (extent == 0.0 or extent >= MIN_EXTENT_RATIO * biggest):
-        return None
-    return (
-        f"extent {extent:.3g}, largest |coordinate| {biggest:.3g}; the tracer keeps every hit only for "
-        f"|coordinates| <= {MAX_COORDINATE:g} and extent >= {MIN_EXTENT_RATIO:g} x the largest |coordinate|: "
-        "recentre or rescale the mesh (wtrace.RayMeshIntersector traces in such a local frame)"
-    )
 
 
 def build_bvh(
@@ -450,12 +391,12 @@ def build_bvh(
     from .builder import build_tree
     from ..base.parallel import resolve_threads
 
-    nodes, root_box, prim_idx = build_tree(vertices, faces, cfg, resolve_threads(threads), PARALLEL_BUILD_MIN)
-    if nodes is None:  # every triangle has zero area: one empty leaf
-        nodes = [np.zeros((1, 2), np.int32), np.zeros((1, 4, 3), np.float32)]
-    for arr in (*nodes, root_box, prim_idx):
+    tree = build_tree(vertices, faces, cfg, resolve_threads(threads), PARALLEL_BUILD_MIN)
+    for arr in tree[:4]:
         arr.flags.writeable = False  # the builder's own arrays: kept, not copied
-    bvh = Bvh.from_layout(nodes[0], nodes[1], root_box, prim_idx, vertices, faces, cfg)
+    bvh = Bvh.from_layout(*tree[:4], vertices, faces, cfg)
+    bvh._device_cache["depth"] = tree.depth  # what Bvh.depth would find, known to the builder already
+    release_free_memory()  # the build's temporaries go back to the OS, not to holes in the heap
     bvh.build_seconds = time.perf_counter() - start
     return bvh
 

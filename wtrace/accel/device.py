@@ -40,10 +40,24 @@ def bvh_arrays(bvh: Bvh, device: str = "cpu") -> BvhArrays:
     s.root_hi = wp.vec3(*root_hi.tolist())
     s.node_link = wrap(bvh.node_link, wp.vec2i, device)
     s.child_box = wrap(bvh.child_box, ChildBoxes, device)
-    s.tri_a, s.tri_b, s.tri_c = (wrap(bvh.vertices[bvh.faces[bvh.prim_idx, k]], wp.vec3, device) for k in range(3))
+    s.tri_a, s.tri_b, s.tri_c = (wrap(corner, wp.vec3, device) for corner in slot_triangles(bvh))
     s.prim_id = wrap(bvh.prim_idx, wp.int32, device)
     bvh._device_cache[device] = s
     return s
+
+
+def slot_triangles(bvh: Bvh) -> list[np.ndarray]:
+    """(P, 3) float32 corners a, b, c of every leaf slot's triangle, gathered by a kernel (no index temporaries)."""
+    from ..kernels.build import slot_triangles_kernel
+
+    corners = [np.empty((len(bvh.prim_idx), 3), np.float32) for _ in range(3)]
+    if len(bvh.prim_idx):
+        mesh = [wrap(bvh.vertices, wp.vec3, "cpu"), wrap(bvh.faces, wp.vec3i, "cpu"), wrap(bvh.prim_idx, wp.int32, "cpu")]
+        out = [wrap(c, wp.vec3, "cpu") for c in corners]
+        wp.launch(slot_triangles_kernel, dim=len(bvh.prim_idx), inputs=mesh, outputs=out, device="cpu")
+    for c in corners:
+        c.flags.writeable = False
+    return corners
 
 
 def face_indices(bvh: Bvh, device: str = "cpu") -> wp.array:

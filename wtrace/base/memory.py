@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import functools
 import os
 
 #: Peak bytes per pixel, measured at 2048^2 (render: ~140 B strands only, packets add
@@ -37,6 +40,47 @@ def check_fits(what: str, width: int, height: int, bytes_per_pixel: int) -> None
             f"{what} at {width}x{height} needs about {need / 2**30:.1f} GiB "
             f"({bytes_per_pixel} B per pixel); {have / 2**30:.1f} GiB is available"
         )
+
+
+def process_memory() -> dict[str, int]:
+    """This process's resident bytes now (``rss``) and at most so far (``peak``), from /proc/self/status.
+
+    Raises ``OSError`` where /proc is not there (not Linux).
+    """
+    keys = {"VmRSS:": "rss", "VmHWM:": "peak"}
+    with open("/proc/self/status") as fh:
+        found = {keys[w[0]]: int(w[1]) * 1024 for w in (line.split() for line in fh) if w and w[0] in keys}
+    if len(found) != len(keys):
+        raise OSError("/proc/self/status has no VmRSS / VmHWM")
+    return found
+
+
+def reset_peak() -> None:
+    """Start the ``peak`` of :func:`process_memory` again from the resident bytes now (Linux 4.0+)."""
+    with open("/proc/self/clear_refs", "w") as fh:
+        fh.write("5")
+
+
+@functools.lru_cache(maxsize=1)
+def _malloc_trim():
+    """glibc's ``malloc_trim``, or None (another C library, or none found)."""
+    name = ctypes.util.find_library("c")
+    try:
+        return getattr(ctypes.CDLL(name), "malloc_trim", None) if name else None
+    except OSError:
+        return None
+
+
+def release_free_memory() -> None:
+    """Give memory freed inside the C heap back to the OS (glibc ``malloc_trim(0)``; a no-op elsewhere).
+
+    A big build frees many temporaries of a few MiB; glibc keeps such blocks
+    (holes in its heaps, per thread too) for reuse, so without this the process
+    stays as large as its peak.
+    """
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
 
 
 def held_bytes(*roots: object) -> int:

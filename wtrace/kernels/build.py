@@ -344,7 +344,7 @@ def build_kernel(
     # Out, in the traversal kernels' layout (``BvhArrays``):
     node_link: wp.array(dtype=wp.vec2i),  # (right child, 0) for interior nodes, (first slot, count) for leaves
     child_box: wp.array(dtype=ChildBoxes),  # padded children's boxes of interior nodes, zeros for leaves
-    total_out: wp.array(dtype=wp.int32),  # nodes written, stack entries left
+    total_out: wp.array(dtype=wp.int32),  # nodes written, stack entries left, deepest node's depth
     # In: stop after this many nodes (1: split the root only, for parallel subtrees).
     max_nodes: int,
     # In: 1 when the caller has binned the first node already (over several threads, bin_slice_kernel).
@@ -353,6 +353,7 @@ def build_kernel(
     # The job starts as stack[0] / bounds[0], filled in by the caller.
     sp = int(1)
     nodes = int(0)
+    deepest = int(0)
     while sp > 0 and nodes < max_nodes:
         sp -= 1
         start = stack[sp, 0]
@@ -365,6 +366,7 @@ def build_kernel(
         chi = bounds[sp, 3]
         node = nodes
         nodes += 1
+        deepest = wp.where(depth > deepest, depth, deepest)
         if parent >= 0:
             node_link[parent] = wp.vec2i(node, 0)  # this is parent's right child
         node_link[node] = wp.vec2i(start, count)
@@ -394,6 +396,7 @@ def build_kernel(
         sp += 2
     total_out[0] = nodes
     total_out[1] = sp
+    total_out[2] = deepest
 
 
 @wp.kernel
@@ -411,3 +414,20 @@ def bin_slice_kernel(
     bin_count: wp.array(dtype=wp.int32),
 ):
     bin_centroids(start, end, nb, clo, bin_scale(nb, clo, chi), tri_lo, tri_hi, bin_lo, bin_hi, bin_count)
+
+
+@wp.kernel
+def slot_triangles_kernel(
+    vertices: wp.array(dtype=wp.vec3),
+    faces: wp.array(dtype=wp.vec3i),
+    prim_idx: wp.array(dtype=wp.int32),
+    # Out: the corners of every leaf slot's triangle, the traversal kernels' tri_a, tri_b, tri_c.
+    a_out: wp.array(dtype=wp.vec3),
+    b_out: wp.array(dtype=wp.vec3),
+    c_out: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    f = faces[prim_idx[i]]
+    a_out[i] = vertices[f[0]]
+    b_out[i] = vertices[f[1]]
+    c_out[i] = vertices[f[2]]
