@@ -143,8 +143,11 @@ def gather_boxes_kernel(
 
 @wp.func
 def half_area(lo: wp.vec3, hi: wp.vec3) -> float:
-    d = wp.max(hi - lo, wp.vec3(0.0))
-    return d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
+    d = hi - lo
+    x = wp.where(d[0] > 0.0, d[0], 0.0)
+    y = wp.where(d[1] > 0.0, d[1], 0.0)
+    z = wp.where(d[2] > 0.0, d[2], 0.0)
+    return x * y + y * z + z * x
 
 
 @wp.func
@@ -294,30 +297,30 @@ def partition(
     j = int(end - 1)
     axis = split.axis
     while i <= j:
+        tl = tri_lo[i]
+        th = tri_hi[i]
+        cen = tl + th
         left = i < mid
         if axis >= 0:
-            c = tri_lo[i][axis] + tri_hi[i][axis]
-            left = bin_index(c, clo[axis], scale[axis], nb) < split.bin
+            left = bin_index(cen[axis], clo[axis], scale[axis], nb) < split.bin
         if left:
-            ch.l_lo = vmin(ch.l_lo, tri_lo[i])
-            ch.l_hi = vmax(ch.l_hi, tri_hi[i])
-            ch.l_clo = vmin(ch.l_clo, tri_lo[i] + tri_hi[i])
-            ch.l_chi = vmax(ch.l_chi, tri_lo[i] + tri_hi[i])
+            ch.l_lo = vmin(ch.l_lo, tl)
+            ch.l_hi = vmax(ch.l_hi, th)
+            ch.l_clo = vmin(ch.l_clo, cen)
+            ch.l_chi = vmax(ch.l_chi, cen)
             i += 1
         else:
             t = order[i]
             order[i] = order[j]
             order[j] = t
-            tl = tri_lo[i]
             tri_lo[i] = tri_lo[j]
             tri_lo[j] = tl
-            th = tri_hi[i]
             tri_hi[i] = tri_hi[j]
             tri_hi[j] = th
             ch.r_lo = vmin(ch.r_lo, tl)
             ch.r_hi = vmax(ch.r_hi, th)
-            ch.r_clo = vmin(ch.r_clo, tl + th)
-            ch.r_chi = vmax(ch.r_chi, tl + th)
+            ch.r_clo = vmin(ch.r_clo, cen)
+            ch.r_chi = vmax(ch.r_chi, cen)
             j -= 1
     ch.mid = i
     return ch
