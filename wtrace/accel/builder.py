@@ -18,6 +18,7 @@ node for node the one-thread tree.
 
 from __future__ import annotations
 
+import mmap
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -36,7 +37,8 @@ _DEVICE = "cpu"
 class _Job:
     """One launch of the builder kernel over a triangle range, with its own scratch and output."""
 
-    def __init__(self, start: int, count: int, depth: int, bounds: np.ndarray, cfg, cap: int | None = None):
+    def __init__(self, start: int, count: int, depth: int, bounds: np.ndarray, cfg, cap: int | None = None,
+                 scratch_out: bool = False):
         nb, dev = cfg.bins, _DEVICE
         cap = max(2 * count - 1, 1) if cap is None else cap
         stack = np.zeros((2 * STACK_SIZE + 4, 4), np.int32)
@@ -54,7 +56,10 @@ class _Job:
         ]
         # Node outputs (links and children's boxes, the kernels' layout) live in numpy memory the kernel
         # writes through: pages past the nodes written are never touched, so the tree can keep views of them.
-        self.host = [np.empty((cap, 2), np.int32), np.empty((cap, 4, 3), np.float32)]
+        # A subtree that is copied into the stitched tree (``scratch_out``) writes into memory of its own
+        # mapping instead, which goes back to the OS the moment the copy is done.
+        empty = _mapped_empty if scratch_out else np.empty
+        self.host = [empty((cap, 2), np.int32), empty((cap, 4, 3), np.float32)]
         self.out: list = [wp.array(h, dtype=t, device=dev, copy=False) for h, t in zip(self.host, (wp.vec2i, ChildBoxes))]
         self.out.append(wp.zeros(3, dtype=wp.int32, device=dev))
 
@@ -85,6 +90,12 @@ class _Job:
         left = int(self.out[2].numpy()[1])
         stack, box = self.scratch[4].numpy(), self.scratch[5].numpy()
         return [(int(stack[k, 0]), int(stack[k, 1]), int(stack[k, 3]), box[k].copy()) for k in range(left)][::-1]
+
+
+def _mapped_empty(shape: tuple, dtype) -> np.ndarray:
+    """An uninitialised array in an anonymous mapping of its own: unmapped (not kept by malloc) once unused."""
+    nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    return np.frombuffer(mmap.mmap(-1, max(nbytes, 1)), dtype, int(np.prod(shape))).reshape(shape)
 
 
 @dataclass
@@ -190,7 +201,7 @@ def _subtree(item: tuple, cfg, shared: list, parallel_min: int, pool: ThreadPool
     """A pool task: split a large node and queue its children as tasks, or build a small subtree whole."""
     if item[1] < parallel_min:
         start, count, depth, bounds = item
-        job = _Job(start, count, depth, bounds, cfg)
+        job = _Job(start, count, depth, bounds, cfg, scratch_out=True)
         job.run(cfg, shared)
         return job
     top = _split_one(item, cfg, shared)
