@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import pickle
 import re
+import subprocess
+import sys
+import textwrap
 
 import numpy as np
 import pytest
@@ -129,3 +133,33 @@ def test_depths_walk_level_by_level_and_refuse_a_cycle():
     cyclic = wtrace.Bvh(lo, hi, np.array([2, 0, 0, 1]), np.array([0, 1, 0, 1]), np.arange(2), v, f, wtrace.BuildConfig())
     with pytest.raises(BvhError, match="not a tree"):
         cyclic.depths()
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_process_grows_by_what_the_tree_holds(threads):
+    """In a fresh process: build + upload + first trace grow the process by about ``Bvh.nbytes`` (less the shared mesh).
+
+    The builder's temporaries are gone (back to the OS) once the tree is made,
+    with one thread or with stitched parallel subtrees alike.
+    """
+    code = textwrap.dedent(f"""
+        import gc, json, wtrace, wtrace.accel.bvh
+        from wtrace.base.memory import process_memory, reset_peak
+        wtrace.accel.bvh.PARALLEL_BUILD_MIN = 20_000  # many stitched subtrees on 2 threads
+        scene = wtrace.load_scene("conference")
+        o, d = scene.camera.rays(64, 64)
+        wtrace.trace(wtrace.build_bvh(scene.vertices, scene.faces[:500], threads={threads}), o, d)  # kernels loaded
+        gc.collect()
+        reset_peak()
+        base = process_memory()["rss"]
+        bvh = wtrace.build_bvh(scene.vertices, scene.faces, threads={threads})
+        wtrace.trace(bvh, o, d)
+        now = process_memory()
+        kept = bvh.nbytes - scene.vertices.nbytes - scene.faces.nbytes  # the tree shares the scene's mesh
+        print(json.dumps([now["rss"] - base, now["peak"] - base, kept, len(scene.faces)]))
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
+    grown, peak, kept, tris = json.loads(out.stdout.strip().splitlines()[-1])
+    assert 0.9 * kept <= grown <= 1.15 * kept + 2**21, f"grew {grown / tris:.1f} B/tri, the tree keeps {kept / tris:.1f}"
+    assert peak <= 1.3 * kept + 2**21, f"peak {peak / tris:.1f} B/tri"
+    assert kept / tris < 100
