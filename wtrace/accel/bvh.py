@@ -3,7 +3,8 @@
 The build runs as Warp kernels (``kernels/build.py``) driven over several
 threads by ``builder.py``: no per-triangle Python loop.  Nodes are laid out
 depth-first: an interior node's left child is the next node, its right child
-is stored explicitly; a leaf stores a contiguous range of ``prim_idx``.
+is stored explicitly; a leaf stores a contiguous range of ``prim_idx``.  They
+are stored once, in the layout the traversal kernels read (``layout.py``).
 """
 
 from __future__ import annotations
