@@ -129,7 +129,7 @@ def _prep(vertices: np.ndarray, faces: np.ndarray, threads: int):
     at = np.concatenate([[0], np.cumsum(counts.numpy())]).astype(int)
     m = int(at[-1])
     ids = np.empty(m, np.int32)  # permuted into leaf order by the build, then kept by the tree as it is
-    order = wp.array(ids, dtype=wp.int32, device=_DEVICE, copy=False)
+    order: wp.array = wp.array(ids, dtype=wp.int32, device=_DEVICE, copy=False)
     lo = wp.empty(m, dtype=wp.vec3, device=_DEVICE)
     hi = wp.empty(m, dtype=wp.vec3, device=_DEVICE)
     bounds = wp.empty((slices, 4), dtype=wp.vec3, device=_DEVICE)
@@ -295,17 +295,17 @@ def build_tree(vertices: np.ndarray, faces: np.ndarray, cfg, threads: int, paral
     shared, root, ids = _prep(vertices, faces, threads)
     m = len(ids)
     if m == 0:
-        empty = [np.zeros((1, 2), np.int32), np.zeros((1, 4, 3), np.float32)]
-        return Tree(*empty, np.zeros((2, 3), np.float32), ids, 0)
+        return Tree(np.zeros((1, 2), np.int32), np.zeros((1, 4, 3), np.float32), np.zeros((2, 3), np.float32), ids, 0)
     item = (0, m, 0, root)
     if threads <= 1 or m < parallel_min:
         job = _Job(*item, cfg)
         job.run(cfg, shared)
-        return Tree(*job.nodes(), root[:2].copy(), ids, job.depth())
+        link, child_box = job.nodes()
+        return Tree(link, child_box, root[:2].copy(), ids, job.depth())
     top = _split_wide(item, cfg, shared, _Binner(cfg, threads), parallel_min)
     with ThreadPoolExecutor(max_workers=threads) as pool:
         top = _resolve(_submit(top, cfg, shared, parallel_min, pool))
     depth = _depth(top)
     out = [np.empty((_size(top),) + a.shape[1:], a.dtype) for a in top.row]
     _stitch(top, out, 0)
-    return Tree(*out, root[:2].copy(), ids, depth)
+    return Tree(out[0], out[1], root[:2].copy(), ids, depth)

@@ -412,4 +412,5 @@ def padded_boxes(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
     is lost.  The tree stores them padded (``child_box``); these are gathered
     from it on each call (read-only, not cached).
     """
-    return tuple(node_rows(bvh.node_link, bvh.child_box, bvh.root_box, side, padded=True) for side in (0, 1))
+    lo, hi = (node_rows(bvh.node_link, bvh.child_box, bvh.root_box, side, padded=True) for side in (0, 1))
+    return lo, hi

@@ -34,7 +34,7 @@ def bvh_arrays(bvh: Bvh, device: str = "cpu") -> BvhArrays:
     cached = bvh._device_cache.get(device)
     if cached is not None:
         return cached
-    root_lo, root_hi = np.nextafter(bvh.root_box, np.float32([[-np.inf], [np.inf]]))  # padded as child_box is
+    root_lo, root_hi = np.nextafter(bvh.root_box, np.array([[-np.inf], [np.inf]], np.float32))  # padded as child_box is
     s = BvhArrays()
     s.root_lo = wp.vec3(*root_lo.tolist())
     s.root_hi = wp.vec3(*root_hi.tolist())
