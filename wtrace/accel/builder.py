@@ -60,7 +60,8 @@ class _Job:
         # mapping instead, which goes back to the OS the moment the copy is done.
         empty = _mapped_empty if scratch_out else np.empty
         self.host = [empty((cap, 2), np.int32), empty((cap, 4, 3), np.float32)]
-        self.out: list = [wp.array(h, dtype=t, device=dev, copy=False) for h, t in zip(self.host, (wp.vec2i, ChildBoxes))]
+        types = (wp.vec2i, ChildBoxes)
+        self.out: list = [wp.array(h, dtype=t, device=dev, copy=False) for h, t in zip(self.host, types)]
         self.out.append(wp.zeros(3, dtype=wp.int32, device=dev))
 
     def run(self, cfg, shared: list, max_nodes: int = 2**31 - 1, prebinned: bool = False) -> None:

@@ -52,7 +52,7 @@ def slot_triangles(bvh: Bvh) -> list[np.ndarray]:
 
     corners = [np.empty((len(bvh.prim_idx), 3), np.float32) for _ in range(3)]
     if len(bvh.prim_idx):
-        mesh = [wrap(bvh.vertices, wp.vec3, "cpu"), wrap(bvh.faces, wp.vec3i, "cpu"), wrap(bvh.prim_idx, wp.int32, "cpu")]
+        mesh = [wrap(a, t, "cpu") for a, t in ((bvh.vertices, wp.vec3), (bvh.faces, wp.vec3i), (bvh.prim_idx, wp.int32))]
         out = [wrap(c, wp.vec3, "cpu") for c in corners]
         wp.launch(slot_triangles_kernel, dim=len(bvh.prim_idx), inputs=mesh, outputs=out, device="cpu")
     for c in corners:

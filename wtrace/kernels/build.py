@@ -392,7 +392,9 @@ def build_kernel(
 
         ch = partition(start, start + count, split, nb, clo, scale, order, tri_lo, tri_hi)
         node_link[node] = wp.vec2i(start, 0)  # the right child's id is written when it is popped
-        child_box[node] = wp.matrix_from_rows(padded_lo(ch.l_lo), padded_hi(ch.l_hi), padded_lo(ch.r_lo), padded_hi(ch.r_hi))
+        child_box[node] = wp.matrix_from_rows(
+            padded_lo(ch.l_lo), padded_hi(ch.l_hi), padded_lo(ch.r_lo), padded_hi(ch.r_hi)
+        )
         # Push right first so the left child is popped next (node + 1).
         push(stack, bounds, sp, ch.mid, start + count - ch.mid, node, depth + 1, ch.r_lo, ch.r_hi, ch.r_clo, ch.r_chi)
         push(stack, bounds, sp + 1, start, ch.mid - start, -1, depth + 1, ch.l_lo, ch.l_hi, ch.l_clo, ch.l_chi)
