@@ -24,6 +24,8 @@ from .mesh import check_mesh, range_problem, referenced  # noqa: F401  (their ho
 
 __all__ = ["BuildConfig", "Bvh", "BvhError", "build_bvh", "check_mesh", "STACK_SIZE"]
 
+#: Meshes this large get a build progress bar by default (on a terminal).
+PROGRESS_TRIANGLES = 1_000_000
 #: With several threads, nodes of at least this many triangles are split with bins gathered by all
 #: threads; the subtrees below them build concurrently.  The tree does not depend on it.
 PARALLEL_BUILD_MIN = 65_536
@@ -347,6 +349,8 @@ def build_bvh(
     bins: int = 32,
     config: BuildConfig | None = None,
     threads: int | None = 1,
+    *,
+    progress: bool | None = None,
 ) -> Bvh:
     """Build a binned-SAH BVH over a triangle mesh.
 
@@ -363,6 +367,9 @@ def build_bvh(
         CPU threads (default 1, as every wtrace function; None: all cores).  Every pass over the
         triangles is split over them: the top levels' binning (nodes of ``PARALLEL_BUILD_MIN``
         triangles or more), then the subtrees below.  The tree is the same whatever ``threads`` is.
+    progress : bool or None
+        A progress bar on stderr (:mod:`wtrace.base.progress`); None (auto): only for meshes of
+        ``PROGRESS_TRIANGLES`` or more and only on a terminal.
 
     Returns
     -------
@@ -392,7 +399,13 @@ def build_bvh(
     from .builder import build_tree
     from ..base.parallel import resolve_threads
 
-    tree = build_tree(vertices, faces, cfg, resolve_threads(threads), PARALLEL_BUILD_MIN)
+    from ..base.progress import bar
+
+    auto = None if len(faces) >= PROGRESS_TRIANGLES else False
+    with bar(len(faces), "BVH build", auto if progress is None else progress, unit="tri", unit_scale=True,
+             delay=0.0) as steps:
+        tree = build_tree(vertices, faces, cfg, resolve_threads(threads), PARALLEL_BUILD_MIN)
+        steps.update(len(faces))
     for arr in tree[:4]:
         arr.flags.writeable = False  # the builder's own arrays: kept, not copied
     bvh = Bvh.from_layout(*tree[:4], vertices, faces, cfg)
