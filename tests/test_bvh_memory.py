@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import pickle
 import re
+import subprocess
+import sys
+import textwrap
 
 import numpy as np
 import pytest
@@ -15,7 +19,7 @@ from wtrace.accel.device import bvh_arrays, node_boxes, wide_arrays
 from wtrace.kernels.types import BvhArrays
 from wtrace.base.memory import held_bytes
 
-HOST_FIELDS = ("node_lo", "node_hi", "node_first", "node_count", "prim_idx", "vertices", "faces")
+HOST_FIELDS = ("node_link", "child_box", "root_box", "prim_idx", "vertices", "faces")  # what a tree stores
 
 
 def mesh(n: int = 300, seed: int = 1):
@@ -41,6 +45,10 @@ def test_held_bytes_counts_shared_memory_once():
 
 def test_nbytes_of_an_untraced_tree_is_its_arrays():
     bvh = wtrace.build_bvh(*mesh())
+    assert bvh.nbytes == host_bytes(bvh)
+    n, v, f = bvh.node_count_total, *mesh()
+    assert bvh.nbytes == (8 + 48) * n + 24 + 4 * len(bvh.prim_idx) + v.nbytes + 3 * 4 * len(f)  # nodes stored once
+    bvh.node_lo, bvh.node_first, bvh.stats()  # the per-node views are made on access, not kept
     assert bvh.nbytes == host_bytes(bvh)
 
 
@@ -80,11 +88,12 @@ def test_cpu_traversal_arrays_are_one_copy():
     bvh = wtrace.build_bvh(*mesh(500, seed=3))
     host = bvh.nbytes
     s = bvh_arrays(bvh)
-    assert s.prim_id.ptr == bvh.prim_idx.ctypes.data  # the ids are not copied
+    for name, field in (("prim_id", "prim_idx"), ("node_link", "node_link"), ("child_box", "child_box")):
+        assert getattr(s, name).ptr == getattr(bvh, field).ctypes.data, f"{name} is a copy"
     p, n = len(bvh.prim_idx), bvh.node_count_total
-    assert bvh.nbytes == host + 3 * 12 * p + 8 * n + 48 * n  # per-slot vertices, links, children's boxes
+    assert bvh.nbytes == host + 3 * 12 * p  # only the per-slot vertices are new
     lo, hi = node_boxes(bvh)
-    assert bvh.nbytes == host + 3 * 12 * p + 8 * n + 48 * n + 24 * n  # padded boxes, held once (numpy + Warp)
+    assert bvh.nbytes == host + 3 * 12 * p + 24 * n  # padded boxes, held once (numpy + Warp)
     assert bvh_arrays(bvh) is s  # made once
 
 
@@ -124,3 +133,33 @@ def test_depths_walk_level_by_level_and_refuse_a_cycle():
     cyclic = wtrace.Bvh(lo, hi, np.array([2, 0, 0, 1]), np.array([0, 1, 0, 1]), np.arange(2), v, f, wtrace.BuildConfig())
     with pytest.raises(BvhError, match="not a tree"):
         cyclic.depths()
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_process_grows_by_what_the_tree_holds(threads):
+    """In a fresh process: build + upload + first trace grow the process by about ``Bvh.nbytes`` (less the shared mesh).
+
+    The builder's temporaries are gone (back to the OS) once the tree is made,
+    with one thread or with stitched parallel subtrees alike.
+    """
+    code = textwrap.dedent(f"""
+        import gc, json, wtrace, wtrace.accel.bvh
+        from wtrace.base.memory import process_memory, reset_peak
+        wtrace.accel.bvh.PARALLEL_BUILD_MIN = 20_000  # many stitched subtrees on 2 threads
+        scene = wtrace.load_scene("conference")
+        o, d = scene.camera.rays(64, 64)
+        wtrace.trace(wtrace.build_bvh(scene.vertices, scene.faces[:500], threads={threads}), o, d)  # kernels loaded
+        gc.collect()
+        reset_peak()
+        base = process_memory()["rss"]
+        bvh = wtrace.build_bvh(scene.vertices, scene.faces, threads={threads})
+        wtrace.trace(bvh, o, d)
+        now = process_memory()
+        kept = bvh.nbytes - scene.vertices.nbytes - scene.faces.nbytes  # the tree shares the scene's mesh
+        print(json.dumps([now["rss"] - base, now["peak"] - base, kept, len(scene.faces)]))
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
+    grown, peak, kept, tris = json.loads(out.stdout.strip().splitlines()[-1])
+    assert 0.9 * kept <= grown <= 1.15 * kept + 2**21, f"grew {grown / tris:.1f} B/tri, the tree keeps {kept / tris:.1f}"
+    assert peak <= 1.3 * kept + 2**21, f"peak {peak / tris:.1f} B/tri"
+    assert kept / tris < 100

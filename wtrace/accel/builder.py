@@ -18,15 +18,18 @@ node for node the one-thread tree.
 
 from __future__ import annotations
 
+import mmap
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import warp as wp
 
 from ..base.limits import STACK_SIZE
+from ..kernels.types import ChildBoxes
 
-__all__ = ["build_tree"]
+__all__ = ["Tree", "build_tree"]
 
 _DEVICE = "cpu"
 
@@ -34,7 +37,8 @@ _DEVICE = "cpu"
 class _Job:
     """One launch of the builder kernel over a triangle range, with its own scratch and output."""
 
-    def __init__(self, start: int, count: int, depth: int, bounds: np.ndarray, cfg, cap: int | None = None):
+    def __init__(self, start: int, count: int, depth: int, bounds: np.ndarray, cfg, cap: int | None = None,
+                 scratch_out: bool = False):
         nb, dev = cfg.bins, _DEVICE
         cap = max(2 * count - 1, 1) if cap is None else cap
         stack = np.zeros((2 * STACK_SIZE + 4, 4), np.int32)
@@ -50,13 +54,15 @@ class _Job:
             wp.array(stack, dtype=wp.int32, device=dev),
             wp.array(box, dtype=wp.vec3, device=dev),
         ]
-        # Node outputs live in numpy memory the kernel writes through: pages past the nodes written
-        # are never touched, so the tree can keep views of them without a copy.
-        self.host = [np.empty((cap, 3), np.float32), np.empty((cap, 3), np.float32), np.empty(cap, np.int32),
-                     np.empty(cap, np.int32)]
-        types = (wp.vec3, wp.vec3, wp.int32, wp.int32)
+        # Node outputs (links and children's boxes, the kernels' layout) live in numpy memory the kernel
+        # writes through: pages past the nodes written are never touched, so the tree can keep views of them.
+        # A subtree that is copied into the stitched tree (``scratch_out``) writes into memory of its own
+        # mapping instead, which goes back to the OS the moment the copy is done.
+        empty = _mapped_empty if scratch_out else np.empty
+        self.host = [empty((cap, 2), np.int32), empty((cap, 4, 3), np.float32)]
+        types = (wp.vec2i, ChildBoxes)
         self.out: list = [wp.array(h, dtype=t, device=dev, copy=False) for h, t in zip(self.host, types)]
-        self.out.append(wp.zeros(2, dtype=wp.int32, device=dev))
+        self.out.append(wp.zeros(3, dtype=wp.int32, device=dev))
 
     def run(self, cfg, shared: list, max_nodes: int = 2**31 - 1, prebinned: bool = False) -> None:
         from ..kernels.build import build_kernel
@@ -67,10 +73,14 @@ class _Job:
 
     def size(self) -> int:
         """Nodes written by the last launch."""
-        return int(self.out[4].numpy()[0])
+        return int(self.out[2].numpy()[0])
+
+    def depth(self) -> int:
+        """Depth (in the whole tree) of the deepest node the last launch wrote."""
+        return int(self.out[2].numpy()[2])
 
     def nodes(self) -> list[np.ndarray]:
-        """(lo, hi, first, count) of the nodes written, numbered from 0: read-only views, not copies."""
+        """(links, children's boxes) of the nodes written, numbered from 0: read-only views, not copies."""
         n = self.size()
         for h in self.host:
             h.flags.writeable = False  # the job is done: nothing writes here any more
@@ -78,21 +88,32 @@ class _Job:
 
     def pending(self) -> list[tuple[int, int, int, np.ndarray]]:
         """(start, count, depth, bounds) of the children left on the stack by a one-node launch: left, right."""
-        left = int(self.out[4].numpy()[1])
+        left = int(self.out[2].numpy()[1])
         stack, box = self.scratch[4].numpy(), self.scratch[5].numpy()
         return [(int(stack[k, 0]), int(stack[k, 1]), int(stack[k, 3]), box[k].copy()) for k in range(left)][::-1]
 
 
+def _mapped_empty(shape: tuple, dtype) -> np.ndarray:
+    """An uninitialised array in an anonymous mapping of its own: unmapped (not kept by malloc) once unused."""
+    nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    return np.frombuffer(mmap.mmap(-1, max(nbytes, 1)), dtype, int(np.prod(shape))).reshape(shape)
+
+
 @dataclass
 class _Top:
-    """A node split in the top phase: its one row of node arrays and its two subtrees (none for a leaf)."""
+    """A node split in the top phase: its one row of node arrays, its two subtrees (none for a leaf), its depth."""
 
     row: list[np.ndarray]
     children: list
+    depth: int
 
 
 def _prep(vertices: np.ndarray, faces: np.ndarray, threads: int):
-    """Ids (in id order), boxes and bounds of the triangles of nonzero area, computed by slices of the faces."""
+    """Ids (in id order), boxes and bounds of the triangles of nonzero area, computed by slices of the faces.
+
+    Returns the kernels' ``[ids, lo, hi]``, the (4, 3) box and centroid box of the root, and the ids'
+    numpy memory.
+    """
     from ..kernels.build import count_indexed_kernel, gather_boxes_kernel
 
     v: wp.array = wp.array(vertices, dtype=wp.vec3, device=_DEVICE, copy=False)
@@ -108,7 +129,8 @@ def _prep(vertices: np.ndarray, faces: np.ndarray, threads: int):
     _each(count, slices)
     at = np.concatenate([[0], np.cumsum(counts.numpy())]).astype(int)
     m = int(at[-1])
-    order = wp.empty(m, dtype=wp.int32, device=_DEVICE)
+    ids = np.empty(m, np.int32)  # permuted into leaf order by the build, then kept by the tree as it is
+    order: wp.array = wp.array(ids, dtype=wp.int32, device=_DEVICE, copy=False)
     lo = wp.empty(m, dtype=wp.vec3, device=_DEVICE)
     hi = wp.empty(m, dtype=wp.vec3, device=_DEVICE)
     bounds = wp.empty((slices, 4), dtype=wp.vec3, device=_DEVICE)
@@ -120,7 +142,7 @@ def _prep(vertices: np.ndarray, faces: np.ndarray, threads: int):
     _each(gather, slices)
     b = bounds.numpy()
     root = np.stack([b[:, 0].min(0), b[:, 1].max(0), b[:, 2].min(0), b[:, 3].max(0)]).astype(np.float32)
-    return [order, lo, hi], root
+    return [order, lo, hi], root, ids
 
 
 def _each(fn, n: int) -> None:
@@ -173,14 +195,14 @@ def _split_one(item: tuple, cfg, shared: list, binner: _Binner | None = None) ->
     if prebinned and binner is not None:
         binner(job, start, count, bounds, cfg, shared)
     job.run(cfg, shared, max_nodes=1, prebinned=prebinned)
-    return _Top(job.nodes(), job.pending())
+    return _Top(job.nodes(), job.pending(), job.depth())
 
 
 def _subtree(item: tuple, cfg, shared: list, parallel_min: int, pool: ThreadPoolExecutor):
     """A pool task: split a large node and queue its children as tasks, or build a small subtree whole."""
     if item[1] < parallel_min:
         start, count, depth, bounds = item
-        job = _Job(start, count, depth, bounds, cfg)
+        job = _Job(start, count, depth, bounds, cfg, scratch_out=True)
         job.run(cfg, shared)
         return job
     top = _split_one(item, cfg, shared)
@@ -223,27 +245,45 @@ def _size(part) -> int:
     return part.size() if isinstance(part, _Job) else 1 + sum(_size(c) for c in part.children)
 
 
+def _depth(part) -> int:
+    return part.depth() if isinstance(part, _Job) else max([part.depth] + [_depth(c) for c in part.children])
+
+
 def _stitch(part, out: list[np.ndarray], offset: int) -> int:
-    """Write ``part``'s nodes into ``out`` from ``offset`` on, in depth-first order; return their count."""
+    """Move ``part``'s nodes into ``out`` from ``offset`` on, in depth-first order; return their count.
+
+    Each job's buffers are let go once copied, so the build holds at most one job's nodes twice.
+    """
     if isinstance(part, _Job):
         n = part.size()
         for dst, src in zip(out, part.host):
             dst[offset:offset + n] = src[:n]
-        first, count = out[2][offset:offset + n], out[3][offset:offset + n]
-        first[count == 0] += offset  # right-child ids shift; leaf starts are absolute
+        part.host = part.out = []
+        link = out[0][offset:offset + n]
+        link[link[:, 1] == 0, 0] += offset  # right-child ids shift; leaf starts are absolute
         return n
     for dst, src in zip(out, part.row):
         dst[offset] = src[0]  # a one-node job's row
     size = 1
     for k, child in enumerate(part.children):
         if k == 1:
-            out[2][offset] = offset + size  # the right child follows the left subtree
+            out[0][offset, 0] = offset + size  # the right child follows the left subtree
         size += _stitch(child, out, offset + size)
     return size
 
 
-def build_tree(vertices: np.ndarray, faces: np.ndarray, cfg, threads: int, parallel_min: int):
-    """Node arrays ``[lo, hi, first, count]`` (None when no triangle has area) and the leaf-order ids.
+class Tree(NamedTuple):
+    """What the builder hands the ``Bvh``: its stored arrays, in the kernels' layout, and the tree's depth."""
+
+    node_link: np.ndarray  # (N, 2) int32
+    child_box: np.ndarray  # (N, 4, 3) float32, padded
+    root_box: np.ndarray  # (2, 3) float32, exact
+    prim_idx: np.ndarray  # (P,) int32, leaf order
+    depth: int
+
+
+def build_tree(vertices: np.ndarray, faces: np.ndarray, cfg, threads: int, parallel_min: int) -> Tree:
+    """The tree over the triangles of nonzero area: one empty leaf when there are none.
 
     With ``threads > 1``, nodes of ``parallel_min`` triangles or more are split
     one at a time (the first levels with bins gathered by all threads) and
@@ -253,18 +293,20 @@ def build_tree(vertices: np.ndarray, faces: np.ndarray, cfg, threads: int, paral
 
     for k in (kernels.build_kernel, kernels.count_indexed_kernel):
         wp.load_module(k.module, device=_DEVICE)  # compile before threads start
-    shared, root = _prep(vertices, faces, threads)
-    m = shared[0].shape[0]
+    shared, root, ids = _prep(vertices, faces, threads)
+    m = len(ids)
     if m == 0:
-        return None, np.zeros(0, np.int32)
+        return Tree(np.zeros((1, 2), np.int32), np.zeros((1, 4, 3), np.float32), np.zeros((2, 3), np.float32), ids, 0)
     item = (0, m, 0, root)
     if threads <= 1 or m < parallel_min:
         job = _Job(*item, cfg)
         job.run(cfg, shared)
-        return job.nodes(), shared[0].numpy().copy()
+        link, child_box = job.nodes()
+        return Tree(link, child_box, root[:2].copy(), ids, job.depth())
     top = _split_wide(item, cfg, shared, _Binner(cfg, threads), parallel_min)
     with ThreadPoolExecutor(max_workers=threads) as pool:
         top = _resolve(_submit(top, cfg, shared, parallel_min, pool))
+    depth = _depth(top)
     out = [np.empty((_size(top),) + a.shape[1:], a.dtype) for a in top.row]
     _stitch(top, out, 0)
-    return out, shared[0].numpy().copy()
+    return Tree(out[0], out[1], root[:2].copy(), ids, depth)

@@ -3,21 +3,24 @@
 The build runs as Warp kernels (``kernels/build.py``) driven over several
 threads by ``builder.py``: no per-triangle Python loop.  Nodes are laid out
 depth-first: an interior node's left child is the next node, its right child
-is stored explicitly; a leaf stores a contiguous range of ``prim_idx``.
+is stored explicitly; a leaf stores a contiguous range of ``prim_idx``.  They
+are stored once, in the layout the traversal kernels read (``layout.py``).
 """
 
 from __future__ import annotations
 
 import numbers
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO
 from ..base.limits import STACK_SIZE  # the kernels' traversal stack; trees must be shallower
+from ..base.memory import held_bytes, release_free_memory
 from ..base.readonly import ReadOnlyState, frozen
+from .layout import node_layout, node_rows
+from .mesh import check_mesh, range_problem, referenced  # noqa: F401  (their home before; still offered here)
 
 __all__ = ["BuildConfig", "Bvh", "BvhError", "build_bvh", "check_mesh", "STACK_SIZE"]
 
@@ -27,9 +30,11 @@ PROGRESS_TRIANGLES = 1_000_000
 #: threads; the subtrees below them build concurrently.  The tree does not depend on it.
 PARALLEL_BUILD_MIN = 65_536
 _ARRAY_FIELDS = {
-    "node_lo": np.float32, "node_hi": np.float32, "node_first": np.int32, "node_count": np.int32,
+    "node_link": np.int32, "child_box": np.float32, "root_box": np.float32,
     "prim_idx": np.int32, "vertices": np.float32, "faces": np.int32,
 }  # fmt: skip
+#: The per-node arrays, made from the stored ones on access (:mod:`wtrace.accel.layout`).
+_NODE_VIEWS = {"node_lo": np.float32, "node_hi": np.float32, "node_first": np.int32, "node_count": np.int32}
 
 
 class BvhError(ValueError):
@@ -75,7 +80,6 @@ class BuildConfig:
         object.__setattr__(self, "bins", int(self.bins))
 
 
-@dataclass
 class Bvh(ReadOnlyState):
     """A flattened BVH over a triangle mesh; its arrays are read-only.
 
@@ -87,6 +91,13 @@ class Bvh(ReadOnlyState):
     Pickle and ``copy.deepcopy`` work at any time: the device cache stays
     behind (rebuilt on first use) and the copy's arrays are read-only too.
 
+    The nodes are stored once, in the layout the traversal kernels read
+    (``node_link``, ``child_box``, ``root_box``; see :mod:`wtrace.accel.layout`);
+    the per-node arrays below are views made from it on each access (the
+    boxes are gathered: read them once per use, not per node).  Assigning one
+    lays the tree out anew.  ``Bvh(node_lo, node_hi, node_first, node_count, ...)``
+    builds a tree from per-node arrays.
+
     Attributes
     ----------
     node_lo, node_hi:
@@ -96,6 +107,10 @@ class Bvh(ReadOnlyState):
         the next node), first position in ``prim_idx`` for leaves.
     node_count:
         (N,) int32: triangles in a leaf, 0 for interior nodes.
+    node_link, child_box, root_box:
+        The stored nodes: (N, 2) int32 (first, count), (N, 4, 3) float32
+        children's boxes padded one float outward (zeros for leaves) and the
+        (2, 3) float32 root box.
     prim_idx:
         (P,) int32 original triangle id of each leaf slot.  Zero-area
         triangles are left out: they can never be hit.
@@ -107,24 +122,65 @@ class Bvh(ReadOnlyState):
         Wall time of :func:`build_bvh`.
     """
 
-    node_lo: np.ndarray
-    node_hi: np.ndarray
-    node_first: np.ndarray
-    node_count: np.ndarray
-    prim_idx: np.ndarray
-    vertices: np.ndarray
-    faces: np.ndarray
-    config: BuildConfig
-    build_seconds: float = 0.0
-    _device_cache: dict = field(default_factory=dict, repr=False, compare=False)
     _TRANSIENT = {"_device_cache": dict}  # Warp arrays cannot travel; rebuilt on demand
+
+    def __init__(self, node_lo: np.ndarray, node_hi: np.ndarray, node_first: np.ndarray, node_count: np.ndarray,
+                 prim_idx: np.ndarray, vertices: np.ndarray, faces: np.ndarray, config: BuildConfig,
+                 build_seconds: float = 0.0) -> None:
+        self._device_cache: dict = {}
+        self._set_nodes(node_lo, node_hi, node_first, node_count)
+        self._set_rest(prim_idx, vertices, faces, config, build_seconds)
+
+    @classmethod
+    def from_layout(cls, node_link: np.ndarray, child_box: np.ndarray, root_box: np.ndarray, prim_idx: np.ndarray,
+                    vertices: np.ndarray, faces: np.ndarray, config: BuildConfig, build_seconds: float = 0.0) -> "Bvh":
+        """A tree from its stored arrays (as the builder writes them), kept without a copy when read-only."""
+        bvh = cls.__new__(cls)
+        bvh._device_cache = {}
+        bvh.node_link, bvh.child_box, bvh.root_box = node_link, child_box, root_box
+        bvh._set_rest(prim_idx, vertices, faces, config, build_seconds)
+        return bvh
+
+    def _set_rest(self, prim_idx, vertices, faces, config, build_seconds) -> None:
+        self.prim_idx, self.vertices, self.faces = prim_idx, vertices, faces
+        self.config, self.build_seconds = config, build_seconds
+
+    def _set_nodes(self, lo, hi, first, count) -> None:
+        arrays = (frozen(a, _NODE_VIEWS[k]) for k, a in zip(_NODE_VIEWS, (lo, hi, first, count)))
+        self.node_link, self.child_box, self.root_box = node_layout(*arrays)
 
     def __setattr__(self, key: str, value: object) -> None:
         # Arrays are stored read-only (copied unless nothing can write to them); replacing one drops the device copies.
+        if key in _NODE_VIEWS:
+            nodes = {k: getattr(self, k) for k in _NODE_VIEWS}
+            nodes[key] = value
+            self._set_nodes(*nodes.values())
+            return
         if key in _ARRAY_FIELDS:
             value = frozen(value, _ARRAY_FIELDS[key])
             self.__dict__.get("_device_cache", {}).clear()
         super().__setattr__(key, value)
+
+    # ------------------------------------------------------ per-node views
+    @property
+    def node_first(self) -> np.ndarray:
+        """(N,) int32 right child (interior) or first slot (leaf): a view of ``node_link``."""
+        return self.node_link[:, 0]
+
+    @property
+    def node_count(self) -> np.ndarray:
+        """(N,) int32 triangles of a leaf, 0 for interior nodes: a view of ``node_link``."""
+        return self.node_link[:, 1]
+
+    @property
+    def node_lo(self) -> np.ndarray:
+        """(N, 3) float32 exact lower corner of every node's box (gathered from ``child_box``)."""
+        return node_rows(self.node_link, self.child_box, self.root_box, 0, padded=False)
+
+    @property
+    def node_hi(self) -> np.ndarray:
+        """(N, 3) float32 exact upper corner of every node's box (gathered from ``child_box``)."""
+        return node_rows(self.node_link, self.child_box, self.root_box, 1, padded=False)
 
     def __repr__(self) -> str:
         return (
@@ -151,8 +207,6 @@ class Bvh(ReadOnlyState):
         Memory shared between them (a CPU Warp array wrapping a host array) is
         counted once; it grows on first trace, when the traversal arrays are made.
         """
-        from ..base.memory import held_bytes
-
         return held_bytes(self.__dict__)
 
     @property
@@ -179,8 +233,11 @@ class Bvh(ReadOnlyState):
 
     @property
     def depth(self) -> int:
-        """Longest root-to-leaf path in edges."""
-        return int(self.depths().max())
+        """Longest root-to-leaf path in edges (worked out once; the builder hands it over)."""
+        depth = self._device_cache.get("depth")
+        if depth is None:
+            depth = self._device_cache["depth"] = int(self.depths().max())
+        return depth
 
     def leaf_size_histogram(self) -> dict[int, int]:
         """Map leaf size -> number of leaves of that size."""
@@ -255,7 +312,8 @@ class Bvh(ReadOnlyState):
         tri = self.vertices[self.faces[ids[slots]]]  # (P, 3, 3)
         _require(np.all(tri.min(axis=1) >= lo[owner]) and np.all(tri.max(axis=1) <= hi[owner]),
                  "triangle outside its leaf's box")
-        _require(self.depth < STACK_SIZE, f"depth {self.depth} exceeds the traversal stack ({STACK_SIZE})")
+        depth = int(self.depths().max())  # worked out again: the check trusts nothing kept
+        _require(depth < STACK_SIZE, f"depth {depth} exceeds the traversal stack ({STACK_SIZE})")
 
 
 def _require(ok: object, what: str) -> None:
@@ -282,68 +340,6 @@ def _triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     v = vertices.astype(np.float64)
     a, b, c = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
     return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
-
-
-def check_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Validate and convert a mesh to (float32 (V, 3), int32 (F, 3)); raise ``ValueError`` naming the argument.
-
-    Only the vertices that faces reference are checked (a vertex no face uses
-    can never be hit, so a NaN or a far-away point there changes nothing).
-    Values are checked after the cast: float64 vertices beyond float32's range
-    would become inf and their triangles would silently vanish.
-    """
-    vertices = np.asarray(vertices)
-    faces = np.asarray(faces)
-    if vertices.dtype.kind not in "fiu":
-        raise ValueError(f"vertices must be real numbers, got dtype {vertices.dtype}")
-    if vertices.ndim != 2 or vertices.shape[1] != 3:
-        raise ValueError(f"vertices must have shape (V, 3), got {vertices.shape}")
-    if faces.ndim != 2 or faces.shape[1] != 3:
-        raise ValueError(f"faces must have shape (F, 3), got {faces.shape}")
-    if faces.dtype.kind not in "iu":
-        raise ValueError(f"faces must be integers, got dtype {faces.dtype}")
-    if len(faces) == 0:
-        raise ValueError("faces is empty: a BVH needs at least one triangle")
-    if faces.min() < 0 or faces.max() >= len(vertices):
-        raise ValueError(f"faces index vertices out of range 0..{len(vertices) - 1}")
-    used = referenced(len(vertices), faces)
-    if not np.all(np.isfinite(vertices[used])):
-        raise ValueError("vertices that faces use contain NaN or infinite values")
-    with np.errstate(over="ignore", invalid="ignore"):
-        v32 = np.ascontiguousarray(vertices, np.float32)
-    if not np.all(np.isfinite(v32[used])):
-        raise ValueError("vertices overflow float32 (|coordinate| > 3.4e38)")
-    problem = range_problem(v32[used])
-    if problem:
-        raise ValueError(f"vertices out of the traceable range: {problem}")
-    return v32, np.ascontiguousarray(faces, np.int32)
-
-
-def referenced(n_vertices: int, faces: np.ndarray) -> np.ndarray:
-    """(V,) bool mask of the vertices that ``faces`` use (a mask, not a gather of 3F rows)."""
-    used = np.zeros(n_vertices, bool)
-    used[np.asarray(faces).reshape(-1)] = True
-    return used
-
-
-def range_problem(points: np.ndarray) -> str | None:
-    """Why the float32 tracer would lose hits on a mesh with these (finite) vertices, or None.
-
-    The tracer's rule, measured in :mod:`wtrace.base.limits`: |coordinates| up to
-    ``MAX_COORDINATE`` and an extent of at least ``MIN_EXTENT_RATIO`` times
-    the largest |coordinate|.  A mesh of extent 0 passes: all its triangles
-    have zero area and are never hit anyway.
-    """
-    p = np.asarray(points, np.float64)
-    lo, hi = p.min(axis=0), p.max(axis=0)
-    extent, biggest = float((hi - lo).max()), float(np.abs(p).max())
-    if biggest <= MAX_COORDINATE and (extent == 0.0 or extent >= MIN_EXTENT_RATIO * biggest):
-        return None
-    return (
-        f"extent {extent:.3g}, largest |coordinate| {biggest:.3g}; the tracer keeps every hit only for "
-        f"|coordinates| <= {MAX_COORDINATE:g} and extent >= {MIN_EXTENT_RATIO:g} x the largest |coordinate|: "
-        "recentre or rescale the mesh (wtrace.RayMeshIntersector traces in such a local frame)"
-    )
 
 
 def build_bvh(
@@ -408,31 +404,26 @@ def build_bvh(
     auto = None if len(faces) >= PROGRESS_TRIANGLES else False
     with bar(len(faces), "BVH build", auto if progress is None else progress, unit="tri", unit_scale=True,
              delay=0.0) as steps:
-        nodes, prim_idx = build_tree(vertices, faces, cfg, resolve_threads(threads), PARALLEL_BUILD_MIN)
+        tree = build_tree(vertices, faces, cfg, resolve_threads(threads), PARALLEL_BUILD_MIN)
         steps.update(len(faces))
-    if nodes is None:  # every triangle has zero area: one empty leaf
-        z = np.zeros((1, 3), np.float32)
-        nodes = [z, z.copy(), np.zeros(1, np.int32), np.zeros(1, np.int32)]
-    for arr in (*nodes, prim_idx):
+    for arr in tree[:4]:
         arr.flags.writeable = False  # the builder's own arrays: kept, not copied
-    bvh = Bvh(nodes[0], nodes[1], nodes[2], nodes[3], prim_idx, vertices, faces, cfg)
+    bvh = Bvh.from_layout(*tree[:4], vertices, faces, cfg)
+    bvh._device_cache["depth"] = tree.depth  # what Bvh.depth would find, known to the builder already
+    release_free_memory()  # the build's temporaries go back to the OS, not to holes in the heap
     bvh.build_seconds = time.perf_counter() - start
     return bvh
 
 
 def padded_boxes(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
-    """Every node's box grown by one float32 ulp outward: the boxes every kernel tests.
+    """Every node's box grown by one float32 ulp outward: the boxes every kernel tests, (N, 3) lo and hi.
 
     A ray lying in a box face's plane, with a zero direction component there,
     gets ``(hi - o) * 1e30 = 0`` from the slab test: the box would end at t = 0
     and the ray would miss the triangles whose edges it runs along.  One ulp
     out puts such a ray strictly inside the slab.  Boxes only grow, so no hit
-    is lost; the ``Bvh`` keeps its exact boxes.
+    is lost.  The tree stores them padded (``child_box``); these are gathered
+    from it on each call (read-only, not cached).
     """
-    cached = bvh._device_cache.get("padded")
-    if cached is None:
-        lo = np.nextafter(bvh.node_lo, np.float32(-np.inf)).astype(np.float32)
-        hi = np.nextafter(bvh.node_hi, np.float32(np.inf)).astype(np.float32)
-        lo.flags.writeable = hi.flags.writeable = False
-        cached = bvh._device_cache["padded"] = (lo, hi)
-    return cached
+    lo, hi = (node_rows(bvh.node_link, bvh.child_box, bvh.root_box, side, padded=True) for side in (0, 1))
+    return lo, hi

@@ -26,27 +26,38 @@ def wrap(host: np.ndarray, dtype, device: str) -> wp.array:
 
 
 def bvh_arrays(bvh: Bvh, device: str = "cpu") -> BvhArrays:
-    """Return the Warp struct of ``bvh``'s arrays on ``device`` (made once; on the CPU it shares host memory)."""
+    """Return the Warp struct of ``bvh``'s arrays on ``device`` (made once).
+
+    On the CPU it shares the tree's memory: the nodes are stored in this
+    layout; only the per-slot vertices are new.
+    """
     cached = bvh._device_cache.get(device)
     if cached is not None:
         return cached
-    n = bvh.node_count_total
-    down, up = np.float32(-np.inf), np.float32(np.inf)
-    interior = np.flatnonzero(~bvh.leaf_mask)
-    boxes = np.zeros((n, 4, 3), np.float32)
-    # The padded boxes of padded_boxes(), made per child row: no full padded copy is held meanwhile.
-    for row, child in enumerate((interior + 1, bvh.node_first[interior])):
-        boxes[interior, 2 * row] = np.nextafter(bvh.node_lo[child], down)
-        boxes[interior, 2 * row + 1] = np.nextafter(bvh.node_hi[child], up)
+    root_lo, root_hi = np.nextafter(bvh.root_box, np.array([[-np.inf], [np.inf]], np.float32))  # padded as child_box is
     s = BvhArrays()
-    s.root_lo = wp.vec3(*np.nextafter(bvh.node_lo[0], down).tolist())
-    s.root_hi = wp.vec3(*np.nextafter(bvh.node_hi[0], up).tolist())
-    s.node_link = wrap(np.stack([bvh.node_first, bvh.node_count], axis=1), wp.vec2i, device)
-    s.child_box = wrap(boxes, ChildBoxes, device)
-    s.tri_a, s.tri_b, s.tri_c = (wrap(bvh.vertices[bvh.faces[bvh.prim_idx, k]], wp.vec3, device) for k in range(3))
+    s.root_lo = wp.vec3(*root_lo.tolist())
+    s.root_hi = wp.vec3(*root_hi.tolist())
+    s.node_link = wrap(bvh.node_link, wp.vec2i, device)
+    s.child_box = wrap(bvh.child_box, ChildBoxes, device)
+    s.tri_a, s.tri_b, s.tri_c = (wrap(corner, wp.vec3, device) for corner in slot_triangles(bvh))
     s.prim_id = wrap(bvh.prim_idx, wp.int32, device)
     bvh._device_cache[device] = s
     return s
+
+
+def slot_triangles(bvh: Bvh) -> list[np.ndarray]:
+    """(P, 3) float32 corners a, b, c of every leaf slot's triangle, gathered by a kernel (no index temporaries)."""
+    from ..kernels.build import slot_triangles_kernel
+
+    corners = [np.empty((len(bvh.prim_idx), 3), np.float32) for _ in range(3)]
+    if len(bvh.prim_idx):
+        mesh = [wrap(a, t, "cpu") for a, t in ((bvh.vertices, wp.vec3), (bvh.faces, wp.vec3i), (bvh.prim_idx, wp.int32))]
+        out = [wrap(c, wp.vec3, "cpu") for c in corners]
+        wp.launch(slot_triangles_kernel, dim=len(bvh.prim_idx), inputs=mesh, outputs=out, device="cpu")
+    for c in corners:
+        c.flags.writeable = False
+    return corners
 
 
 def face_indices(bvh: Bvh, device: str = "cpu") -> wp.array:

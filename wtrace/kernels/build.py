@@ -2,9 +2,11 @@
 
 Warp runs a CPU launch on one thread; a one-thread launch gives compiled
 speed to an inherently sequential top-down build without C++ of our own.
-Nodes are emitted depth-first: popping the left child right after its
-parent makes it node ``parent + 1``; the right child's id is written back
-into its parent's ``node_first`` when it is popped.  The kernel can stop
+Nodes are emitted depth-first, straight into the layout the traversal
+kernels read: popping the left child right after its parent makes it node
+``parent + 1``; the right child's id is written back into its parent's
+``node_link`` when it is popped, and a split writes both children's boxes,
+padded one float outward, into the parent's ``child_box``.  The kernel can stop
 after one node's split, so that the top levels are split one node at a time
 with their bins gathered over several threads (``bin_slice_kernel``), and the
 subtrees below build concurrently from Python threads (Warp releases the
@@ -16,6 +18,7 @@ pass over a node's triangles reads memory sequentially.
 import warp as wp
 
 from ..base.limits import STACK_SIZE, T_FAR
+from .types import ChildBoxes
 
 
 #: Empty-box sentinel (boxes are finite: inputs are validated).
@@ -33,6 +36,40 @@ def vmin(a: wp.vec3, b: wp.vec3) -> wp.vec3:
 @wp.func
 def vmax(a: wp.vec3, b: wp.vec3) -> wp.vec3:
     return wp.vec3(wp.where(a[0] > b[0], a[0], b[0]), wp.where(a[1] > b[1], a[1], b[1]), wp.where(a[2] > b[2], a[2], b[2]))
+
+
+#: A padded box face moves by 0.625 of its coordinate's ulp (5 * 2^-26 relative; at least 0.625 of the
+#: smallest subnormal), computed in float64: rounding back to float32 then lands on the neighbouring float.
+PAD_REL = wp.constant(wp.float64(5.0 * 2.0**-26))
+PAD_MIN = wp.constant(wp.float64(5.0 * 2.0**-152))
+
+
+@wp.func
+def pad_step(x: float) -> wp.float64:
+    d = wp.abs(wp.float64(x)) * PAD_REL
+    return wp.where(d > PAD_MIN, d, PAD_MIN)
+
+
+@wp.func
+def pad_down(x: float) -> float:
+    """numpy's ``nextafter(x, -inf)`` for finite float32 ``x``: the largest float below it."""
+    return wp.float32(wp.float64(x) - pad_step(x))
+
+
+@wp.func
+def pad_up(x: float) -> float:
+    """numpy's ``nextafter(x, inf)`` for finite float32 ``x``: the smallest float above it."""
+    return wp.float32(wp.float64(x) + pad_step(x))
+
+
+@wp.func
+def padded_lo(v: wp.vec3) -> wp.vec3:
+    return wp.vec3(pad_down(v[0]), pad_down(v[1]), pad_down(v[2]))
+
+
+@wp.func
+def padded_hi(v: wp.vec3) -> wp.vec3:
+    return wp.vec3(pad_up(v[0]), pad_up(v[1]), pad_up(v[2]))
 
 
 @wp.func
@@ -106,8 +143,11 @@ def gather_boxes_kernel(
 
 @wp.func
 def half_area(lo: wp.vec3, hi: wp.vec3) -> float:
-    d = wp.max(hi - lo, wp.vec3(0.0))
-    return d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
+    d = hi - lo
+    x = wp.where(d[0] > 0.0, d[0], 0.0)
+    y = wp.where(d[1] > 0.0, d[1], 0.0)
+    z = wp.where(d[2] > 0.0, d[2], 0.0)
+    return x * y + y * z + z * x
 
 
 @wp.func
@@ -257,30 +297,30 @@ def partition(
     j = int(end - 1)
     axis = split.axis
     while i <= j:
+        tl = tri_lo[i]
+        th = tri_hi[i]
+        cen = tl + th
         left = i < mid
         if axis >= 0:
-            c = tri_lo[i][axis] + tri_hi[i][axis]
-            left = bin_index(c, clo[axis], scale[axis], nb) < split.bin
+            left = bin_index(cen[axis], clo[axis], scale[axis], nb) < split.bin
         if left:
-            ch.l_lo = vmin(ch.l_lo, tri_lo[i])
-            ch.l_hi = vmax(ch.l_hi, tri_hi[i])
-            ch.l_clo = vmin(ch.l_clo, tri_lo[i] + tri_hi[i])
-            ch.l_chi = vmax(ch.l_chi, tri_lo[i] + tri_hi[i])
+            ch.l_lo = vmin(ch.l_lo, tl)
+            ch.l_hi = vmax(ch.l_hi, th)
+            ch.l_clo = vmin(ch.l_clo, cen)
+            ch.l_chi = vmax(ch.l_chi, cen)
             i += 1
         else:
             t = order[i]
             order[i] = order[j]
             order[j] = t
-            tl = tri_lo[i]
             tri_lo[i] = tri_lo[j]
             tri_lo[j] = tl
-            th = tri_hi[i]
             tri_hi[i] = tri_hi[j]
             tri_hi[j] = th
             ch.r_lo = vmin(ch.r_lo, tl)
             ch.r_hi = vmax(ch.r_hi, th)
-            ch.r_clo = vmin(ch.r_clo, tl + th)
-            ch.r_chi = vmax(ch.r_chi, tl + th)
+            ch.r_clo = vmin(ch.r_clo, cen)
+            ch.r_chi = vmax(ch.r_chi, cen)
             j -= 1
     ch.mid = i
     return ch
@@ -304,12 +344,10 @@ def build_kernel(
     right_area: wp.array(dtype=float),
     stack: wp.array2d(dtype=wp.int32),
     bounds: wp.array2d(dtype=wp.vec3),
-    # Out:
-    node_lo: wp.array(dtype=wp.vec3),
-    node_hi: wp.array(dtype=wp.vec3),
-    node_first: wp.array(dtype=wp.int32),
-    node_count: wp.array(dtype=wp.int32),
-    total_out: wp.array(dtype=wp.int32),  # nodes written, stack entries left
+    # Out, in the traversal kernels' layout (``BvhArrays``):
+    node_link: wp.array(dtype=wp.vec2i),  # (right child, 0) for interior nodes, (first slot, count) for leaves
+    child_box: wp.array(dtype=ChildBoxes),  # padded children's boxes of interior nodes, zeros for leaves
+    total_out: wp.array(dtype=wp.int32),  # nodes written, stack entries left, deepest node's depth
     # In: stop after this many nodes (1: split the root only, for parallel subtrees).
     max_nodes: int,
     # In: 1 when the caller has binned the first node already (over several threads, bin_slice_kernel).
@@ -318,6 +356,7 @@ def build_kernel(
     # The job starts as stack[0] / bounds[0], filled in by the caller.
     sp = int(1)
     nodes = int(0)
+    deepest = int(0)
     while sp > 0 and nodes < max_nodes:
         sp -= 1
         start = stack[sp, 0]
@@ -330,12 +369,11 @@ def build_kernel(
         chi = bounds[sp, 3]
         node = nodes
         nodes += 1
+        deepest = wp.where(depth > deepest, depth, deepest)
         if parent >= 0:
-            node_first[parent] = node  # this is parent's right child
-        node_lo[node] = lo
-        node_hi[node] = hi
-        node_first[node] = start
-        node_count[node] = count
+            node_link[parent] = wp.vec2i(node, 0)  # this is parent's right child
+        node_link[node] = wp.vec2i(start, count)
+        child_box[node] = ChildBoxes()
         if count <= 1 or depth >= MAX_BUILD_DEPTH:
             continue
 
@@ -353,13 +391,17 @@ def build_kernel(
             continue
 
         ch = partition(start, start + count, split, nb, clo, scale, order, tri_lo, tri_hi)
-        node_count[node] = 0
+        node_link[node] = wp.vec2i(start, 0)  # the right child's id is written when it is popped
+        child_box[node] = wp.matrix_from_rows(
+            padded_lo(ch.l_lo), padded_hi(ch.l_hi), padded_lo(ch.r_lo), padded_hi(ch.r_hi)
+        )
         # Push right first so the left child is popped next (node + 1).
         push(stack, bounds, sp, ch.mid, start + count - ch.mid, node, depth + 1, ch.r_lo, ch.r_hi, ch.r_clo, ch.r_chi)
         push(stack, bounds, sp + 1, start, ch.mid - start, -1, depth + 1, ch.l_lo, ch.l_hi, ch.l_clo, ch.l_chi)
         sp += 2
     total_out[0] = nodes
     total_out[1] = sp
+    total_out[2] = deepest
 
 
 @wp.kernel
@@ -377,3 +419,20 @@ def bin_slice_kernel(
     bin_count: wp.array(dtype=wp.int32),
 ):
     bin_centroids(start, end, nb, clo, bin_scale(nb, clo, chi), tri_lo, tri_hi, bin_lo, bin_hi, bin_count)
+
+
+@wp.kernel
+def slot_triangles_kernel(
+    vertices: wp.array(dtype=wp.vec3),
+    faces: wp.array(dtype=wp.vec3i),
+    prim_idx: wp.array(dtype=wp.int32),
+    # Out: the corners of every leaf slot's triangle, the traversal kernels' tri_a, tri_b, tri_c.
+    a_out: wp.array(dtype=wp.vec3),
+    b_out: wp.array(dtype=wp.vec3),
+    c_out: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    f = faces[prim_idx[i]]
+    a_out[i] = vertices[f[0]]
+    b_out[i] = vertices[f[1]]
+    c_out[i] = vertices[f[2]]
