@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO
+from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO, traceable
 
 __all__ = ["check_mesh", "range_problem", "referenced"]
 
@@ -85,7 +85,7 @@ def _bounds_problem(lo: np.ndarray, hi: np.ndarray) -> str | None:
     """:func:`range_problem` of points with these per-axis bounds (the largest |coordinate| is a bound's)."""
     lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
     extent, biggest = float((hi - lo).max()), float(max(np.abs(lo).max(), np.abs(hi).max()))
-    if biggest <= MAX_COORDINATE and (extent == 0.0 or extent >= MIN_EXTENT_RATIO * biggest):
+    if traceable(extent, biggest):
         return None
     return (
         f"extent {extent:.3g}, largest |coordinate| {biggest:.3g}; the tracer keeps every hit only for "

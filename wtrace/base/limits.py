@@ -47,3 +47,13 @@ MIN_EXTENT: float = 1e-6
 #: keeps its hits at 1.5e-4 of its offset (1.4% of ids change to a neighbour) and
 #: starts losing hits at 1.5e-5 (float32 resolves ~6e-8 of the offset).
 MIN_EXTENT_RATIO: float = 1e-4
+
+
+def traceable(extent: float, biggest: float) -> bool:
+    """Whether the float32 tracer keeps every hit for a mesh of this extent seen at this largest |coordinate|.
+
+    The one statement of the rule above: |coordinates| up to ``MAX_COORDINATE``
+    and an extent of at least ``MIN_EXTENT_RATIO`` times the largest
+    |coordinate| (an extent of 0 passes: such triangles are never hit).
+    """
+    return biggest <= MAX_COORDINATE and (extent == 0.0 or extent >= MIN_EXTENT_RATIO * biggest)

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from ..base.counters import TraversalSteps
 from ..accel.device import bvh_arrays, scene_bvh
 from .frame import view
 from ..kernels.coherence import coherence_chunk_kernel, coherence_kernel
@@ -25,7 +26,7 @@ CHUNK_RAYS = 1 << 17
 
 
 @dataclass(repr=False)
-class CoherenceResult:
+class CoherenceResult(TraversalSteps):
     """Primary-ray coherence of one image in one traversal order.
 
     Attributes
@@ -93,10 +94,6 @@ class CoherenceResult:
             return self.steps
         raise ValueError(f"a CoherenceResult has primary steps only, not {kind!r}; valid: primary, total")
 
-    @property
-    def steps(self) -> np.ndarray:
-        """(H, W) int32 primary traversal steps: nodes + leaves + triangle tests."""
-        return self.nodes + self.leaves + self.tests
 
 
 def trace_strands(bvh, origins, directions, strand, *, pet=True, seed=True, threads=1, device="cpu"):

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from ..base.counters import TraversalSteps
 from ..accel.device import bvh_arrays, scene_bounds, scene_bvh, scene_structs, shading_struct
 from ..base.limits import MAX_DEPTH
 from ..base.optimizations import SORT_KEYS, Optimizations, OptimizationsLike
@@ -40,7 +41,7 @@ SORT_KEYS = SORT_KEYS
 
 
 @dataclass(repr=False)
-class SecondaryCoherenceResult:
+class SecondaryCoherenceResult(TraversalSteps):
     """Coherence of the secondary rays of one bounce, in the order they were traced.
 
     Every per-ray array has one entry per ray, R rays, in tracing order.
@@ -127,10 +128,6 @@ class SecondaryCoherenceResult:
         """Coherent rays that hit a triangle (a miss after a miss left out)."""
         return int((self.same & (self.triangle >= 0)).sum())
 
-    @property
-    def steps(self) -> np.ndarray:
-        """(R,) int32 traversal steps per ray: nodes + leaves + triangle tests."""
-        return self.nodes + self.leaves + self.tests
 
     @property
     def total_seconds(self) -> float:

@@ -23,6 +23,7 @@ from typing import cast
 import numpy as np
 
 from .frame import Frame
+from ..base.counters import TraversalSteps
 from ..base.optimizations import Optimizations, OptimizationsLike
 from ..base.parallel import check_strand, resolve_threads
 from ..base.progress import bar, check_progress
@@ -43,7 +44,7 @@ NO_RAY, UNBLOCKED, OCC_HIT, MISS_AFTER_UNBLOCKED, MISS_CHANGED = OCC_CODES.value
 
 
 @dataclass(repr=False)
-class ShadowCoherenceResult:
+class ShadowCoherenceResult(TraversalSteps):
     """Shadow-ray coherence toward one light of one image in one traversal order.
 
     Attributes
@@ -157,10 +158,6 @@ class ShadowCoherenceResult:
         """Blocked rays whose cached occluder did not block them."""
         return int((self.occ == MISS_CHANGED).sum())
 
-    @property
-    def steps(self) -> np.ndarray:
-        """(H, W) int32 shadow traversal steps: nodes + leaves + triangle tests."""
-        return self.nodes + self.leaves + self.tests
 
     @property
     def steps_per_ray(self) -> float:

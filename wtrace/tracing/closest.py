@@ -8,16 +8,17 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from ..base.counters import TraversalSteps
 from ..accel.bvh import Bvh
 from ..accel.device import bvh_arrays, no_wide, wide_arrays
 from ..kernels.batch import trace_kernel
 from ..base.checks import as_numbers
-from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO, STACK_SIZE, T_FAR
+from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO, STACK_SIZE, T_FAR, traceable
 from ..base.optimizations import Optimizations, OptimizationsLike
 
 
 @dataclass(repr=False)
-class Hits:
+class Hits(TraversalSteps):
     """Per-ray results of :func:`trace`; all arrays have shape (N,).
 
     Attributes
@@ -44,10 +45,6 @@ class Hits:
         """(N,) bool, True where the ray hit a triangle."""
         return self.triangle >= 0
 
-    @property
-    def steps(self) -> np.ndarray:
-        """(N,) int32 traversal steps: interior nodes + leaves + triangle tests."""
-        return self.nodes + self.leaves + self.tests
 
 
 #: Directions shorter than this are scaled up by a power of two before tracing.
@@ -135,7 +132,7 @@ def far_origins(o: np.ndarray, bvh: Bvh | None = None) -> str | None:
     a = np.abs(o)
     biggest = float(np.where(np.isfinite(a), a, 0.0).max())
     extent = float((bvh.root_box[1] - bvh.root_box[0]).max()) if bvh is not None else 0.0
-    if biggest <= MAX_COORDINATE and (extent == 0.0 or extent >= MIN_EXTENT_RATIO * biggest):
+    if traceable(extent, biggest):
         return None
     return (
         f"ray origins reach |coordinate| {biggest:.3g} (mesh extent {extent:.3g}); the tracer keeps every hit "

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from ..base.counters import TraversalSteps
 from ..accel.bvh import Bvh
 from ..base import limits
 from ..accel.device import (bvh_arrays, leaf_ranges, scene_bvh, scene_structs, shading_struct, slot_of_triangle,
@@ -143,7 +144,7 @@ def shadow_rays(scene, directions: np.ndarray, hits: Hits, light: int = 0, *, de
 
 
 @dataclass(repr=False)
-class Shadows:
+class Shadows(TraversalSteps):
     """Answers and work of a batch of shadow rays, per ray (packets: per pixel, row-major).
 
     Attributes
@@ -180,10 +181,6 @@ class Shadows:
     shadow_order: str = "pixel"
     occ_keep: str = "first"
 
-    @property
-    def steps(self) -> np.ndarray:
-        """(N,) int32 nodes + leaves + tests."""
-        return self.nodes + self.leaves + self.tests
 
     def __repr__(self) -> str:
         return f"Shadows(rays={len(self.blocked)}, blocked={int(self.blocked.sum())}, cached={int(self.cached.sum())})"
