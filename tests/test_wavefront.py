@@ -151,3 +151,21 @@ def test_bad_sort_key_is_refused(key) -> None:
         render(scene("office"), 4, 4, optimizations="every", sort_key=key)
     with pytest.raises(ValueError, match="unknown sort_key"):  # refused even when the switch is off
         render(scene("office"), 4, 4, optimizations="all", sort_key=key)
+
+
+def test_a_wavefront_that_cannot_fit_is_refused(monkeypatch) -> None:
+    """The pass's bounce-ray slots and batches are checked against the memory left, with the numbers in the message."""
+    import wtrace.base.memory as mem
+
+    sc = scene("sponza")
+    asked: list[int] = []
+
+    def available() -> int:  # the frame's own check passes; then 300 kB are left, less than 8,192 slots of 48 B
+        asked.append(1)
+        return 2**40 if len(asked) == 1 else 300_000
+
+    monkeypatch.setattr(mem, "available_bytes", available)
+    with pytest.raises(MemoryError, match=r"wavefront pass \(sort\), 8,192 bounce-ray slots needs .* \(48 B per slot\)"):
+        render(sc, 64, 64, optimizations="every", threads=1)
+    asked.clear()
+    assert render(sc, 64, 64, optimizations="all", threads=1).image.shape == (64, 64, 3)  # no pass, no refusal

@@ -16,6 +16,12 @@ COHERENCE_BYTES_PER_PIXEL = 32
 #: ... plus one chunk's working set: its rays (float32 origins and directions), their float64
 #: making in ``Camera.rays_at`` and the chunk's pixel ids, per ray of the chunk, rounded up.
 COHERENCE_BYTES_PER_CHUNK_RAY = 160
+#: The wavefront pass (``sort``): per bounce-ray slot (two per parent ray: origin, direction,
+#: weight, parent, live flag and the packing scan's index), ...
+WAVEFRONT_BYTES_PER_SLOT = 48
+#: ... and per ray of a bounce batch (its rays, trace order and sort pairs, its answers and links,
+#: kept until the pixels are summed and copied once for that sum), rounded up.
+WAVEFRONT_BYTES_PER_RAY = 256
 
 
 def available_bytes() -> int | None:
@@ -38,13 +44,15 @@ def check_fits(what: str, width: int, height: int, bytes_per_pixel: int, extra: 
 
     ``extra``: bytes needed beyond the per-pixel ones (a streamed frame's one chunk).
     """
-    need = width * height * bytes_per_pixel + extra
+    check_bytes(f"{what} at {width}x{height}", width * height * bytes_per_pixel + extra,
+                f"{bytes_per_pixel} B per pixel")
+
+
+def check_bytes(what: str, need: int, per: str) -> None:
+    """``MemoryError`` naming ``need`` bytes (``per`` says how they were counted) when they are not available."""
     have = available_bytes()
     if have is not None and need > have:
-        raise MemoryError(
-            f"{what} at {width}x{height} needs about {need / 2**30:.1f} GiB "
-            f"({bytes_per_pixel} B per pixel); {have / 2**30:.1f} GiB is available"
-        )
+        raise MemoryError(f"{what} needs about {need / 2**30:.1f} GiB ({per}); {have / 2**30:.1f} GiB is available")
 
 
 def process_memory() -> dict[str, int]:

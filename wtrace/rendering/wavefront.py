@@ -16,6 +16,7 @@ import time
 import numpy as np
 import warp as wp
 
+from ..base.memory import WAVEFRONT_BYTES_PER_RAY, WAVEFRONT_BYTES_PER_SLOT, check_bytes
 from ..base.optimizations import SORT_KEYS
 from ..base.parallel import launch_strands
 from ..kernels import render as rk
@@ -29,6 +30,8 @@ _MODES = {"morton": sk.SORT_MORTON, "direction": sk.SORT_DIRECTION, "parent": sk
 
 def children(parents: int, device: str) -> rk.Children:
     """Two bounce-ray slots for each of ``parents`` rays, none live yet."""
+    check_bytes(f"render's wavefront pass (sort), {2 * parents:,} bounce-ray slots",
+                2 * parents * WAVEFRONT_BYTES_PER_SLOT, f"{WAVEFRONT_BYTES_PER_SLOT} B per slot")
     kids = rk.Children()
     kids.org, kids.dir, kids.w = (wp.empty(2 * parents, dtype=wp.vec3, device=device) for _ in range(3))
     kids.parent = wp.empty(2 * parents, dtype=wp.int32, device=device)
@@ -133,6 +136,8 @@ def secondary_passes(common: list, shading, kids: rk.Children, out: rk.PixelOut,
         batch, parent, rays = _pack(kids, parents, base, links, device)
         if rays == 0 or depth > max_depth:
             break
+        check_bytes(f"render's bounce-{depth} batch (sort) of {rays:,} rays", rays * WAVEFRONT_BYTES_PER_RAY,
+                    f"{WAVEFRONT_BYTES_PER_RAY} B per ray")
         start = time.perf_counter()
         batch.order = sort_order(batch, parent, rays, sort_key, bounds, device)
         sort_seconds += time.perf_counter() - start
