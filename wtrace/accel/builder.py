@@ -27,7 +27,7 @@ import numpy as np
 import warp as wp
 
 from ..base.limits import STACK_SIZE
-from ..kernels.types import ChildBoxes
+from ..kernels.types import BinBox, ChildBoxes
 
 __all__ = ["Tree", "build_tree"]
 
@@ -47,10 +47,9 @@ class _Job:
         box[0] = bounds
         self.count = count
         self.scratch = [
-            wp.empty(3 * nb, dtype=wp.vec3, device=dev),
-            wp.empty(3 * nb, dtype=wp.vec3, device=dev),
+            wp.empty(3 * nb, dtype=BinBox, device=dev),
             wp.empty(3 * nb, dtype=wp.int32, device=dev),
-            wp.empty(nb, dtype=float, device=dev),
+            wp.empty(3 * nb, dtype=float, device=dev),
             wp.array(stack, dtype=wp.int32, device=dev),
             wp.array(box, dtype=wp.vec3, device=dev),
         ]
@@ -89,7 +88,7 @@ class _Job:
     def pending(self) -> list[tuple[int, int, int, np.ndarray]]:
         """(start, count, depth, bounds) of the children left on the stack by a one-node launch: left, right."""
         left = int(self.out[2].numpy()[1])
-        stack, box = self.scratch[4].numpy(), self.scratch[5].numpy()
+        stack, box = self.scratch[3].numpy(), self.scratch[4].numpy()
         return [(int(stack[k, 0]), int(stack[k, 1]), int(stack[k, 3]), box[k].copy()) for k in range(left)][::-1]
 
 
@@ -160,8 +159,7 @@ class _Binner:
     def __init__(self, cfg, threads: int):
         nb = cfg.bins
         self.threads = threads
-        self.bins = [[wp.empty(3 * nb, dtype=t, device=_DEVICE) for t in (wp.vec3, wp.vec3, wp.int32)]
-                     for _ in range(threads)]
+        self.bins = [[wp.empty(3 * nb, dtype=t, device=_DEVICE) for t in (BinBox, wp.int32)] for _ in range(threads)]
 
     def __call__(self, job: _Job, start: int, count: int, bounds: np.ndarray, cfg, shared: list) -> None:
         from ..kernels.build import bin_slice_kernel
@@ -179,12 +177,10 @@ class _Binner:
         _each(run, slices)
         used = range(slices)
         k = 3 * nb
-        lo = np.min([self.bins[j][0].numpy()[:k] for j in used], axis=0)
-        hi = np.max([self.bins[j][1].numpy()[:k] for j in used], axis=0)
-        n = np.sum([self.bins[j][2].numpy()[:k] for j in used], axis=0, dtype=np.int64)
-        job.scratch[0].numpy()[:k] = lo
-        job.scratch[1].numpy()[:k] = hi
-        job.scratch[2].numpy()[:k] = n.astype(np.int32)
+        box = np.min([self.bins[j][0].numpy()[:k] for j in used], axis=0)  # lo and negated hi: min of both
+        n = np.sum([self.bins[j][1].numpy()[:k] for j in used], axis=0, dtype=np.int64)
+        job.scratch[0].numpy()[:k] = box
+        job.scratch[1].numpy()[:k] = n.astype(np.int32)
 
 
 def _split_one(item: tuple, cfg, shared: list, binner: _Binner | None = None) -> _Top:

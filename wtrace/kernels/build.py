@@ -18,7 +18,7 @@ pass over a node's triangles reads memory sequentially.
 import warp as wp
 
 from ..base.limits import STACK_SIZE, T_FAR
-from .types import ChildBoxes
+from .types import BinBox, ChildBoxes
 
 
 #: Empty-box sentinel (boxes are finite: inputs are validated).
@@ -192,24 +192,40 @@ def push(
 
 
 @wp.func
+def min8(a: BinBox, b: BinBox) -> BinBox:
+    """Lane-wise min by plain selects (one 8-wide min instruction): grows a box stored as lo and -hi."""
+    return BinBox(
+        wp.where(a[0] < b[0], a[0], b[0]), wp.where(a[1] < b[1], a[1], b[1]),
+        wp.where(a[2] < b[2], a[2], b[2]), wp.where(a[3] < b[3], a[3], b[3]),
+        wp.where(a[4] < b[4], a[4], b[4]), wp.where(a[5] < b[5], a[5], b[5]),
+        wp.where(a[6] < b[6], a[6], b[6]), wp.where(a[7] < b[7], a[7], b[7]),
+    )
+
+
+@wp.func
+def box_area(b: BinBox) -> float:
+    """``half_area`` of the box, bit for bit (negation is exact)."""
+    return half_area(wp.vec3(b[0], b[1], b[2]), wp.vec3(-b[4], -b[5], -b[6]))
+
+
+@wp.func
 def bin_centroids(
     start: int, end: int, nb: int, clo: wp.vec3, scale: wp.vec3,
     tri_lo: wp.array(dtype=wp.vec3), tri_hi: wp.array(dtype=wp.vec3),
-    bin_lo: wp.array(dtype=wp.vec3), bin_hi: wp.array(dtype=wp.vec3), bin_count: wp.array(dtype=wp.int32),
+    bin_box: wp.array(dtype=BinBox), bin_count: wp.array(dtype=wp.int32),
 ):
     """Clear ``nb`` bins per axis, then bin every triangle's centroid on all three axes in one pass."""
     for b in range(3 * nb):
-        bin_lo[b] = wp.vec3(BIG)
-        bin_hi[b] = wp.vec3(-BIG)
+        bin_box[b] = BinBox(BIG)
         bin_count[b] = 0
     for i in range(start, end):
         blo = tri_lo[i]
         bhi = tri_hi[i]
         cen = blo + bhi
+        box = BinBox(blo[0], blo[1], blo[2], 0.0, -bhi[0], -bhi[1], -bhi[2], 0.0)
         for axis in range(3):
             b = axis * nb + bin_index(cen[axis], clo[axis], scale[axis], nb)
-            bin_lo[b] = vmin(bin_lo[b], blo)
-            bin_hi[b] = vmax(bin_hi[b], bhi)
+            bin_box[b] = min8(bin_box[b], box)
             bin_count[b] = bin_count[b] + 1
 
 
@@ -221,41 +237,89 @@ class Split:
 
 
 @wp.func
+def no_split() -> Split:
+    s = Split()
+    s.cost = BIG
+    s.axis = -1
+    s.bin = 0
+    return s
+
+
+@wp.func
+def cheaper(best: Split, cost: float, axis: int, k: int) -> Split:
+    """``best``, or the split at bin ``k`` of ``axis`` if it costs strictly less (ties keep the earlier one)."""
+    if cost < best.cost:
+        s = Split()
+        s.cost = cost
+        s.axis = axis
+        s.bin = k
+        return s
+    return best
+
+
+@wp.func
+def right_sweep(
+    nb: int, bin_box: wp.array(dtype=BinBox), bin_count: wp.array(dtype=wp.int32), right_area: wp.array(dtype=float),
+):
+    """``right_area[axis * nb + k]``: half area x triangles of bins k.. of each axis (the three axes interleaved)."""
+    bx = BinBox(BIG)
+    by = BinBox(BIG)
+    bz = BinBox(BIG)
+    nx = int(0)
+    ny = int(0)
+    nz = int(0)
+    for k in range(nb - 1, 0, -1):
+        bx = min8(bx, bin_box[k])
+        by = min8(by, bin_box[nb + k])
+        bz = min8(bz, bin_box[2 * nb + k])
+        nx += bin_count[k]
+        ny += bin_count[nb + k]
+        nz += bin_count[2 * nb + k]
+        right_area[k] = box_area(bx) * float(nx)
+        right_area[nb + k] = box_area(by) * float(ny)
+        right_area[2 * nb + k] = box_area(bz) * float(nz)
+
+
+@wp.func
 def best_split(
     count: int, nb: int, scale: wp.vec3,
-    bin_lo: wp.array(dtype=wp.vec3), bin_hi: wp.array(dtype=wp.vec3), bin_count: wp.array(dtype=wp.int32),
-    right_area: wp.array(dtype=float),
+    bin_box: wp.array(dtype=BinBox), bin_count: wp.array(dtype=wp.int32), right_area: wp.array(dtype=float),
 ) -> Split:
-    """Sweep each axis's bins right to left, then left to right, for the cheapest SAH split."""
-    best = Split()
-    best.cost = BIG
-    best.axis = -1
-    best.bin = 0
-    for axis in range(3):
-        if scale[axis] <= 0.0:
-            continue
-        row = axis * nb
-        rlo = wp.vec3(BIG)
-        rhi = wp.vec3(-BIG)
-        rcount = int(0)
-        for k in range(nb - 1, 0, -1):
-            rlo = vmin(rlo, bin_lo[row + k])
-            rhi = vmax(rhi, bin_hi[row + k])
-            rcount += bin_count[row + k]
-            right_area[k] = half_area(rlo, rhi) * float(rcount)
-        llo = wp.vec3(BIG)
-        lhi = wp.vec3(-BIG)
-        lcount = int(0)
-        for k in range(1, nb):
-            llo = vmin(llo, bin_lo[row + k - 1])
-            lhi = vmax(lhi, bin_hi[row + k - 1])
-            lcount += bin_count[row + k - 1]
-            if lcount > 0 and lcount < count:
-                cost = half_area(llo, lhi) * float(lcount) + right_area[k]
-                if cost < best.cost:
-                    best.cost = cost
-                    best.axis = axis
-                    best.bin = k
+    """The cheapest SAH split: sweep the bins right to left, then left to right (the three axes interleaved).
+
+    Each axis keeps its own best and the axes are compared last, in order, so
+    ties go to the lower axis, then the lower bin, as in one axis after another.
+    """
+    right_sweep(nb, bin_box, bin_count, right_area)
+    sx = no_split()
+    sy = no_split()
+    sz = no_split()
+    bx = BinBox(BIG)
+    by = BinBox(BIG)
+    bz = BinBox(BIG)
+    nx = int(0)
+    ny = int(0)
+    nz = int(0)
+    for k in range(1, nb):
+        bx = min8(bx, bin_box[k - 1])
+        by = min8(by, bin_box[nb + k - 1])
+        bz = min8(bz, bin_box[2 * nb + k - 1])
+        nx += bin_count[k - 1]
+        ny += bin_count[nb + k - 1]
+        nz += bin_count[2 * nb + k - 1]
+        if nx > 0 and nx < count:
+            sx = cheaper(sx, box_area(bx) * float(nx) + right_area[k], 0, k)
+        if ny > 0 and ny < count:
+            sy = cheaper(sy, box_area(by) * float(ny) + right_area[nb + k], 1, k)
+        if nz > 0 and nz < count:
+            sz = cheaper(sz, box_area(bz) * float(nz) + right_area[2 * nb + k], 2, k)
+    best = no_split()
+    if scale[0] > 0.0:  # an axis whose centroids all coincide has no split
+        best = cheaper(best, sx.cost, sx.axis, sx.bin)
+    if scale[1] > 0.0:
+        best = cheaper(best, sy.cost, sy.axis, sy.bin)
+    if scale[2] > 0.0:
+        best = cheaper(best, sz.cost, sz.axis, sz.bin)
     return best
 
 
@@ -337,9 +401,8 @@ def build_kernel(
     order: wp.array(dtype=wp.int32),
     tri_lo: wp.array(dtype=wp.vec3),
     tri_hi: wp.array(dtype=wp.vec3),
-    # Scratch (3 * bins entries: one row of bins per axis):
-    bin_lo: wp.array(dtype=wp.vec3),
-    bin_hi: wp.array(dtype=wp.vec3),
+    # Scratch (3 * bins entries: one row of bins per axis; boxes as lo and negated hi):
+    bin_box: wp.array(dtype=BinBox),
     bin_count: wp.array(dtype=wp.int32),
     right_area: wp.array(dtype=float),
     stack: wp.array2d(dtype=wp.int32),
@@ -381,8 +444,8 @@ def build_kernel(
         nb = wp.clamp(count, 2, bins)
         scale = bin_scale(nb, clo, chi)
         if prebinned == 0 or node > 0:
-            bin_centroids(start, start + count, nb, clo, scale, tri_lo, tri_hi, bin_lo, bin_hi, bin_count)
-        split = best_split(count, nb, scale, bin_lo, bin_hi, bin_count, right_area)
+            bin_centroids(start, start + count, nb, clo, scale, tri_lo, tri_hi, bin_box, bin_count)
+        split = best_split(count, nb, scale, bin_box, bin_count, right_area)
 
         # SAH leaf-cost termination up to leaf_size; larger nodes always split.
         split_cost = traversal_cost + intersection_cost * split.cost / wp.max(half_area(lo, hi), 1.0e-30)
@@ -413,12 +476,11 @@ def bin_slice_kernel(
     chi: wp.vec3,
     tri_lo: wp.array(dtype=wp.vec3),
     tri_hi: wp.array(dtype=wp.vec3),
-    # Out: this slice's bins (merged by the caller: min, max and sum are exact in any order).
-    bin_lo: wp.array(dtype=wp.vec3),
-    bin_hi: wp.array(dtype=wp.vec3),
+    # Out: this slice's bins (merged by the caller: min and sum are exact in any order).
+    bin_box: wp.array(dtype=BinBox),
     bin_count: wp.array(dtype=wp.int32),
 ):
-    bin_centroids(start, end, nb, clo, bin_scale(nb, clo, chi), tri_lo, tri_hi, bin_lo, bin_hi, bin_count)
+    bin_centroids(start, end, nb, clo, bin_scale(nb, clo, chi), tri_lo, tri_hi, bin_box, bin_count)
 
 
 @wp.kernel

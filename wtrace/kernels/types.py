@@ -32,6 +32,10 @@ class Switches:
 #: left lo, left hi, right lo, right hi, so one load serves both slab tests.
 ChildBoxes = wp.types.matrix(shape=(4, 3), dtype=wp.float32)
 
+#: One builder bin: box lo (x, y, z, pad) and negated box hi (-x, -y, -z, pad), so growing it is one
+#: 8-wide min (``-max(a, b) == min(-a, -b)`` exactly); the pads are ignored.
+BinBox = wp.types.vector(length=8, dtype=wp.float32)
+
 
 @wp.struct
 class BvhArrays:
