@@ -125,8 +125,11 @@ def _prep(vertices: np.ndarray, faces: np.ndarray, threads: int):
     def count(j: int) -> None:
         wp.launch(count_indexed_kernel, dim=1, inputs=[v, f, int(cuts[j]), int(cuts[j + 1]), counts, j], device=_DEVICE)
 
-    _each(count, slices)
-    at = np.concatenate([[0], np.cumsum(counts.numpy())]).astype(int)
+    if slices > 1:  # where each slice's triangles go; one slice needs no count pass, only room for all faces
+        _each(count, slices)
+        at = np.concatenate([[0], np.cumsum(counts.numpy())]).astype(int)
+    else:
+        at = np.array([0, n])
     m = int(at[-1])
     ids = np.empty(m, np.int32)  # permuted into leaf order by the build, then kept by the tree as it is
     order: wp.array = wp.array(ids, dtype=wp.int32, device=_DEVICE, copy=False)
@@ -136,9 +139,13 @@ def _prep(vertices: np.ndarray, faces: np.ndarray, threads: int):
 
     def gather(j: int) -> None:
         wp.launch(gather_boxes_kernel, dim=1, inputs=[v, f, int(cuts[j]), int(cuts[j + 1]), int(at[j])],
-                  outputs=[order, lo, hi, bounds, j], device=_DEVICE)
+                  outputs=[order, lo, hi, bounds, counts, j], device=_DEVICE)
 
     _each(gather, slices)
+    if slices == 1 and int(counts.numpy()[0]) < n:  # zero-area triangles left out: keep only the ids written
+        m = int(counts.numpy()[0])
+        ids = ids[:m].copy()
+        order = wp.array(ids, dtype=wp.int32, device=_DEVICE, copy=False)  # lo, hi: the first m rows are used
     b = bounds.numpy()
     root = np.stack([b[:, 0].min(0), b[:, 1].max(0), b[:, 2].min(0), b[:, 3].max(0)]).astype(np.float32)
     return [order, lo, hi], root, ids

@@ -59,14 +59,17 @@ def referenced(n_vertices: int, faces: np.ndarray) -> np.ndarray:
 
 
 def _used_bounds(vertices: np.ndarray, used: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-axis min and max of the used rows, in the vertices' dtype (NaN wins, as in ``np.min``); no gather."""
+    """Per-axis min and max of the used rows, in the vertices' dtype (NaN wins, as in ``np.min``); no gather.
+
+    Reduced one column at a time: numpy's reduction over axis 0 of an (N, 3) array is ~10x slower.
+    """
+    cols = [vertices[:, k] for k in range(vertices.shape[1])]
     if used.all():
-        return vertices.min(axis=0), vertices.max(axis=0)
-    where = used[:, None]
+        return np.array([c.min() for c in cols]), np.array([c.max() for c in cols])
     big = np.inf if vertices.dtype.kind == "f" else np.iinfo(vertices.dtype).max
     small = -np.inf if vertices.dtype.kind == "f" else np.iinfo(vertices.dtype).min
-    return (np.minimum.reduce(vertices, axis=0, where=where, initial=big),
-            np.maximum.reduce(vertices, axis=0, where=where, initial=small))
+    return (np.array([np.minimum.reduce(c, where=used, initial=big) for c in cols], vertices.dtype),
+            np.array([np.maximum.reduce(c, where=used, initial=small) for c in cols], vertices.dtype))
 
 
 def range_problem(points: np.ndarray) -> str | None:

@@ -112,6 +112,7 @@ def gather_boxes_kernel(
     lo_out: wp.array(dtype=wp.vec3),
     hi_out: wp.array(dtype=wp.vec3),
     bounds_out: wp.array2d(dtype=wp.vec3),  # row slot: box lo, hi, (doubled) centroid lo, hi
+    count_out: wp.array(dtype=wp.int32),  # [slot]: indexed triangles written
     slot: int,
 ):
     blo = wp.vec3(BIG)
@@ -139,6 +140,7 @@ def gather_boxes_kernel(
     bounds_out[slot, 1] = bhi
     bounds_out[slot, 2] = clo
     bounds_out[slot, 3] = chi
+    count_out[slot] = k - at
 
 
 @wp.func
