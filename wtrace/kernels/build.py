@@ -347,7 +347,11 @@ def partition(
 ) -> Children:
     """Partition in place (ids and boxes together), gathering both children's boxes.
 
-    Without a usable split (all centroids in one bin) cut at the median.
+    Without a usable split (all centroids in one bin) cut at the median.  The
+    triangle at ``i`` is held in registers: a right one is swapped with the one
+    at ``j``, which is classified next straight from registers and stored back
+    at ``i`` only if it stays left (the order of a swap-at-every-step partition,
+    with fewer loads and stores).
     """
     ch = Children()
     ch.l_lo = wp.vec3(BIG)
@@ -362,9 +366,11 @@ def partition(
     i = int(start)
     j = int(end - 1)
     axis = split.axis
+    tl = tri_lo[i]
+    th = tri_hi[i]
+    tid = int(0)  # the held triangle's id, once it has been read
+    moved = int(0)  # 1: the held triangle came from j and is not stored at i yet
     while i <= j:
-        tl = tri_lo[i]
-        th = tri_hi[i]
         cen = tl + th
         left = i < mid
         if axis >= 0:
@@ -374,20 +380,33 @@ def partition(
             ch.l_hi = vmax(ch.l_hi, th)
             ch.l_clo = vmin(ch.l_clo, cen)
             ch.l_chi = vmax(ch.l_chi, cen)
+            if moved != 0:
+                order[i] = tid
+                tri_lo[i] = tl
+                tri_hi[i] = th
             i += 1
+            if i <= j:
+                tl = tri_lo[i]
+                th = tri_hi[i]
+            moved = 0
         else:
-            t = order[i]
-            order[i] = order[j]
-            order[j] = t
-            tri_lo[i] = tri_lo[j]
-            tri_lo[j] = tl
-            tri_hi[i] = tri_hi[j]
-            tri_hi[j] = th
             ch.r_lo = vmin(ch.r_lo, tl)
             ch.r_hi = vmax(ch.r_hi, th)
             ch.r_clo = vmin(ch.r_clo, cen)
             ch.r_chi = vmax(ch.r_chi, cen)
+            if moved == 0:
+                tid = order[i]
+            nid = order[j]
+            nl = tri_lo[j]
+            nh = tri_hi[j]
+            order[j] = tid
+            tri_lo[j] = tl
+            tri_hi[j] = th
             j -= 1
+            tid = nid
+            tl = nl
+            th = nh
+            moved = 1
     ch.mid = i
     return ch
 
@@ -438,8 +457,8 @@ def build_kernel(
         if parent >= 0:
             node_link[parent] = wp.vec2i(node, 0)  # this is parent's right child
         node_link[node] = wp.vec2i(start, count)
-        child_box[node] = ChildBoxes()
         if count <= 1 or depth >= MAX_BUILD_DEPTH:
+            child_box[node] = ChildBoxes()  # a leaf's row is zeros
             continue
 
         # Small nodes use fewer bins (clearing and sweeping 32 would cost more than their triangles).
@@ -453,6 +472,7 @@ def build_kernel(
         split_cost = traversal_cost + intersection_cost * split.cost / wp.max(half_area(lo, hi), 1.0e-30)
         leaf_cost = intersection_cost * float(count)
         if count <= leaf_size and (split.axis < 0 or leaf_cost <= split_cost):
+            child_box[node] = ChildBoxes()
             continue
 
         ch = partition(start, start + count, split, nb, clo, scale, order, tri_lo, tri_hi)
