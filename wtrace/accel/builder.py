@@ -26,7 +26,7 @@ from typing import NamedTuple
 import numpy as np
 import warp as wp
 
-from ..base.limits import STACK_SIZE
+from ..base.limits import STACK_SIZE, T_FAR
 from ..kernels.types import BinBox, ChildBoxes
 
 __all__ = ["Tree", "build_tree"]
@@ -46,9 +46,9 @@ class _Job:
         box = np.zeros((2 * STACK_SIZE + 4, 4, 3), np.float32)
         box[0] = bounds
         self.count = count
-        self.scratch = [
-            wp.empty(3 * nb, dtype=BinBox, device=dev),
-            wp.empty(3 * nb, dtype=wp.int32, device=dev),
+        self.scratch = [  # bins start clear (empty boxes, zero counts); the kernel leaves them so
+            wp.array(np.full((3 * nb, 8), T_FAR, np.float32), dtype=BinBox, device=dev),
+            wp.zeros(3 * nb, dtype=wp.int32, device=dev),
             wp.empty(3 * nb, dtype=float, device=dev),
             wp.array(stack, dtype=wp.int32, device=dev),
             wp.array(box, dtype=wp.vec3, device=dev),

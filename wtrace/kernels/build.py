@@ -216,10 +216,7 @@ def bin_centroids(
     tri_lo: wp.array(dtype=wp.vec3), tri_hi: wp.array(dtype=wp.vec3),
     bin_box: wp.array(dtype=BinBox), bin_count: wp.array(dtype=wp.int32),
 ):
-    """Clear ``nb`` bins per axis, then bin every triangle's centroid on all three axes in one pass."""
-    for b in range(3 * nb):
-        bin_box[b] = BinBox(BIG)
-        bin_count[b] = 0
+    """Bin every triangle's centroid on all three axes in one pass, into ``nb`` clear bins per axis."""
     for i in range(start, end):
         blo = tri_lo[i]
         bhi = tri_hi[i]
@@ -229,6 +226,12 @@ def bin_centroids(
             b = axis * nb + bin_index(cen[axis], clo[axis], scale[axis], nb)
             bin_box[b] = min8(bin_box[b], box)
             bin_count[b] = bin_count[b] + 1
+
+
+@wp.func
+def clear_bin(b: int, bin_box: wp.array(dtype=BinBox), bin_count: wp.array(dtype=wp.int32)):
+    bin_box[b] = BinBox(BIG)
+    bin_count[b] = 0
 
 
 @wp.struct
@@ -309,12 +312,16 @@ def best_split(
         nx += bin_count[k - 1]
         ny += bin_count[nb + k - 1]
         nz += bin_count[2 * nb + k - 1]
+        for axis in range(3):  # read for the last time: cleared for the next node
+            clear_bin(axis * nb + k - 1, bin_box, bin_count)
         if nx > 0 and nx < count:
             sx = cheaper(sx, box_area(bx) * float(nx) + right_area[k], 0, k)
         if ny > 0 and ny < count:
             sy = cheaper(sy, box_area(by) * float(ny) + right_area[nb + k], 1, k)
         if nz > 0 and nz < count:
             sz = cheaper(sz, box_area(bz) * float(nz) + right_area[2 * nb + k], 2, k)
+    for axis in range(3):
+        clear_bin(axis * nb + nb - 1, bin_box, bin_count)
     best = no_split()
     if scale[0] > 0.0:  # an axis whose centroids all coincide has no split
         best = cheaper(best, sx.cost, sx.axis, sx.bin)
@@ -422,7 +429,7 @@ def build_kernel(
     order: wp.array(dtype=wp.int32),
     tri_lo: wp.array(dtype=wp.vec3),
     tri_hi: wp.array(dtype=wp.vec3),
-    # Scratch (3 * bins entries: one row of bins per axis; boxes as lo and negated hi):
+    # Scratch (3 * bins entries: one row of bins per axis; boxes as lo and negated hi; clear on entry, left clear):
     bin_box: wp.array(dtype=BinBox),
     bin_count: wp.array(dtype=wp.int32),
     right_area: wp.array(dtype=float),
@@ -502,6 +509,8 @@ def bin_slice_kernel(
     bin_box: wp.array(dtype=BinBox),
     bin_count: wp.array(dtype=wp.int32),
 ):
+    for b in range(3 * nb):
+        clear_bin(b, bin_box, bin_count)
     bin_centroids(start, end, nb, clo, bin_scale(nb, clo, chi), tri_lo, tri_hi, bin_box, bin_count)
 
 
