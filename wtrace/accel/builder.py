@@ -26,8 +26,8 @@ from typing import NamedTuple
 import numpy as np
 import warp as wp
 
-from ..base.limits import STACK_SIZE
-from ..kernels.types import ChildBoxes
+from ..base.limits import STACK_SIZE, T_FAR
+from ..kernels.types import BinBox, ChildBoxes
 
 __all__ = ["Tree", "build_tree"]
 
@@ -46,11 +46,10 @@ class _Job:
         box = np.zeros((2 * STACK_SIZE + 4, 4, 3), np.float32)
         box[0] = bounds
         self.count = count
-        self.scratch = [
-            wp.empty(3 * nb, dtype=wp.vec3, device=dev),
-            wp.empty(3 * nb, dtype=wp.vec3, device=dev),
-            wp.empty(3 * nb, dtype=wp.int32, device=dev),
-            wp.empty(nb, dtype=float, device=dev),
+        self.scratch = [  # bins start clear (empty boxes, zero counts); the kernel leaves them so
+            wp.array(np.full((3 * nb, 8), T_FAR, np.float32), dtype=BinBox, device=dev),
+            wp.zeros(3 * nb, dtype=wp.int32, device=dev),
+            wp.empty(3 * nb, dtype=float, device=dev),
             wp.array(stack, dtype=wp.int32, device=dev),
             wp.array(box, dtype=wp.vec3, device=dev),
         ]
@@ -89,7 +88,7 @@ class _Job:
     def pending(self) -> list[tuple[int, int, int, np.ndarray]]:
         """(start, count, depth, bounds) of the children left on the stack by a one-node launch: left, right."""
         left = int(self.out[2].numpy()[1])
-        stack, box = self.scratch[4].numpy(), self.scratch[5].numpy()
+        stack, box = self.scratch[3].numpy(), self.scratch[4].numpy()
         return [(int(stack[k, 0]), int(stack[k, 1]), int(stack[k, 3]), box[k].copy()) for k in range(left)][::-1]
 
 
@@ -126,8 +125,11 @@ def _prep(vertices: np.ndarray, faces: np.ndarray, threads: int):
     def count(j: int) -> None:
         wp.launch(count_indexed_kernel, dim=1, inputs=[v, f, int(cuts[j]), int(cuts[j + 1]), counts, j], device=_DEVICE)
 
-    _each(count, slices)
-    at = np.concatenate([[0], np.cumsum(counts.numpy())]).astype(int)
+    if slices > 1:  # where each slice's triangles go; one slice needs no count pass, only room for all faces
+        _each(count, slices)
+        at = np.concatenate([[0], np.cumsum(counts.numpy())]).astype(int)
+    else:
+        at = np.array([0, n])
     m = int(at[-1])
     ids = np.empty(m, np.int32)  # permuted into leaf order by the build, then kept by the tree as it is
     order: wp.array = wp.array(ids, dtype=wp.int32, device=_DEVICE, copy=False)
@@ -137,9 +139,13 @@ def _prep(vertices: np.ndarray, faces: np.ndarray, threads: int):
 
     def gather(j: int) -> None:
         wp.launch(gather_boxes_kernel, dim=1, inputs=[v, f, int(cuts[j]), int(cuts[j + 1]), int(at[j])],
-                  outputs=[order, lo, hi, bounds, j], device=_DEVICE)
+                  outputs=[order, lo, hi, bounds, counts, j], device=_DEVICE)
 
     _each(gather, slices)
+    if slices == 1 and int(counts.numpy()[0]) < n:  # zero-area triangles left out: keep only the ids written
+        m = int(counts.numpy()[0])
+        ids = ids[:m].copy()
+        order = wp.array(ids, dtype=wp.int32, device=_DEVICE, copy=False)  # lo, hi: the first m rows are used
     b = bounds.numpy()
     root = np.stack([b[:, 0].min(0), b[:, 1].max(0), b[:, 2].min(0), b[:, 3].max(0)]).astype(np.float32)
     return [order, lo, hi], root, ids
@@ -160,8 +166,7 @@ class _Binner:
     def __init__(self, cfg, threads: int):
         nb = cfg.bins
         self.threads = threads
-        self.bins = [[wp.empty(3 * nb, dtype=t, device=_DEVICE) for t in (wp.vec3, wp.vec3, wp.int32)]
-                     for _ in range(threads)]
+        self.bins = [[wp.empty(3 * nb, dtype=t, device=_DEVICE) for t in (BinBox, wp.int32)] for _ in range(threads)]
 
     def __call__(self, job: _Job, start: int, count: int, bounds: np.ndarray, cfg, shared: list) -> None:
         from ..kernels.build import bin_slice_kernel
@@ -179,12 +184,10 @@ class _Binner:
         _each(run, slices)
         used = range(slices)
         k = 3 * nb
-        lo = np.min([self.bins[j][0].numpy()[:k] for j in used], axis=0)
-        hi = np.max([self.bins[j][1].numpy()[:k] for j in used], axis=0)
-        n = np.sum([self.bins[j][2].numpy()[:k] for j in used], axis=0, dtype=np.int64)
-        job.scratch[0].numpy()[:k] = lo
-        job.scratch[1].numpy()[:k] = hi
-        job.scratch[2].numpy()[:k] = n.astype(np.int32)
+        box = np.min([self.bins[j][0].numpy()[:k] for j in used], axis=0)  # lo and negated hi: min of both
+        n = np.sum([self.bins[j][1].numpy()[:k] for j in used], axis=0, dtype=np.int64)
+        job.scratch[0].numpy()[:k] = box
+        job.scratch[1].numpy()[:k] = n.astype(np.int32)
 
 
 def _split_one(item: tuple, cfg, shared: list, binner: _Binner | None = None) -> _Top:

@@ -18,7 +18,7 @@ pass over a node's triangles reads memory sequentially.
 import warp as wp
 
 from ..base.limits import STACK_SIZE, T_FAR
-from .types import ChildBoxes
+from .types import BinBox, ChildBoxes
 
 
 #: Empty-box sentinel (boxes are finite: inputs are validated).
@@ -112,6 +112,7 @@ def gather_boxes_kernel(
     lo_out: wp.array(dtype=wp.vec3),
     hi_out: wp.array(dtype=wp.vec3),
     bounds_out: wp.array2d(dtype=wp.vec3),  # row slot: box lo, hi, (doubled) centroid lo, hi
+    count_out: wp.array(dtype=wp.int32),  # [slot]: indexed triangles written
     slot: int,
 ):
     blo = wp.vec3(BIG)
@@ -139,6 +140,7 @@ def gather_boxes_kernel(
     bounds_out[slot, 1] = bhi
     bounds_out[slot, 2] = clo
     bounds_out[slot, 3] = chi
+    count_out[slot] = k - at
 
 
 @wp.func
@@ -192,25 +194,44 @@ def push(
 
 
 @wp.func
+def min8(a: BinBox, b: BinBox) -> BinBox:
+    """Lane-wise min by plain selects (one 8-wide min instruction): grows a box stored as lo and -hi."""
+    return BinBox(
+        wp.where(a[0] < b[0], a[0], b[0]), wp.where(a[1] < b[1], a[1], b[1]),
+        wp.where(a[2] < b[2], a[2], b[2]), wp.where(a[3] < b[3], a[3], b[3]),
+        wp.where(a[4] < b[4], a[4], b[4]), wp.where(a[5] < b[5], a[5], b[5]),
+        wp.where(a[6] < b[6], a[6], b[6]), wp.where(a[7] < b[7], a[7], b[7]),
+    )
+
+
+@wp.func
+def box_area(b: BinBox) -> float:
+    """``half_area`` of the box, bit for bit (negation is exact)."""
+    return half_area(wp.vec3(b[0], b[1], b[2]), wp.vec3(-b[4], -b[5], -b[6]))
+
+
+@wp.func
 def bin_centroids(
     start: int, end: int, nb: int, clo: wp.vec3, scale: wp.vec3,
     tri_lo: wp.array(dtype=wp.vec3), tri_hi: wp.array(dtype=wp.vec3),
-    bin_lo: wp.array(dtype=wp.vec3), bin_hi: wp.array(dtype=wp.vec3), bin_count: wp.array(dtype=wp.int32),
+    bin_box: wp.array(dtype=BinBox), bin_count: wp.array(dtype=wp.int32),
 ):
-    """Clear ``nb`` bins per axis, then bin every triangle's centroid on all three axes in one pass."""
-    for b in range(3 * nb):
-        bin_lo[b] = wp.vec3(BIG)
-        bin_hi[b] = wp.vec3(-BIG)
-        bin_count[b] = 0
+    """Bin every triangle's centroid on all three axes in one pass, into ``nb`` clear bins per axis."""
     for i in range(start, end):
         blo = tri_lo[i]
         bhi = tri_hi[i]
         cen = blo + bhi
+        box = BinBox(blo[0], blo[1], blo[2], 0.0, -bhi[0], -bhi[1], -bhi[2], 0.0)
         for axis in range(3):
             b = axis * nb + bin_index(cen[axis], clo[axis], scale[axis], nb)
-            bin_lo[b] = vmin(bin_lo[b], blo)
-            bin_hi[b] = vmax(bin_hi[b], bhi)
+            bin_box[b] = min8(bin_box[b], box)
             bin_count[b] = bin_count[b] + 1
+
+
+@wp.func
+def clear_bin(b: int, bin_box: wp.array(dtype=BinBox), bin_count: wp.array(dtype=wp.int32)):
+    bin_box[b] = BinBox(BIG)
+    bin_count[b] = 0
 
 
 @wp.struct
@@ -221,41 +242,93 @@ class Split:
 
 
 @wp.func
+def no_split() -> Split:
+    s = Split()
+    s.cost = BIG
+    s.axis = -1
+    s.bin = 0
+    return s
+
+
+@wp.func
+def cheaper(best: Split, cost: float, axis: int, k: int) -> Split:
+    """``best``, or the split at bin ``k`` of ``axis`` if it costs strictly less (ties keep the earlier one)."""
+    if cost < best.cost:
+        s = Split()
+        s.cost = cost
+        s.axis = axis
+        s.bin = k
+        return s
+    return best
+
+
+@wp.func
+def right_sweep(
+    nb: int, bin_box: wp.array(dtype=BinBox), bin_count: wp.array(dtype=wp.int32), right_area: wp.array(dtype=float),
+):
+    """``right_area[axis * nb + k]``: half area x triangles of bins k.. of each axis (the three axes interleaved)."""
+    bx = BinBox(BIG)
+    by = BinBox(BIG)
+    bz = BinBox(BIG)
+    nx = int(0)
+    ny = int(0)
+    nz = int(0)
+    for k in range(nb - 1, 0, -1):
+        bx = min8(bx, bin_box[k])
+        by = min8(by, bin_box[nb + k])
+        bz = min8(bz, bin_box[2 * nb + k])
+        nx += bin_count[k]
+        ny += bin_count[nb + k]
+        nz += bin_count[2 * nb + k]
+        right_area[k] = box_area(bx) * float(nx)
+        right_area[nb + k] = box_area(by) * float(ny)
+        right_area[2 * nb + k] = box_area(bz) * float(nz)
+
+
+@wp.func
 def best_split(
     count: int, nb: int, scale: wp.vec3,
-    bin_lo: wp.array(dtype=wp.vec3), bin_hi: wp.array(dtype=wp.vec3), bin_count: wp.array(dtype=wp.int32),
-    right_area: wp.array(dtype=float),
+    bin_box: wp.array(dtype=BinBox), bin_count: wp.array(dtype=wp.int32), right_area: wp.array(dtype=float),
 ) -> Split:
-    """Sweep each axis's bins right to left, then left to right, for the cheapest SAH split."""
-    best = Split()
-    best.cost = BIG
-    best.axis = -1
-    best.bin = 0
+    """The cheapest SAH split: sweep the bins right to left, then left to right (the three axes interleaved).
+
+    Each axis keeps its own best and the axes are compared last, in order, so
+    ties go to the lower axis, then the lower bin, as in one axis after another.
+    """
+    right_sweep(nb, bin_box, bin_count, right_area)
+    sx = no_split()
+    sy = no_split()
+    sz = no_split()
+    bx = BinBox(BIG)
+    by = BinBox(BIG)
+    bz = BinBox(BIG)
+    nx = int(0)
+    ny = int(0)
+    nz = int(0)
+    for k in range(1, nb):
+        bx = min8(bx, bin_box[k - 1])
+        by = min8(by, bin_box[nb + k - 1])
+        bz = min8(bz, bin_box[2 * nb + k - 1])
+        nx += bin_count[k - 1]
+        ny += bin_count[nb + k - 1]
+        nz += bin_count[2 * nb + k - 1]
+        for axis in range(3):  # read for the last time: cleared for the next node
+            clear_bin(axis * nb + k - 1, bin_box, bin_count)
+        if nx > 0 and nx < count:
+            sx = cheaper(sx, box_area(bx) * float(nx) + right_area[k], 0, k)
+        if ny > 0 and ny < count:
+            sy = cheaper(sy, box_area(by) * float(ny) + right_area[nb + k], 1, k)
+        if nz > 0 and nz < count:
+            sz = cheaper(sz, box_area(bz) * float(nz) + right_area[2 * nb + k], 2, k)
     for axis in range(3):
-        if scale[axis] <= 0.0:
-            continue
-        row = axis * nb
-        rlo = wp.vec3(BIG)
-        rhi = wp.vec3(-BIG)
-        rcount = int(0)
-        for k in range(nb - 1, 0, -1):
-            rlo = vmin(rlo, bin_lo[row + k])
-            rhi = vmax(rhi, bin_hi[row + k])
-            rcount += bin_count[row + k]
-            right_area[k] = half_area(rlo, rhi) * float(rcount)
-        llo = wp.vec3(BIG)
-        lhi = wp.vec3(-BIG)
-        lcount = int(0)
-        for k in range(1, nb):
-            llo = vmin(llo, bin_lo[row + k - 1])
-            lhi = vmax(lhi, bin_hi[row + k - 1])
-            lcount += bin_count[row + k - 1]
-            if lcount > 0 and lcount < count:
-                cost = half_area(llo, lhi) * float(lcount) + right_area[k]
-                if cost < best.cost:
-                    best.cost = cost
-                    best.axis = axis
-                    best.bin = k
+        clear_bin(axis * nb + nb - 1, bin_box, bin_count)
+    best = no_split()
+    if scale[0] > 0.0:  # an axis whose centroids all coincide has no split
+        best = cheaper(best, sx.cost, sx.axis, sx.bin)
+    if scale[1] > 0.0:
+        best = cheaper(best, sy.cost, sy.axis, sy.bin)
+    if scale[2] > 0.0:
+        best = cheaper(best, sz.cost, sz.axis, sz.bin)
     return best
 
 
@@ -281,7 +354,11 @@ def partition(
 ) -> Children:
     """Partition in place (ids and boxes together), gathering both children's boxes.
 
-    Without a usable split (all centroids in one bin) cut at the median.
+    Without a usable split (all centroids in one bin) cut at the median.  The
+    triangle at ``i`` is held in registers: a right one is swapped with the one
+    at ``j``, which is classified next straight from registers and stored back
+    at ``i`` only if it stays left (the order of a swap-at-every-step partition,
+    with fewer loads and stores).
     """
     ch = Children()
     ch.l_lo = wp.vec3(BIG)
@@ -296,9 +373,11 @@ def partition(
     i = int(start)
     j = int(end - 1)
     axis = split.axis
+    tl = tri_lo[i]
+    th = tri_hi[i]
+    tid = int(0)  # the held triangle's id, once it has been read
+    moved = int(0)  # 1: the held triangle came from j and is not stored at i yet
     while i <= j:
-        tl = tri_lo[i]
-        th = tri_hi[i]
         cen = tl + th
         left = i < mid
         if axis >= 0:
@@ -308,20 +387,33 @@ def partition(
             ch.l_hi = vmax(ch.l_hi, th)
             ch.l_clo = vmin(ch.l_clo, cen)
             ch.l_chi = vmax(ch.l_chi, cen)
+            if moved != 0:
+                order[i] = tid
+                tri_lo[i] = tl
+                tri_hi[i] = th
             i += 1
+            if i <= j:
+                tl = tri_lo[i]
+                th = tri_hi[i]
+            moved = 0
         else:
-            t = order[i]
-            order[i] = order[j]
-            order[j] = t
-            tri_lo[i] = tri_lo[j]
-            tri_lo[j] = tl
-            tri_hi[i] = tri_hi[j]
-            tri_hi[j] = th
             ch.r_lo = vmin(ch.r_lo, tl)
             ch.r_hi = vmax(ch.r_hi, th)
             ch.r_clo = vmin(ch.r_clo, cen)
             ch.r_chi = vmax(ch.r_chi, cen)
+            if moved == 0:
+                tid = order[i]
+            nid = order[j]
+            nl = tri_lo[j]
+            nh = tri_hi[j]
+            order[j] = tid
+            tri_lo[j] = tl
+            tri_hi[j] = th
             j -= 1
+            tid = nid
+            tl = nl
+            th = nh
+            moved = 1
     ch.mid = i
     return ch
 
@@ -337,9 +429,8 @@ def build_kernel(
     order: wp.array(dtype=wp.int32),
     tri_lo: wp.array(dtype=wp.vec3),
     tri_hi: wp.array(dtype=wp.vec3),
-    # Scratch (3 * bins entries: one row of bins per axis):
-    bin_lo: wp.array(dtype=wp.vec3),
-    bin_hi: wp.array(dtype=wp.vec3),
+    # Scratch (3 * bins entries: one row of bins per axis; boxes as lo and negated hi; clear on entry, left clear):
+    bin_box: wp.array(dtype=BinBox),
     bin_count: wp.array(dtype=wp.int32),
     right_area: wp.array(dtype=float),
     stack: wp.array2d(dtype=wp.int32),
@@ -373,21 +464,22 @@ def build_kernel(
         if parent >= 0:
             node_link[parent] = wp.vec2i(node, 0)  # this is parent's right child
         node_link[node] = wp.vec2i(start, count)
-        child_box[node] = ChildBoxes()
         if count <= 1 or depth >= MAX_BUILD_DEPTH:
+            child_box[node] = ChildBoxes()  # a leaf's row is zeros
             continue
 
         # Small nodes use fewer bins (clearing and sweeping 32 would cost more than their triangles).
         nb = wp.clamp(count, 2, bins)
         scale = bin_scale(nb, clo, chi)
         if prebinned == 0 or node > 0:
-            bin_centroids(start, start + count, nb, clo, scale, tri_lo, tri_hi, bin_lo, bin_hi, bin_count)
-        split = best_split(count, nb, scale, bin_lo, bin_hi, bin_count, right_area)
+            bin_centroids(start, start + count, nb, clo, scale, tri_lo, tri_hi, bin_box, bin_count)
+        split = best_split(count, nb, scale, bin_box, bin_count, right_area)
 
         # SAH leaf-cost termination up to leaf_size; larger nodes always split.
         split_cost = traversal_cost + intersection_cost * split.cost / wp.max(half_area(lo, hi), 1.0e-30)
         leaf_cost = intersection_cost * float(count)
         if count <= leaf_size and (split.axis < 0 or leaf_cost <= split_cost):
+            child_box[node] = ChildBoxes()
             continue
 
         ch = partition(start, start + count, split, nb, clo, scale, order, tri_lo, tri_hi)
@@ -413,12 +505,13 @@ def bin_slice_kernel(
     chi: wp.vec3,
     tri_lo: wp.array(dtype=wp.vec3),
     tri_hi: wp.array(dtype=wp.vec3),
-    # Out: this slice's bins (merged by the caller: min, max and sum are exact in any order).
-    bin_lo: wp.array(dtype=wp.vec3),
-    bin_hi: wp.array(dtype=wp.vec3),
+    # Out: this slice's bins (merged by the caller: min and sum are exact in any order).
+    bin_box: wp.array(dtype=BinBox),
     bin_count: wp.array(dtype=wp.int32),
 ):
-    bin_centroids(start, end, nb, clo, bin_scale(nb, clo, chi), tri_lo, tri_hi, bin_lo, bin_hi, bin_count)
+    for b in range(3 * nb):
+        clear_bin(b, bin_box, bin_count)
+    bin_centroids(start, end, nb, clo, bin_scale(nb, clo, chi), tri_lo, tri_hi, bin_box, bin_count)
 
 
 @wp.kernel
