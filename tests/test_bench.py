@@ -305,6 +305,7 @@ def test_the_triangle_sweep_builds_and_traces_each_mesh_with_the_three_tracers(t
         assert r["warp_mesh_primary_agree"] == 1.0 and r["embree_primary_agree"] == 1.0
         assert r["wtrace_bytes_per_tri"] > 24  # at least the mesh itself: 12 B of vertex ids, >= 12 B of points
         assert r["wtrace_growth_bytes_per_tri"] > 0
+        assert r["wtrace_packet_mrays"] > 0
     scene = wtrace.load_scene("office")
     tree = wtrace.build_bvh(scene.vertices, scene.faces)
     assert tree.nbytes / office <= mesh[0]["wtrace_bytes_per_tri"]  # the traced tree holds its traversal copies too
@@ -315,7 +316,7 @@ def test_the_triangle_sweep_builds_and_traces_each_mesh_with_the_three_tracers(t
     fig = mesh_figure(rows)
     build, speed = fig.axes
     assert build.get_xscale() == speed.get_xscale() == build.get_yscale() == "log"
-    assert [line.get_label() for line in speed.get_lines()] == ["wtrace", "wp.Mesh", "Embree"]
+    assert [line.get_label() for line in speed.get_lines()] == ["wtrace", "wtrace packets", "wp.Mesh", "Embree"]
     assert len(build.get_lines()) == 4 and list(build.get_lines()[0].get_xdata()) == [office, 4 * office]
 
 

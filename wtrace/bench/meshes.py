@@ -31,7 +31,7 @@ MESH_COLUMNS = [
     "scene", "triangles", "order", "size", "repeat", "primary_rays", "build_threads",
     "wtrace_build_s", "wtrace_build_all_s", "warp_mesh_build_s", "embree_build_s",
     "wtrace_bytes_per_tri", "wtrace_growth_bytes_per_tri",
-    "wtrace_primary_mrays", "warp_mesh_primary_mrays", "embree_primary_mrays",
+    "wtrace_primary_mrays", "wtrace_packet_mrays", "warp_mesh_primary_mrays", "embree_primary_mrays",
     "warp_mesh_primary_agree", "embree_primary_agree",
 ]
 
@@ -86,6 +86,7 @@ def mesh_row(scene, size: int, order: str, repeat: int, threads: int) -> dict:
     from ..accel.bvh import build_bvh
     from ..study.frame import Frame
     from ..tracing.closest import trace
+    from ..tracing.packets import trace_camera
     from .peers import EmbreePeer, WarpMeshPeer, embree_available, warm_up
 
     warm_up()
@@ -104,6 +105,8 @@ def mesh_row(scene, size: int, order: str, repeat: int, threads: int) -> dict:
     row["wtrace_growth_bytes_per_tri"] = grown / n
     row["wtrace_bytes_per_tri"] = bvh.nbytes / n
     row["wtrace_primary_mrays"] = mrays(len(o), median_seconds(partial(trace, bvh, o, d), repeat)[0])
+    packets = partial(trace_camera, bvh, scene.camera, size, size, counters=False)  # the same rays, 8 x 8 tiles
+    row["wtrace_packet_mrays"] = mrays(size * size, median_seconds(packets, repeat)[0])
     ref = hits.triangle
     bvh = hits = None  # the peers are built without wtrace's tree in memory
     row["wtrace_build_s"] = _timed(partial(build_bvh, v, f, threads=1), repeat)

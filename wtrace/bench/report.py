@@ -260,6 +260,7 @@ def chart_figures(rows: list[dict], title: str) -> dict:
 _TRACERS = [
     ("wtrace, 1 thread", "wtrace_build_s", "wtrace_primary_mrays", "#3b6ea8"),
     ("wtrace, all threads", "wtrace_build_all_s", None, "#7fa6d6"),
+    ("wtrace packets (trace_camera)", None, "wtrace_packet_mrays", "#1f3f66"),
     ("wp.Mesh (SAH)", "warp_mesh_build_s", "warp_mesh_primary_mrays", "#d08c2f"),
     ("Embree (commit: all cores)", "embree_build_s", "embree_primary_mrays", "#5a9e5a"),
 ]
@@ -290,8 +291,8 @@ def mesh_figure(rows: list[dict], title: str = "BVH build and trace speed vs tri
     tris = [int(r["triangles"]) for r in rows]
     fig, (build, speed) = plt.subplots(1, 2, figsize=(10, 4.2), layout="constrained")
     for label, bcol, tcol, color in _TRACERS:
-        b = [_num(r, bcol) for r in rows]
-        if not all(math.isnan(x) for x in b):
+        b = [_num(r, bcol) for r in rows] if bcol is not None else []
+        if b and not all(math.isnan(x) for x in b):
             build.plot(tris, b, "o-", color=color, label=label)
         if tcol is not None:
             t = [_num(r, tcol) for r in rows]

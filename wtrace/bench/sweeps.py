@@ -191,11 +191,11 @@ def mesh_table(rows: list[dict]) -> str:
              g(r, "warp_mesh_build_s"), g(r, "embree_build_s"),
              g(r, "wtrace_build_s") / g(r, "warp_mesh_build_s"), g(r, "wtrace_build_all_s") / g(r, "embree_build_s"),
              g(r, "wtrace_bytes_per_tri"), g(r, "wtrace_growth_bytes_per_tri"), g(r, "wtrace_primary_mrays"),
-             g(r, "warp_mesh_primary_mrays"), g(r, "embree_primary_mrays"),
+             g(r, "wtrace_packet_mrays"), g(r, "warp_mesh_primary_mrays"), g(r, "embree_primary_mrays"),
              f"{unlike(r, 'warp_mesh')} / {unlike(r, 'embree')} of {r['primary_rays']}"] for r in rows]
     return markdown_table(["triangles", "wtrace build 1t s", "wtrace build all s (threads)", "wp.Mesh build s",
                            "Embree commit s", "wtrace 1t / wp", "wtrace all / Embree", "tree B/tri",
-                           "growth B/tri", "wtrace Mrays/s", "wp.Mesh Mrays/s", "Embree Mrays/s",
+                           "growth B/tri", "wtrace Mrays/s", "wtrace packets Mrays/s", "wp.Mesh Mrays/s", "Embree Mrays/s",
                            "ids unlike wtrace's (wp / Embree)"], body)
 
 
