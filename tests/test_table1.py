@@ -268,3 +268,12 @@ def test_table1_without_poses_and_threads() -> None:
     assert r.scanline == coherence_map(scene("office"), 32, 32, "scanline").count
     assert r.hilbert == coherence_map(scene("office"), 32, 32, "hilbert").count
     assert "pose_gain_min" not in r.as_dict()
+
+
+def test_table1_shows_a_bar_only_when_asked_or_on_a_terminal(capsys) -> None:
+    """The progress rule of every long call: off by default when stderr is not a terminal (as under pytest), on when asked."""
+    quiet = table1(scenes=["office"], size=16)
+    assert capsys.readouterr().err == ""
+    shown = table1(scenes=["office"], size=16, progress=True)
+    assert "table1" in capsys.readouterr().err
+    assert [(r.scanline, r.hilbert) for r in shown] == [(r.scanline, r.hilbert) for r in quiet]

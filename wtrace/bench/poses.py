@@ -21,7 +21,7 @@ def _one_scene(name: str, size: int, poses: int, seed: int, threads, options: di
 
 
 def table1_rows(scenes: list[str] | None = None, size: int = 256, poses: int = 0, seed: int = 0,
-                threads: int | None = 1, progress: bool = True, *, workers: int | None = None,
+                threads: int | None = 1, progress: bool | None = None, *, workers: int | None = None,
                 scheduler: str | None = None, **options) -> list[Row]:
     """:func:`wtrace.study.table1.table1` with one task per scene on a Dask cluster.
 
@@ -46,11 +46,12 @@ def table1_rows(scenes: list[str] | None = None, size: int = 256, poses: int = 0
     if workers is None and not scheduler:
         return table1(scenes, size=size, poses=poses, seed=seed, threads=threads, progress=progress, **options)
     from distributed import as_completed
-    from tqdm.auto import tqdm
+
+    from ..base.progress import bar as progress_bar
 
     with dask_client(workers, scheduler) as client:
         futures = [client.submit(_one_scene, name, size, poses, seed, threads, options, pure=False) for name in scenes]
-        with tqdm(total=len(scenes), desc="table1", unit="scene", disable=not progress) as bar:
+        with progress_bar(len(scenes), "table1", progress, unit="scene") as bar:
             for _ in as_completed(futures):
                 bar.update(1)
         return [f.result() for f in futures]

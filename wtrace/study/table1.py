@@ -164,7 +164,7 @@ def table1(
     poses: int = 0,
     seed: int = 0,
     threads: int | None = 1,
-    progress: bool = True,
+    progress: bool | None = None,
     *,
     spheres: bool = False,
 ) -> list[Row]:
@@ -185,8 +185,9 @@ def table1(
     threads : int or None
         Views (scene x order x pose candidate) traced concurrently (None: all
         cores).  Each view is one strand, so the counts do not depend on it.
-    progress : bool
-        Show a progress bar.
+    progress : bool or None
+        A progress bar on stderr: None (default) on a terminal only, True always, False never
+        (:mod:`wtrace.base.progress`).
     spheres : bool
         Keep the mirror and glass spheres the descriptors append for
         secondary rays (default False: the bare meshes, as the thesis).
@@ -200,9 +201,8 @@ def table1(
     ValueError, TypeError
         On a negative ``poses`` or a bad ``size`` / ``threads``.
     """
-    from tqdm.auto import tqdm
-
     from ..base.parallel import resolve_threads
+    from ..base.progress import bar as progress_bar
 
     poses = _check_count(poses, "poses", 0)
     size = _check_count(size, "size", 1)
@@ -210,7 +210,7 @@ def table1(
     scenes = list(scenes or THESIS)
     total = len(scenes) * (1 + poses)
     rows = []
-    with ThreadPoolExecutor(max_workers=workers) as pool, tqdm(total=total, desc="table1", unit="view", disable=not progress) as bar:
+    with ThreadPoolExecutor(max_workers=workers) as pool, progress_bar(total, "table1", progress, unit="view") as bar:
         for name in scenes:
             bar.set_postfix_str(str(name))
             scene, trace = _scene_views(name, size, spheres)
