@@ -5,7 +5,7 @@ import functools
 import warp as wp
 
 from .intersect import make_ray
-from .traverse import traverse
+from .traverse import hit_triangle, traverse
 from .types import MISS, T_FAR, BvhArrays
 from .wide import WideArrays, traverse_wide
 
@@ -39,11 +39,8 @@ def trace_kernel(wide: bool):
             h = traverse_wide(bvh, wbvh, ray, t_min[i], t_max[i], MISS, pet, any_hit)
         else:
             h = traverse(bvh, ray, t_min[i], t_max[i], MISS, pet, any_hit)
-        prim = int(MISS)
-        t = float(T_FAR)
-        if h.slot >= 0:
-            prim = bvh.prim_id[h.slot]
-            t = h.t
+        prim = hit_triangle(bvh, h.slot)
+        t = wp.where(h.slot >= 0, h.t, T_FAR)
         t_out[i] = t
         prim_out[i] = prim
         u_out[i] = h.u

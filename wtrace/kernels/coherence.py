@@ -10,7 +10,7 @@ import warp as wp
 
 from .intersect import make_ray
 from .strands import strand_range
-from .traverse import traverse
+from .traverse import hit_triangle, traverse
 from .types import MISS, T_FAR, BvhArrays
 
 
@@ -42,11 +42,8 @@ def coherence_kernel(
         if seed != 0:
             seed_slot = prev_slot
         h = traverse(bvh, make_ray(origins[k], directions[k]), 0.0, T_FAR, seed_slot, pet, 0)
-        prim = int(MISS)
-        t = float(T_FAR)
-        if h.slot >= 0:
-            prim = bvh.prim_id[h.slot]
-            t = h.t
+        prim = hit_triangle(bvh, h.slot)
+        t = wp.where(h.slot >= 0, h.t, T_FAR)
         same = int(0)
         if k > begin and prim == prev_prim:
             same = 1
@@ -99,11 +96,8 @@ def coherence_chunk_kernel(
         if seed != 0:
             seed_slot = prev_slot
         h = traverse(bvh, make_ray(origins[k], directions[k]), 0.0, T_FAR, seed_slot, pet, 0)
-        prim = int(MISS)
-        t = float(T_FAR)
-        if h.slot >= 0:
-            prim = bvh.prim_id[h.slot]
-            t = h.t
+        prim = hit_triangle(bvh, h.slot)
+        t = wp.where(h.slot >= 0, h.t, T_FAR)
         same = wp.uint8(0)
         if g > first and prim == prev_prim:
             same = wp.uint8(1)

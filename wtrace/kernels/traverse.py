@@ -49,6 +49,14 @@ class Visitor(NamedTuple):
 
 
 @wp.func
+def hit_triangle(bvh: BvhArrays, slot: int) -> int:
+    """The original id of the triangle in leaf ``slot``, or MISS for slot -1 (no hit): a hit's answer."""
+    if slot < 0:
+        return MISS
+    return bvh.prim_id[slot]
+
+
+@wp.func
 def empty_hit(t_max: float) -> Hit:
     h = Hit()
     h.t = t_max

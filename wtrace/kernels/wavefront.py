@@ -36,6 +36,7 @@ from .render import (
     work_of,
 )
 from .strands import strand_range
+from .traverse import hit_triangle
 from .types import MISS, BvhArrays, Switches
 from .wide import WideArrays
 
@@ -114,7 +115,7 @@ def bounce_kernel(occ_cache: str = "triangle"):
             rays_out.work[i] = work_of(count(Counters(), h.nodes, h.leaves, h.tests))
             rays_out.shadow[i] = work_of(lit.shad)
             rays_out.occ[i] = lit.occ_hits
-            rays_out.prim[i] = wp.where(h.slot >= 0, bvh.prim_id[wp.max(h.slot, 0)], MISS)
+            rays_out.prim[i] = hit_triangle(bvh, h.slot)
             rays_out.t[i] = h.t
 
     kernel.__name__ = kernel.__qualname__ = f"bounce_{occ_cache}"
