@@ -16,11 +16,22 @@ import warp as wp
 from .intersect import make_ray
 from .strands import ShadowAnswer
 from .traverse import traverse
-from .types import MISS, BvhArrays, Switches
+from .types import MISS, BvhArrays, Hit, Switches
 
 
 #: Values of ``occ_keep``: "first" is the kernels' own behaviour (no code added).
 OCC_KEEPS = ("first", "closest", "light")
+
+
+@wp.func
+def with_blocker(ans: ShadowAnswer, h: Hit) -> ShadowAnswer:
+    """``ans`` with a second traversal's work added and its closest blocker (if any) as the occluder to keep."""
+    ans.nodes += h.nodes
+    ans.leaves += h.leaves
+    ans.tests += h.tests
+    if h.slot >= 0:
+        ans.occluder = h.slot
+    return ans
 
 
 @wp.func
@@ -29,11 +40,7 @@ def keep_closest(bvh: BvhArrays, org: wp.vec3, dir: wp.vec3, t_max: float, ans: 
     """Keep the blocker closest to the origin (without SET the traversal already found it)."""
     if ans.blocked != 0 and ans.cached == 0 and sw.set != 0:
         h = traverse(bvh, make_ray(org, dir), 0.0, t_max, int(MISS), sw.pet, 0)
-        ans.nodes += h.nodes
-        ans.leaves += h.leaves
-        ans.tests += h.tests
-        if h.slot >= 0:
-            ans.occluder = h.slot
+        ans = with_blocker(ans, h)
     return ans
 
 
@@ -43,11 +50,7 @@ def keep_light(bvh: BvhArrays, org: wp.vec3, dir: wp.vec3, t_max: float, ans: Sh
     """Keep the blocker closest to the light: the closest hit of the segment walked from its light end."""
     if ans.blocked != 0 and ans.cached == 0:
         h = traverse(bvh, make_ray(org + t_max * dir, -dir), 0.0, t_max, int(MISS), sw.pet, 0)
-        ans.nodes += h.nodes
-        ans.leaves += h.leaves
-        ans.tests += h.tests
-        if h.slot >= 0:
-            ans.occluder = h.slot
+        ans = with_blocker(ans, h)
     return ans
 
 
