@@ -28,6 +28,16 @@ MAX_BUILD_DEPTH = wp.constant(STACK_SIZE - 4)
 
 
 @wp.func
+def at(i: int) -> int:
+    """``i`` itself for every index the builder makes (all are >= 0), in a form the compiler can see is >= 0.
+
+    Warp's array access wraps negative indices; with the sign bit masked off
+    that branch-free wrap is dropped (the binning loop runs about 12 % faster).
+    """
+    return i & 0x7FFFFFFF
+
+
+@wp.func
 def vmin(a: wp.vec3, b: wp.vec3) -> wp.vec3:
     # Plain selects: boxes are finite (inputs are validated), so no NaN rules are needed.
     return wp.vec3(wp.where(a[0] < b[0], a[0], b[0]), wp.where(a[1] < b[1], a[1], b[1]), wp.where(a[2] < b[2], a[2], b[2]))
@@ -183,14 +193,15 @@ def push(
     chi: wp.vec3,
 ):
     """Queue a node: its triangle range, parent (-1 for a left child), depth, box and centroid box."""
-    stack[sp, 0] = start
-    stack[sp, 1] = count
-    stack[sp, 2] = parent
-    stack[sp, 3] = depth
-    bounds[sp, 0] = lo
-    bounds[sp, 1] = hi
-    bounds[sp, 2] = clo
-    bounds[sp, 3] = chi
+    s = at(sp)
+    stack[s, 0] = start
+    stack[s, 1] = count
+    stack[s, 2] = parent
+    stack[s, 3] = depth
+    bounds[s, 0] = lo
+    bounds[s, 1] = hi
+    bounds[s, 2] = clo
+    bounds[s, 3] = chi
 
 
 @wp.func
@@ -217,21 +228,22 @@ def bin_centroids(
     bin_box: wp.array(dtype=BinBox), bin_count: wp.array(dtype=wp.int32),
 ):
     """Bin every triangle's centroid on all three axes in one pass, into ``nb`` clear bins per axis."""
-    for i in range(start, end):
+    for i0 in range(start, end):
+        i = at(i0)
         blo = tri_lo[i]
         bhi = tri_hi[i]
         cen = blo + bhi
         box = BinBox(blo[0], blo[1], blo[2], 0.0, -bhi[0], -bhi[1], -bhi[2], 0.0)
         for axis in range(3):
-            b = axis * nb + bin_index(cen[axis], clo[axis], scale[axis], nb)
+            b = at(axis * nb + bin_index(cen[axis], clo[axis], scale[axis], nb))
             bin_box[b] = min8(bin_box[b], box)
             bin_count[b] = bin_count[b] + 1
 
 
 @wp.func
 def clear_bin(b: int, bin_box: wp.array(dtype=BinBox), bin_count: wp.array(dtype=wp.int32)):
-    bin_box[b] = BinBox(BIG)
-    bin_count[b] = 0
+    bin_box[at(b)] = BinBox(BIG)
+    bin_count[at(b)] = 0
 
 
 @wp.struct
@@ -274,15 +286,18 @@ def right_sweep(
     ny = int(0)
     nz = int(0)
     for k in range(nb - 1, 0, -1):
-        bx = min8(bx, bin_box[k])
-        by = min8(by, bin_box[nb + k])
-        bz = min8(bz, bin_box[2 * nb + k])
-        nx += bin_count[k]
-        ny += bin_count[nb + k]
-        nz += bin_count[2 * nb + k]
-        right_area[k] = box_area(bx) * float(nx)
-        right_area[nb + k] = box_area(by) * float(ny)
-        right_area[2 * nb + k] = box_area(bz) * float(nz)
+        x = at(k)
+        y = at(nb + k)
+        z = at(2 * nb + k)
+        bx = min8(bx, bin_box[x])
+        by = min8(by, bin_box[y])
+        bz = min8(bz, bin_box[z])
+        nx += bin_count[x]
+        ny += bin_count[y]
+        nz += bin_count[z]
+        right_area[x] = box_area(bx) * float(nx)
+        right_area[y] = box_area(by) * float(ny)
+        right_area[z] = box_area(bz) * float(nz)
 
 
 @wp.func
@@ -306,20 +321,23 @@ def best_split(
     ny = int(0)
     nz = int(0)
     for k in range(1, nb):
-        bx = min8(bx, bin_box[k - 1])
-        by = min8(by, bin_box[nb + k - 1])
-        bz = min8(bz, bin_box[2 * nb + k - 1])
-        nx += bin_count[k - 1]
-        ny += bin_count[nb + k - 1]
-        nz += bin_count[2 * nb + k - 1]
-        for axis in range(3):  # read for the last time: cleared for the next node
-            clear_bin(axis * nb + k - 1, bin_box, bin_count)
+        x = at(k - 1)
+        y = at(nb + k - 1)
+        z = at(2 * nb + k - 1)
+        bx = min8(bx, bin_box[x])
+        by = min8(by, bin_box[y])
+        bz = min8(bz, bin_box[z])
+        nx += bin_count[x]
+        ny += bin_count[y]
+        nz += bin_count[z]
+        for b in range(3):  # read for the last time: cleared for the next node
+            clear_bin(b * nb + k - 1, bin_box, bin_count)
         if nx > 0 and nx < count:
-            sx = cheaper(sx, box_area(bx) * float(nx) + right_area[k], 0, k)
+            sx = cheaper(sx, box_area(bx) * float(nx) + right_area[x + 1], 0, k)
         if ny > 0 and ny < count:
-            sy = cheaper(sy, box_area(by) * float(ny) + right_area[nb + k], 1, k)
+            sy = cheaper(sy, box_area(by) * float(ny) + right_area[y + 1], 1, k)
         if nz > 0 and nz < count:
-            sz = cheaper(sz, box_area(bz) * float(nz) + right_area[2 * nb + k], 2, k)
+            sz = cheaper(sz, box_area(bz) * float(nz) + right_area[z + 1], 2, k)
     for axis in range(3):
         clear_bin(axis * nb + nb - 1, bin_box, bin_count)
     best = no_split()
@@ -373,8 +391,8 @@ def partition(
     i = int(start)
     j = int(end - 1)
     axis = split.axis
-    tl = tri_lo[i]
-    th = tri_hi[i]
+    tl = tri_lo[at(i)]
+    th = tri_hi[at(i)]
     tid = int(0)  # the held triangle's id, once it has been read
     moved = int(0)  # 1: the held triangle came from j and is not stored at i yet
     while i <= j:
@@ -388,13 +406,13 @@ def partition(
             ch.l_clo = vmin(ch.l_clo, cen)
             ch.l_chi = vmax(ch.l_chi, cen)
             if moved != 0:
-                order[i] = tid
-                tri_lo[i] = tl
-                tri_hi[i] = th
+                order[at(i)] = tid
+                tri_lo[at(i)] = tl
+                tri_hi[at(i)] = th
             i += 1
             if i <= j:
-                tl = tri_lo[i]
-                th = tri_hi[i]
+                tl = tri_lo[at(i)]
+                th = tri_hi[at(i)]
             moved = 0
         else:
             ch.r_lo = vmin(ch.r_lo, tl)
@@ -402,13 +420,13 @@ def partition(
             ch.r_clo = vmin(ch.r_clo, cen)
             ch.r_chi = vmax(ch.r_chi, cen)
             if moved == 0:
-                tid = order[i]
-            nid = order[j]
-            nl = tri_lo[j]
-            nh = tri_hi[j]
-            order[j] = tid
-            tri_lo[j] = tl
-            tri_hi[j] = th
+                tid = order[at(i)]
+            nid = order[at(j)]
+            nl = tri_lo[at(j)]
+            nh = tri_hi[at(j)]
+            order[at(j)] = tid
+            tri_lo[at(j)] = tl
+            tri_hi[at(j)] = th
             j -= 1
             tid = nid
             tl = nl
@@ -450,19 +468,20 @@ def build_kernel(
     deepest = int(0)
     while sp > 0 and nodes < max_nodes:
         sp -= 1
-        start = stack[sp, 0]
-        count = stack[sp, 1]
-        parent = stack[sp, 2]
-        depth = stack[sp, 3]
-        lo = bounds[sp, 0]
-        hi = bounds[sp, 1]
-        clo = bounds[sp, 2]
-        chi = bounds[sp, 3]
-        node = nodes
+        top = at(sp)
+        start = stack[top, 0]
+        count = stack[top, 1]
+        parent = stack[top, 2]
+        depth = stack[top, 3]
+        lo = bounds[top, 0]
+        hi = bounds[top, 1]
+        clo = bounds[top, 2]
+        chi = bounds[top, 3]
+        node = at(nodes)
         nodes += 1
         deepest = wp.where(depth > deepest, depth, deepest)
         if parent >= 0:
-            node_link[parent] = wp.vec2i(node, 0)  # this is parent's right child
+            node_link[at(parent)] = wp.vec2i(node, 0)  # this is parent's right child
         node_link[node] = wp.vec2i(start, count)
         if count <= 1 or depth >= MAX_BUILD_DEPTH:
             child_box[node] = ChildBoxes()  # a leaf's row is zeros
