@@ -171,7 +171,7 @@ class _Binner:
     def __call__(self, job: _Job, start: int, count: int, bounds: np.ndarray, cfg, shared: list) -> None:
         from ..kernels.build import bin_slice_kernel
 
-        nb = min(max(count, 2), cfg.bins)  # as the kernel's clamp
+        nb = min(max(count // 2, 2), cfg.bins)  # as the kernel's clamp
         clo, chi = wp.vec3(*bounds[2].tolist()), wp.vec3(*bounds[3].tolist())
 
         slices = min(self.threads, count)
