@@ -5,10 +5,18 @@
 
 Meshes: the five bundled scenes and sponza subdivided to ``--big`` triangles.
 Columns: build seconds (best of ``--repeat``; wtrace on 1 thread and on every
-core, ``wp.Mesh(bvh_constructor="sah")``, Embree upload + commit through
-embreex when installed), wtrace's SAH cost, and ``Bvh.nbytes`` per triangle
-once the traversal arrays are made.  The tree is checked to be the same on 1
-and all threads.  Writes ``build.md``.
+core, ``wp.Mesh(bvh_constructor="sah")``, Embree upload + commit of a robust
+scene through embreex when installed, and native Embree 4's default build on 1
+thread and on every core where the embreex wheel's libembree4 is found), the
+ratio of wtrace on every core to native Embree 4 on every core (issue 22's
+build target: <= 2x), wtrace's SAH cost, and ``Bvh.nbytes`` per triangle once
+the traversal arrays are made.  The tree is checked to be the same on 1 and
+all threads.  Writes ``build.md``.
+
+Native Embree 4 (:mod:`wtrace.bench.native_embree`) is the library itself
+through ``ctypes``: shared (not copied) vertex / index buffers, default scene
+flags and build quality, a device made with ``threads=N``; its time is new
+scene + geometry + buffers + commits, the copies it shares made before.
 
 ``--memory N``: the process's memory growth for build + upload + first trace
 (256x256 camera rays) of sponza subdivided to N triangles, on 1 and all
@@ -31,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 import wtrace
+from wtrace.bench.native_embree import build_times, native_embree_available
 from wtrace.bench.peers import EmbreePeer, WarpMeshPeer, embree_available
 from wtrace.bench.runs import subdivided_scene
 from wtrace.accel.device import bvh_arrays
@@ -60,7 +69,20 @@ def _row(name: str, v: np.ndarray, f: np.ndarray, repeat: int, cores: int) -> di
            "sah cost": one.sah_cost(), "B per triangle": many.nbytes / len(f)}
     if embree_available():
         row["embree"] = min(EmbreePeer(v, f).build_seconds for _ in range(repeat))
+    if native_embree_available():
+        row.update(_native_columns(v, f, repeat, cores, all_s))
     return row
+
+
+def _native_columns(v: np.ndarray, f: np.ndarray, repeat: int, cores: int, wtrace_all_s: float) -> dict:
+    """Native Embree 4's default build, best of ``repeat``, on 1 thread and on every core, and wtrace's ratio to it.
+
+    Every core is the device's default (no ``threads=`` in its config): Embree uses all hardware threads.
+    """
+    one = min(build_times(v, f, repeat, threads=1))
+    every = min(build_times(v, f, repeat, threads=None))
+    return {"embree4 1 thread": one, "embree4 all cores": every,
+            f"wtrace {cores}t / embree4 all": wtrace_all_s / every}
 
 
 def _markdown(rows: list[dict]) -> str:

@@ -287,6 +287,7 @@ def test_each_variant_is_warmed_by_its_own_work_before_it_is_timed():
 
 def test_the_triangle_sweep_builds_and_traces_each_mesh_with_the_three_tracers(tmp_path):
     """The scaling sweep's mesh runs: builds on 1 and all threads, bytes per triangle, Mrays/s of wtrace, wp, Embree."""
+    from wtrace.bench.native_embree import native_embree_available
     from wtrace.bench.report import mesh_figure
 
     cfg = {"scenes": ["office"], "sizes": [8], "thread_size": 8, "tri_levels": [0, 1], "tri_scene": "office",
@@ -303,6 +304,7 @@ def test_the_triangle_sweep_builds_and_traces_each_mesh_with_the_three_tracers(t
             assert r[f"{tracer}_primary_mrays"] > 0 and r[f"{tracer}_build_s" if tracer != "wtrace" else
                                                            "wtrace_build_all_s"] > 0, tracer
         assert r["warp_mesh_primary_agree"] == 1.0 and r["embree_primary_agree"] == 1.0
+        assert (r["embree_native_build_s"] > 0) if native_embree_available() else r["embree_native_build_s"] == ""
         assert r["wtrace_bytes_per_tri"] > 24  # at least the mesh itself: 12 B of vertex ids, >= 12 B of points
         assert r["wtrace_growth_bytes_per_tri"] > 0
         assert r["wtrace_packet_mrays"] > 0
@@ -317,7 +319,8 @@ def test_the_triangle_sweep_builds_and_traces_each_mesh_with_the_three_tracers(t
     build, speed = fig.axes
     assert build.get_xscale() == speed.get_xscale() == build.get_yscale() == "log"
     assert [line.get_label() for line in speed.get_lines()] == ["wtrace", "wtrace packets", "wp.Mesh", "Embree"]
-    assert len(build.get_lines()) == 4 and list(build.get_lines()[0].get_xdata()) == [office, 4 * office]
+    builds = 5 if native_embree_available() else 4  # native Embree 4: a build line, no trace line
+    assert len(build.get_lines()) == builds and list(build.get_lines()[0].get_xdata()) == [office, 4 * office]
 
 
 def test_sweep_bars_follow_the_progress_rule(capsys):

@@ -248,5 +248,5 @@ def frame_columns() -> list[str]:
         cols += [f"{p}_primary_mrays", f"{p}_primary_agree", f"{p}_primary_hit_agree",
                  f"{p}_shadow_mrays", f"{p}_shadow_agree"]
     cols += ["shadow_blocked_fraction", "peer_primary_rays", "peer_shadow_rays",
-             "wtrace_build_s", "wtrace_build2_s", "warp_mesh_build_s", "embree_build_s"]
+             "wtrace_build_s", "wtrace_build2_s", "warp_mesh_build_s", "embree_build_s", "embree_native_build_s"]
     return cols

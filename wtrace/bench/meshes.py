@@ -7,7 +7,10 @@ upload + first trace (Linux ``VmHWM``; NaN elsewhere), and the primary-ray
 throughput of the three tracers on the same camera rays, each on one thread
 (a Warp CPU launch and embreex's ray loop are single-threaded; Embree's scene
 commit uses every core).  Agreement with wtrace's triangle ids is recorded, so
-a fast wrong answer shows.
+a fast wrong answer shows.  Where the Embree 4 library of the embreex wheel is
+found, ``embree_native_build_s`` is its default build on every core (shared
+buffers, no robust flag; :mod:`wtrace.bench.native_embree`), the build issue
+22's target is stated against; it is timed only, not traced.
 
 The peers are built and traced after wtrace's tree is dropped, one at a time,
 so the peak memory of the run is the largest single tracer's, not their sum.
@@ -29,7 +32,7 @@ __all__ = ["MESH_COLUMNS", "mesh_row", "peak_growth"]
 #: Columns of a ``mesh`` run, in order.
 MESH_COLUMNS = [
     "scene", "triangles", "order", "size", "repeat", "primary_rays", "build_threads",
-    "wtrace_build_s", "wtrace_build_all_s", "warp_mesh_build_s", "embree_build_s",
+    "wtrace_build_s", "wtrace_build_all_s", "warp_mesh_build_s", "embree_build_s", "embree_native_build_s",
     "wtrace_bytes_per_tri", "wtrace_growth_bytes_per_tri",
     "wtrace_primary_mrays", "wtrace_packet_mrays", "warp_mesh_primary_mrays", "embree_primary_mrays",
     "warp_mesh_primary_agree", "embree_primary_agree",
@@ -87,6 +90,7 @@ def mesh_row(scene, size: int, order: str, repeat: int, threads: int) -> dict:
     from ..study.frame import Frame
     from ..tracing.closest import trace
     from ..tracing.packets import trace_camera
+    from .native_embree import build_times, native_embree_available
     from .peers import EmbreePeer, WarpMeshPeer, embree_available, warm_up
 
     warm_up()
@@ -114,6 +118,8 @@ def mesh_row(scene, size: int, order: str, repeat: int, threads: int) -> dict:
     peers = [("warp_mesh", WarpMeshPeer)] + ([("embree", EmbreePeer)] if embree_available() else [])
     for name, make in peers:
         row.update(_peer_figures(name, make, scene, o, d, ref, repeat))
+    if native_embree_available():
+        row["embree_native_build_s"] = float(np.median(build_times(v, f, repeat)))
     return row
 
 

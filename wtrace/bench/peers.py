@@ -10,6 +10,9 @@
   thread pool, i.e. every core.  embreex is optional: :func:`embree_available`
   says whether it is installed and :func:`require_embree` raises a one-line
   :class:`~wtrace.bench.rows.BenchError` when it is not.
+* Native Embree 4 (:mod:`wtrace.bench.native_embree`, the library the embreex
+  wheel ships, called through ``ctypes``): only its default build is timed here
+  (shared buffers, no robust flag), the figure issue 22's build target names.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import warp as wp
 
 from ..accel.bvh import build_bvh
 from ..base.limits import T_FAR
+from .native_embree import build_times, native_embree_available
 from .rows import BenchError, median_seconds
 
 
@@ -182,7 +186,9 @@ def _dists(tmax, n: int) -> np.ndarray:
 def time_build(vertices, faces, repeat: int, *, embree: bool = True) -> tuple[dict, Any, Any]:
     """Median BVH build seconds of wtrace (1 and 2 threads), ``wp.Mesh`` (SAH) and, when present, Embree.
 
-    Keys ``wtrace_build_s``, ``wtrace_build2_s``, ``warp_mesh_build_s``, ``embree_build_s``.
+    Keys ``wtrace_build_s``, ``wtrace_build2_s``, ``warp_mesh_build_s``, ``embree_build_s`` (embreex:
+    upload + commit of a robust scene) and ``embree_native_build_s`` (native Embree 4's default build on
+    every core, shared buffers; when the library is found).
     Returns (dict, warp peer, embree peer or None): the peers built last, for queries.
     """
     warm_up()
@@ -193,4 +199,6 @@ def time_build(vertices, faces, repeat: int, *, embree: bool = True) -> tuple[di
     emb = None
     if embree and embree_available():
         out["embree_build_s"], emb = median_seconds(lambda: EmbreePeer(vertices, faces), repeat)
+    if embree and native_embree_available():
+        out["embree_native_build_s"] = float(np.median(build_times(vertices, faces, repeat)))
     return out, warp, emb

@@ -263,6 +263,7 @@ _TRACERS = [
     ("wtrace packets (trace_camera)", None, "wtrace_packet_mrays", "#1f3f66"),
     ("wp.Mesh (SAH)", "warp_mesh_build_s", "warp_mesh_primary_mrays", "#d08c2f"),
     ("Embree (commit: all cores)", "embree_build_s", "embree_primary_mrays", "#5a9e5a"),
+    ("native Embree 4 (default build: all cores)", "embree_native_build_s", None, "#2e6b2e"),
 ]
 
 

@@ -234,7 +234,8 @@ def _render_row(run: Run) -> dict:
 #: Columns of a ``frame`` run before the frame columns.
 FRAME_HEAD = ["scene", "triangles", "order", "optimizations", "size", "threads", "repeat", "primary_rays", "shadow_rays"]
 #: Columns of a ``build`` run.
-BUILD_COLUMNS = ["scene", "triangles", "repeat", "wtrace_build_s", "wtrace_build2_s", "warp_mesh_build_s", "embree_build_s"]
+BUILD_COLUMNS = ["scene", "triangles", "repeat", "wtrace_build_s", "wtrace_build2_s", "warp_mesh_build_s", "embree_build_s",
+                 "embree_native_build_s"]
 
 
 def _frame_row(run: Run) -> dict:

@@ -188,13 +188,15 @@ def mesh_table(rows: list[dict]) -> str:
         return "n/a" if math.isnan(a) else str(round((1 - a) * int(r["primary_rays"])))
 
     body = [[r["triangles"], g(r, "wtrace_build_s"), f"{g(r, 'wtrace_build_all_s'):.3g} ({r['build_threads']})",
-             g(r, "warp_mesh_build_s"), g(r, "embree_build_s"),
+             g(r, "warp_mesh_build_s"), g(r, "embree_build_s"), g(r, "embree_native_build_s"),
              g(r, "wtrace_build_s") / g(r, "warp_mesh_build_s"), g(r, "wtrace_build_all_s") / g(r, "embree_build_s"),
+             g(r, "wtrace_build_all_s") / g(r, "embree_native_build_s"),
              g(r, "wtrace_bytes_per_tri"), g(r, "wtrace_growth_bytes_per_tri"), g(r, "wtrace_primary_mrays"),
              g(r, "wtrace_packet_mrays"), g(r, "warp_mesh_primary_mrays"), g(r, "embree_primary_mrays"),
              f"{unlike(r, 'warp_mesh')} / {unlike(r, 'embree')} of {r['primary_rays']}"] for r in rows]
     return markdown_table(["triangles", "wtrace build 1t s", "wtrace build all s (threads)", "wp.Mesh build s",
-                           "Embree commit s", "wtrace 1t / wp", "wtrace all / Embree", "tree B/tri",
+                           "Embree commit s", "native Embree 4 build s", "wtrace 1t / wp", "wtrace all / Embree",
+                           "wtrace all / native Embree 4", "tree B/tri",
                            "growth B/tri", "wtrace Mrays/s", "wtrace packets Mrays/s", "wp.Mesh Mrays/s", "Embree Mrays/s",
                            "ids unlike wtrace's (wp / Embree)"], body)
 
@@ -226,6 +228,8 @@ def _scaling_sections(rows: list[dict], cfg: dict) -> list[str]:
 MESH_NOTE = (
     "Primary rays of the scene's camera in the sweep's order, each tracer on one thread (`trace()`, "
     "`wp.mesh_query_ray`, embreex's ray loop); Embree's commit uses every core, `wp.Mesh` (SAH) one. "
+    "Embree commit: embreex's upload + commit of a robust scene; native Embree 4 build: the library's default "
+    "build (shared buffers, build quality MEDIUM) on every core, through ctypes (NaN where it is not found). "
     "tree B/tri: `Bvh.nbytes` / triangles after the first trace (mesh, tree and traversal copies); growth B/tri: "
     "the process's peak memory growth for build + upload + first trace (small meshes reuse memory the "
     "process already holds). Ids unlike wtrace's: rays for which a peer names another triangle than wtrace."
@@ -298,15 +302,17 @@ def _trace_sections(rows: list[dict], cfg: dict) -> list[str]:
 
     def build_row(r):
         return [r["scene"], r["triangles"], g(r, "wtrace_build_s"), g(r, "wtrace_build2_s"),
-                g(r, "warp_mesh_build_s"), g(r, "embree_build_s"),
+                g(r, "warp_mesh_build_s"), g(r, "embree_build_s"), g(r, "embree_native_build_s"),
                 ratio(g(r, "wtrace_build_s"), g(r, "warp_mesh_build_s")),
                 ratio(g(r, "wtrace_build2_s"), g(r, "warp_mesh_build_s")),
-                ratio(g(r, "wtrace_build_s"), g(r, "embree_build_s"))]
+                ratio(g(r, "wtrace_build_s"), g(r, "embree_build_s")),
+                ratio(g(r, "wtrace_build2_s"), g(r, "embree_native_build_s"))]
 
     if frames or builds:
         parts += ["### BVH build, seconds", "", markdown_table(
-            ["scene", "tris", "wtrace 1 thread", "wtrace 2 threads", "wp.Mesh sah", "Embree commit", "wtrace 1t/wp",
-             "wtrace 2t/wp", "wtrace 1t/Embree"], [build_row(r) for r in frames + builds])]
+            ["scene", "tris", "wtrace 1 thread", "wtrace 2 threads", "wp.Mesh sah", "Embree commit",
+             "native Embree 4", "wtrace 1t/wp", "wtrace 2t/wp", "wtrace 1t/Embree", "wtrace 2t/native Embree 4"],
+            [build_row(r) for r in frames + builds])]
     for big in builds:
         for label, key in (("1 thread", "wtrace_build_s"), ("2 threads", "wtrace_build2_s")):
             rt = ratio(g(big, key), g(big, "warp_mesh_build_s"))
@@ -314,7 +320,8 @@ def _trace_sections(rows: list[dict], cfg: dict) -> list[str]:
             parts += ["", f"1M build, wtrace {label}: {big['scene']} {big['triangles']} triangles: wtrace "
                       f"{g(big, key):.2f} s, wp.Mesh sah {g(big, 'warp_mesh_build_s'):.2f} s: wtrace/wp = {rt:.2f}x "
                       f"(target <= 2x: {verdict})."]
-    parts += ["", "Embree's scene commit uses all cores (its own thread pool); 'wtrace 2 threads' builds the root's "
+    parts += ["", "Embree's scene commit uses all cores (its own thread pool); 'native Embree 4' is the library's "
+              "default build on all cores (shared buffers, no robust flag); 'wtrace 2 threads' builds the root's "
               "two subtrees concurrently; every other figure is one thread."]
     return parts
 
