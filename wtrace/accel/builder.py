@@ -252,26 +252,52 @@ def _depth(part) -> int:
     return part.depth() if isinstance(part, _Job) else max([part.depth] + [_depth(c) for c in part.children])
 
 
-def _stitch(part, out: list[np.ndarray], offset: int) -> int:
-    """Move ``part``'s nodes into ``out`` from ``offset`` on, in depth-first order; return their count.
+def _lay_out(part, offset: int, rows: list, jobs: list) -> int:
+    """Place ``part`` in depth-first order from ``offset`` on; return its node count.
 
-    Each job's buffers are let go once copied, so the build holds at most one job's nodes twice.
+    Lists each split node's (offset, row, right child's id) in ``rows`` and
+    each subtree job with its offset in ``jobs``; nothing is written yet.
     """
     if isinstance(part, _Job):
-        n = part.size()
-        for dst, src in zip(out, part.host):
-            dst[offset:offset + n] = src[:n]
-        part.host = part.out = []
-        link = out[0][offset:offset + n]
-        link[link[:, 1] == 0, 0] += offset  # right-child ids shift; leaf starts are absolute
-        return n
-    for dst, src in zip(out, part.row):
-        dst[offset] = src[0]  # a one-node job's row
+        jobs.append((part, offset))
+        return part.size()
     size = 1
+    right = -1
     for k, child in enumerate(part.children):
         if k == 1:
-            out[0][offset, 0] = offset + size  # the right child follows the left subtree
-        size += _stitch(child, out, offset + size)
+            right = offset + size  # the right child follows the left subtree
+        size += _lay_out(child, offset + size, rows, jobs)
+    rows.append((offset, part.row, right))
+    return size
+
+
+def _copy_job(job: _Job, offset: int, out: list[np.ndarray]) -> None:
+    """Move a subtree job's nodes into ``out`` at ``offset`` and let its buffers go."""
+    n = job.size()
+    for dst, src in zip(out, job.host):
+        dst[offset:offset + n] = src[:n]
+    job.host = job.out = []
+    link = out[0][offset:offset + n]
+    link[link[:, 1] == 0, 0] += offset  # right-child ids shift; leaf starts are absolute
+
+
+def _stitch(part, out: list[np.ndarray], pool: ThreadPoolExecutor) -> int:
+    """Move ``part``'s nodes into ``out`` in depth-first order, the subtrees copied by the pool; return the count.
+
+    Each job's buffers are let go as it is copied, and ``out`` is written only
+    where a job goes (the split nodes' few rows last): numpy backs large arrays
+    with 2 MiB pages, so one early write anywhere would make a whole page
+    resident while the jobs still hold their nodes.
+    """
+    rows: list = []
+    jobs: list[tuple[_Job, int]] = []
+    size = _lay_out(part, 0, rows, jobs)
+    list(pool.map(lambda placed: _copy_job(*placed, out), jobs))
+    for offset, row, right in rows:
+        for dst, src in zip(out, row):
+            dst[offset] = src[0]  # a one-node job's row
+        if right >= 0:
+            out[0][offset, 0] = right
     return size
 
 
@@ -309,7 +335,7 @@ def build_tree(vertices: np.ndarray, faces: np.ndarray, cfg, threads: int, paral
     top = _split_wide(item, cfg, shared, _Binner(cfg, threads), parallel_min)
     with ThreadPoolExecutor(max_workers=threads) as pool:
         top = _resolve(_submit(top, cfg, shared, parallel_min, pool))
-    depth = _depth(top)
-    out = [np.empty((_size(top),) + a.shape[1:], a.dtype) for a in top.row]
-    _stitch(top, out, 0)
+        depth = _depth(top)
+        out = [np.empty((_size(top),) + a.shape[1:], a.dtype) for a in top.row]
+        _stitch(top, out, pool)
     return Tree(out[0], out[1], root[:2].copy(), ids, depth)
