@@ -110,45 +110,49 @@ class _Top:
 def _prep(vertices: np.ndarray, faces: np.ndarray, threads: int):
     """Ids (in id order), boxes and bounds of the triangles of nonzero area, computed by slices of the faces.
 
-    Returns the kernels' ``[ids, lo, hi]``, the (4, 3) box and centroid box of the root, and the ids'
-    numpy memory.
+    Each slice writes its triangles from its own first face on, in one pass;
+    where zero-area triangles were left out (rare) the gaps are closed after.
+    Returns the kernels' ``[ids, lo, hi]``, the (4, 3) box and centroid box of the
+    root, and the ids' numpy memory.
     """
-    from ..kernels.build import count_indexed_kernel, gather_boxes_kernel
+    from ..kernels.build import gather_boxes_kernel
 
     v: wp.array = wp.array(vertices, dtype=wp.vec3, device=_DEVICE, copy=False)
     f: wp.array = wp.array(faces, dtype=wp.vec3i, device=_DEVICE, copy=False)
     n = len(faces)
     slices = max(1, min(threads, n))
-    counts = wp.zeros(slices, dtype=wp.int32, device=_DEVICE)
     cuts = np.linspace(0, n, slices + 1).astype(int)
-
-    def count(j: int) -> None:
-        wp.launch(count_indexed_kernel, dim=1, inputs=[v, f, int(cuts[j]), int(cuts[j + 1]), counts, j], device=_DEVICE)
-
-    if slices > 1:  # where each slice's triangles go; one slice needs no count pass, only room for all faces
-        _each(count, slices)
-        at = np.concatenate([[0], np.cumsum(counts.numpy())]).astype(int)
-    else:
-        at = np.array([0, n])
-    m = int(at[-1])
-    ids = np.empty(m, np.int32)  # permuted into leaf order by the build, then kept by the tree as it is
-    order: wp.array = wp.array(ids, dtype=wp.int32, device=_DEVICE, copy=False)
-    lo = wp.empty(m, dtype=wp.vec3, device=_DEVICE)
-    hi = wp.empty(m, dtype=wp.vec3, device=_DEVICE)
+    counts = wp.zeros(slices, dtype=wp.int32, device=_DEVICE)
+    ids = np.empty(n, np.int32)  # permuted into leaf order by the build, then kept by the tree as it is
+    lo = wp.empty(n, dtype=wp.vec3, device=_DEVICE)
+    hi = wp.empty(n, dtype=wp.vec3, device=_DEVICE)
     bounds = wp.empty((slices, 4), dtype=wp.vec3, device=_DEVICE)
+    order: wp.array = wp.array(ids, dtype=wp.int32, device=_DEVICE, copy=False)
 
     def gather(j: int) -> None:
-        wp.launch(gather_boxes_kernel, dim=1, inputs=[v, f, int(cuts[j]), int(cuts[j + 1]), int(at[j])],
+        wp.launch(gather_boxes_kernel, dim=1, inputs=[v, f, int(cuts[j]), int(cuts[j + 1]), int(cuts[j])],
                   outputs=[order, lo, hi, bounds, counts, j], device=_DEVICE)
 
     _each(gather, slices)
-    if slices == 1 and int(counts.numpy()[0]) < n:  # zero-area triangles left out: keep only the ids written
-        m = int(counts.numpy()[0])
-        ids = ids[:m].copy()
-        order = wp.array(ids, dtype=wp.int32, device=_DEVICE, copy=False)  # lo, hi: the first m rows are used
+    kept = counts.numpy().astype(int)
+    if kept.sum() < n:  # zero-area triangles left out: move each slice's rows down to close the gaps
+        ids = _close_gaps(ids, [lo.numpy(), hi.numpy()], cuts, kept)
+        order = wp.array(ids, dtype=wp.int32, device=_DEVICE, copy=False)  # lo, hi: the first rows are used
     b = bounds.numpy()
     root = np.stack([b[:, 0].min(0), b[:, 1].max(0), b[:, 2].min(0), b[:, 3].max(0)]).astype(np.float32)
     return [order, lo, hi], root, ids
+
+
+def _close_gaps(ids: np.ndarray, boxes: list[np.ndarray], cuts: np.ndarray, kept: np.ndarray) -> np.ndarray:
+    """Pack slice j's ``kept[j]`` rows (written from ``cuts[j]`` on) one after another; the packed ids, copied."""
+    at = 0
+    for j, k in enumerate(kept):
+        if at < cuts[j]:  # dst starts before src (never after); numpy copies overlapping rows correctly
+            src, dst = slice(int(cuts[j]), int(cuts[j]) + k), slice(at, at + k)
+            for a in [ids, *boxes]:
+                a[dst] = a[src]
+        at += k
+    return ids[:at].copy()
 
 
 def _each(fn, n: int) -> None:
@@ -320,7 +324,7 @@ def build_tree(vertices: np.ndarray, faces: np.ndarray, cfg, threads: int, paral
     """
     from ..kernels import build as kernels
 
-    for k in (kernels.build_kernel, kernels.count_indexed_kernel):
+    for k in (kernels.build_kernel, kernels.gather_boxes_kernel):
         wp.load_module(k.module, device=_DEVICE)  # compile before threads start
     shared, root, ids = _prep(vertices, faces, threads)
     m = len(ids)

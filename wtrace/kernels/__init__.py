@@ -6,7 +6,7 @@ def warm_list(job: str) -> list:
     from . import batch, build, coherence, packets, render, shadow_packets, shadows
 
     table = {
-        "build": lambda: [build.build_kernel, build.count_indexed_kernel, build.gather_boxes_kernel,
+        "build": lambda: [build.build_kernel, build.gather_boxes_kernel,
                           build.bin_slice_kernel],
         "coherence": lambda: [coherence.coherence_chunk_kernel],
         "render": lambda: [

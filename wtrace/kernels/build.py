@@ -93,24 +93,6 @@ def has_area(a: wp.vec3, b: wp.vec3, c: wp.vec3) -> bool:
 
 
 @wp.kernel
-def count_indexed_kernel(
-    vertices: wp.array(dtype=wp.vec3),
-    faces: wp.array(dtype=wp.vec3i),
-    first: int,
-    last: int,
-    # Out: triangles of faces[first:last] with nonzero area (the ones the tree indexes).
-    count_out: wp.array(dtype=wp.int32),
-    slot: int,
-):
-    n = int(0)
-    for i in range(first, last):
-        f = faces[i]
-        if has_area(vertices[f[0]], vertices[f[1]], vertices[f[2]]):
-            n += 1
-    count_out[slot] = n
-
-
-@wp.kernel
 def gather_boxes_kernel(
     vertices: wp.array(dtype=wp.vec3),
     faces: wp.array(dtype=wp.vec3i),
