@@ -2,15 +2,16 @@
 
 Three phases, each split over the threads asked for:
 
-1. *Prep*: every slice of the faces counts its triangles of nonzero area,
-   then writes their ids and boxes, compacted in id order, and its bounds.
+1. *Prep*: every slice of the faces writes the ids and boxes of its
+   triangles of nonzero area, in id order from its own first face on, and
+   its bounds; the gaps left by zero-area triangles are closed after.
 2. *Top*: nodes of at least ``parallel_min`` triangles are split one at a
    time; their centroid bins are gathered by all threads over slices of the
    node and merged (min, max and counts are exact in any order), so the
    split is the one the sequential kernel would choose.
 3. *Bottom*: the smaller subtrees left by the top phase build concurrently,
    largest first, each as one launch of the sequential kernel into its own
-   nodes; they are stitched into one depth-first array.
+   nodes; the pool copies them into one depth-first array.
 
 Partitions run in the same kernel code whatever the phase, so the tree is
 node for node the one-thread tree.
