@@ -297,7 +297,7 @@ def _stitch(part, out: list[np.ndarray], pool: ThreadPoolExecutor) -> int:
     rows: list = []
     jobs: list[tuple[_Job, int]] = []
     size = _lay_out(part, 0, rows, jobs)
-    list(pool.map(lambda placed: _copy_job(*placed, out), jobs))
+    list(pool.map(lambda placed: _copy_job(placed[0], placed[1], out), jobs))
     for offset, row, right in rows:
         for dst, src in zip(out, row):
             dst[offset] = src[0]  # a one-node job's row
