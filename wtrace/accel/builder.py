@@ -131,7 +131,7 @@ def _prep(vertices: np.ndarray, faces: np.ndarray, threads: int):
     order: wp.array = wp.array(ids, dtype=wp.int32, device=_DEVICE, copy=False)
 
     def gather(j: int) -> None:
-        wp.launch(gather_boxes_kernel, dim=1, inputs=[v, f, int(cuts[j]), int(cuts[j + 1]), int(cuts[j])],
+        wp.launch(gather_boxes_kernel, dim=1, inputs=[v, f, int(cuts[j]), int(cuts[j + 1])],
                   outputs=[order, lo, hi, bounds, counts, j], device=_DEVICE)
 
     _each(gather, slices)
@@ -325,8 +325,7 @@ def build_tree(vertices: np.ndarray, faces: np.ndarray, cfg, threads: int, paral
     """
     from ..kernels import build as kernels
 
-    for k in (kernels.build_kernel, kernels.gather_boxes_kernel):
-        wp.load_module(k.module, device=_DEVICE)  # compile before threads start
+    wp.load_module(kernels.build_kernel.module, device=_DEVICE)  # every build kernel, compiled before threads start
     shared, root, ids = _prep(vertices, faces, threads)
     m = len(ids)
     if m == 0:

@@ -98,8 +98,8 @@ def gather_boxes_kernel(
     faces: wp.array(dtype=wp.vec3i),
     first: int,
     last: int,
-    at: int,  # where this slice's first indexed triangle goes
-    # Out: id, box of every indexed triangle of faces[first:last], in id order; the slice's bounds.
+    # Out: id, box of every indexed triangle of faces[first:last], in id order from row ``first`` on
+    # (zero-area triangles leave gaps at the slice's end); the slice's bounds.
     order_out: wp.array(dtype=wp.int32),
     lo_out: wp.array(dtype=wp.vec3),
     hi_out: wp.array(dtype=wp.vec3),
@@ -111,7 +111,7 @@ def gather_boxes_kernel(
     bhi = wp.vec3(-BIG)
     clo = wp.vec3(BIG)
     chi = wp.vec3(-BIG)
-    k = at
+    k = first
     for i in range(first, last):
         f = faces[i]
         a = vertices[f[0]]
@@ -132,7 +132,7 @@ def gather_boxes_kernel(
     bounds_out[slot, 1] = bhi
     bounds_out[slot, 2] = clo
     bounds_out[slot, 3] = chi
-    count_out[slot] = k - at
+    count_out[slot] = k - first
 
 
 @wp.func
