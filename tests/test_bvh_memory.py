@@ -163,3 +163,22 @@ def test_the_process_grows_by_what_the_tree_holds(threads):
     assert 0.9 * kept <= grown <= 1.15 * kept + 2**21, f"grew {grown / tris:.1f} B/tri, the tree keeps {kept / tris:.1f}"
     assert peak <= 1.3 * kept + 2**21, f"peak {peak / tris:.1f} B/tri"
     assert kept / tris < 100
+
+
+def test_release_unwritten_keeps_the_front_and_drops_the_rest():
+    """The builder hands back a node buffer's never-written tail: the front's bytes stay, whole pages after it read 0."""
+    import mmap as _mmap
+
+    from wtrace.base.memory import release_unwritten
+
+    a = np.empty((3 << 20) // 4, np.float32)  # 3 MiB: numpy backs it with huge pages where it can
+    a[:] = 7.0
+    front = 100_003  # not a page multiple: the page holding its end is kept whole
+    release_unwritten(a, front * 4)
+    np.testing.assert_array_equal(a[:front], 7.0)
+    if sys.platform.startswith("linux") and hasattr(_mmap, "MADV_DONTNEED"):
+        first_dropped = -(-(a.ctypes.data + front * 4) // _mmap.PAGESIZE) * _mmap.PAGESIZE
+        k = (first_dropped - a.ctypes.data) // 4
+        np.testing.assert_array_equal(a[front:k], 7.0)  # the rest of the page holding the front's end
+        last = (a.ctypes.data + a.nbytes) // _mmap.PAGESIZE * _mmap.PAGESIZE
+        np.testing.assert_array_equal(a[k:(last - a.ctypes.data) // 4], 0.0)  # whole pages past it: given back

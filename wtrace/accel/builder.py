@@ -28,6 +28,7 @@ import numpy as np
 import warp as wp
 
 from ..base.limits import STACK_SIZE, T_FAR
+from ..base.memory import release_unwritten
 from ..kernels.types import BinBox, ChildBoxes
 
 __all__ = ["Tree", "build_tree"]
@@ -55,7 +56,8 @@ class _Job:
             wp.array(box, dtype=wp.vec3, device=dev),
         ]
         # Node outputs (links and children's boxes, the kernels' layout) live in numpy memory the kernel
-        # writes through: pages past the nodes written are never touched, so the tree can keep views of them.
+        # writes through: pages past the nodes written are never touched (``nodes`` hands them back to the
+        # OS), so the tree can keep views of them.
         # A subtree that is copied into the stitched tree (``scratch_out``) writes into memory of its own
         # mapping instead, which goes back to the OS the moment the copy is done.
         empty = _mapped_empty if scratch_out else np.empty
@@ -84,6 +86,7 @@ class _Job:
         n = self.size()
         for h in self.host:
             h.flags.writeable = False  # the job is done: nothing writes here any more
+            release_unwritten(h, n * h.strides[0])  # the tree keeps the front only
         return [h[:n] for h in self.host]
 
     def pending(self) -> list[tuple[int, int, int, np.ndarray]]:

@@ -5,7 +5,12 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import functools
+import mmap
 import os
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import numpy as np
 
 #: Peak bytes per pixel, measured at 2048^2 (render: ~140 B strands only, packets add
 #: per-light shadow arrays), rounded up.
@@ -75,13 +80,29 @@ def reset_peak() -> None:
 
 
 @functools.lru_cache(maxsize=1)
-def _malloc_trim():
-    """glibc's ``malloc_trim``, or None (another C library, or none found)."""
+def _libc():
+    """The C library, or None where none is found."""
     name = ctypes.util.find_library("c")
     try:
-        return getattr(ctypes.CDLL(name), "malloc_trim", None) if name else None
+        return ctypes.CDLL(name) if name else None
     except OSError:
         return None
+
+
+@functools.lru_cache(maxsize=1)
+def _malloc_trim():
+    """glibc's ``malloc_trim``, or None (another C library, or none found)."""
+    return getattr(_libc(), "malloc_trim", None)
+
+
+@functools.lru_cache(maxsize=1)
+def _madvise():
+    """The C library's ``madvise``, declared, or None where it or ``MADV_DONTNEED`` is missing."""
+    fn = getattr(_libc(), "madvise", None)
+    if fn is None or not hasattr(mmap, "MADV_DONTNEED"):
+        return None
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int]
+    return fn
 
 
 def release_free_memory() -> None:
@@ -94,6 +115,27 @@ def release_free_memory() -> None:
     trim = _malloc_trim()
     if trim is not None:
         trim(0)
+
+
+def release_unwritten(arr: np.ndarray, written: int) -> None:
+    """Give the OS back the whole pages of ``arr``'s buffer past its first ``written`` bytes (a no-op off Linux).
+
+    For a C-contiguous buffer sized for the worst case of which only the front
+    was written: its bytes past the front are dropped (they read as zeros
+    after).  Without it, the huge pages numpy asks for on large arrays keep up
+    to 2 MiB of the never-written rest resident, and the OS may later fill in
+    more (``khugepaged``); the rest is also kept off huge pages from now on.
+    """
+    madvise = _madvise()
+    if madvise is None:
+        return
+    page = mmap.PAGESIZE
+    start = -(-(arr.ctypes.data + written) // page) * page
+    end = (arr.ctypes.data + arr.nbytes) // page * page
+    if end > start:
+        if hasattr(mmap, "MADV_NOHUGEPAGE"):
+            madvise(start, end - start, mmap.MADV_NOHUGEPAGE)
+        madvise(start, end - start, mmap.MADV_DONTNEED)
 
 
 def held_bytes(*roots: object) -> int:
