@@ -239,7 +239,7 @@ def trace_shadow_strands(bvh: Bvh, origins: np.ndarray, directions: np.ndarray, 
             order = light_space_order(d)
             o, d, t = o[order], d[order], t[order]
         sort_seconds = time.perf_counter() - start
-        inputs = [arrays, ranges, wp.array(o, dtype=wp.vec3, device=device),
+        inputs: list[object] = [arrays, ranges, wp.array(o, dtype=wp.vec3, device=device),
                   wp.array(d, dtype=wp.vec3, device=device), wp.array(t, dtype=float, device=device),
                   switches(opts), strand]
         launch_strands(kernel, -(-n // strand), inputs, [blocked, counters], threads, device)
