@@ -21,6 +21,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pdoc.doc
 import pytest
 
@@ -167,3 +168,42 @@ def test_every_docs_page_is_linked_from_the_readme() -> None:
     linked = {(ROOT / t.partition("#")[0]).resolve() for t in _LINK.findall((ROOT / "README.md").read_text("utf-8"))}
     missing = [p.name for p in PAGES_MD[1:] if p.resolve() not in linked]
     assert not missing, f"docs pages the README does not link: {missing}"
+
+
+# --------------------------------------------------------------------------- #
+# The documented code: every ``python`` block of the README and usage page, run as written
+# --------------------------------------------------------------------------- #
+#: Pages whose Python blocks are self-contained and run as written, at the sizes they name
+#: (the others read files the reader supplies: a part.stl, an out/ folder, a SLURM cluster).
+RUNNABLE_MD = [ROOT / "README.md", ROOT / "docs" / "usage.md"]
+_PY_BLOCK = re.compile(r"^```python\n(.*?)^```", re.M | re.S)
+
+
+def python_blocks(page: Path) -> list[str]:
+    """The ``python`` code blocks of a Markdown page, in order."""
+    return _PY_BLOCK.findall(page.read_text(encoding="utf-8"))
+
+
+@pytest.mark.parametrize("page", RUNNABLE_MD, ids=lambda p: p.name)
+def test_documented_code_runs_as_written(page: Path, tmp_path: Path) -> None:
+    """The page's code, unchanged (scenes, sizes, switches, thread counts), runs and draws what it says.
+
+    The README's render is 512 x 512 sponza with ``"all"``: a frame where packets run, so its
+    shadow heatmap is only drawable because the code asks for the counters it draws.
+    """
+    blocks = python_blocks(page)
+    assert blocks, f"{page.name} has no python block"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
+    proc = subprocess.run([sys.executable, "-c", "\n".join(blocks)], cwd=tmp_path, env=env, capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, f"{page.name}'s code failed:\n{proc.stdout}{proc.stderr[-3000:]}"
+    from wtrace.output.viz import read_png
+
+    for name in re.findall(r'screenshot="([^"]+)"', "\n".join(blocks)):
+        pixels = read_png(tmp_path / name)
+        assert len(np.unique(pixels.reshape(-1, pixels.shape[2]), axis=0)) > 16, f"{name} is (nearly) blank"
+
+
+def test_python_blocks_parser() -> None:
+    page = "text\n```python\na = 1\n```\n```sh\nmake\n```\n```python\nb = 2\nc = 3\n```\n"
+    assert _PY_BLOCK.findall(page) == ["a = 1\n", "b = 2\nc = 3\n"]

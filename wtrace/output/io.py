@@ -110,9 +110,15 @@ def coherence_arrays(result: Any, *, camera: Any = None, optimizations: str | No
 
 
 def render_arrays(result: Any, *, camera: Any = None, strand: int | None = None) -> dict[str, np.ndarray]:
-    """Float image, per-pixel arrays and metadata of a ``RenderResult`` as saved in its ``.npz``."""
+    """Float image, per-pixel arrays and metadata of a ``RenderResult`` as saved in its ``.npz``.
+
+    ``counted`` says whether the ``primary`` and ``shadow`` counters were
+    counted; when they were not, those keys are left out (never saved as
+    zeros, which would read as no work).
+    """
     keys = ("image", "triangle", "primary", "shadow", "secondary", "shadow_rays", "secondary_rays", "occ_hits")
-    arrays = {k: getattr(result, k) for k in keys}
+    arrays = {k: getattr(result, k) for k in keys if getattr(result, k) is not None}
+    arrays["counted"] = np.bool_(result.counted)
     t = getattr(result, "t", None)  # RenderResult has no hit distance yet
     if t is not None:
         arrays["t"] = t

@@ -27,6 +27,7 @@ needs matplotlib or colorcet).
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -225,9 +226,21 @@ def lookup_table(cmap: str, clim: tuple[float, float], n_colors: int = 256) -> p
 # Argument checks
 # --------------------------------------------------------------------------- #
 def _require(result: Any, name: str, attrs: tuple[str, ...], what: str) -> None:
-    """TypeError naming the argument unless ``result`` has one of ``attrs``."""
-    if result is None or not any(hasattr(result, a) for a in attrs):
+    """TypeError naming the argument unless ``result`` has one of ``attrs``.
+
+    Looked up statically: a property is not run here (an uncounted kind's
+    step map raises its own error only when that kind is drawn).
+    """
+    if result is None or not any(_has_static(result, a) for a in attrs):
         raise TypeError(f"{name} must be {what}, got {type(result).__name__}")
+
+
+def _has_static(obj: Any, name: str) -> bool:
+    try:
+        inspect.getattr_static(obj, name)
+    except AttributeError:
+        return False
+    return True
 
 
 def _check_int(value: Any, name: str, lo: int = 1) -> int:

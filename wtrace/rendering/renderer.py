@@ -50,7 +50,9 @@ class RenderResult:
     width, height : image size in pixels.
     image : (H, W, 3) float32 linear radiance.
     triangle : (H, W) int32 primary hit triangle, -1 on a miss.
-    primary, shadow, secondary : (H, W, 3) int32 nodes, leaves, triangle tests per ray kind.
+    primary, shadow, secondary : (H, W, 3) int32 nodes, leaves, triangle tests per ray kind;
+        ``primary`` and ``shadow`` are None when the render did not count them
+        (``counted``), never zeros that would read as "no work".
     shadow_rays, secondary_rays : (H, W) int32 rays of that kind per pixel.
     occ_hits : (H, W) int32 shadow rays answered by the occlusion cache.
     seconds : wall time of every pass (packets, strands), compile time excluded.
@@ -60,9 +62,12 @@ class RenderResult:
         primary and shadow counters when they were not counted.
     packets : True when the packet passes ran (the ``packet`` switch, on a frame
         where they pay: see :func:`packets_pay`).
-    counted : False when packet-traced rays ran without counters
-        (``render(..., stats=False)`` with ``packet``): ``primary`` and
-        ``shadow`` then hold only the rays traced one at a time.
+    counted : bool (read-only)
+        False when packet-traced rays ran without counters
+        (``render(..., stats=False)`` on a frame where packets ran): ``primary``
+        and ``shadow`` are then None, and their step maps raise a ValueError
+        saying ``render(..., stats=True)`` counts them.  Secondary rays are
+        always counted.
     wavefront : with ``sort``, the wavefront pass's record: ``rays`` per
         bounce, ``sort_seconds`` and ``trace_seconds`` (wall); else empty.
     """
@@ -74,8 +79,8 @@ class RenderResult:
     height: int
     image: np.ndarray
     triangle: np.ndarray
-    primary: np.ndarray
-    shadow: np.ndarray
+    primary: np.ndarray | None
+    shadow: np.ndarray | None
     secondary: np.ndarray
     shadow_rays: np.ndarray
     secondary_rays: np.ndarray
@@ -85,7 +90,6 @@ class RenderResult:
     strand: int = 0
     t: np.ndarray | None = None
     stats: dict = field(default_factory=dict)
-    counted: bool = True
     packets: bool = False
     wavefront: dict = field(default_factory=dict)
 
@@ -93,20 +97,27 @@ class RenderResult:
         return (f"RenderResult({self.scene!r}, {self.width}x{self.height}, order={self.order!r}, "
                 f"optimizations={self.optimizations!r}, rays={self.stats.get('rays', '?')}, seconds={self.seconds:.3f})")
 
-    def _counted(self, kind: str) -> None:
-        if not self.counted:
-            raise ValueError(f"this render did not count its packet-traced rays; render(..., stats=True) for {kind} steps")
+    @property
+    def counted(self) -> bool:
+        """Whether the primary and shadow counters were counted (else they are None; the secondary ones always are)."""
+        return self.primary is not None and self.shadow is not None
+
+    def _counters(self, kind: str) -> np.ndarray:
+        counters = getattr(self, kind)
+        if counters is None:
+            raise ValueError(f"this render did not count its {kind} rays (packets traced them uncounted, "
+                             f"RenderResult.counted is False): render(..., stats=True) counts them; "
+                             f"secondary steps are always counted")
+        return counters
 
     @property
     def primary_steps(self) -> np.ndarray:
         """(H, W) int32 nodes + leaves + tests of the primary ray."""
-        self._counted("primary")
-        return self.primary.sum(axis=2)
+        return self._counters("primary").sum(axis=2)
 
     @property
     def shadow_steps(self) -> np.ndarray:
-        self._counted("shadow")
-        return self.shadow.sum(axis=2)
+        return self._counters("shadow").sum(axis=2)
 
     @property
     def secondary_steps(self) -> np.ndarray:
@@ -130,12 +141,11 @@ def _stats(r: RenderResult) -> dict:
     rays = {"primary": pixels, "shadow": int(r.shadow_rays.sum()), "secondary": int(r.secondary_rays.sum())}
     out: dict = {"seconds": r.seconds, "threads": r.threads}
     for kind, counters in (("primary", r.primary), ("shadow", r.shadow), ("secondary", r.secondary)):
-        totals = counters.reshape(-1, 3).sum(axis=0)
         out[f"{kind}_rays"] = rays[kind]
-        known = r.counted or kind == "secondary"
+        totals = counters.reshape(-1, 3).sum(axis=0) if counters is not None else (None, None, None)
         for name, value in zip(("nodes", "leaves", "tests"), totals):
-            out[f"{kind}_{name}"] = int(value) if known else None
-        out[f"{kind}_steps"] = int(totals.sum()) if known else None
+            out[f"{kind}_{name}"] = None if value is None else int(value)
+        out[f"{kind}_steps"] = None if counters is None else int(counters.sum())
     out["rays"] = sum(rays.values())
     out["occ_hits"] = int(r.occ_hits.sum())
     out["occ_hit_rate"] = out["occ_hits"] / rays["shadow"] if rays["shadow"] else 0.0
@@ -295,19 +305,22 @@ def _result(scene, order, opts, frame, out, seconds, counted, packets) -> Render
     """The render's outputs read back as (H, W) images and maps."""
     shape = (frame["height"], frame["width"])
     tri, shadow, secondary = out.prim.numpy(), out.shadow.numpy(), out.secondary.numpy()
+    # Uncounted packet rays left only the strands' share in these counters: kept as None, never as partial sums.
+    primary_work = out.primary.numpy().reshape(*shape, 3) if counted else None
+    shadow_work = shadow[:, :3].reshape(*shape, 3) if counted else None
     return RenderResult(
         scene=scene.name, order=order, optimizations=str(opts), width=frame["width"], height=frame["height"],
         image=out.image.numpy().reshape(*shape, 3),
         triangle=tri.reshape(shape),
-        primary=out.primary.numpy().reshape(*shape, 3),
-        shadow=shadow[:, :3].reshape(*shape, 3),
+        primary=primary_work,
+        shadow=shadow_work,
         secondary=secondary[:, :3].reshape(*shape, 3),
         shadow_rays=shadow[:, 3].reshape(shape),
         secondary_rays=secondary[:, 3].reshape(shape),
         occ_hits=out.occ.numpy().reshape(shape),
         seconds=seconds, threads=frame["threads"], strand=frame["strand"],
         t=np.where(tri >= 0, out.t.numpy(), np.inf).astype(np.float32).reshape(shape),
-        counted=counted, packets=packets,
+        packets=packets,
     )
 
 
