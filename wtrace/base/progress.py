@@ -11,7 +11,9 @@ rule for the default (``disable=None``: no bar when stderr is not a terminal):
 * ``True``: a bar from the start, terminal or not;
 * ``False``: never a bar.
 
-A bar never changes a result: it only counts work already done.
+A bar never changes a result: it only counts work already done.  Nor can it cost
+the work: it writes through :class:`~wtrace.base.stderr.QuietStream`, so a closed
+or full stderr drops the bar instead of raising (none is drawn without a stderr).
 """
 
 from __future__ import annotations
@@ -56,7 +58,12 @@ def bar(total: int | None, desc: str, progress: bool | None = None, *, unit: str
     """
     from tqdm import tqdm
 
+    from .stderr import quiet_stderr
+
     want = wanted(progress)
+    stream = quiet_stderr()
+    if stream.failed:  # stderr closed: nowhere to draw
+        want = False
     options.setdefault("leave", want is True)
     return tqdm(total=total, desc=desc, unit=unit, disable=None if want is None else not want,
-                delay=delay if want is None else 0.0, dynamic_ncols=True, **options)
+                delay=delay if want is None else 0.0, dynamic_ncols=True, file=stream, **options)

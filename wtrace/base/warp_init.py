@@ -8,7 +8,11 @@ while Warp initialises and writes back everything except that one line, so
 real errors stay visible.
 
 :func:`configure` sets Warp's options (no backward pass, quiet log) before
-any kernel module is declared.
+any kernel module is declared, and makes the kernel cache ready
+(:func:`prepare_cache`): where Warp's own choice cannot be written (a
+read-only HOME, an unwritable ``WARP_CACHE_PATH``: HPC nodes, containers),
+a temporary cache for this run, with a one-line warning, instead of a
+traceback at import.
 
 :func:`load_kernels` loads (and on the first run compiles) kernel modules up
 front, saying once on stderr how long a compile will take, so the pause is
@@ -17,8 +21,10 @@ explained and compile time never lands inside a timed section.
 
 from __future__ import annotations
 
+import atexit
 import glob
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -27,8 +33,10 @@ from typing import cast
 
 import warp as wp
 
-__all__ = ["CUDA_WARNING", "COMPILE_SECONDS", "configure", "filter_cuda_warning", "init", "load_kernels",
-           "needs_compile"]
+from .stderr import note
+
+__all__ = ["CUDA_WARNING", "COMPILE_SECONDS", "CacheError", "configure", "filter_cuda_warning", "init",
+           "load_kernels", "needs_compile", "prepare_cache"]
 
 #: Start of the line dropped from Warp's start-up output.
 CUDA_WARNING = b"Warp CUDA warning: Could not find or load the NVIDIA CUDA driver"
@@ -45,6 +53,52 @@ def configure() -> None:
     """
     wp.config.enable_backward = False  # never differentiated; compiles a third faster
     wp.config.log_level = getattr(wp, "LOG_WARNING", 30)  # no start-up banner or per-module load lines
+    prepare_cache()
+
+
+class CacheError(OSError):
+    """No folder can hold Warp's kernel cache: neither Warp's choice nor a temporary one is writable."""
+
+
+def _writable_dir(path: str) -> None:
+    """``OSError`` unless a file can be made (and removed) in ``path``, which is created if missing."""
+    os.makedirs(path, exist_ok=True)
+    with tempfile.TemporaryFile(dir=path):
+        pass
+
+
+def prepare_cache() -> str:
+    """Make Warp's kernel cache ready before ``wp.init()``, and return its folder.
+
+    Warp's choice (``WARP_CACHE_PATH``, else the user cache folder under
+    HOME) when a file can be written there; otherwise a temporary folder,
+    removed at exit, and one ``wtrace: warning:`` line naming the folder,
+    why, and ``WARP_CACHE_PATH`` (kernels then compile again each run).
+    :class:`CacheError` when not even a temporary folder can be written.
+    Safe to call more than once.
+    """
+    from warp._src import build  # Warp's own resolution of the cache folder (what wp.init() calls)
+
+    if _initialised():
+        return cast(str, wp.config.kernel_cache_dir)
+    try:
+        build.init_kernel_cache(wp.config.kernel_cache_dir)
+        _writable_dir(cast(str, wp.config.kernel_cache_dir))
+        return cast(str, wp.config.kernel_cache_dir)
+    except OSError as exc:
+        where = wp.config.kernel_cache_dir or exc.filename or os.environ.get("WARP_CACHE_PATH", "")
+        why = exc.strerror or str(exc)
+    try:
+        tmp = tempfile.mkdtemp(prefix="wtrace-warp-cache-")
+        build.init_kernel_cache(tmp)
+        _writable_dir(cast(str, wp.config.kernel_cache_dir))
+    except OSError as exc:
+        raise CacheError(f"Warp's kernel cache {where} is not writable ({why}), nor is a temporary folder "
+                         f"({exc.strerror or exc}); set WARP_CACHE_PATH to a writable folder") from None
+    atexit.register(shutil.rmtree, tmp, ignore_errors=True)
+    note(f"wtrace: warning: Warp's kernel cache {where} is not writable ({why}); kernels compile into {tmp} "
+         f"for this run only (set WARP_CACHE_PATH to a writable folder to keep them)")
+    return cast(str, wp.config.kernel_cache_dir)
 
 
 def filter_cuda_warning(data: bytes) -> bytes:
@@ -122,12 +176,8 @@ def load_kernels(kernels: Iterable, device: str = "cpu", *, notice: bool = True)
     modules = list({id(k.module): k.module for k in kernels}.values())
     cold = [m for m in modules if needs_compile(m, device)]
     if cold and notice:
-        print(
-            f"wtrace: compiling Warp kernels, once, about {COMPILE_SECONDS * len(cold)} s "
-            f"({len(cold)} module{'s' if len(cold) > 1 else ''}; cached in {wp.config.kernel_cache_dir})",
-            file=sys.stderr,
-            flush=True,
-        )
+        note(f"wtrace: compiling Warp kernels, once, about {COMPILE_SECONDS * len(cold)} s "
+             f"({len(cold)} module{'s' if len(cold) > 1 else ''}; cached in {wp.config.kernel_cache_dir})")
     start = time.perf_counter()
     for m in modules:
         wp.load_module(m, device=device)
