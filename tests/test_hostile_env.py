@@ -122,3 +122,91 @@ def test_writable_cache_is_used_as_is(tmp_path: Path) -> None:
     proc = _python("import warp as wp, wtrace; print(wp.config.kernel_cache_dir)", env, tmp_path)
     assert proc.returncode == 0 and not proc.stderr.strip(), proc.stderr
     assert Path(proc.stdout.strip()).parent == tmp_path / "cache"
+
+
+# --------------------------------------------------------------------------- #
+# A progress bar never costs the work: stderr closed, or on a full device
+# --------------------------------------------------------------------------- #
+def _close_stderr() -> None:
+    os.close(2)
+
+
+PROGRESS_COMMANDS = {
+    "coherence": (["coherence", "bunny", "--size", "40"], ["bunny_hilbert.npz", "bunny_hilbert.png"]),
+    "shadow": (["coherence", "office", "--size", "24", "--shadow", "0"], ["office_hilbert_shadow0.npz",
+                                                                           "office_hilbert_shadow0.png"]),
+    "table1": (["table1", "--size", "8"], ["table1.csv", "table1.md"]),
+}
+
+
+@pytest.mark.parametrize("command, stderr", [("coherence", "closed"), ("shadow", "full"), ("table1", "full")])
+def test_forced_progress_bar_with_a_dead_stderr_keeps_the_work(command: str, stderr: str, tmp_path: Path) -> None:
+    if not Path("/dev/full").exists() and stderr == "full":
+        pytest.skip("no /dev/full")
+    args, files = PROGRESS_COMMANDS[command]
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "wtrace.app.cli", *args, "--out", str(out)]
+    env = _env(WTRACE_PROGRESS="1")
+    if stderr == "closed":
+        proc = subprocess.run(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, text=True, timeout=300,
+                              preexec_fn=_close_stderr)
+    else:
+        with open("/dev/full", "w") as full:
+            proc = subprocess.run(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=full, text=True,
+                                  timeout=300)
+    assert proc.returncode == 0, proc.stdout
+    assert "unexpected" not in proc.stdout and "error" not in proc.stdout.lower(), proc.stdout
+    for name in files:
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+
+
+class _FullStream:
+    """A stderr on a full device: every write and flush fails with ENOSPC."""
+
+    def write(self, text: str) -> int:
+        raise OSError(28, "No space left on device")
+
+    def flush(self) -> None:
+        raise OSError(28, "No space left on device")
+
+    def isatty(self) -> bool:
+        return True
+
+
+@pytest.mark.parametrize("stream", [None, _FullStream()], ids=["closed", "full"])
+def test_api_progress_with_a_dead_stderr_gives_the_same_result(stream, monkeypatch) -> None:
+    import wtrace
+    from wtrace.base.progress import bar
+
+    sc = wtrace.load_scene("office")
+    ref = wtrace.coherence_map(sc, 24, 20, progress=False)
+    ref_bvh = wtrace.build_bvh(sc.vertices, sc.faces)
+    monkeypatch.setattr(sys, "stderr", stream)
+    with bar(10, "dead stderr", True) as b:
+        b.update(10)
+    got = wtrace.coherence_map(sc, 24, 20, progress=True)
+    np.testing.assert_array_equal(got.same, ref.same)
+    np.testing.assert_array_equal(got.triangle, ref.triangle)
+    bvh = wtrace.build_bvh(sc.vertices, sc.faces, progress=True)
+    np.testing.assert_array_equal(bvh.node_first, ref_bvh.node_first)
+
+
+def test_quiet_stream_stops_after_its_first_failure() -> None:
+    from wtrace.base.stderr import QuietStream
+
+    calls: list[str] = []
+
+    class Once:
+        def write(self, text: str) -> int:
+            calls.append(text)
+            raise OSError(32, "Broken pipe")
+
+        def flush(self) -> None:
+            calls.append("flush")
+
+    q = QuietStream(Once())  # type: ignore[arg-type]
+    assert q.write("a") == 1 and q.failed
+    q.write("b")
+    q.flush()
+    assert calls == ["a"]
+    assert QuietStream(None).failed and not QuietStream(None).isatty()

@@ -19,6 +19,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import NoReturn
 
+from ..base.stderr import note
+
 DESCRIPTION = (
     "wtrace: a Warp ray tracer on the CPU that measures and exploits ray coherence. "
     "Scenes are bundled names (bunny, conference, office, sibenik, sponza), .toml descriptors or mesh files."
@@ -47,8 +49,8 @@ def _warnings_as_lines() -> Iterator[None]:
         try:
             yield
         finally:
-            for w in caught:
-                print(f"wtrace: warning: {_one_line(w.message)}", file=sys.stderr)
+            for w in caught:  # a note: a closed or full stderr never costs the work
+                note(f"wtrace: warning: {_one_line(w.message)}")
 
 
 def _int_at_least(minimum: int, what: str):
