@@ -210,3 +210,173 @@ def test_quiet_stream_stops_after_its_first_failure() -> None:
     q.flush()
     assert calls == ["a"]
     assert QuietStream(None).failed and not QuietStream(None).isatty()
+
+
+# --------------------------------------------------------------------------- #
+# Memory limits: an address-space limit (ulimit -v) and cgroups
+# --------------------------------------------------------------------------- #
+GIB = 2**30
+
+
+def _limit_as(limit: int):
+    def apply() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+    return apply
+
+
+@pytest.mark.parametrize("args, limit", [
+    (["info", "bunny"], 2 * GIB),
+    (["info", "scenes/sponza.toml"], 2 * GIB),
+    (["info", "scenes/office.ply"], 3 * GIB // 2),
+    (["coherence", "conference", "--size", "48"], 2 * GIB),
+])
+def test_scenes_load_and_trace_under_an_address_space_limit(args: list[str], limit: int, tmp_path: Path) -> None:
+    """The mesh read holds about the file's bytes, never its 2 GiB bound: 1.5-2 GiB of address space is plenty."""
+    args = [str(ROOT / a) if a.startswith("scenes/") else a for a in args]
+    proc = _wtrace(args, _env(), tmp_path, preexec_fn=_limit_as(limit))
+    assert proc.returncode == 0, proc.stderr
+    assert "error" not in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize("args, what", [
+    (["render", "sponza", "--size", "8192", "8192"], "render at 8192x8192"),
+    (["coherence", "bunny", "--size", "16384"], "coherence_map at 16384x16384"),
+    (["render", "office", "--size", "4096", "8192", "--opt", "every"], "render at 4096x8192"),
+])
+def test_frames_too_big_for_the_address_space_limit_are_refused_up_front(args: list[str], what: str,
+                                                                         tmp_path: Path) -> None:
+    proc = _wtrace(args, _env(), tmp_path, preexec_fn=_limit_as(2 * GIB))
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert lines[0].startswith(f"wtrace: error: {what} needs about "), lines[0]
+    assert "under the address-space limit (ulimit -v)" in lines[0] and lines[0].endswith("(try a smaller --size)")
+
+
+def test_warp_allocation_failure_is_the_memory_message(tmp_path: Path) -> None:
+    """With the up-front check out of the way, Warp's own allocation error under the limit is one memory line."""
+    code = ("import sys\n"
+            "import wtrace.base.memory as m\n"
+            "m.check_bytes = lambda *args: None\n"
+            "from wtrace.app.cli import main\n"
+            "sys.exit(main(['render', 'sponza', '--size', '8192', '8192']))\n")
+    proc = _python(code, _env(), tmp_path, preexec_fn=_limit_as(2 * GIB))
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert lines[0].startswith("wtrace: error: out of memory (Failed to allocate "), lines[0]
+    assert "under the address-space limit (ulimit -v)" in lines[0] and lines[0].endswith("(try a smaller --size)")
+
+
+@pytest.mark.parametrize("error", [MemoryError(), MemoryError("Unable to allocate 2.00 GiB for an array"),
+                                   RuntimeError("Failed to allocate 805306368 bytes on device 'cpu'")],
+                         ids=["bare", "numpy", "warp"])
+@pytest.mark.parametrize("argv, hint", [(["info", "bunny"], False), (["render", "bunny", "--size", "32", "32"], True),
+                                        (["coherence", "bunny", "--size", "32"], True)])
+def test_allocation_failures_are_one_memory_line_that_suits_the_command(error: BaseException, argv: list[str],
+                                                                        hint: bool, monkeypatch, capsys) -> None:
+    import wtrace.scene
+    from wtrace.app.cli import main
+
+    def fail(*args, **kwargs):
+        raise error
+
+    monkeypatch.setattr(wtrace.scene, "load_scene", fail)
+    monkeypatch.setattr("wtrace.base.memory.available_bytes", lambda: 3 * GIB // 2)
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("wtrace: error: out of memory"), err
+    assert "1.5 GiB is available" in err and "  " not in err
+    assert err.endswith("(try a smaller --size)") == hint, err
+    if str(error):
+        assert str(error) in err
+
+
+def _cgroup_tree(root: Path, files: dict[str, str]) -> Path:
+    for rel, text in files.items():
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_text(text + "\n")
+    return root
+
+
+@pytest.mark.parametrize("proc_cgroup, files, room", [
+    # v2: the job's own limit, less its use
+    ("0::/job", {"job/memory.max": "1073741824", "job/memory.current": "73741824"}, 10**9),
+    # v2: a parent's limit is the tighter one; the group's own is "max"
+    ("0::/slurm/job/step", {"slurm/memory.max": "500000000", "slurm/memory.current": "100",
+                            "slurm/job/memory.max": "max", "slurm/job/step/memory.max": "2000000000",
+                            "slurm/job/step/memory.current": "0"}, 500000000 - 100),
+    # v2 everywhere "max": no limit
+    ("0::/a", {"a/memory.max": "max", "a/memory.current": "5"}, None),
+    # v2 in a cgroup namespace: the path is not under the mount, the mount's top is the container
+    ("0::/../outside", {"memory.max": "300000000", "memory.current": "100000000"}, 200000000),
+    # v2 on a hybrid host (under unified/)
+    ("0::/u", {"unified/u/memory.max": "400000000", "unified/u/memory.current": "0"}, 400000000),
+    # v1: the memory controller's hierarchy; unlimited is 2^63 - 4096
+    ("4:memory:/docker/abc\n3:cpu:/", {"memory/docker/abc/memory.limit_in_bytes": "800000000",
+                                       "memory/docker/abc/memory.usage_in_bytes": "300000000",
+                                       "memory/memory.limit_in_bytes": "9223372036854771712"}, 500000000),
+    ("4:cpuacct,memory:/x", {"memory/x/memory.limit_in_bytes": "9223372036854771712",
+                             "memory/x/memory.usage_in_bytes": "5"}, None),
+])
+def test_cgroup_room(proc_cgroup: str, files: dict[str, str], room: int | None, tmp_path: Path) -> None:
+    from wtrace.base.memory import cgroup_room
+
+    assert cgroup_room(proc_cgroup, _cgroup_tree(tmp_path, files)) == room
+
+
+def test_the_tightest_bound_is_the_one_a_refusal_names(monkeypatch) -> None:
+    import wtrace.base.memory as m
+
+    monkeypatch.setattr(m, "_mem_available", lambda: 20 * GIB)
+    monkeypatch.setattr(m, "address_space_room", lambda: None)
+    monkeypatch.setattr(m, "cgroup_room", lambda: GIB)
+    assert m.available_bytes() == GIB
+    with pytest.raises(MemoryError, match=r"needs about 4\.0 GiB .*; 1\.0 GiB is available under the cgroup memory limit$"):
+        m.check_bytes("a frame", 4 * GIB, "made up")
+    monkeypatch.setattr(m, "address_space_room", lambda: GIB // 8)
+    with pytest.raises(MemoryError, match=r"0\.1 GiB is available under the address-space limit \(ulimit -v\)$"):
+        m.check_bytes("a frame", GIB, "made up")
+    monkeypatch.setattr(m, "cgroup_room", lambda: None)
+    monkeypatch.setattr(m, "address_space_room", lambda: None)
+    with pytest.raises(MemoryError, match=r"20\.0 GiB is available$"):
+        m.check_bytes("a frame", 30 * GIB, "made up")
+
+
+def test_address_space_room_follows_rlimit_as(tmp_path: Path) -> None:
+    code = ("import resource\n"
+            "from wtrace.base.memory import address_space_room\n"
+            "before = address_space_room()\n"
+            "resource.setrlimit(resource.RLIMIT_AS, (3 << 30, resource.RLIM_INFINITY))\n"
+            "print(before, address_space_room())\n")
+    proc = _python(code, _env(), tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    before, after = proc.stdout.split()
+    assert before == "None" and 0 < int(after) < 3 << 30
+
+
+@pytest.mark.parametrize("size, chunk, stated", [(0, 4, 0), (10, 4, 10), (10, 3, 2), (10, 100, 0), (37, 5, 40)])
+def test_bounded_read_in_chunks_reads_every_byte(size: int, chunk: int, stated: int, monkeypatch) -> None:
+    """Whatever the stated size (a file that grew or shrank since fstat), the read returns the bytes, up to ``most``."""
+    import io
+
+    import wtrace.scene.meshes as meshes
+
+    monkeypatch.setattr(meshes, "READ_CHUNK", chunk)
+    data = bytes(range(size))
+    for most in (size + 1, size, max(size - 1, 1)):
+        got = b"".join(meshes._read_parts(io.BytesIO(data), most, stated + 1))
+        assert got == data[:most]
+
+
+def test_bounded_read_refuses_a_file_over_the_limit_without_reading_it(tmp_path: Path) -> None:
+    from wtrace.scene import SceneError, read_bounded
+
+    p = tmp_path / "big.obj"
+    with open(p, "wb") as fh:
+        fh.truncate(5 << 30)  # sparse: 5 GiB stated, nothing on disk
+    with pytest.raises(SceneError, match="larger than"):
+        read_bounded(p, 2 << 30, "mesh file")
+    p.write_bytes(b"v 0 0 0\n")
+    assert read_bounded(p, 8, "mesh file") == b"v 0 0 0\n"
+    with pytest.raises(SceneError, match="larger than 7 bytes"):
+        read_bounded(p, 7, "mesh file")

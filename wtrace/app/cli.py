@@ -19,6 +19,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import NoReturn
 
+from ..base.memory import is_allocation_failure
 from ..base.stderr import note
 
 DESCRIPTION = (
@@ -449,13 +450,25 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit:
         raise
     except MemoryError as e:
-        print(f"wtrace: error: {e or 'out of memory'} (try a smaller --size)", file=sys.stderr)
-        return 2
+        return _out_of_memory(e, args)
     except Exception as e:  # every error is one line; WTRACE_DEBUG=1 shows the traceback
         if os.environ.get("WTRACE_DEBUG"):
             raise
+        if is_allocation_failure(e):  # Warp's RuntimeError for an allocation it could not make
+            return _out_of_memory(e, args)
         print(f"wtrace: error: {_error_text(e)}", file=sys.stderr)
         return 2
+
+
+def _out_of_memory(e: BaseException, args) -> int:
+    """One line for a refused or failed allocation; the ``--size`` hint only for a command that has ``--size``."""
+    from ..base.memory import NotEnoughMemory, out_of_memory
+
+    # A refusal up front says what it needs and what is left; a failed allocation gets what is left.
+    text = _one_line(e) if isinstance(e, NotEnoughMemory) else out_of_memory(e)
+    hint = " (try a smaller --size)" if getattr(args, "size", None) is not None else ""
+    print(f"wtrace: error: {text}{hint}", file=sys.stderr)
+    return 2
 
 
 #: Set when a command has moved its files into its --out folder (what an interrupt then reports).

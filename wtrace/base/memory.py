@@ -7,6 +7,7 @@ import ctypes.util
 import functools
 import mmap
 import os
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -29,8 +30,33 @@ WAVEFRONT_BYTES_PER_SLOT = 48
 WAVEFRONT_BYTES_PER_RAY = 256
 
 
+#: A cgroup v1 ``memory.limit_in_bytes`` at or above this means no limit (the kernel's "unlimited" is 2^63 - 4096).
+CGROUP_V1_UNLIMITED = 1 << 62
+#: Where the cgroup file systems are mounted: v2 (unified, or hybrid under ``unified/``) and v1's memory controller.
+CGROUP_ROOT = Path("/sys/fs/cgroup")
+
+
 def available_bytes() -> int | None:
-    """Memory the OS can still give this process (MemAvailable), or None where unknown."""
+    """Memory this process can still get, or None where unknown: the least of :func:`memory_rooms`."""
+    rooms = memory_rooms()
+    return min(rooms.values()) if rooms else None
+
+
+def memory_rooms() -> dict[str, int]:
+    """Bytes this process can still get under each known bound, named as the refusal message names them.
+
+    The free memory (MemAvailable), the address-space limit (``ulimit -v``,
+    RLIMIT_AS, less the address space in use) and the cgroup memory limit
+    (v2 ``memory.max`` or v1 ``memory.limit_in_bytes``, less its usage, the
+    tightest level of the hierarchy): a container or batch job refuses what
+    the machine as a whole could give.
+    """
+    rooms = {"free memory": _mem_available(), "address-space limit (ulimit -v)": address_space_room(),
+             "cgroup memory limit": cgroup_room()}
+    return {name: max(room, 0) for name, room in rooms.items() if room is not None}
+
+
+def _mem_available() -> int | None:
     try:
         with open("/proc/meminfo") as fh:
             for line in fh:
@@ -44,6 +70,79 @@ def available_bytes() -> int | None:
         return None
 
 
+def address_space_room() -> int | None:
+    """RLIMIT_AS's soft limit less this process's address space (VmSize), or None without a limit."""
+    try:
+        import resource
+    except ImportError:  # pragma: no cover - not POSIX
+        return None
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft == resource.RLIM_INFINITY:
+        return None
+    try:
+        with open("/proc/self/status") as fh:
+            used = next((int(line.split()[1]) * 1024 for line in fh if line.startswith("VmSize:")), 0)
+    except OSError:
+        used = 0
+    return soft - used
+
+
+def cgroup_room(proc_cgroup: str | None = None, root: Path = CGROUP_ROOT) -> int | None:
+    """Bytes left under this process's cgroup memory limits (v2 and v1), or None where none is set.
+
+    ``proc_cgroup``: the text of ``/proc/self/cgroup`` (read when None);
+    ``root``: where the cgroup file systems are mounted.  Every level from the
+    process's group up to the root counts (a job's limit is often set on a
+    parent); a group whose folder is not visible (another cgroup namespace)
+    falls back to the mount's top, which is then the container's own group.
+    """
+    if proc_cgroup is None:
+        try:
+            proc_cgroup = Path("/proc/self/cgroup").read_text()
+        except OSError:
+            return None
+    rooms = []
+    for line in proc_cgroup.splitlines():
+        parts = line.split(":", 2)
+        if len(parts) != 3:
+            continue
+        _, controllers, path = parts
+        if controllers == "":  # v2: memory.max / memory.current
+            for mount in (root, root / "unified"):
+                rooms += _levels_room(mount, path, "memory.max", "memory.current")
+        elif "memory" in controllers.split(","):  # v1: the memory controller's own hierarchy
+            rooms += _levels_room(root / "memory", path, "memory.limit_in_bytes", "memory.usage_in_bytes")
+    return min(rooms) if rooms else None
+
+
+def _levels_room(mount: Path, path: str, limit_file: str, usage_file: str) -> list[int]:
+    """``limit - usage`` at each level of ``path`` under ``mount`` that sets a limit."""
+    group = mount / path.strip("/")
+    if not group.is_dir():
+        group = mount
+    rooms = []
+    for level in (group, *group.parents):
+        if level != mount and mount not in level.parents:
+            break
+        limit, usage = _read_int(level / limit_file), _read_int(level / usage_file)
+        if limit is not None and limit < CGROUP_V1_UNLIMITED:
+            rooms.append(limit - (usage or 0))
+    return rooms
+
+
+def _read_int(path: Path) -> int | None:
+    """The integer in a cgroup file; None when missing, unreadable or "max"."""
+    try:
+        text = path.read_text().strip()
+    except OSError:
+        return None
+    return int(text) if text.isdigit() else None
+
+
+class NotEnoughMemory(MemoryError):
+    """Work refused up front: its message names what it needs and what is available."""
+
+
 def check_fits(what: str, width: int, height: int, bytes_per_pixel: int, extra: int = 0) -> None:
     """``MemoryError`` naming the estimate and what is available when ``width x height`` will not fit.
 
@@ -54,10 +153,34 @@ def check_fits(what: str, width: int, height: int, bytes_per_pixel: int, extra: 
 
 
 def check_bytes(what: str, need: int, per: str) -> None:
-    """``MemoryError`` naming ``need`` bytes (``per`` says how they were counted) when they are not available."""
+    """:class:`NotEnoughMemory` naming ``need`` bytes (``per`` says how they were counted) when they are not available."""
     have = available_bytes()
     if have is not None and need > have:
-        raise MemoryError(f"{what} needs about {need / 2**30:.1f} GiB ({per}); {have / 2**30:.1f} GiB is available")
+        raise NotEnoughMemory(f"{what} needs about {need / 2**30:.1f} GiB ({per}); {_gib(have)} is available"
+                          f"{_bound(have)}")
+
+
+def _gib(n: int) -> str:
+    return f"{n / 2**30:.1f} GiB"
+
+
+def _bound(have: int) -> str:
+    """`` under the <bound>`` naming what limits this process to ``have`` bytes (empty when it is the free memory)."""
+    names = [name for name, room in memory_rooms().items() if room == have]
+    return f" under the {names[0]}" if names and names[0] != "free memory" else ""
+
+
+def out_of_memory(exc: BaseException) -> str:
+    """The one-line message of an allocation that failed (``exc``: a MemoryError or Warp's allocation error)."""
+    text = " ".join(str(exc).split())
+    have = available_bytes()
+    room = f"; {_gib(have)} is available{_bound(have)}" if have is not None else ""
+    return f"out of memory ({text}){room}" if text else f"out of memory{room}"
+
+
+def is_allocation_failure(exc: BaseException) -> bool:
+    """Whether ``exc`` is a failed allocation: a ``MemoryError``, or the RuntimeError Warp raises for one."""
+    return isinstance(exc, MemoryError) or (isinstance(exc, RuntimeError) and str(exc).startswith("Failed to allocate"))
 
 
 def process_memory() -> dict[str, int]:

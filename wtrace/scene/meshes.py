@@ -25,8 +25,17 @@ def _stat_is(p: Path, test: Any) -> bool:
         return False
 
 
+#: Bytes read at a time past the file's stated size (a file that grows while read): the
+#: read never asks for its whole ``limit`` at once, which an address-space limit refuses.
+READ_CHUNK = 16 << 20
+
+
 def read_bounded(p: Path, limit: int, what: str) -> bytes:
-    """The bytes of regular file ``p``, at most ``limit``: never blocks on a FIFO or reads a device forever."""
+    """The bytes of regular file ``p``, at most ``limit``: never blocks on a FIFO or reads a device forever.
+
+    Reads what the file's size says in one call, then bounded chunks
+    (:data:`READ_CHUNK`), so it holds about the file's bytes, never ``limit``.
+    """
     try:
         # O_NONBLOCK: opening a FIFO returns at once instead of waiting for a writer.
         fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
@@ -42,14 +51,32 @@ def read_bounded(p: Path, limit: int, what: str) -> bytes:
         if stat.S_ISDIR(mode):
             raise SceneError(f"{p}: {what} is a folder (name a mesh file or a .toml descriptor)")
         raise SceneError(f"{p}: {what} is not a regular file")
+    size = os.fstat(fd).st_size
     with os.fdopen(fd, "rb") as fh:
+        if size > limit:
+            raise SceneError(f"{p}: {what} is larger than {limit} bytes")
         try:
-            data = fh.read(limit + 1)
+            parts = _read_parts(fh, limit + 1, size + 1)
         except OSError as exc:
             raise SceneError(f"{p}: cannot read {what} ({exc.strerror})") from None
+    data = parts[0] if len(parts) == 1 else b"".join(parts)
     if len(data) > limit:
         raise SceneError(f"{p}: {what} is larger than {limit} bytes")
     return data
+
+
+def _read_parts(fh: Any, most: int, first: int) -> list[bytes]:
+    """Up to ``most`` bytes of ``fh``: ``first`` in one read (the stated size, plus one to see the end), then chunks."""
+    parts: list[bytes] = []
+    got, want = 0, min(most, first)
+    while got < most:
+        part = fh.read(want)
+        if not part:
+            break
+        parts.append(part)
+        got += len(part)
+        want = min(most - got, READ_CHUNK)
+    return parts or [b""]
 
 
 # ----------------------------------------------------------------------- mesh
