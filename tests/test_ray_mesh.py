@@ -162,6 +162,30 @@ def test_max_hits_keeps_the_nearest():
     assert tri1.tolist() == tri[:1].tolist() and ray1.tolist() == [0]
 
 
+@pytest.mark.parametrize("max_hits", [0, -1, -7, np.int64(0), np.int32(-2)])
+@pytest.mark.parametrize("mesh", ["box", "icosphere"])
+def test_max_hits_zero_or_less_reports_none_as_trimesh_embree(max_hits, mesh):
+    """trimesh's Embree engine loops ``max_hits`` times: 0 or less gives empty int64 / (0, 3) float64 results."""
+    from trimesh.ray.ray_pyembree import RayMeshIntersector as EmbreeEngine
+
+    m = trimesh.creation.box() if mesh == "box" else trimesh.creation.icosphere(subdivisions=2)
+    o = np.array([[0.1, 0.2, -5.0], [3.0, 3.0, -5.0], [0.0, 0.0, 0.0]])
+    d = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [1.0, 0.3, 0.2]])
+    ours, theirs = RayMeshIntersector(m), EmbreeEngine(m)
+    assert len(ours.intersects_id(o, d, max_hits=1)[0]) > 0  # these rays do hit
+    for multiple in (True, False):
+        for locations in (False, True):
+            got = ours.intersects_id(o, d, multiple_hits=multiple, max_hits=max_hits, return_locations=locations)
+            want = theirs.intersects_id(o, d, multiple_hits=multiple, max_hits=max_hits, return_locations=locations)
+            assert len(got) == len(want)
+            for a, b in zip(got, want):
+                assert a.shape == b.shape and a.dtype == b.dtype
+    with pytest.raises(ValueError, match="max_hits"):
+        ours.intersects_id(o, d, max_hits=1.5)
+    with pytest.raises(ValueError, match=r"shape \(n, 3\)"):
+        ours.intersects_id(np.zeros((2, 2)), np.zeros((2, 2)), max_hits=0)  # bad rays are still refused
+
+
 # ------------------------------------------------------------------ multi-hit against a float64 brute force
 @pytest.mark.parametrize("name", ["bunny", "sibenik"])
 def test_trace_all_matches_brute_force(name):

@@ -121,8 +121,9 @@ class RayMeshIntersector:
         multiple_hits : bool
             Every surface crossing along the ray (up to ``max_hits``, nearest
             first) or only the first hit.
-        max_hits : int
-            Most hits reported per ray.
+        max_hits : int or None
+            Most hits reported per ray (None: every one); 0 or less reports
+            none, as trimesh's Embree engine does.
         return_locations : bool
             Also return the (m, 3) float64 hit points.
 
@@ -133,6 +134,9 @@ class RayMeshIntersector:
         locations : (m, 3) float64, only if ``return_locations``.
         """
         o, d = self._rays(ray_origins, ray_directions)
+        if _no_hits_asked(max_hits):  # with multiple_hits or not, as trimesh's Embree engine
+            none = np.empty(0, np.int64)
+            return (none, none.copy(), np.empty((0, 3), np.float64)) if return_locations else (none, none.copy())
         frame = self._local()
         if multiple_hits:
             hits = frame.all_hits(o, d, max_hits, self.threads)
@@ -219,6 +223,11 @@ class RayMeshIntersector:
 
     def __deepcopy__(self, memo):
         return self.__copy__()
+
+
+def _no_hits_asked(max_hits) -> bool:
+    """``max_hits`` is an int <= 0: trimesh's Embree engine then reports no hit (its loop runs ``max_hits`` times)."""
+    return isinstance(max_hits, (int, np.integer)) and not isinstance(max_hits, bool) and max_hits <= 0
 
 
 def _in_slices(fn, o: np.ndarray, d: np.ndarray, threads: int) -> list:
