@@ -15,6 +15,7 @@ import itertools
 import numpy as np
 import pytest
 
+import wtrace
 from wtrace.output import viz
 from wtrace.geometry.camera import Camera
 from wtrace.app.cli import main
@@ -22,7 +23,7 @@ from wtrace.accel.device import leaf_ranges, scene_bvh
 from wtrace.rendering.renderer import render
 from wtrace.scene import Light, Material, Scene, load_scene
 from wtrace.study.shadow_coherence import OCC_CODES, ShadowCoherenceResult, shadow_coherence_map
-from wtrace.tracing.shadows import light_space_key, light_space_order, octahedral, trace_shadow_strands
+from wtrace.tracing.shadows import light_space_key, light_space_order, octahedral, shadow_rays, trace_shadow_strands
 
 from oracles import SCENE_NAMES
 
@@ -238,13 +239,24 @@ def test_half_shadow_plot_colours() -> None:
 @pytest.mark.parametrize("kw,match", [
     (dict(light=2), "light 2 is out of range"),
     (dict(light=-1), "out of range"),
-    (dict(light=True), "out of range"),
     (dict(occ_cache="bvh"), "unknown occ_cache 'bvh'; valid: triangle, leaf"),
     (dict(shadow_order="random"), "unknown shadow_order 'random'; valid: pixel, light"),
 ])
 def test_bad_input_is_a_clear_value_error(kw, match) -> None:
     with pytest.raises(ValueError, match=match):
         shadow_coherence_map(scene("sponza"), 8, 8, **kw)
+
+
+@pytest.mark.parametrize("light", [1.0, 0.0, True, "0", None, np.float32(1)], ids=repr)
+def test_a_light_that_is_not_an_int_is_a_type_error_saying_so(light) -> None:
+    """``light=1.0`` is not "out of range" (light 1 exists): the index must be an int."""
+    sc = scene("sponza")
+    assert len(sc.lights) >= 2
+    with pytest.raises(TypeError, match=r"light must be an int index into scene\.lights, got "):
+        shadow_coherence_map(sc, 8, 8, light=light)
+    o, d = sc.camera.rays(4, 4)
+    with pytest.raises(TypeError, match=r"light must be an int index"):
+        shadow_rays(sc, d, wtrace.trace(scene_bvh(sc), o, d), light=light)
 
 
 def test_bad_switch_values_elsewhere() -> None:

@@ -27,7 +27,8 @@ from ..base.counters import TraversalSteps
 from ..base.optimizations import Optimizations, OptimizationsLike
 from ..base.parallel import check_strand, resolve_threads
 from ..base.progress import bar, check_progress
-from ..tracing.shadows import check_occ_cache, check_occ_keep, check_shadow_order, shadow_rays, trace_shadow_strands
+from ..tracing.shadows import (check_light, check_occ_cache, check_occ_keep, check_shadow_order, shadow_rays,
+                              trace_shadow_strands)
 from ..tracing.closest import trace
 
 __all__ = ["OCC_CODES", "ShadowCoherenceResult", "shadow_coherence_map"]
@@ -172,15 +173,6 @@ class ShadowCoherenceResult(TraversalSteps):
             "occ_hit_rate": self.occ_hit_rate, "miss_after_unblocked": self.miss_after_unblocked,
             "miss_changed": self.miss_changed, "steps_per_ray": self.steps_per_ray, "seconds": self.seconds,
         }
-
-
-def check_light(scene, light) -> int:
-    """``light`` as an index into ``scene.lights``, else ``ValueError``."""
-    n = len(scene.lights)
-    if isinstance(light, bool) or not isinstance(light, (int, np.integer)) or not 0 <= light < n:
-        valid = f"0..{n - 1}" if n else "none: the scene has no lights"
-        raise ValueError(f"light {light!r} is out of range: scene {scene.name!r} has {n} light(s) (valid: {valid})")
-    return int(light)
 
 
 def occ_outcomes(blocked: np.ndarray, cached: np.ndarray, strand: int) -> np.ndarray:

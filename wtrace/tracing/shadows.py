@@ -30,7 +30,7 @@ from ..base.optimizations import Optimizations, OptimizationsLike
 from ..base.parallel import check_strand, launch_strands, resolve_threads
 from .closest import Hits, _rescale_tiny, as_numbers, as_rays, check_bvh, check_device
 
-__all__ = ["OCC_CACHES", "OCC_KEEPS", "SHADOW_ORDERS", "Shadows", "check_occ_cache", "check_occ_keep", "check_shadow_order",
+__all__ = ["OCC_CACHES", "OCC_KEEPS", "SHADOW_ORDERS", "Shadows", "check_light", "check_occ_cache", "check_occ_keep", "check_shadow_order",
            "light_space_key", "light_space_order", "octahedral", "shadow_rays", "trace_shadow_strands"]
 
 #: Orders a batch of shadow rays can be traced in: as given (pixel order) or sorted in light space.
@@ -100,6 +100,17 @@ def light_space_order(directions: np.ndarray, device: str = "cpu") -> np.ndarray
     return np.argsort(key.numpy(), kind="stable")
 
 
+def check_light(scene, light) -> int:
+    """``light`` as an index into ``scene.lights``: ``TypeError`` unless an int, ``ValueError`` out of range."""
+    if isinstance(light, bool) or not isinstance(light, (int, np.integer)):
+        raise TypeError(f"light must be an int index into scene.lights, got {type(light).__name__} {light!r}")
+    n = len(scene.lights)
+    if not 0 <= light < n:
+        valid = f"0..{n - 1}" if n else "none: the scene has no lights"
+        raise ValueError(f"light {light!r} is out of range: scene {scene.name!r} has {n} light(s) (valid: {valid})")
+    return int(light)
+
+
 def shadow_rays(scene, directions: np.ndarray, hits: Hits, light: int = 0, *, device: str = "cpu"):
     """The shadow rays a render sends from the primary hits ``hits`` toward ``scene.lights[light]``.
 
@@ -122,8 +133,7 @@ def shadow_rays(scene, directions: np.ndarray, hits: Hits, light: int = 0, *, de
     tmax : (N,) float32
         Distance to the light shortened by ``limits.SHADOW_SHORTEN`` (1e-4) of itself.
     """
-    if isinstance(light, bool) or not isinstance(light, (int, np.integer)) or not 0 <= light < len(scene.lights):
-        raise ValueError(f"light must be an index in 0..{len(scene.lights) - 1}, got {light!r}")
+    light = check_light(scene, light)
     bvh = scene_bvh(scene)
     d = np.ascontiguousarray(directions, np.float32)
     n = len(d)
