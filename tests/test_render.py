@@ -602,3 +602,40 @@ def test_sizes_that_cannot_fit_are_refused_up_front(monkeypatch) -> None:
     with pytest.raises(MemoryError, match="coherence_map at 4096x4096"):
         wtrace.coherence_map(scene("bunny"), 4096, 4096)
     assert render(scene("bunny"), 64, 64, threads=1).image.shape == (64, 64, 3)  # what fits still runs
+
+
+# --------------------------------------------------------------------------- #
+# Shading that overflows float32 is refused, naming the fields, never drawn as NaN
+# --------------------------------------------------------------------------- #
+def _brighter(sc: Scene, intensity: float, which: slice = slice(None)) -> Scene:
+    import dataclasses
+
+    lights = list(sc.lights)
+    lights[which] = [Light(l.position, (intensity,) * 3) for l in lights[which]]
+    return dataclasses.replace(sc, lights=lights)
+
+
+@pytest.mark.parametrize("name, which, opt", [("office", slice(None), "all"), ("bunny", slice(0, 1), "thesis"),
+                                              ("bunny", slice(None), "every"), ("office", slice(None), "none")])
+def test_overflowing_light_intensity_is_refused_naming_it(name: str, which: slice, opt: str) -> None:
+    sc = _brighter(scene(name), 3e38, which)
+    with pytest.raises(ValueError, match=r"overflows float32 at [\d,]+ pixels .*Light\.intensity"):
+        render(sc, 24, 16, optimizations=opt, threads=1, max_depth=2)
+
+
+def test_overflowing_specular_is_refused_naming_it() -> None:
+    import dataclasses
+
+    sc = scene("office")
+    mats = [dataclasses.replace(m, specular=3e38) for m in sc.materials]
+    with pytest.raises(ValueError, match=r"specular up to 3e\+38 \(Material\.specular\)"):
+        render(dataclasses.replace(sc, materials=mats), 16, 16, threads=1, max_depth=1)
+
+
+def test_bright_but_finite_shading_is_rendered() -> None:
+    """1e30 is bright but far from overflow on office: drawn, finite, and in proportion to the normal light."""
+    sc = scene("office")
+    base = render(_brighter(sc, 1.0), 16, 16, threads=1, max_depth=0, ambient=0.0, background=(0.0, 0.0, 0.0))
+    bright = render(_brighter(sc, 1e30), 16, 16, threads=1, max_depth=0, ambient=0.0, background=(0.0, 0.0, 0.0))
+    assert np.isfinite(bright.image).all()
+    np.testing.assert_allclose(bright.image, base.image * np.float32(1e30), rtol=1e-5)

@@ -260,9 +260,27 @@ def _render(scene, opts: Optimizations, frame: dict, shading) -> RenderResult:
     wp.synchronize_device(device)
     seconds = time.perf_counter() - start
     result = _result(scene, frame["order"], opts, frame, out, seconds, counted, packets)
+    _check_finite(scene, result.image)
     result.wavefront = wave
     result.stats = _stats(result)
     return result
+
+
+def _check_finite(scene, image: np.ndarray) -> None:
+    """``ValueError`` naming the fields when the shading overflowed float32 (inf or NaN pixels), never such an image.
+
+    The sum ``intensity / d**2 * (colour + specular)`` over the lights and
+    bounces overflows for intensities near the float32 limit (3e38 is
+    accepted by ``Light``), how near depending on the scene's distances.
+    """
+    bad = ~np.isfinite(image).all(axis=-1)
+    if bad.any():
+        top = max((float(np.max(light.intensity)) for light in scene.lights), default=0.0)
+        spec = max((float(m.specular) for m in scene.materials), default=0.0)
+        raise ValueError(
+            f"render of {scene.name!r}: the shading overflows float32 at {int(bad.sum()):,} pixels (inf or NaN "
+            f"radiance): light intensity up to {top:.3g} (Light.intensity) with specular up to {spec:.3g} "
+            f"(Material.specular) is too bright for this scene; scale the light intensity down")
 
 
 def _frame(scene, width, height, order, max_depth, strand, threads, camera, tile, device) -> dict:
