@@ -227,7 +227,7 @@ class RayMeshIntersector:
 
 def _no_hits_asked(max_hits) -> bool:
     """``max_hits`` is an int <= 0: trimesh's Embree engine then reports no hit (its loop runs ``max_hits`` times)."""
-    return isinstance(max_hits, (int, np.integer)) and not isinstance(max_hits, bool) and max_hits <= 0
+    return isinstance(max_hits, (int, np.integer)) and not isinstance(max_hits, bool) and bool(max_hits <= 0)
 
 
 def _in_slices(fn, o: np.ndarray, d: np.ndarray, threads: int) -> list:
