@@ -334,7 +334,7 @@ def test_the_tightest_bound_is_the_one_a_refusal_names(monkeypatch) -> None:
     with pytest.raises(MemoryError, match=r"needs about 4\.0 GiB .*; 1\.0 GiB is available under the cgroup memory limit$"):
         m.check_bytes("a frame", 4 * GIB, "made up")
     monkeypatch.setattr(m, "address_space_room", lambda: GIB // 8)
-    with pytest.raises(MemoryError, match=r"0\.1 GiB is available under the address-space limit \(ulimit -v\)$"):
+    with pytest.raises(MemoryError, match=r"128 MiB is available under the address-space limit \(ulimit -v\)$"):
         m.check_bytes("a frame", GIB, "made up")
     monkeypatch.setattr(m, "cgroup_room", lambda: None)
     monkeypatch.setattr(m, "address_space_room", lambda: None)

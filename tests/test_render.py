@@ -597,7 +597,7 @@ def test_sizes_that_cannot_fit_are_refused_up_front(monkeypatch) -> None:
     import wtrace.base.memory as mem
 
     monkeypatch.setattr(mem, "available_bytes", lambda: 64 * 2**20)  # a 64 MiB machine
-    with pytest.raises(MemoryError, match=r"render at 4096x4096 needs about 3\.4 GiB .* 0\.1 GiB is available"):
+    with pytest.raises(MemoryError, match=r"render at 4096x4096 needs about 3\.4 GiB .* 64 MiB is available"):
         render(scene("bunny"), 4096, 4096, threads=1)
     with pytest.raises(MemoryError, match="coherence_map at 4096x4096"):
         wtrace.coherence_map(scene("bunny"), 4096, 4096)

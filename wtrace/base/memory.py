@@ -161,7 +161,8 @@ def check_bytes(what: str, need: int, per: str) -> None:
 
 
 def _gib(n: int) -> str:
-    return f"{n / 2**30:.1f} GiB"
+    """Bytes for a message: GiB to one decimal, MiB below 1 GiB (a tight limit must not read "0.0 GiB")."""
+    return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.4g} MiB"
 
 
 def _bound(have: int) -> str:
