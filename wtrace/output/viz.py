@@ -27,7 +27,6 @@ needs matplotlib or colorcet).
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -236,8 +235,10 @@ def _require(result: Any, name: str, attrs: tuple[str, ...], what: str) -> None:
 
 
 def _has_static(obj: Any, name: str) -> bool:
+    from inspect import getattr_static  # here, not at the top: the module's imports are shared with other work
+
     try:
-        inspect.getattr_static(obj, name)
+        getattr_static(obj, name)
     except AttributeError:
         return False
     return True
