@@ -235,7 +235,7 @@ def _require(result: Any, name: str, attrs: tuple[str, ...], what: str) -> None:
 
 
 def _has_static(obj: Any, name: str) -> bool:
-    from inspect import getattr_static  # here, not at the top: the module's imports are shared with other work
+    from inspect import getattr_static
 
     try:
         getattr_static(obj, name)
