@@ -49,6 +49,11 @@ _PROBES = np.array([
 ])
 
 
+def _no_hits_asked(max_hits) -> bool:
+    """``max_hits`` is an int <= 0: trimesh's Embree engine then reports no hit (its loop runs ``max_hits`` times)."""
+    return isinstance(max_hits, (int, np.integer)) and not isinstance(max_hits, bool) and bool(max_hits <= 0)
+
+
 class RayMeshIntersector:
     """Ray queries on a trimesh ``Trimesh`` with wtrace's BVH and watertight kernels.
 
@@ -223,11 +228,6 @@ class RayMeshIntersector:
 
     def __deepcopy__(self, memo):
         return self.__copy__()
-
-
-def _no_hits_asked(max_hits) -> bool:
-    """``max_hits`` is an int <= 0: trimesh's Embree engine then reports no hit (its loop runs ``max_hits`` times)."""
-    return isinstance(max_hits, (int, np.integer)) and not isinstance(max_hits, bool) and bool(max_hits <= 0)
 
 
 def _in_slices(fn, o: np.ndarray, d: np.ndarray, threads: int) -> list:
