@@ -1,19 +1,31 @@
 # Two commands on a fresh machine:  `make demo` (install + main job on the bundled scenes)
-# and `make test` (install + test suite).  Both create the virtual environment .venv.
+# and `make test` (install + test suite).  Both create the virtual environment .venv from the lock
+# requirements/test.lock (exact versions with hashes), so every machine judges the code with the
+# same tools; `make lock` refreshes the lock (see the README, "The locked test environment").
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= out
+LOCK   := requirements/test.lock
 
-.PHONY: install system-deps demo test bench docs clean
+.PHONY: install system-deps demo test bench docs lock clean
 
-$(VENV)/.installed: pyproject.toml
+# The locked packages first (hash-checked, nothing else resolved), then wtrace itself, editable,
+# built by the locked setuptools (no build isolation, so nothing unlocked is fetched).
+$(VENV)/.installed: pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[test]'
+	$(BIN)/python -m pip install -q --require-hashes --no-deps -r $(LOCK)
+	$(BIN)/python -m pip install -q --no-deps --no-build-isolation -e .
 	touch $@
 
 install: $(VENV)/.installed
+
+# Re-resolve the newest versions that pyproject.toml allows (the exact pins of the code-judging tools
+# stay as written: bump them there first), for every platform and Python >= 3.11, with hashes.
+lock: install
+	$(BIN)/uv pip compile pyproject.toml requirements/lock.in --extra test --extra bench --extra dist \
+	  --universal --python-version 3.11 --generate-hashes --upgrade --quiet \
+	  --custom-compile-command 'make lock' -o $(LOCK)
 
 # Headless OpenGL for pyvista (EGL + Mesa); installed with apt when we are root and it is missing.
 system-deps:
