@@ -253,6 +253,12 @@ def test_sah_beats_random_median_tree():
     assert good.sah_cost() < 0.5 * bad.sah_cost()
 
 
+def changed(b: Bvh, **fields) -> Bvh:
+    """A new tree with ``b``'s per-node and mesh arrays, some of them replaced (a tree itself cannot change)."""
+    names = ("node_lo", "node_hi", "node_first", "node_count", "prim_idx", "vertices", "faces", "config")
+    return Bvh(**{name: fields.get(name, getattr(b, name)) for name in names})
+
+
 def test_validate_detects_corruption():
     v, f = icosphere(2)
     bvh = build_bvh(v, f)
@@ -262,9 +268,8 @@ def test_validate_detects_corruption():
         b = build_bvh(v, f)
         arr = getattr(b, name).copy()  # the tree's own arrays are read-only
         fn(b, arr)
-        setattr(b, name, arr)
         with pytest.raises(BvhError, match=match):
-            b.validate()
+            changed(b, **{name: arr}).validate()
 
     def shrink_leaf_box(b, node_hi):
         leaf = np.flatnonzero(b.node_count > 0)[0]
@@ -293,26 +298,21 @@ def test_validate_raises_under_python_O():
         "from wtrace.scene import icosphere\n"
         "v, f = icosphere(2)\n"
         "b = wtrace.build_bvh(v, f)\n"
-        "first = b.node_first.copy(); first[0] = 1; b.node_first = first\n"
+        "first = b.node_first.copy(); first[0] = 1\n"
+        "b = wtrace.Bvh(b.node_lo, b.node_hi, first, b.node_count, b.prim_idx, b.vertices, b.faces, b.config)\n"
         "try:\n    b.validate()\nexcept BvhError as e:\n    print('refused:', e)\n"
     )
     res = subprocess.run([sys.executable, "-O", "-c", code], capture_output=True, text=True, timeout=120)
     assert "refused: invalid BVH: right child index out of range" in res.stdout, res.stdout + res.stderr
 
 
-def test_arrays_are_read_only_copies_and_replacing_one_drops_the_device_copy():
-    from wtrace.accel.device import bvh_arrays
-
+def test_arrays_are_read_only_copies():
     v, f = soup(20)
     bvh = build_bvh(v, f)
     for name in ("vertices", "faces", "node_lo", "node_hi", "node_first", "node_count", "prim_idx"):
         with pytest.raises(ValueError, match="read-only"):
             getattr(bvh, name)[0] = 0
     assert v.flags.writeable and bvh.vertices is not v  # the caller's array is neither frozen nor shared
-    bvh_arrays(bvh)
-    assert bvh._device_cache
-    bvh.vertices = bvh.vertices + 1.0
-    assert not bvh._device_cache and not bvh.vertices.flags.writeable
 
 
 def test_repr_summarises():

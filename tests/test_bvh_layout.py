@@ -123,16 +123,16 @@ def test_per_node_arrays_lay_out_the_same_tree_and_views_are_read_only():
         np.testing.assert_array_equal(getattr(h1, field), getattr(h2, field))
 
 
-def test_assigning_a_view_lays_the_tree_out_again():
+def test_changed_per_node_arrays_lay_a_new_tree_out():
     v, f, _, _ = O.scene_with_camera("office", 4, 4)
-    bvh = build_bvh(v, f)
-    bvh_arrays(bvh)
-    hi = bvh.node_hi.copy()
+    old = build_bvh(v, f)
+    bvh_arrays(old)
+    hi = old.node_hi.copy()
     hi[0] += 1  # a bigger root box
-    leaf = np.flatnonzero(bvh.node_count > 0)[0]
+    leaf = np.flatnonzero(old.node_count > 0)[0]
     hi[leaf] += 2
-    bvh.node_hi = hi
-    assert "cpu" not in bvh._device_cache and "depth" not in bvh._device_cache  # the old copies are gone
+    bvh = Bvh(old.node_lo, hi, old.node_first, old.node_count, old.prim_idx, v, f, old.config)
+    assert bvh._device_cache == {}  # nothing of the old tree's copies
     np.testing.assert_array_equal(bvh.node_hi, hi)
     np.testing.assert_array_equal(bvh.root_box[1], hi[0])
     with pytest.raises(wtrace.accel.bvh.BvhError, match="box"):

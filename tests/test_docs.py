@@ -6,10 +6,6 @@ must have a docstring (as pdoc reads it); a function must list each of its param
 ``Parameters`` section and say what it returns in a ``Returns`` section; a class must list each
 constructor argument under ``Parameters`` or ``Attributes``; and each name must have its own entry
 in the built pages.
-
-Gaps in modules this suite's author could not edit (they are being rewritten in parallel) are listed
-in ``GAPS`` and run as strict xfails: fixing the docstring turns the entry into a failure until it
-is removed.
 """
 
 from __future__ import annotations
@@ -30,9 +26,6 @@ import wtrace.output.viz
 ROOT = Path(__file__).resolve().parent.parent
 MODULES = {"wtrace": wtrace, "wtrace.output.viz": wtrace.output.viz}
 PAGES = {"wtrace": "wtrace.html", "wtrace.output.viz": "wtrace/output/viz.html"}
-
-#: (module, name) -> why it is still short of the rule (owned by the packet/renderer rewrite).
-GAPS: dict[tuple[str, str], str] = {}
 
 _HEADING = re.compile(r"^([A-Z][A-Za-z ]+)\n-{3,}\n", re.M)
 
@@ -86,9 +79,7 @@ def _problems(obj: object, docstring: str) -> list[str]:
     return out
 
 
-CASES = [pytest.param(mod, name, id=f"{mod}.{name}",
-                      marks=[pytest.mark.xfail(strict=True, reason=GAPS[(mod, name)])] if (mod, name) in GAPS else [])
-         for mod, module in MODULES.items() for name in module.__all__]
+CASES = [pytest.param(mod, name, id=f"{mod}.{name}") for mod, module in MODULES.items() for name in module.__all__]
 
 
 @pytest.fixture(scope="module")

@@ -11,9 +11,7 @@ by wtrace's own code (the innermost frame lies in the ``wtrace`` package, so
 no bare error escapes from numpy or Warp).  Numpy integer scalars are
 accepted wherever ints are, numpy floats wherever floats are.
 
-Wrong values that still pass, or fail without naming the argument, in modules
-this suite's author could not change are listed in ``GAPS`` and run as strict
-xfails: fixing one turns it into a failure until its entry is removed.
+The hand-made ``Bvh`` container is checked the same way, field by field.
 """
 
 from __future__ import annotations
@@ -245,51 +243,14 @@ FLOAT_ARGS = {("trace", "tmax"), ("trace", "tmin"), ("trace_all", "tmax"), ("tra
               ("BuildConfig", "intersection_cost"), ("Camera", "fov"),
               ("render", "ambient")} | {("Material", k) for k in ("specular", "shininess", "reflectivity", "ior")}
 
-ALL = None  # every wrong value of that argument
-#: Known gaps in modules outside this suite's remit: (call, argument) -> (what happens, the values it happens for).
-KNOWN_GAPS: dict[tuple[str, str], tuple[str, list | None]] = {
-    ("Scene", "vertices"): ("scene.py: Scene.__setattr__ casts with np.array(..., float32): numpy's own "
-                            "'could not convert string to float'", ["'x'", "array([['a', 'b', 'c']], dt...", "Obj()"]),
-    ("Scene", "faces"): ("scene.py: cast with np.array(..., int32) (numpy's message; a bool array becomes 0/1 and "
-                         "fails later on mesh_triangles)",
-                        ["None", "'x'", "array([['a', 'b', 'c']], dt...", "array([[ True, False,  True]])", "Obj()"]),
-    ("Scene", "material_ids"): ("scene.py: cast with np.array(..., int32): numpy's message, and floats truncate "
-                                "silently (0.5 -> 0)", ALL),
-    ("Scene", "lights"): ("scene.py: len(lights) on a non-list (bare TypeError); a str or [1] gives 'at most 8 "
-                          "Light objects, got 1' without naming lights", ALL),
-    ("Scene", "materials"): ("scene.py: iterating a number: bare 'object is not iterable'",
-                             ["1", "2.5", "True", "Obj()"]),
-    ("Scene", "mesh_triangles"): ("scene.py: '0 <= mesh_triangles <= F' compares anything: bare TypeError, and "
-                                  "floats and bools pass", ALL),
-    ("Scene", "default_material"): ("scene.py: '0 <= default_material < n' compares anything: bare TypeError, "
-                                    "False passes", ["None", "'4'", "False", "[4]", "Obj()"]),
-    ("Scene", "path"): ("scene.py: path is never checked (any object is kept)", ALL),
-    ("Scene", "description"): ("scene.py: description is never checked", ALL),
-}
-
-
 def _value_id(x) -> str:
     r = repr(x)
     return r if len(r) <= 30 else r[:27] + "..."
 
 
-def _gaps() -> dict[tuple[str, str, str], str]:
-    out = {}
-    for (call, arg), (reason, values) in KNOWN_GAPS.items():
-        ids = [_value_id(x) for x in SPEC[(call, arg)][0]] if values is ALL else values
-        out.update({(call, arg, v): reason for v in ids})
-    return out
-
-
 def _rows():
-    GAPS = _gaps()
-    rows = []
-    for (call, arg), (values, name) in SPEC.items():
-        for x in values:
-            key = (call, arg, _value_id(x))
-            marks = [pytest.mark.xfail(reason=GAPS[key], strict=True)] if key in GAPS else []
-            rows.append(pytest.param(call, arg, x, name or arg, id=f"{call}-{arg}={_value_id(x)}", marks=marks))
-    return rows
+    return [pytest.param(call, arg, x, name or arg, id=f"{call}-{arg}={_value_id(x)}")
+            for (call, arg), (values, name) in SPEC.items() for x in values]
 
 
 # --------------------------------------------------------------------------- #
@@ -304,7 +265,6 @@ def test_the_table_covers_every_public_callable_and_parameter() -> None:
         assert sorted(kwargs()) == sorted(p.name for p in params), f"{call}: valid arguments cover every parameter"
         missing = [p.name for p in params if (call, p.name) not in SPEC]
         assert not missing, f"{call}: no wrong values for {missing}"
-    assert not set(_gaps()) - {(c, a, _value_id(x)) for (c, a), (vs, _) in SPEC.items() for x in vs}, "stale GAPS"
 
 
 @pytest.mark.parametrize("call", sorted(CALLS))
@@ -346,12 +306,26 @@ def _bvh_fields(**change) -> dict:
     return kw
 
 
-@pytest.mark.parametrize("field", ["node_lo", "node_first", "prim_idx", "vertices", "faces", "config"])
-@pytest.mark.xfail(strict=True, reason="bvh.py: Bvh(...) casts its arrays with np.array(..., dtype) and never checks "
-                   "config: None / 'x' / an object give numpy's bare TypeError or ValueError, or are accepted "
-                   "(node_lo=None becomes nan, config=None is kept); Bvh.validate() is the only check")
+@pytest.mark.parametrize("field", ["node_lo", "node_hi", "node_first", "node_count", "prim_idx", "vertices", "faces",
+                                   "config", "build_seconds"])
 def test_bvh_container_checks_its_fields(field: str) -> None:
-    for bad in (None, "x", Obj()):
+    Bvh(**_bvh_fields())  # the valid fields are accepted
+    wrong = [None, "x", Obj(), [[1.0, None]], np.array([["a", "b", "c"]])]
+    if field in ("node_first", "node_count", "prim_idx", "faces"):
+        wrong += [np.full(BVH.node_first.shape, 0.5), np.ones(BVH.node_first.shape, bool)]
+    if field == "build_seconds":
+        wrong += [True, -1.0, float("nan")]
+    for bad in wrong:
         with pytest.raises((TypeError, ValueError)) as exc:
             Bvh(**_bvh_fields(**{field: bad}))
-        assert field in str(exc.value)
+        assert field in str(exc.value), f"Bvh({field}={bad!r}): {exc.value}"
+        inner = Path(str(exc.traceback[-1].path)).resolve()
+        assert WTRACE_DIR in inner.parents, f"Bvh({field}={bad!r}) raised inside {inner}: {exc.value}"
+
+
+@pytest.mark.parametrize("field, bad", [("node_lo", np.zeros((3, 2))), ("node_hi", np.zeros(5)),
+                                        ("node_first", np.zeros((2, 2), np.int32)), ("prim_idx", np.zeros((2, 2), int)),
+                                        ("vertices", np.zeros((4, 2))), ("faces", np.zeros((2, 4), int))])
+def test_bvh_container_refuses_wrong_shapes_naming_the_field(field: str, bad) -> None:
+    with pytest.raises(ValueError, match=f"{field} must have shape"):
+        Bvh(**_bvh_fields(**{field: bad}))

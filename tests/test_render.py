@@ -8,6 +8,7 @@ hand-derived pixel colours.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import itertools
 
@@ -588,9 +589,8 @@ def test_bad_size(w, h) -> None:
 
 def test_too_many_lights() -> None:
     sc = mirror_scene((1.0, 1.0, 1.0))
-    sc.lights = [light((0.0, 0.0, 8.0), (0.1, 0.1, 0.1))] * 9
-    with pytest.raises(ValueError, match="lights"):
-        render(sc, 4, 4, threads=1)
+    with pytest.raises(ValueError, match="lights: at most 8"):
+        dataclasses.replace(sc, lights=[light((0.0, 0.0, 8.0), (0.1, 0.1, 0.1))] * 9)
 
 
 def test_sizes_that_cannot_fit_are_refused_up_front(monkeypatch) -> None:

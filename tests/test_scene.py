@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 from pathlib import Path
@@ -682,8 +683,8 @@ def test_scene_checks_hand_built_arrays() -> None:
     with pytest.raises(SceneError, match="safe file name"):
         Scene("../x", v, f, cam, lights, mats, np.zeros(2, np.int32), 2)
     ok = Scene("ok", v, f, cam, lights, mats, np.zeros(2, np.int32), 2)
-    with pytest.raises(SceneError, match="safe file name"):
-        ok.name = "/etc/x"  # renaming later is checked too
+    with pytest.raises(dataclasses.FrozenInstanceError, match="make a new scene"):
+        ok.name = "/etc/x"  # a scene is never renamed: a new one is checked
     with pytest.raises(ValueError, match="intensity must be finite in float32"):
         Light(np.float32([0, 0, 2]), np.array([1e300, 1, 1]))
     with pytest.raises(ValueError, match="color.*out of range"):
@@ -692,18 +693,21 @@ def test_scene_checks_hand_built_arrays() -> None:
         Material("m", "metal", [0.5, 0.5, 0.5])
 
 
-def test_scene_arrays_are_read_only_and_new_geometry_drops_the_cached_bvh() -> None:
+def test_a_loaded_scene_is_immutable_and_its_tree_shares_its_arrays() -> None:
+    """A loaded scene as a hand-made one (tests/test_immutable.py): read-only arrays, no assignment."""
     from wtrace.accel.device import scene_bvh
 
     sc = load_scene("office")
     for arr in (sc.vertices, sc.faces, sc.material_ids, sc.lights[0].position, sc.materials[0].color):
         with pytest.raises(ValueError, match="read-only"):
             arr[0] = 0
+    with pytest.raises(dataclasses.FrozenInstanceError, match="dataclasses.replace"):
+        sc.vertices = sc.vertices * 2.0
     first = scene_bvh(sc)
-    assert scene_bvh(sc) is first
-    sc.vertices = sc.vertices * 2.0  # reassigning is allowed, the cached BVH is not reused
-    assert scene_bvh(sc) is not first and not sc.vertices.flags.writeable
-    np.testing.assert_array_equal(scene_bvh(sc).vertices, sc.vertices)
+    assert scene_bvh(sc) is first and np.shares_memory(first.vertices, sc.vertices)  # immutable: no copy needed
+    bigger = dataclasses.replace(sc, vertices=sc.vertices * 2.0)
+    assert scene_bvh(bigger) is not first
+    np.testing.assert_array_equal(scene_bvh(bigger).vertices, sc.vertices * 2.0)
 
 
 def test_scene_repr_summarises() -> None:

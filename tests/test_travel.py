@@ -8,6 +8,7 @@ the original does (hits and counters), whatever the original had cached
 from __future__ import annotations
 
 import copy
+import dataclasses
 import pickle
 
 import numpy as np
@@ -93,9 +94,9 @@ def test_a_traced_scene_copies_and_answers_like_the_original(bunny, how):
     after = wtrace.coherence_map(twin, 20, 12, order="hilbert")
     for key in ("same", "triangle", "nodes", "leaves", "tests", "t"):
         np.testing.assert_array_equal(getattr(after, key), getattr(before, key))
-    # New geometry on the copy drops the copy's tree, not the original's.
-    twin.vertices = twin.vertices * 2
-    assert "_bvh" not in twin.__dict__ and scene.__dict__.get("_bvh") is not None
+    # The copy is as immutable as the original.
+    with pytest.raises(dataclasses.FrozenInstanceError, match="make a new scene"):
+        twin.vertices = twin.vertices * 2
 
 
 @pytest.mark.parametrize("how", COPIES)

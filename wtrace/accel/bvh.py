@@ -9,7 +9,6 @@ are stored once, in the layout the traversal kernels read (``layout.py``).
 
 from __future__ import annotations
 
-import numbers
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -17,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..base.limits import STACK_SIZE  # the kernels' traversal stack; trees must be shallower
+from ..base.checks import INTEGER, REAL, as_array, check_instance, check_int, is_number
 from ..base.memory import held_bytes, release_free_memory
 from ..base.readonly import ReadOnlyState, frozen
 from .layout import node_layout, node_rows
@@ -35,19 +35,19 @@ _ARRAY_FIELDS = {
 }  # fmt: skip
 #: The per-node arrays, made from the stored ones on access (:mod:`wtrace.accel.layout`).
 _NODE_VIEWS = {"node_lo": np.float32, "node_hi": np.float32, "node_first": np.int32, "node_count": np.int32}
+#: Shape of each stored array given the node count N (None: any length).
+_SHAPES = {
+    "node_link": lambda n: (n, 2), "child_box": lambda n: (n, 4, 3), "root_box": lambda n: (2, 3),
+    "prim_idx": lambda n: (None,), "vertices": lambda n: (None, 3), "faces": lambda n: (None, 3),
+}  # fmt: skip
 
 
 class BvhError(ValueError):
     """A ``Bvh`` breaks an invariant of the tree (raised by :meth:`Bvh.validate`, also under ``python -O``)."""
 
 
-def _check_int(name: str, value: object, lo: int, hi: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not lo <= int(value) <= hi:
-        raise ValueError(f"{name} must be an int in {lo}..{hi}, got {value!r}")
-
-
 def _check_cost(name: str, value: object) -> None:
-    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and np.isfinite(float(value)) and float(value) > 0
+    ok = is_number(value) and np.isfinite(float(value)) and float(value) > 0  # type: ignore[arg-type]
     if not ok:
         raise ValueError(f"{name} must be a positive finite number, got {value!r}")
 
@@ -72,31 +72,32 @@ class BuildConfig:
     intersection_cost: float = 1.0
 
     def __post_init__(self) -> None:
-        _check_int("leaf_size", self.leaf_size, 1, 64)
-        _check_int("bins", self.bins, 2, 256)
+        object.__setattr__(self, "leaf_size", check_int(self.leaf_size, "leaf_size", 1, 64))
+        object.__setattr__(self, "bins", check_int(self.bins, "bins", 2, 256))
         _check_cost("traversal_cost", self.traversal_cost)
         _check_cost("intersection_cost", self.intersection_cost)
-        object.__setattr__(self, "leaf_size", int(self.leaf_size))
-        object.__setattr__(self, "bins", int(self.bins))
 
 
 class Bvh(ReadOnlyState):
-    """A flattened BVH over a triangle mesh; its arrays are read-only.
+    """A flattened BVH over a triangle mesh; immutable.
 
     An array that nothing can write to (read-only all the way down, as a
     ``Scene``'s) is shared, not copied; any other is copied.
 
-    The tree and its device copy (cached on first trace) describe the mesh at
-    build time, so the arrays cannot be edited in place: build a new tree.
+    The tree and its device copies and wide tree (cached on first trace)
+    describe the mesh at build time, so the arrays are read-only and
+    assigning an attribute raises ``dataclasses.FrozenInstanceError``: build
+    a new tree instead.  The constructor checks each field's type and shape
+    (naming it); :meth:`validate` checks that the tree is a valid one.
     Pickle and ``copy.deepcopy`` work at any time: the device cache stays
     behind (rebuilt on first use) and the copy's arrays are read-only too.
 
     The nodes are stored once, in the layout the traversal kernels read
     (``node_link``, ``child_box``, ``root_box``; see :mod:`wtrace.accel.layout`);
     the per-node arrays below are views made from it on each access (the
-    boxes are gathered: read them once per use, not per node).  Assigning one
-    lays the tree out anew.  ``Bvh(node_lo, node_hi, node_first, node_count, ...)``
-    builds a tree from per-node arrays.
+    boxes are gathered: read them once per use, not per node).
+    ``Bvh(node_lo, node_hi, node_first, node_count, ...)`` builds a tree from
+    per-node arrays (a changed copy of a tree among them).
 
     Attributes
     ----------
@@ -122,44 +123,54 @@ class Bvh(ReadOnlyState):
         Wall time of :func:`build_bvh`.
     """
 
+    node_link: np.ndarray
+    child_box: np.ndarray
+    root_box: np.ndarray
+    prim_idx: np.ndarray
+    vertices: np.ndarray
+    faces: np.ndarray
+    config: BuildConfig
+    build_seconds: float
+    _device_cache: dict
+
     _TRANSIENT = {"_device_cache": dict}  # Warp arrays cannot travel; rebuilt on demand
+    _INSTEAD = ("a tree's device copies and wide tree are cached from its arrays; build a new tree "
+                "(build_bvh, or Bvh(...) from per-node arrays)")
 
     def __init__(self, node_lo: np.ndarray, node_hi: np.ndarray, node_first: np.ndarray, node_count: np.ndarray,
                  prim_idx: np.ndarray, vertices: np.ndarray, faces: np.ndarray, config: BuildConfig,
                  build_seconds: float = 0.0) -> None:
-        self._device_cache: dict = {}
-        self._set_nodes(node_lo, node_hi, node_first, node_count)
-        self._set_rest(prim_idx, vertices, faces, config, build_seconds)
+        given = {"node_lo": node_lo, "node_hi": node_hi, "node_first": node_first, "node_count": node_count}
+        nodes = [frozen(as_array(a, k, REAL if k in ("node_lo", "node_hi") else INTEGER), _NODE_VIEWS[k])
+                 for k, a in given.items()]
+        link, child_box, root_box = node_layout(*nodes)
+        self._store(link, child_box, root_box, prim_idx, vertices, faces, config, build_seconds)
 
     @classmethod
     def from_layout(cls, node_link: np.ndarray, child_box: np.ndarray, root_box: np.ndarray, prim_idx: np.ndarray,
                     vertices: np.ndarray, faces: np.ndarray, config: BuildConfig, build_seconds: float = 0.0) -> "Bvh":
         """A tree from its stored arrays (as the builder writes them), kept without a copy when read-only."""
         bvh = cls.__new__(cls)
-        bvh._device_cache = {}
-        bvh.node_link, bvh.child_box, bvh.root_box = node_link, child_box, root_box
-        bvh._set_rest(prim_idx, vertices, faces, config, build_seconds)
+        bvh._store(node_link, child_box, root_box, prim_idx, vertices, faces, config, build_seconds)
         return bvh
 
-    def _set_rest(self, prim_idx, vertices, faces, config, build_seconds) -> None:
-        self.prim_idx, self.vertices, self.faces = prim_idx, vertices, faces
-        self.config, self.build_seconds = config, build_seconds
-
-    def _set_nodes(self, lo, hi, first, count) -> None:
-        arrays = (frozen(a, _NODE_VIEWS[k]) for k, a in zip(_NODE_VIEWS, (lo, hi, first, count)))
-        self.node_link, self.child_box, self.root_box = node_layout(*arrays)
-
-    def __setattr__(self, key: str, value: object) -> None:
-        # Arrays are stored read-only (copied unless nothing can write to them); replacing one drops the device copies.
-        if key in _NODE_VIEWS:
-            nodes = {k: getattr(self, k) for k in _NODE_VIEWS}
-            nodes[key] = value
-            self._set_nodes(*nodes.values())
-            return
-        if key in _ARRAY_FIELDS:
-            value = frozen(value, _ARRAY_FIELDS[key])
-            self.__dict__.get("_device_cache", {}).clear()
-        super().__setattr__(key, value)
+    def _store(self, node_link, child_box, root_box, prim_idx, vertices, faces, config, build_seconds) -> None:
+        """Check the fields' types and shapes (``Bvh.validate`` checks the tree), keep them read-only, seal."""
+        given = {"node_link": node_link, "child_box": child_box, "root_box": root_box, "prim_idx": prim_idx,
+                 "vertices": vertices, "faces": faces}
+        for key, value in given.items():
+            kinds = INTEGER if _ARRAY_FIELDS[key] == np.int32 else REAL
+            arr = frozen(as_array(value, key, kinds), _ARRAY_FIELDS[key])
+            shape = _SHAPES[key](len(node_link))
+            if arr.ndim != len(shape) or any(want is not None and got != want for got, want in zip(arr.shape, shape)):
+                shown = tuple("N" if x is None else x for x in shape)  # N: any length
+                raise ValueError(f"{key} must have shape {shown}, got {arr.shape}")
+            self.__dict__[key] = arr
+        check_instance(config, "config", BuildConfig, "a BuildConfig")
+        if not is_number(build_seconds) or not float(build_seconds) >= 0:  # NaN refused too
+            raise ValueError(f"build_seconds must be a number >= 0, got {build_seconds!r:.80}")
+        self.__dict__.update(config=config, build_seconds=float(build_seconds), _device_cache={})
+        self._seal()
 
     # ------------------------------------------------------ per-node views
     @property
@@ -408,10 +419,9 @@ def build_bvh(
         steps.update(len(faces))
     for arr in tree[:4]:
         arr.flags.writeable = False  # the builder's own arrays: kept, not copied
-    bvh = Bvh.from_layout(*tree[:4], vertices, faces, cfg)
-    bvh._device_cache["depth"] = tree.depth  # what Bvh.depth would find, known to the builder already
     release_free_memory()  # the build's temporaries go back to the OS, not to holes in the heap
-    bvh.build_seconds = time.perf_counter() - start
+    bvh = Bvh.from_layout(*tree[:4], vertices, faces, cfg, build_seconds=time.perf_counter() - start)
+    bvh._device_cache["depth"] = tree.depth  # what Bvh.depth would find, known to the builder already
     return bvh
 
 

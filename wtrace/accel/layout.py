@@ -60,7 +60,7 @@ def node_rows(link: np.ndarray, child_box: np.ndarray, root_box: np.ndarray, sid
         face = child_box[parents, 2 * row + side]
         out[children] = face if padded else np.nextafter(face, toward)
     out.flags.writeable = False
-    return out
+    return out.view()  # a view of a read-only array stays read-only (as the tree's own arrays)
 
 
 def node_layout(lo: np.ndarray, hi: np.ndarray, first: np.ndarray, count: np.ndarray):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..base.checks import INTEGER, REAL, as_array
 from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO, traceable
 
 __all__ = ["check_mesh", "range_problem", "referenced"]
@@ -22,16 +23,12 @@ def check_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.
     Values are checked after the cast: float64 vertices beyond float32's range
     would become inf and their triangles would silently vanish.
     """
-    vertices = np.asarray(vertices)
-    faces = np.asarray(faces)
-    if vertices.dtype.kind not in "fiu":
-        raise ValueError(f"vertices must be real numbers, got dtype {vertices.dtype}")
+    vertices = as_array(vertices, "vertices", REAL)
+    faces = as_array(faces, "faces", INTEGER)
     if vertices.ndim != 2 or vertices.shape[1] != 3:
         raise ValueError(f"vertices must have shape (V, 3), got {vertices.shape}")
     if faces.ndim != 2 or faces.shape[1] != 3:
         raise ValueError(f"faces must have shape (F, 3), got {faces.shape}")
-    if faces.dtype.kind not in "iu":
-        raise ValueError(f"faces must be integers, got dtype {faces.dtype}")
     if len(faces) == 0:
         raise ValueError("faces is empty: a BVH needs at least one triangle")
     if faces.min() < 0 or faces.max() >= len(vertices):

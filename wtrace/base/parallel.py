@@ -13,19 +13,21 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import warp as wp
 
+from .checks import is_int
+
 
 def resolve_threads(threads: int | None) -> int:
     """``None`` means every core; otherwise an int >= 1."""
     if threads is None:
         return max(1, os.cpu_count() or 1)
-    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+    if not is_int(threads) or threads < 1:  # type: ignore[operator]
         raise ValueError(f"threads must be a positive int or None, got {threads!r}")
     return int(threads)
 
 
 def check_strand(strand, n_rays: int) -> int:
     """A strand length as an int in 1..n_rays; ``ValueError`` unless a positive int."""
-    if isinstance(strand, bool) or not isinstance(strand, (int, np.integer)) or strand < 1:
+    if not is_int(strand) or strand < 1:
         raise ValueError(f"strand must be a positive int or None, got {strand!r}")
     return min(int(strand), n_rays)
 

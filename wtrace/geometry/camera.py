@@ -13,12 +13,12 @@ Conventions
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
+from ..base.checks import check_int, is_number
 from .orders import MAX_SIZE, check_image_size
 
 __all__ = ["Camera", "MAX_IMAGE_SIZE"]
@@ -78,7 +78,7 @@ class Camera:
         eye = as_vec3(self.eye, "eye")
         target = as_vec3(self.target, "target")
         up = as_vec3(self.up, "up")
-        if isinstance(self.fov, (bool, np.bool_)) or not isinstance(self.fov, (numbers.Real, np.floating, np.integer)):
+        if not is_number(self.fov):
             raise ValueError(f"fov must be a number, got {self.fov!r}")
         fov = float(self.fov)
         if not math.isfinite(fov) or not 0.0 < fov < 180.0:
@@ -193,12 +193,8 @@ class Camera:
         """
         width = _image_size(width, "width")
         height = _image_size(height, "height")
-        for name, val, lim in (("x", x, width), ("y", y, height)):
-            if isinstance(val, bool) or not isinstance(val, numbers.Integral):
-                raise ValueError(f"{name} must be an int, got {val!r}")
-            if not 0 <= int(val) < lim:
-                raise ValueError(f"{name} must be in 0..{lim - 1}, got {val}")
-        d = self._directions(np.array([int(x)]), np.array([int(y)]), width, height)[0]
+        x, y = check_int(x, "x", 0, width - 1), check_int(y, "y", 0, height - 1)
+        d = self._directions(np.array([x]), np.array([y]), width, height)[0]
         return np.asarray(self.eye, dtype=np.float32), d
 
     # ---------------------------------------------------------------- framing

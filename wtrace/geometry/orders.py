@@ -15,9 +15,10 @@ memory beyond the order itself.
 from __future__ import annotations
 
 import functools
-import numbers
 
 import numpy as np
+
+from ..base.checks import check_int
 
 __all__ = [
     "ORDERS",
@@ -39,12 +40,7 @@ MAX_SIZE = 16384
 
 def check_image_size(name: str, value: object) -> int:
     """Return ``value`` as an int image dimension in 1..MAX_SIZE, else ``ValueError`` naming it."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ValueError(f"{name} must be an int in 1..{MAX_SIZE}, got {value!r}")
-    value = int(value)
-    if not 1 <= value <= MAX_SIZE:
-        raise ValueError(f"{name} must be an int in 1..{MAX_SIZE}, got {value}")
-    return value
+    return check_int(value, name, 1, MAX_SIZE)
 
 
 def _bits_for(n: int) -> int:
@@ -305,9 +301,9 @@ def pixel_order(kind: str, width: int, height: int, *, tile: int = 8) -> np.ndar
     height = check_image_size("height", height)
     if not isinstance(kind, str) or kind not in ORDERS:
         raise ValueError(f"unknown order kind {kind!r}; valid orders: {', '.join(ORDERS)}")
-    if isinstance(tile, bool) or not isinstance(tile, numbers.Integral) or tile < 1:
-        raise ValueError(f"tile must be an int >= 1, got {tile!r}")
-    tile = int(tile) if kind == "tiled" else 8  # do not fragment the cache
+    tile = check_int(tile, "tile", 1)
+    if kind != "tiled":
+        tile = 8  # do not fragment the cache
     if width * height > CACHED_PIXELS:
         return _make_order(kind, width, height, tile)
     return _cached_order(kind, width, height, tile).copy()

@@ -11,25 +11,29 @@ adds folders searched first.
 Triangle ids: the mesh's triangles keep the file's order (``0 ..
 mesh_triangles - 1``); extra objects (spheres) are appended after them.
 
-A :class:`Scene` checks itself when built (shapes, index ranges, material
-ids, light count, a safe ``name``, a coordinate range wtrace traces
-correctly) and keeps its arrays read-only: the BVH and its device copy are
-cached on first use, so an in-place edit would be silently ignored.
+A :class:`Scene` checks itself when built (types, shapes, index ranges,
+material ids, light count, a safe ``name``, a coordinate range wtrace traces
+correctly) and is immutable afterwards: its BVH, uploads and bounds are
+cached on first use, so an edit would be silently ignored.  Make a new scene
+(``dataclasses.replace``) instead.
 """
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
 from ..base import limits
-from ..geometry.camera import Camera, as_vec3
-from ..base.readonly import ReadOnlyState
+from ..base.checks import INTEGER, REAL, as_array, check_instance, check_int, is_number
 from ..base.limits import MATERIAL_KINDS
+from ..base.readonly import ReadOnlyState, frozen
+from ..geometry.camera import Camera, as_vec3
 
 __all__ = [
     "SceneError",
@@ -79,9 +83,7 @@ def _vec3_f32(name: str, value: Any, lo: float | None = None, hi: float | None =
     """``value`` as a read-only (3,) float32 array (the camera's 3-number check), checked after the cast."""
     arr = np.asarray(as_vec3(value, name), dtype=np.float64)
     check_range(name, arr, lo, hi)
-    out = arr.astype(np.float32)
-    out.flags.writeable = False
-    return out
+    return frozen(arr, np.float32)
 
 
 @dataclass(frozen=True)
@@ -142,7 +144,7 @@ class Material(ReadOnlyState):
         object.__setattr__(self, "color", _vec3_f32(f"material {self.name}: color", self.color, lo, hi))
         for key in ("specular", "shininess", "reflectivity", "ior"):
             value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            if not is_number(value):
                 raise ValueError(f"material {self.name}: {key} must be a number, got {value!r}")
             check_range(f"material {self.name}: {key}", value, *MATERIAL_RANGES[key])
             object.__setattr__(self, key, float(value))
@@ -152,7 +154,6 @@ class Material(ReadOnlyState):
 #: A scene name becomes an output file stem: letters, digits, ``_ . + -``, no
 #: leading dot, at most 100 characters (so no ``/``, ``..``, control characters).
 _SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,99}")
-_FROZEN = {"vertices": np.float32, "faces": np.int32, "material_ids": np.int32}
 
 
 def check_scene_name(name: Any) -> str:
@@ -185,7 +186,7 @@ def safe_scene_name(stem: str) -> str:
 
 @dataclass(eq=False)
 class Scene(ReadOnlyState):
-    """A loaded scene; checked when built, its arrays read-only.
+    """A loaded scene; checked when built, immutable afterwards.
 
     Attributes
     ----------
@@ -196,61 +197,64 @@ class Scene(ReadOnlyState):
         Vertex indices; the first ``mesh_triangles`` rows are the mesh file's
         faces in file order, the rest are extra objects (spheres).
     camera : Camera
-    lights : list of Light
-        At most ``limits.MAX_LIGHTS``.
-    materials : list of Material
+    lights : tuple of Light
+        At most ``limits.MAX_LIGHTS`` (any sequence of them is accepted).
+    materials : tuple of Material
+        At least one (any sequence of them is accepted).
     material_ids : ndarray, shape (F,), int32, read-only
         Index into ``materials`` for every triangle.
     mesh_triangles : int
         Number of triangles read from the mesh file.
     path : Path or None
-        The descriptor (or bare mesh) the scene was loaded from.
+        The descriptor (or bare mesh) the scene was loaded from (a ``str`` becomes a ``Path``).
     description : str
         The descriptor's one-line description.
     default_material : int
         Index of the descriptor's ``default_material``.
+
+    A scene cannot be changed once built: its BVH, its uploaded materials and
+    lights and its bounds are cached on first use, so its arrays are read-only
+    (copies unless nothing can write to the given ones), ``lights`` and
+    ``materials`` are tuples, and assigning a field raises
+    ``dataclasses.FrozenInstanceError``.  Make a new scene instead, for
+    example ``dataclasses.replace(scene, lights=[...])``.
 
     A scene pickles and copies at any time (its BVH's device cache stays
     behind); the copy's arrays are read-only too.
 
     Raises
     ------
+    TypeError
+        On a ``camera``, light or material of the wrong class.
     SceneError
-        On arrays of the wrong shape, indices out of range, too many lights,
-        an unsafe name or coordinates outside the range wtrace traces
-        correctly (see ``limits.MAX_COORDINATE``, ``MIN_EXTENT``, ``MIN_EXTENT_RATIO``).
+        On arrays of the wrong dtype or shape, numbers that are not ints,
+        indices out of range, too many lights, an unsafe name or coordinates
+        outside the range wtrace traces correctly (see ``limits.MAX_COORDINATE``,
+        ``MIN_EXTENT``, ``MIN_EXTENT_RATIO``).  The message names the field.
     """
 
     name: str
     vertices: np.ndarray
     faces: np.ndarray
     camera: Camera
-    lights: list[Light]
-    materials: list[Material]
+    lights: Sequence[Light]
+    materials: Sequence[Material]
     material_ids: np.ndarray
     mesh_triangles: int
     path: Path | None = None
     description: str = ""
     default_material: int = 0
 
-    def __setattr__(self, key: str, value: Any) -> None:
-        # Arrays are stored as read-only copies; new geometry drops the BVH
-        # that wtrace.accel.device caches on the scene (as ``_bvh``).
-        if key == "name":
-            check_scene_name(value)  # it becomes an output file name
-        if key in _FROZEN:
-            value = np.array(value, dtype=_FROZEN[key], order="C")
-            value.flags.writeable = False
-            if key != "material_ids":
-                self.__dict__.pop("_bvh", None)
-        super().__setattr__(key, value)
+    _INSTEAD = ("a scene's BVH, uploads and bounds are cached from its fields; make a new scene, "
+                "e.g. dataclasses.replace(scene, lights=[...])")
 
     def __post_init__(self) -> None:
-        _check_geometry(self.vertices, self.faces)
-        if not isinstance(self.camera, Camera):
-            raise SceneError(f"scene {self.name}: camera must be a Camera, got {type(self.camera).__name__}")
-        _check_lights_materials(self)
-        _check_scale(self)
+        check_scene_name(self.name)  # it becomes an output file name, and it names the scene below
+        try:
+            _check_fields(self)
+        except ValueError as exc:
+            raise SceneError(f"scene {self.name}: {exc}") from None
+        self._seal()
 
     def __repr__(self) -> str:
         src = f", path='{self.path}'" if self.path is not None else ""
@@ -281,35 +285,53 @@ class Scene(ReadOnlyState):
         raise KeyError(name)
 
 
+def _check_fields(sc: Scene) -> None:
+    """Check every field of a scene under construction and store it in its kept form; ``ValueError`` naming it."""
+    put = partial(object.__setattr__, sc)
+    put("vertices", frozen(as_array(sc.vertices, "vertices", REAL), np.float32))
+    put("faces", frozen(as_array(sc.faces, "faces", INTEGER), np.int32))
+    _check_geometry(sc.vertices, sc.faces)
+    check_instance(sc.camera, "camera", Camera, "a Camera")
+    put("lights", _items(sc.lights, "lights", Light))
+    if len(sc.lights) > limits.MAX_LIGHTS:
+        raise ValueError(f"lights: at most {limits.MAX_LIGHTS} Light objects, got {len(sc.lights)}")
+    put("materials", _items(sc.materials, "materials", Material))
+    if not sc.materials:
+        raise ValueError("materials must hold at least one Material")
+    f, n = len(sc.faces), len(sc.materials)
+    put("mesh_triangles", check_int(sc.mesh_triangles, "mesh_triangles", 0, f))
+    put("default_material", check_int(sc.default_material, "default_material", 0, n - 1))
+    ids = frozen(as_array(sc.material_ids, "material_ids", INTEGER), np.int32)
+    if ids.shape != (f,):
+        raise ValueError(f"material_ids must have shape ({f},), got {ids.shape}")
+    if ids.min() < 0 or ids.max() >= n:
+        bad = int(np.argmax((ids < 0) | (ids >= n)))
+        raise ValueError(f"material_ids[{bad}] = {int(ids[bad])} out of range 0..{n - 1}")
+    put("material_ids", ids)
+    if sc.path is not None:
+        check_instance(sc.path, "path", (str, os.PathLike), "a path (str or os.PathLike) or None")
+        put("path", Path(sc.path))
+    check_instance(sc.description, "description", str, "a str")
+    _check_scale(sc)
+
+
+def _items(value: Any, name: str, cls: type) -> tuple:
+    """``value`` as a tuple of ``cls`` objects: ``TypeError`` naming ``name`` unless it is a list or tuple of them."""
+    check_instance(value, name, (list, tuple), f"a list or tuple of {cls.__name__}")
+    for i, item in enumerate(value):
+        check_instance(item, f"{name}[{i}]", cls, f"a {cls.__name__}")
+    return tuple(value)
+
+
 def _check_geometry(vertices: np.ndarray, faces: np.ndarray) -> None:
     if vertices.ndim != 2 or vertices.shape[1] != 3:
-        raise SceneError(f"vertices must have shape (V, 3), got {vertices.shape}")
+        raise ValueError(f"vertices must have shape (V, 3), got {vertices.shape}")
     if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
-        raise SceneError(f"faces must have shape (F, 3) with F >= 1, got {faces.shape}")
+        raise ValueError(f"faces must have shape (F, 3) with F >= 1, got {faces.shape}")
     if not np.isfinite(vertices).all():
-        raise SceneError("vertices contain NaN or infinite values")
+        raise ValueError("vertices contain NaN or infinite values")
     if faces.min() < 0 or faces.max() >= len(vertices):
-        raise SceneError(f"faces index vertices out of range 0..{len(vertices) - 1}")
-
-
-def _check_lights_materials(sc: Scene) -> None:
-    f = len(sc.faces)
-    if not 0 <= sc.mesh_triangles <= f:
-        raise SceneError(f"scene {sc.name}: mesh_triangles {sc.mesh_triangles} not in 0..{f}")
-    if len(sc.lights) > limits.MAX_LIGHTS or not all(isinstance(li, Light) for li in sc.lights):
-        raise SceneError(f"scene {sc.name}: at most {limits.MAX_LIGHTS} Light objects, got {len(sc.lights)}")
-    if not sc.materials or not all(isinstance(m, Material) for m in sc.materials):
-        raise SceneError(f"scene {sc.name}: materials must be a non-empty list of Material")
-    ids = sc.material_ids
-    if ids.shape != (f,):
-        raise SceneError(f"scene {sc.name}: material_ids must have shape ({f},), got {ids.shape}")
-    if ids.min() < 0 or ids.max() >= len(sc.materials):
-        bad = int(np.argmax((ids < 0) | (ids >= len(sc.materials))))
-        raise SceneError(
-            f"scene {sc.name}: material_ids[{bad}] = {int(ids[bad])} out of range 0..{len(sc.materials) - 1}"
-        )
-    if not 0 <= sc.default_material < len(sc.materials):
-        raise SceneError(f"scene {sc.name}: default_material {sc.default_material} out of range")
+        raise ValueError(f"faces index vertices out of range 0..{len(vertices) - 1}")
 
 
 def scale_problem(lo: np.ndarray, hi: np.ndarray, far: float = 0.0) -> str | None:
@@ -338,4 +360,4 @@ def _check_scale(sc: Scene) -> None:
     points = [sc.camera.eye] + [li.position for li in sc.lights]  # ray origins (the target only aims)
     problem = scale_problem(lo, hi, float(np.abs(np.asarray(points, np.float64)).max()))
     if problem:
-        raise SceneError(f"scene {sc.name}: {problem}")
+        raise ValueError(problem)
