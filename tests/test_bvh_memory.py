@@ -116,7 +116,8 @@ def test_read_only_arrays_are_shared_and_writeable_ones_copied():
         np.testing.assert_array_equal(before.triangle, after.triangle)
         np.testing.assert_array_equal(b.vertices, kept)
     b = wtrace.build_bvh(v.astype(np.float64), f.astype(np.int64))  # cast copies are kept, not copied again
-    assert not b.vertices.flags.writeable and b.vertices.base is None and b.faces.base is None
+    for arr in (b.vertices, b.faces):  # a view of the cast itself, so that writeable cannot be turned back on
+        assert not arr.flags.writeable and arr.base is not None and arr.base.base is None
 
 
 def test_depths_walk_level_by_level_and_refuse_a_cycle():

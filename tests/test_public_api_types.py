@@ -329,3 +329,33 @@ def test_bvh_container_checks_its_fields(field: str) -> None:
 def test_bvh_container_refuses_wrong_shapes_naming_the_field(field: str, bad) -> None:
     with pytest.raises(ValueError, match=f"{field} must have shape"):
         Bvh(**_bvh_fields(**{field: bad}))
+
+
+@pytest.mark.parametrize("field", ["faces", "material_ids"])
+def test_scene_indices_beyond_int32_are_refused_not_wrapped(field: str) -> None:
+    """int64 indices 2**32 + k would become k in int32, a valid index: refused before the cast."""
+    kw = scene_kwargs()
+    kw[field] = kw[field].astype(np.int64)
+    kw[field].reshape(-1)[0] += 2**32
+    with pytest.raises(ValueError, match=f"{field}.* out of range"):
+        Scene(**kw)
+
+
+@pytest.mark.parametrize("field", ["node_first", "node_count", "prim_idx", "faces"])
+def test_bvh_integers_beyond_int32_are_refused_not_wrapped(field: str) -> None:
+    bad = np.array(_bvh_fields()[field], np.int64)
+    bad.reshape(-1)[0] += 2**32
+    with pytest.raises(ValueError, match=f"{field} must be int32 values"):
+        Bvh(**_bvh_fields(**{field: bad}))
+
+
+@pytest.mark.parametrize("field, bad", [("node_link", 5), ("node_link", np.zeros((3, 3), np.int32)),
+                                        ("child_box", np.zeros((3, 3))), ("root_box", np.zeros((3, 3))),
+                                        ("prim_idx", "x"), ("config", None), ("build_seconds", "1")])
+def test_bvh_from_layout_checks_its_fields(field: str, bad) -> None:
+    kw = dict(node_link=BVH.node_link, child_box=BVH.child_box, root_box=BVH.root_box, prim_idx=BVH.prim_idx,
+              vertices=V, faces=F, config=BuildConfig(), build_seconds=0.0)
+    Bvh.from_layout(**kw)
+    kw[field] = bad
+    with pytest.raises((TypeError, ValueError), match=field):
+        Bvh.from_layout(**kw)

@@ -35,6 +35,7 @@ _ARRAY_FIELDS = {
 }  # fmt: skip
 #: The per-node arrays, made from the stored ones on access (:mod:`wtrace.accel.layout`).
 _NODE_VIEWS = {"node_lo": np.float32, "node_hi": np.float32, "node_first": np.int32, "node_count": np.int32}
+_INT32 = np.iinfo(np.int32)
 #: Shape of each stored array given the node count N (None: any length).
 _SHAPES = {
     "node_link": lambda n: (n, 2), "child_box": lambda n: (n, 4, 3), "root_box": lambda n: (2, 3),
@@ -141,8 +142,7 @@ class Bvh(ReadOnlyState):
                  prim_idx: np.ndarray, vertices: np.ndarray, faces: np.ndarray, config: BuildConfig,
                  build_seconds: float = 0.0) -> None:
         given = {"node_lo": node_lo, "node_hi": node_hi, "node_first": node_first, "node_count": node_count}
-        nodes = [frozen(as_array(a, k, REAL if k in ("node_lo", "node_hi") else INTEGER), _NODE_VIEWS[k])
-                 for k, a in given.items()]
+        nodes = [_stored(a, k, _NODE_VIEWS[k]) for k, a in given.items()]
         link, child_box, root_box = node_layout(*nodes)
         self._store(link, child_box, root_box, prim_idx, vertices, faces, config, build_seconds)
 
@@ -158,13 +158,13 @@ class Bvh(ReadOnlyState):
         """Check the fields' types and shapes (``Bvh.validate`` checks the tree), keep them read-only, seal."""
         given = {"node_link": node_link, "child_box": child_box, "root_box": root_box, "prim_idx": prim_idx,
                  "vertices": vertices, "faces": faces}
-        for key, value in given.items():
-            kinds = INTEGER if _ARRAY_FIELDS[key] == np.int32 else REAL
-            arr = frozen(as_array(value, key, kinds), _ARRAY_FIELDS[key])
-            shape = _SHAPES[key](len(node_link))
+        arrays = {key: _stored(value, key, _ARRAY_FIELDS[key]) for key, value in given.items()}
+        n = len(arrays["node_link"]) if arrays["node_link"].ndim else None  # 0-d: fails its shape below
+        for key, arr in arrays.items():
+            shape = _SHAPES[key](n)
             if arr.ndim != len(shape) or any(want is not None and got != want for got, want in zip(arr.shape, shape)):
-                shown = tuple("N" if x is None else x for x in shape)  # N: any length
-                raise ValueError(f"{key} must have shape {shown}, got {arr.shape}")
+                shown = ", ".join("N" if x is None else str(x) for x in shape)  # N: any length
+                raise ValueError(f"{key} must have shape ({shown}{',' if len(shape) == 1 else ''}), got {arr.shape}")
             self.__dict__[key] = arr
         check_instance(config, "config", BuildConfig, "a BuildConfig")
         if not is_number(build_seconds) or not float(build_seconds) >= 0:  # NaN refused too
@@ -325,6 +325,19 @@ class Bvh(ReadOnlyState):
                  "triangle outside its leaf's box")
         depth = int(self.depths().max())  # worked out again: the check trusts nothing kept
         _require(depth < STACK_SIZE, f"depth {depth} exceeds the traversal stack ({STACK_SIZE})")
+
+
+def _stored(value: object, name: str, dtype) -> np.ndarray:
+    """A field of a tree as the read-only ``dtype`` array it keeps; ``ValueError`` naming it on the wrong kind.
+
+    Integers are range-checked before their cast to int32, which would wrap.
+    """
+    if dtype == np.float32:
+        return frozen(as_array(value, name, REAL), dtype)
+    arr = as_array(value, name, INTEGER)
+    if not np.can_cast(arr.dtype, dtype) and arr.size and not _INT32.min <= arr.min() <= arr.max() <= _INT32.max:
+        raise ValueError(f"{name} must be int32 values (a cast would wrap), got {arr.min()}..{arr.max()}")
+    return frozen(arr, dtype)
 
 
 def _require(ok: object, what: str) -> None:

@@ -52,7 +52,7 @@ class ReadOnlyState:
         return {k: v for k, v in self.__dict__.items() if k not in self._TRANSIENT}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update({k: frozen(v, v.dtype) if isinstance(v, np.ndarray) else v for k, v in state.items()})
+        self.__dict__.update({k: _arrived(v) if isinstance(v, np.ndarray) else v for k, v in state.items()})
         for key, empty in self._TRANSIENT.items():
             if empty is not None:
                 self.__dict__[key] = empty()
@@ -73,6 +73,12 @@ def frozen(value: object, dtype) -> np.ndarray:
         out = np.array(value, dtype=dtype, order="C")
         out.flags.writeable = False
     return out.view() if out.base is None else out
+
+
+def _arrived(arr: np.ndarray) -> np.ndarray:
+    """An array fresh from pickle or deepcopy (no one else holds it): made read-only in place, not copied."""
+    arr.flags.writeable = False
+    return frozen(arr, arr.dtype)
 
 
 def _immutable(arr: np.ndarray) -> bool:

@@ -18,7 +18,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..base.checks import check_int, is_number
+from ..base.checks import as_array, check_int, is_number
 from .orders import MAX_SIZE, check_image_size
 
 __all__ = ["Camera", "MAX_IMAGE_SIZE"]
@@ -30,11 +30,8 @@ Vec3 = tuple[float, float, float]
 
 
 def as_vec3(value: Sequence[float] | np.ndarray, name: str) -> Vec3:
-    """Convert ``value`` to a finite 3-tuple of floats or raise ``ValueError``."""
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be 3 numbers, got {value!r}") from exc
+    """Convert ``value`` to a finite 3-tuple of floats or raise ``ValueError`` (bools and strings are not numbers)."""
+    arr = as_array(value, name).astype(np.float64)
     if arr.shape != (3,):
         raise ValueError(f"{name} must be 3 numbers, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):

@@ -22,7 +22,8 @@ from ..accel.device import (
 )
 from ..kernels import render as rk
 from . import wavefront as wf
-from ..base.limits import MAX_DEPTH, MAX_LIGHTS
+from ..base.checks import check_int
+from ..base.limits import MAX_DEPTH
 from ..base.memory import RENDER_BYTES_PER_PIXEL, check_fits
 from ..geometry.orders import check_image_size, order_index, pixel_order
 from ..tracing.packets import camera_packets, check_flag, check_tile, pinhole, shadow_packets
@@ -257,10 +258,7 @@ def _render(scene, opts: Optimizations, frame: dict, shading) -> RenderResult:
 
 def _frame(scene, width, height, order, max_depth, strand, threads, camera, tile, device) -> dict:
     """Check the frame's arguments; its size, pixel order (``flat``), strand length, threads and camera."""
-    if isinstance(max_depth, bool) or not isinstance(max_depth, (int, np.integer)) or not 0 <= max_depth <= MAX_DEPTH:
-        raise ValueError(f"max_depth must be an int in 0..{MAX_DEPTH}, got {max_depth!r}")
-    if len(scene.lights) > MAX_LIGHTS:
-        raise ValueError(f"at most {MAX_LIGHTS} lights are supported, scene has {len(scene.lights)}")
+    max_depth = check_int(max_depth, "max_depth", 0, MAX_DEPTH)  # (a Scene holds at most MAX_LIGHTS lights)
     threads = resolve_threads(threads)
     check_device(device)
     width = check_image_size("width", width)

@@ -198,9 +198,9 @@ class Scene(ReadOnlyState):
         faces in file order, the rest are extra objects (spheres).
     camera : Camera
     lights : tuple of Light
-        At most ``limits.MAX_LIGHTS`` (any sequence of them is accepted).
+        At most ``limits.MAX_LIGHTS`` (given as a list or a tuple).
     materials : tuple of Material
-        At least one (any sequence of them is accepted).
+        At least one (given as a list or a tuple).
     material_ids : ndarray, shape (F,), int32, read-only
         Index into ``materials`` for every triangle.
     mesh_triangles : int
@@ -288,9 +288,8 @@ class Scene(ReadOnlyState):
 def _check_fields(sc: Scene) -> None:
     """Check every field of a scene under construction and store it in its kept form; ``ValueError`` naming it."""
     put = partial(object.__setattr__, sc)
-    put("vertices", frozen(as_array(sc.vertices, "vertices", REAL), np.float32))
-    put("faces", frozen(as_array(sc.faces, "faces", INTEGER), np.int32))
-    _check_geometry(sc.vertices, sc.faces)
+    put("vertices", (geometry := _geometry(sc.vertices, sc.faces))[0])
+    put("faces", geometry[1])
     check_instance(sc.camera, "camera", Camera, "a Camera")
     put("lights", _items(sc.lights, "lights", Light))
     if len(sc.lights) > limits.MAX_LIGHTS:
@@ -301,13 +300,13 @@ def _check_fields(sc: Scene) -> None:
     f, n = len(sc.faces), len(sc.materials)
     put("mesh_triangles", check_int(sc.mesh_triangles, "mesh_triangles", 0, f))
     put("default_material", check_int(sc.default_material, "default_material", 0, n - 1))
-    ids = frozen(as_array(sc.material_ids, "material_ids", INTEGER), np.int32)
+    ids = as_array(sc.material_ids, "material_ids", INTEGER)
     if ids.shape != (f,):
         raise ValueError(f"material_ids must have shape ({f},), got {ids.shape}")
-    if ids.min() < 0 or ids.max() >= n:
+    if ids.min() < 0 or ids.max() >= n:  # before the cast to int32, which would wrap
         bad = int(np.argmax((ids < 0) | (ids >= n)))
         raise ValueError(f"material_ids[{bad}] = {int(ids[bad])} out of range 0..{n - 1}")
-    put("material_ids", ids)
+    put("material_ids", frozen(ids, np.int32))
     if sc.path is not None:
         check_instance(sc.path, "path", (str, os.PathLike), "a path (str or os.PathLike) or None")
         put("path", Path(sc.path))
@@ -323,15 +322,20 @@ def _items(value: Any, name: str, cls: type) -> tuple:
     return tuple(value)
 
 
-def _check_geometry(vertices: np.ndarray, faces: np.ndarray) -> None:
-    if vertices.ndim != 2 or vertices.shape[1] != 3:
-        raise ValueError(f"vertices must have shape (V, 3), got {vertices.shape}")
-    if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
-        raise ValueError(f"faces must have shape (F, 3) with F >= 1, got {faces.shape}")
-    if not np.isfinite(vertices).all():
-        raise ValueError("vertices contain NaN or infinite values")
-    if faces.min() < 0 or faces.max() >= len(vertices):
-        raise ValueError(f"faces index vertices out of range 0..{len(vertices) - 1}")
+def _geometry(vertices: Any, faces: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The read-only float32 vertices and int32 faces of a scene, checked (indices before their cast, which wraps)."""
+    v, f = as_array(vertices, "vertices", REAL), as_array(faces, "faces", INTEGER)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise ValueError(f"vertices must have shape (V, 3), got {v.shape}")
+    if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
+        raise ValueError(f"faces must have shape (F, 3) with F >= 1, got {f.shape}")
+    if f.min() < 0 or f.max() >= len(v):
+        raise ValueError(f"faces index vertices out of range 0..{len(v) - 1}")
+    with np.errstate(over="ignore"):  # float64 beyond float32's range: refused just below
+        v = frozen(v, np.float32)
+    if not np.isfinite(v).all():
+        raise ValueError("vertices contain NaN or infinite values (in float32)")
+    return v, frozen(f, np.int32)
 
 
 def scale_problem(lo: np.ndarray, hi: np.ndarray, far: float = 0.0) -> str | None:
