@@ -225,7 +225,9 @@ class Scene(ReadOnlyState):
     Raises
     ------
     TypeError
-        On a ``camera``, light or material of the wrong class.
+        On a field of the wrong class: ``camera`` not a ``Camera``, ``lights``
+        / ``materials`` not a list or tuple of ``Light`` / ``Material``,
+        ``path`` not a path or None, ``description`` not a str.
     SceneError
         On arrays of the wrong dtype or shape, numbers that are not ints,
         indices out of range, too many lights, an unsafe name or coordinates
