@@ -31,11 +31,13 @@ def is_number(value: object) -> bool:
 
 def check_int(value: object, name: str, lo: int | None = None, hi: int | None = None) -> int:
     """``value`` as an int in ``lo..hi`` (either end open when None), else ``ValueError`` naming it."""
-    if not is_int(value) or (lo is not None and value < lo) or (hi is not None and value > hi):  # type: ignore[operator]
-        span = f" in {lo}..{hi}" if lo is not None and hi is not None else f" >= {lo}" if lo is not None else (
-            f" <= {hi}" if hi is not None else "")
-        raise ValueError(f"{name} must be an int{span}, got {value!r:.80}")
-    return int(value)  # type: ignore[call-overload]
+    if is_int(value) and (lo is None or value >= lo) and (hi is None or value <= hi):  # type: ignore[operator]
+        return int(value)  # type: ignore[call-overload]
+    if lo is not None and hi is not None:
+        span = f" in {lo}..{hi}"
+    else:
+        span = f" >= {lo}" if lo is not None else f" <= {hi}" if hi is not None else ""
+    raise ValueError(f"{name} must be an int{span}, got {value!r:.80}")
 
 
 def check_instance(value: object, name: str, cls: type | tuple[type, ...], what: str) -> None:
