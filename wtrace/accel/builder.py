@@ -48,8 +48,9 @@ class _Job:
         box = np.zeros((2 * STACK_SIZE + 4, 4, 3), np.float32)
         box[0] = bounds
         self.count = count
+        bin_box = wp.array(np.full((3 * nb, 8), T_FAR, np.float32), dtype=BinBox, device=dev)
         self.scratch = [  # bins start clear (empty boxes, zero counts); the kernel leaves them so
-            wp.array(np.full((3 * nb, 8), T_FAR, np.float32), dtype=BinBox, device=dev),
+            bin_box, bin_box,  # written through one handle, read through the other (``bin_centroids``)
             wp.zeros(3 * nb, dtype=wp.int32, device=dev),
             wp.empty(3 * nb, dtype=float, device=dev),
             wp.array(stack, dtype=wp.int32, device=dev),
@@ -92,7 +93,7 @@ class _Job:
     def pending(self) -> list[tuple[int, int, int, np.ndarray]]:
         """(start, count, depth, bounds) of the children left on the stack by a one-node launch: left, right."""
         left = int(self.out[2].numpy()[1])
-        stack, box = self.scratch[3].numpy(), self.scratch[4].numpy()
+        stack, box = self.scratch[4].numpy(), self.scratch[5].numpy()
         return [(int(stack[k, 0]), int(stack[k, 1]), int(stack[k, 3]), box[k].copy()) for k in range(left)][::-1]
 
 
@@ -187,7 +188,7 @@ class _Binner:
 
         def run(j: int) -> None:
             wp.launch(bin_slice_kernel, dim=1, inputs=[int(cuts[j]), int(cuts[j + 1]), nb, clo, chi, shared[1],
-                                                       shared[2]], outputs=self.bins[j], device=_DEVICE)
+                                                       shared[2], self.bins[j][0]], outputs=self.bins[j], device=_DEVICE)
 
         _each(run, slices)
         used = range(slices)
@@ -195,7 +196,7 @@ class _Binner:
         box = np.min([self.bins[j][0].numpy()[:k] for j in used], axis=0)  # lo and negated hi: min of both
         n = np.sum([self.bins[j][1].numpy()[:k] for j in used], axis=0, dtype=np.int64)
         job.scratch[0].numpy()[:k] = box
-        job.scratch[1].numpy()[:k] = n.astype(np.int32)
+        job.scratch[2].numpy()[:k] = n.astype(np.int32)
 
 
 def _split_one(item: tuple, cfg, shared: list, binner: _Binner | None = None) -> _Top:

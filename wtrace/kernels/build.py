@@ -207,9 +207,16 @@ def box_area(b: BinBox) -> float:
 def bin_centroids(
     start: int, end: int, nb: int, clo: wp.vec3, scale: wp.vec3,
     tri_lo: wp.array(dtype=wp.vec3), tri_hi: wp.array(dtype=wp.vec3),
-    bin_box: wp.array(dtype=BinBox), bin_count: wp.array(dtype=wp.int32),
+    bin_box: wp.array(dtype=BinBox), box_in: wp.array(dtype=BinBox), bin_count: wp.array(dtype=wp.int32),
 ):
-    """Bin every triangle's centroid on all three axes in one pass, into ``nb`` clear bins per axis."""
+    """Bin every triangle's centroid on all three axes in one pass, into ``nb`` clear bins per axis.
+
+    ``box_in`` is ``bin_box`` again, a second handle that the boxes are read
+    through: with one handle clang turns the min and store into a masked
+    store (``vmaskmovps``: lanes stored only where the triangle's box is
+    lower), which AMD's Zen 3 runs slowly and cannot forward to the next
+    load of the same bin; the whole build took 1.7x as long there.
+    """
     for i0 in range(start, end):
         i = at(i0)
         blo = tri_lo[i]
@@ -218,7 +225,7 @@ def bin_centroids(
         box = BinBox(blo[0], blo[1], blo[2], 0.0, -bhi[0], -bhi[1], -bhi[2], 0.0)
         for axis in range(3):
             b = at(axis * nb + bin_index(cen[axis], clo[axis], scale[axis], nb))
-            bin_box[b] = min8(bin_box[b], box)
+            bin_box[b] = min8(box_in[b], box)
             bin_count[b] = bin_count[b] + 1
 
 
@@ -431,6 +438,7 @@ def build_kernel(
     tri_hi: wp.array(dtype=wp.vec3),
     # Scratch (3 * bins entries: one row of bins per axis; boxes as lo and negated hi; clear on entry, left clear):
     bin_box: wp.array(dtype=BinBox),
+    box_in: wp.array(dtype=BinBox),  # bin_box again: the binning reads it through this handle (``bin_centroids``)
     bin_count: wp.array(dtype=wp.int32),
     right_area: wp.array(dtype=float),
     stack: wp.array2d(dtype=wp.int32),
@@ -474,7 +482,7 @@ def build_kernel(
         nb = wp.clamp(count // 2, 2, bins)
         scale = bin_scale(nb, clo, chi)
         if prebinned == 0 or node > 0:
-            bin_centroids(start, start + count, nb, clo, scale, tri_lo, tri_hi, bin_box, bin_count)
+            bin_centroids(start, start + count, nb, clo, scale, tri_lo, tri_hi, bin_box, box_in, bin_count)
         split = best_split(count, nb, scale, bin_box, bin_count, right_area)
 
         # SAH leaf-cost termination up to leaf_size; larger nodes always split.
@@ -507,13 +515,14 @@ def bin_slice_kernel(
     chi: wp.vec3,
     tri_lo: wp.array(dtype=wp.vec3),
     tri_hi: wp.array(dtype=wp.vec3),
+    box_in: wp.array(dtype=BinBox),  # bin_box again (``bin_centroids``)
     # Out: this slice's bins (merged by the caller: min and sum are exact in any order).
     bin_box: wp.array(dtype=BinBox),
     bin_count: wp.array(dtype=wp.int32),
 ):
     for b in range(3 * nb):
         clear_bin(b, bin_box, bin_count)
-    bin_centroids(start, end, nb, clo, bin_scale(nb, clo, chi), tri_lo, tri_hi, bin_box, bin_count)
+    bin_centroids(start, end, nb, clo, bin_scale(nb, clo, chi), tri_lo, tri_hi, bin_box, box_in, bin_count)
 
 
 @wp.kernel
