@@ -41,6 +41,7 @@ import numpy as np
 import wtrace
 from wtrace.bench.native_embree import build_times, native_embree_available
 from wtrace.bench.peers import EmbreePeer, WarpMeshPeer, embree_available
+from wtrace.bench.rows import machine_line
 from wtrace.bench.runs import subdivided_scene
 from wtrace.accel.device import bvh_arrays
 from wtrace.base.memory import process_memory, reset_peak
@@ -144,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     args.out.mkdir(parents=True, exist_ok=True)
     if args.memory:
-        table = _markdown(_memory_rows(args.memory, args.out, cores))
+        table = machine_line() + "\n\n" + _markdown(_memory_rows(args.memory, args.out, cores))
         write_text(args.out / "memory.md", "# BVH memory\n\n" + table)
         print(table)
         return 0
@@ -155,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, sc in meshes.items():
         rows.append(_row(name, np.asarray(sc.vertices), np.asarray(sc.faces), args.repeat, cores))
         print(_markdown(rows[-1:]).splitlines()[-1], flush=True)
-    table = _markdown(rows)
+    table = machine_line() + "\n\n" + _markdown(rows)
     write_text(args.out / "build.md", "# BVH build\n\n" + table)
     print(table)
     return 0

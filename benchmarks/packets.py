@@ -21,7 +21,7 @@ import numpy as np
 
 import wtrace
 import wtrace.study.coherence
-from wtrace.bench.rows import median_seconds
+from wtrace.bench.rows import machine_line, median_seconds
 from wtrace.accel.device import scene_bvh
 from wtrace.tracing.packets import TILE_SIZES, camera_packets, shadow_packets
 from wtrace.tracing.shadows import shadow_rays
@@ -197,6 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rounds", type=int, default=5, help="interleaved rounds of the speed table (default 5)")
     p.add_argument("--speed-only", action="store_true", help="only the speed table")
     args = p.parse_args(argv)
+    print(machine_line() + "\n")
     print(f"## Mrays/s, {args.size}^2, one thread (best of {args.rounds} interleaved rounds)\n")
     print("\n".join(speed_rows(args.scenes, args.size, args.rounds)))
     if args.speed_only:

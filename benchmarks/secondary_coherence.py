@@ -19,6 +19,7 @@ import sys
 import time
 
 import wtrace
+from wtrace.bench.rows import machine_line
 from wtrace.study.coherence import trace_strands
 from wtrace.accel.device import scene_bvh
 from wtrace.accel.device import scene_bounds
@@ -100,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", nargs="+", default=list(SCENES))
     args = ap.parse_args(argv)
     rows = [measure(s, args.size, args.order, d, args.repeat) for s in args.scenes for d in args.depths]
-    print(f"{args.size}x{args.size}, {args.order} order, best of {args.repeat}; {platform.processor() or platform.machine()}, "
+    print(f"{args.size}x{args.size}, {args.order} order, best of {args.repeat}; {machine_line()}, "
           f"Python {platform.python_version()}, wtrace {wtrace.__version__}\n")
     print(tables(rows))
     return 0

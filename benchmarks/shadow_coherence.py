@@ -18,6 +18,7 @@ import time
 import numpy as np
 
 import wtrace
+from wtrace.bench.rows import machine_line
 from wtrace.study.coherence import coherence_map
 from wtrace.study.frame import Frame
 from wtrace.rendering.renderer import render
@@ -114,6 +115,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     rows = [measure(n, s, o, args.repeat) for s in args.sizes for n in args.scenes for o in ORDERS]
+    print(machine_line() + "\n")
     print(tables(rows))
     if args.render:
         print()

@@ -25,6 +25,7 @@ import numpy as np
 
 import wtrace
 from wtrace.bench.runs import subdivided_scene
+from wtrace.bench.rows import cpu_model, machine_line, vector_width
 from wtrace.output.io import write_text
 
 QUERIES = ("intersects_first", "intersects_any", "intersects_id", "contains_points")
@@ -117,8 +118,8 @@ def main(argv: list[str] | None = None) -> int:
         import rtree  # noqa: F401  (trimesh's numpy engine needs it)
     except ImportError:
         parser.error("trimesh's numpy engine needs rtree: pip install rtree")
-    rows = run(args.rays, args.numpy_rays)
-    md = table(rows)
+    rows = [dict(r, cpu=cpu_model(), vector_bits=vector_width()) for r in run(args.rays, args.numpy_rays)]
+    md = machine_line() + "\n\n" + table(rows)
     print(md)
     args.out.mkdir(parents=True, exist_ok=True)
     write_text(args.out / "trimesh_engine.md", "# wtrace vs trimesh's ray engines\n\n" + md)

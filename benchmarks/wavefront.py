@@ -14,12 +14,12 @@ Every variant's image is checked bit for bit against the depth-first one.
 from __future__ import annotations
 
 import argparse
-import platform
 import time
 
 import numpy as np
 
 from wtrace.base.optimizations import SORT_KEYS
+from wtrace.bench.rows import machine_line
 from wtrace.rendering import wavefront
 from wtrace.rendering.renderer import render
 from wtrace.scene import load_scene
@@ -76,7 +76,7 @@ def main() -> None:
     ap.add_argument("--scenes", default=",".join(SCENES))
     args = ap.parse_args()
     clock = _PassClock()
-    print(f"# {args.size}x{args.size}, hilbert, 1 thread, best of {args.repeat}, {platform.processor() or platform.machine()}")
+    print(f"# {args.size}x{args.size}, hilbert, 1 thread, best of {args.repeat}; {machine_line()}")
     print("| scene | secondary rays (per bounce) | " + " | ".join(VARIANTS) + " |")
     print("|---|---|" + "---:|" * len(VARIANTS))
     for name in args.scenes.split(","):

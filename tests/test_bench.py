@@ -15,7 +15,7 @@ import pytest
 import wtrace
 from wtrace import bench
 from wtrace.bench import report, sweeps
-from wtrace.bench.rows import META_COLUMNS, ResultsFile, read_rows
+from wtrace.bench.rows import META_COLUMNS, ResultsFile, cpu_model, machine_kind, machine_line, read_rows, vector_width
 from wtrace.study.coherence import coherence_map
 from wtrace.study.table1 import THESIS
 
@@ -53,10 +53,34 @@ def test_every_row_says_where_it_was_measured(sweep):
     for r in table:
         assert r["warp"] == wp.__version__
         assert r["cpu"] and r["host"] and int(r["host_cpus"]) >= 1
+        assert int(r["vector_bits"]) == vector_width() and f"{r['vector_bits']}-bit vectors" in machine_kind(r)
         assert r["worker"] == "local" and r["worker_threads"] == "1"
         assert r["row_key"].startswith("custom/") and len(r["sweep_id"]) == 12
     assert len({r["row_key"] for r in table}) == len(table)
     assert len({r["sweep_id"] for r in table}) == 1
+    assert f"{vector_width()}-bit vectors" in (sweep[0] / "report.md").read_text()  # its machine-kind lines
+
+
+def test_vector_width_is_the_widest_unit_the_cpu_flags_name():
+    assert vector_width(["fpu", "sse2", "avx", "avx2", "avx512f", "avx512bw"]) == 512
+    assert vector_width(["sse2", "avx", "fma", "avx2", "bmi2"]) == 256  # AMD Zen 3, Intel before AVX-512
+    assert vector_width(["sse2", "avx"]) == 256
+    assert vector_width(["sse", "sse2", "ssse3"]) == 128
+    assert vector_width(["fp", "asimd", "aes"]) == 128  # ARM's /proc/cpuinfo "Features"
+    assert vector_width([]) == 0 and vector_width(["sse"]) == 0
+    if os.path.exists("/proc/cpuinfo"):  # this machine, read independently of the helper's parser
+        with open("/proc/cpuinfo") as fh:
+            flags = next((line.split(":", 1)[1].split() for line in fh if line.startswith(("flags", "Features"))), [])
+        assert vector_width() == vector_width(flags)
+
+
+def test_machine_kind_tells_vector_widths_apart():
+    import warp as wp
+
+    row = {"cpu": "Some CPU", "host_cpus": 2, "warp": "1.19.0"}
+    assert machine_kind(dict(row, vector_bits=256)) != machine_kind(dict(row, vector_bits=512))
+    assert machine_line() == "Machine: " + machine_kind(
+        {"cpu": cpu_model(), "vector_bits": vector_width(), "host_cpus": os.cpu_count(), "warp": wp.__version__})
 
 
 def test_rows_are_consistent(sweep):

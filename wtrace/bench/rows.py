@@ -31,7 +31,7 @@ from ..output.io import WriteError, write_text
 
 __all__ = [
     "COUNTERS", "KINDS", "META_COLUMNS", "RENDER_COLUMNS", "ResultsFile", "BenchError", "count_rows", "cpu_model", "is_timing",
-    "machine_info", "machine_kind", "median_seconds", "mrays", "read_rows", "row_machine", "write_csv",
+    "machine_info", "machine_kind", "machine_line", "median_seconds", "mrays", "read_rows", "row_machine", "vector_width", "write_csv",
 ]
 
 
@@ -45,7 +45,7 @@ COUNTERS = ("nodes", "leaves", "tests", "steps")
 #: Who measured a row and which run it is; first in every row.
 META_COLUMNS = [
     "sweep", "sweep_id", "row_key", "run_kind", "group",
-    "host", "cpu", "host_cpus", "warp", "worker", "worker_threads", "finished_at",
+    "host", "cpu", "vector_bits", "host_cpus", "warp", "worker", "worker_threads", "finished_at",
 ]
 
 #: Columns of a render run (``run_kind`` "render"), in order.
@@ -60,7 +60,7 @@ RENDER_COLUMNS = (
 
 #: Columns that depend on the machine, the load or the moment, not on the run's inputs.
 _TIMING = {"seconds", "seconds_min", "seconds_max", "mrays_per_s", "build_seconds",
-           "host", "cpu", "host_cpus", "warp", "worker", "worker_threads", "finished_at"}
+           "host", "cpu", "vector_bits", "host_cpus", "warp", "worker", "worker_threads", "finished_at"}
 
 
 def is_timing(column: str) -> bool:
@@ -82,6 +82,35 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+#: Widest vector unit first: a CPU flag (``/proc/cpuinfo``) and its register width in bits.
+_VECTOR_FLAGS = (("avx512f", 512), ("avx2", 256), ("avx", 256), ("sse2", 128), ("asimd", 128), ("neon", 128))
+
+
+def vector_width(flags: Iterable[str] | None = None) -> int:
+    """The widest vector register the CPU offers, in bits (avx512f: 512, avx2 or avx: 256, sse2 or ARM's asimd: 128).
+
+    ``flags`` defaults to this CPU's (``/proc/cpuinfo``'s ``flags`` or
+    ``Features`` line); 0 where none of them is known.  Kernels compiled for
+    the host use the widest unit, so timings of different widths differ.
+    """
+    if flags is None:
+        flags = _cpu_flags()
+    have = set(flags)
+    return next((bits for flag, bits in _VECTOR_FLAGS if flag in have), 0)
+
+
+def _cpu_flags() -> list[str]:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                key, _, value = line.partition(":")
+                if key.strip().lower() in ("flags", "features"):
+                    return value.split()
+    except OSError:
+        pass
+    return []
+
+
 def _warp_version() -> str:
     import warp as wp
 
@@ -93,6 +122,7 @@ def row_machine(worker: str = "local", worker_threads: int = 1) -> dict:
     return {
         "host": socket.gethostname(),
         "cpu": cpu_model(),
+        "vector_bits": vector_width(),
         "host_cpus": os.cpu_count() or 1,
         "warp": _warp_version(),
         "worker": worker,
@@ -102,17 +132,24 @@ def row_machine(worker: str = "local", worker_threads: int = 1) -> dict:
 
 
 def machine_kind(row: dict) -> str:
-    """Rows whose timings may be compared share this: CPU model, logical CPUs and Warp version."""
-    return f"{row.get('cpu', '?')}, {row.get('host_cpus', '?')} CPUs, Warp {row.get('warp', '?')}"
+    """Rows whose timings may be compared share this: CPU model, vector width, logical CPUs and Warp version."""
+    return (f"{row.get('cpu', '?')}, {row.get('vector_bits', '?')}-bit vectors, {row.get('host_cpus', '?')} CPUs, "
+            f"Warp {row.get('warp', '?')}")
+
+
+def machine_line() -> str:
+    """This machine's kind (:func:`machine_kind`), to print beside a table of timings."""
+    return "Machine: " + machine_kind(row_machine())
 
 
 def machine_info() -> dict:
-    """This machine: CPU model, cores, host, Python / NumPy / Warp / Embree / Dask versions, date."""
+    """This machine: CPU model and vector width, cores, host, Python / NumPy / Warp / Embree / Dask versions, date."""
     from importlib.metadata import PackageNotFoundError, version
 
     info = {
         "host": socket.gethostname(),
         "cpu": cpu_model(),
+        "vector_bits": vector_width(),
         "cores": os.cpu_count(),
         "python": platform.python_version(),
         "numpy": np.__version__,
