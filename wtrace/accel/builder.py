@@ -48,7 +48,7 @@ class _Job:
         box = np.zeros((2 * STACK_SIZE + 4, 4, 3), np.float32)
         box[0] = bounds
         self.count = count
-        bin_box = wp.array(np.full((3 * nb, 8), T_FAR, np.float32), dtype=BinBox, device=dev)
+        bin_box: wp.array = wp.array(np.full((3 * nb, 8), T_FAR, np.float32), dtype=BinBox, device=dev)
         self.scratch = [  # bins start clear (empty boxes, zero counts); the kernel leaves them so
             bin_box, bin_box,  # written through one handle, read through the other (``bin_centroids``)
             wp.zeros(3 * nb, dtype=wp.int32, device=dev),
