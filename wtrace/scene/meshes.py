@@ -66,17 +66,23 @@ def read_bounded(p: Path, limit: int, what: str) -> bytes:
 
 
 def _read_parts(fh: Any, most: int, first: int) -> list[bytes]:
-    """Up to ``most`` bytes of ``fh``: ``first`` in one read (the stated size, plus one to see the end), then chunks."""
+    """Up to ``most`` bytes of ``fh``: ``first`` in one read (the stated size, plus one to see the end), then chunks.
+
+    A buffered read returns less than asked only at the end of the file, so a
+    file of its stated size takes one read: no further chunk is asked for
+    (a big buffer freed unused would also raise glibc's mmap threshold, and
+    every later mid-sized array would come from the fragmenting heap).
+    """
     parts: list[bytes] = []
     got, want = 0, min(most, first)
     while got < most:
         part = fh.read(want)
-        if not part:
-            break
         parts.append(part)
         got += len(part)
+        if len(part) < want:
+            break
         want = min(most - got, READ_CHUNK)
-    return parts or [b""]
+    return parts
 
 
 # ----------------------------------------------------------------------- mesh
