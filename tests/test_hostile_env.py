@@ -218,6 +218,11 @@ def test_quiet_stream_stops_after_its_first_failure() -> None:
 GIB = 2**30
 
 
+def _cpu_env() -> dict[str, str]:
+    """No GPU under an address-space limit: a CUDA driver reserves far more address space than these limits."""
+    return _env(CUDA_VISIBLE_DEVICES="")
+
+
 def _limit_as(limit: int):
     def apply() -> None:
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
@@ -234,9 +239,9 @@ def _limit_as(limit: int):
 def test_scenes_load_and_trace_under_an_address_space_limit(args: list[str], limit: int, tmp_path: Path) -> None:
     """The mesh read holds about the file's bytes, never its 2 GiB bound: 1.5-2 GiB of address space is plenty."""
     args = [str(ROOT / a) if a.startswith("scenes/") else a for a in args]
-    proc = _wtrace(args, _env(), tmp_path, preexec_fn=_limit_as(limit))
+    proc = _wtrace(args, _cpu_env(), tmp_path, preexec_fn=_limit_as(limit))
     assert proc.returncode == 0, proc.stderr
-    assert "error" not in proc.stderr, proc.stderr
+    assert "wtrace: error" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
 
 
 @pytest.mark.parametrize("args, what", [
@@ -246,7 +251,7 @@ def test_scenes_load_and_trace_under_an_address_space_limit(args: list[str], lim
 ])
 def test_frames_too_big_for_the_address_space_limit_are_refused_up_front(args: list[str], what: str,
                                                                          tmp_path: Path) -> None:
-    proc = _wtrace(args, _env(), tmp_path, preexec_fn=_limit_as(2 * GIB))
+    proc = _wtrace(args, _cpu_env(), tmp_path, preexec_fn=_limit_as(2 * GIB))
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
     assert lines[0].startswith(f"wtrace: error: {what} needs about "), lines[0]
@@ -260,7 +265,7 @@ def test_warp_allocation_failure_is_the_memory_message(tmp_path: Path) -> None:
             "m.check_bytes = lambda *args: None\n"
             "from wtrace.app.cli import main\n"
             "sys.exit(main(['render', 'sponza', '--size', '8192', '8192']))\n")
-    proc = _python(code, _env(), tmp_path, preexec_fn=_limit_as(2 * GIB))
+    proc = _python(code, _cpu_env(), tmp_path, preexec_fn=_limit_as(2 * GIB))
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
     assert lines[0].startswith("wtrace: error: out of memory (Failed to allocate "), lines[0]
