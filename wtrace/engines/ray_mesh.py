@@ -49,11 +49,6 @@ _PROBES = np.array([
 ])
 
 
-def _no_hits_asked(max_hits) -> bool:
-    """``max_hits`` is an int <= 0: trimesh's Embree engine then reports no hit (its loop runs ``max_hits`` times)."""
-    return isinstance(max_hits, (int, np.integer)) and not isinstance(max_hits, bool) and bool(max_hits <= 0)
-
-
 class RayMeshIntersector:
     """Ray queries on a trimesh ``Trimesh`` with wtrace's BVH and watertight kernels.
 
@@ -303,3 +298,8 @@ class _Frame:
         ok = np.isfinite(t_plane) & (np.abs(denom) > 1e-12 * np.linalg.norm(n, axis=1))
         t64 = np.where(ok, t_plane, t)
         return o + d * t64[:, None]
+
+
+def _no_hits_asked(max_hits) -> bool:
+    """``max_hits`` is an int <= 0: trimesh's Embree engine then reports no hit (its loop runs ``max_hits`` times)."""
+    return isinstance(max_hits, (int, np.integer)) and not isinstance(max_hits, bool) and bool(max_hits <= 0)
