@@ -7,7 +7,7 @@ import errno
 import sys
 from pathlib import Path
 
-from ..output.io import WriteError
+from ..output.io import OutputError, WriteError
 from .rows import BenchError, count_rows, read_rows
 
 __all__ = ["add_arguments", "main", "run", "run_sweep_config"]
@@ -132,7 +132,7 @@ def run_sweep_config(name: str | None, overrides: dict | None = None, *, workers
                              f"started, nothing in {out} was changed", exc.filename) from None
         try:
             result = _measure(out, **measure)
-        except BenchError:
+        except (BenchError, OutputError):
             if not appended and not marked_before:  # refused before any row (a damaged file): as it was
                 clear_partial(out)
             raise

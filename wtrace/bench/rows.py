@@ -27,7 +27,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from ..output.io import WriteError, write_text
+from ..output.io import WriteError, open_own_file, write_text
 
 __all__ = [
     "COUNTERS", "KINDS", "META_COLUMNS", "RENDER_COLUMNS", "ResultsFile", "BenchError", "count_rows", "cpu_model", "is_timing",
@@ -264,7 +264,8 @@ class ResultsFile:
         self._open()
 
     def _open(self) -> None:
-        self._fh = open(self.path, "a", newline="")
+        fd = open_own_file(self.path, os.O_WRONLY | os.O_APPEND)  # appended in place: never through a link
+        self._fh = open(fd, "a", encoding="utf-8", errors="backslashreplace", newline="")
         self._writer = csv.DictWriter(self._fh, fieldnames=self.columns, restval="", extrasaction="raise")
 
     def _reopen(self) -> None:

@@ -18,6 +18,7 @@ import errno
 import hashlib
 import os
 import re
+import stat
 import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -31,6 +32,7 @@ __all__ = [
     "atomic_write",
     "check_out_dir",
     "check_out_file",
+    "open_own_file",
     "safe_stem",
     "save_npy",
     "save_npz",
@@ -128,8 +130,12 @@ def write_bytes(path: PathLike, data: bytes) -> Path:
 
 
 def write_text(path: PathLike, text: str, *, newline: str | None = None) -> Path:
-    """Write UTF-8 ``text`` to ``path`` atomically; returns ``Path(path)``."""
-    with atomic_write(path, "w", encoding="utf-8", newline=newline) as fh:
+    """Write ``text`` to ``path`` as UTF-8, atomically; returns ``Path(path)``.
+
+    Lone surrogates (undecodable bytes of a file name or argument) are written
+    as ``\\udcNN`` escapes, so the file is valid UTF-8 whatever the locale.
+    """
+    with atomic_write(path, "w", encoding="utf-8", errors="backslashreplace", newline=newline) as fh:
         fh.write(text)
     return Path(path)
 
@@ -147,6 +153,53 @@ def save_npy(path: PathLike, array: np.ndarray) -> Path:
     with atomic_write(path, "wb") as fh:
         np.save(fh, np.asarray(array), allow_pickle=False)
     return Path(path)
+
+
+def open_own_file(path: PathLike, flags: int, mode: int = 0o666) -> int:
+    """``os.open`` of a file wtrace keeps writing in place (a lock, an appended CSV), never through a link.
+
+    An output folder may be shared, so a symbolic link there could point
+    writes at any file the user can write: ``O_NOFOLLOW`` refuses a link as
+    the last component, and a file with other hard links (or not a regular
+    file) is refused after opening, before anything is written.  Files
+    replaced whole go through :func:`atomic_write` instead, whose rename
+    replaces a link rather than its target.
+
+    Returns
+    -------
+    int
+        The open file descriptor (close-on-exec).
+
+    Raises
+    ------
+    OutputError
+        One line naming ``path``: a symbolic link, a hard link or not a regular file.
+    OSError
+        Opening failed otherwise (permission denied, ...).
+    """
+    p = Path(path)
+    try:  # O_NONBLOCK: a FIFO put there must not hang the run (it changes nothing for a regular file)
+        fd = os.open(p, flags | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK, mode)
+    except OSError:
+        _refuse_foreign(p, os.lstat(p).st_mode if os.path.lexists(p) else stat.S_IFREG, 1)
+        raise
+    st = os.fstat(fd)
+    try:
+        _refuse_foreign(p, st.st_mode, st.st_nlink)
+    except OutputError:
+        os.close(fd)
+        raise
+    os.set_blocking(fd, True)
+    return fd
+
+
+def _refuse_foreign(p: Path, st_mode: int, links: int) -> None:
+    """OutputError unless ``p`` (of ``st_mode`` with ``links`` hard links) is a plain file wtrace may write in place."""
+    problem = ("is a symbolic link" if stat.S_ISLNK(st_mode) else "is not a regular file" if not stat.S_ISREG(st_mode)
+               else f"has {links} hard links" if links != 1 else "")
+    if problem:
+        raise OutputError(f"{p}: {problem}; wtrace does not write through links or special files in an output folder "
+                          "(remove it)")
 
 
 def check_out_dir(path: PathLike) -> Path:
@@ -169,6 +222,9 @@ def check_out_dir(path: PathLike) -> Path:
     for parent in (p, *p.parents):
         if parent.exists() and not parent.is_dir():
             raise OutputError(f"{p}: cannot be used as an output folder ({parent} is a file)")
+        if parent.is_symlink() and not parent.exists():
+            raise OutputError(f"{p}: cannot be used as an output folder ({parent} is a symbolic link to "
+                              f"{os.readlink(parent)}, which does not exist; create that folder or remove the link)")
     try:
         p.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(dir=p, prefix=".wtrace-probe-")

@@ -29,7 +29,7 @@ import threading
 from collections.abc import Iterator
 from pathlib import Path
 
-from .files import OutputError, WriteError, check_out_dir, write_text
+from .files import OutputError, WriteError, check_out_dir, open_own_file, write_text
 
 __all__ = ["AFTER_COMMIT", "LOCK_NAME", "PARTIAL_MARKER", "FolderBusy", "Staging", "clear_partial", "folder_lock", "mark_partial",
            "staged"]
@@ -46,9 +46,15 @@ class FolderBusy(OutputError):
 
 
 def _describe_this_process() -> str:
+    """``pid N (command line, started T)`` as text that encodes to UTF-8 (argv bytes that are not are shown as ``\\xNN``)."""
     started = _dt.datetime.now().astimezone().isoformat(timespec="seconds")
-    argv = " ".join(Path(sys.argv[0]).name if i == 0 else a for i, a in enumerate(sys.argv)) or "python"
+    argv = " ".join(_printable(Path(a).name if i == 0 else a) for i, a in enumerate(sys.argv)) or "python"
     return f"pid {os.getpid()} ({argv}, started {started})"
+
+
+def _printable(arg: str) -> str:
+    """A command-line argument as valid text: undecodable bytes (a Latin-1 file name under a UTF-8 locale) escaped."""
+    return os.fsencode(arg).decode("utf-8", "backslashreplace")
 
 
 def _try_flock(path: Path):
@@ -56,14 +62,14 @@ def _try_flock(path: Path):
     import fcntl
 
     while True:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        fd = open_own_file(path, os.O_RDWR | os.O_CREAT)  # never through a link: the folder may be shared
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
             return None
         try:  # the holder before us may have unlinked the file between our open and our flock
-            if os.fstat(fd).st_ino == os.stat(path).st_ino:
+            if os.fstat(fd).st_ino == os.lstat(path).st_ino:
                 return fd
         except FileNotFoundError:
             pass
