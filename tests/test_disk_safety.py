@@ -145,3 +145,122 @@ def test_a_dangling_symlink_as_out_is_named_in_one_line(tmp_path, where, command
     assert f"{link} is a symbolic link to {tmp_path / 'missing'}, which does not exist" in line, line
     assert "File exists" not in line
     assert not (tmp_path / "missing").exists()
+
+
+# ------------------------------------------------------- termination signals
+def snapshot(folder: Path) -> dict[str, bytes]:
+    """Every file under ``folder`` (hidden ones too) and its bytes."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def wait_for(condition, timeout: float = 120.0, what: str = "") -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.005)
+
+
+def signalled(argv: list[str], ready, sig: int) -> tuple[int, str]:
+    """Run ``python -m wtrace *argv``, send ``sig`` once ``ready()`` holds; (exit status, stderr)."""
+    proc = subprocess.Popen([sys.executable, "-m", "wtrace", *argv], env=ENV, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for(lambda: ready() or proc.poll() is not None, what="the run to reach the point to signal")
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    return proc.returncode, err
+
+
+@pytest.fixture(scope="module")
+def older_table1(tmp_path_factory) -> dict[str, bytes]:
+    """The files of a Table 1 of 4x4 maps."""
+    out = tmp_path_factory.mktemp("table1")
+    assert main(["table1", "--size", "4", "--out", str(out)]) == 0
+    return snapshot(out)
+
+
+def copy_of(files: dict[str, bytes], dest: Path) -> Path:
+    dest.mkdir(parents=True, exist_ok=True)
+    for name, data in files.items():
+        (dest / name).write_bytes(data)
+    return dest
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_a_termination_signal_while_table1_writes_leaves_the_folder_as_it_was(tmp_path, older_table1, sig):
+    out = copy_of(older_table1, tmp_path / "out")
+    before = snapshot(out)
+    rc, err = signalled(["table1", "--size", "16", "--out", str(out)],
+                        lambda: any(out.glob(".wtrace-staging-*/*.npz")), sig)
+    line = one_line(err, "wtrace:")
+    assert f"terminated by {signal.Signals(sig).name}" in line, err
+    if rc == 128 + sig and "nothing in" in line:
+        assert snapshot(out) == before  # no staging folder, no lock, the old files byte for byte
+    else:  # the signal came as the files moved in: held off until all of them had
+        assert rc == 128 + sig and "its files are in" in line, err
+        assert {int(np.load(p)["width"]) for p in out.glob("*.npz")} == {16}
+    assert not hidden_or_tmp(out) and not (out / PARTIAL_MARKER).exists()
+
+
+@pytest.mark.parametrize("command", [
+    pytest.param(["coherence", "bunny", "--size", "96", "--order", "scanline"], id="coherence"),
+    pytest.param(["coherence", "bunny", "--size", "96", "--depth", "1"], id="secondary"),
+])
+def test_sigterm_during_a_map_run_leaves_no_staging_folder_and_no_lock(tmp_path, command):
+    out = tmp_path / "out"
+    rc, err = signalled([*command, "--out", str(out)], lambda: (out / LOCK_NAME).exists(), signal.SIGTERM)
+    assert rc == 143 and "terminated by SIGTERM" in one_line(err, "wtrace:"), err
+    assert not hidden_or_tmp(out), hidden_or_tmp(out)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_a_termination_signal_during_a_bench_overwrite_keeps_the_earlier_sweep(tmp_path, sig):
+    out = tmp_path / "out"
+    assert bench.main(SWEEP + ["--out", str(out)]) == 0
+    before = snapshot(out)
+
+    def staged_row() -> bool:
+        return any(len(p.read_bytes().splitlines()) >= 2 for p in out.glob(".wtrace-staging-*/results.csv"))
+
+    rc, err = signalled(["bench", "--scenes", "bunny", "--sizes", "16", "--orders", "hilbert", "scanline", "morton",
+                         "--opts", "none", "pet", "all", "--repeat", "2", "--no-progress", "--overwrite", "--out",
+                         str(out)], staged_row, sig)
+    assert rc == 128 + sig, err
+    line = one_line(err, "wtrace bench:")
+    assert f"terminated by {signal.Signals(sig).name}" in line and "as before" in line, line
+    assert snapshot(out) == before
+
+
+def test_a_termination_signal_is_held_while_files_move_in(tmp_path, monkeypatch):
+    import wtrace.output.outdir as outdir
+    from wtrace.base.signals import Terminated, as_interrupts
+
+    real = os.replace
+
+    def replace_then_signal(a, b):
+        os.kill(os.getpid(), signal.SIGTERM)
+        return real(a, b)
+
+    with as_interrupts(), pytest.raises(Terminated) as info:
+        with outdir.staged(tmp_path, "a pair") as st:
+            files.write_text(st.dir / "a.txt", "new a")
+            files.write_text(st.dir / "b.txt", "new b")
+            monkeypatch.setattr(outdir.os, "replace", replace_then_signal)
+    assert info.value.args == (outdir.AFTER_COMMIT,) and info.value.signum == signal.SIGTERM
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "b.txt"]
+
+
+def test_as_interrupts_leaves_an_ignored_signal_ignored_and_restores_the_default():
+    from wtrace.base.signals import as_interrupts
+
+    old = signal.signal(signal.SIGHUP, signal.SIG_IGN)  # as under nohup
+    try:
+        with as_interrupts():
+            assert signal.getsignal(signal.SIGHUP) == signal.SIG_IGN
+            assert signal.getsignal(signal.SIGTERM) not in (signal.SIG_DFL, signal.SIG_IGN)
+        assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+    finally:
+        signal.signal(signal.SIGHUP, old)

@@ -429,12 +429,24 @@ def main(argv: list[str] | None = None) -> int:
 
     Usage errors exit through ``SystemExit(2)`` with one line on stderr;
     every other error returns 2 after one ``wtrace: error: ...`` line.
+    SIGTERM and SIGHUP take Ctrl-C's path (the ``--out`` folder as it was, one
+    line, status 128 + N), and a closed stdout silences the output, not the run.
     """
+    from ..base import signals, stdout
+
+    with signals.as_interrupts(), stdout.guarded():
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> int:
+    """:func:`main` with SIGTERM and SIGHUP raising :class:`~wtrace.base.signals.Terminated` and stdout guarded."""
+    from ..base.signals import Terminated
+
     args = None
     try:
         args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
-    except KeyboardInterrupt as exc:
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGHUP as Terminated
         from ..output.outdir import AFTER_COMMIT
 
         if exc.args == (AFTER_COMMIT,):
@@ -442,8 +454,9 @@ def main(argv: list[str] | None = None) -> int:
         # Objects cut off mid-construction (a pyvista renderer, say) would print their
         # finalisers' tracebacks at exit; the one line below is the whole message.
         sys.unraisablehook = lambda unraisable: None
-        print(f"wtrace: interrupted{_interrupted_out(args)}", file=sys.stderr)
-        return 130
+        what = f"terminated by {exc.name}" if isinstance(exc, Terminated) else "interrupted"
+        print(f"wtrace: {what}{_interrupted_out(args)}", file=sys.stderr)
+        return 128 + exc.signum if isinstance(exc, Terminated) else 130
     except SystemExit:
         raise
     except MemoryError as e:

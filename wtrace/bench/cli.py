@@ -188,12 +188,14 @@ def run(args) -> int:
     except (ValueError, OSError) as exc:  # BenchError, bad switch names, a locked folder, a full disk
         print(f"wtrace bench: {_error_line(exc)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt as exc:
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGHUP under wtrace.base.signals.as_interrupts
+        from ..base.signals import Terminated
         from ..output.outdir import AFTER_COMMIT
 
         committed = exc.args == (AFTER_COMMIT,)
-        print(f"wtrace bench: interrupted; {_interrupted(out, args.overwrite, committed)}", file=sys.stderr)
-        return 130
+        what = f"terminated by {exc.name}" if isinstance(exc, Terminated) else "interrupted"
+        print(f"wtrace bench: {what}; {_interrupted(out, args.overwrite, committed)}", file=sys.stderr)
+        return 128 + exc.signum if isinstance(exc, Terminated) else 130
     if get_sweep(name).print_report:
         print(path.read_text())
     else:
@@ -230,4 +232,7 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m wtrace.bench`` (the same options as ``wtrace bench``)."""
     parser = argparse.ArgumentParser(prog="wtrace bench", description="wtrace benchmark sweeps: results.csv and report.md")
     add_arguments(parser)
-    return run(parser.parse_args(argv))
+    from ..base import signals, stdout
+
+    with signals.as_interrupts(), stdout.guarded():
+        return run(parser.parse_args(argv))

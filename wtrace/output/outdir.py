@@ -8,8 +8,9 @@ module makes the *set* of a run's files behave the same way.
   A second run into the same folder is refused in one line that names the
   process holding it.
 * :class:`Staging` collects a run's files in a hidden ``OUT/.wtrace-staging-*``
-  folder and moves them in with :meth:`Staging.commit`, Ctrl-C held off during
-  the moves.  An interrupted or failed run leaves ``OUT`` as it was.
+  folder and moves them in with :meth:`Staging.commit`, Ctrl-C and the
+  termination signals held off during the moves.  An interrupted, terminated
+  or failed run leaves ``OUT`` as it was.
 * :data:`PARTIAL_MARKER` (``OUT/wtrace-partial.txt``) says that the folder
   mixes two runs: it stands while a commit moves files in (and stays only if
   the process died meanwhile), and while ``wtrace bench`` appends rows in place.
@@ -22,13 +23,12 @@ import datetime as _dt
 import errno
 import os
 import shutil
-import signal
 import sys
 import tempfile
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 
+from ..base.signals import held
 from .files import OutputError, WriteError, check_out_dir, open_own_file, write_text
 
 __all__ = ["AFTER_COMMIT", "LOCK_NAME", "PARTIAL_MARKER", "FolderBusy", "Staging", "clear_partial", "folder_lock", "mark_partial",
@@ -133,25 +133,10 @@ def clear_partial(out: Path) -> None:
         os.unlink(Path(out) / PARTIAL_MARKER)
 
 
-#: The argument of the ``KeyboardInterrupt`` raised for a Ctrl-C held off while a commit moved files in:
+#: The argument of the ``KeyboardInterrupt`` (or :class:`~wtrace.base.signals.Terminated`) raised for a
+#: Ctrl-C (or SIGTERM, SIGHUP) held off while a commit moved files in:
 #: the run's files are in place (an interrupt message must not say otherwise).
 AFTER_COMMIT = "interrupted after the files were moved in"
-
-
-@contextlib.contextmanager
-def _sigint_held() -> Iterator[None]:
-    """Hold off Ctrl-C (SIGINT) for the block, then raise ``KeyboardInterrupt(AFTER_COMMIT)`` if one came."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    if caught:
-        raise KeyboardInterrupt(AFTER_COMMIT)
 
 
 class Staging:
@@ -183,7 +168,10 @@ class Staging:
         """
         names = sorted(p.name for p in self.dir.iterdir())
         moved: list[Path] = []
-        with _sigint_held():
+        # Into another run's staging folder (a map of Table 1), the signals stay live: only the
+        # outer commit puts files where the user sees them, so only it may report AFTER_COMMIT.
+        nested = self.out.name.startswith(_STAGING_PREFIX)
+        with contextlib.nullcontext() if nested else held(AFTER_COMMIT):
             try:
                 mark_partial(self.out, f"a run writing {self.what} was stopped while moving its files in; "
                                        "some files are from that run, others from an earlier one")
