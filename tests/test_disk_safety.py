@@ -264,3 +264,83 @@ def test_as_interrupts_leaves_an_ignored_signal_ignored_and_restores_the_default
         assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
     finally:
         signal.signal(signal.SIGHUP, old)
+
+
+# ------------------------------------------------------------ a closed stdout
+CLOSED_STDOUT_RUNS = {
+    "info": (["info", "bunny"], None),
+    "render": (["render", "bunny", "--size", "8", "8", "--out", "{out}/bunny.png"], ["bunny.png"]),
+    "coherence": (["coherence", "bunny", "--size", "8", "--out", "{out}"], ["bunny_hilbert.npz", "bunny_hilbert.png"]),
+    "bench": (["bench", *SWEEP, "--out", "{out}"], ["report.md", "results.csv"]),
+    "help": (["coherence", "--help"], None),
+}
+
+
+@pytest.mark.parametrize("name, unbuffered", [("info", "1"), ("info", ""), ("help", "1"), ("help", ""), ("render", "1"),
+                                              ("coherence", ""), ("bench", "1")])
+def test_a_closed_stdout_is_a_quiet_exit_after_the_files_are_written(tmp_path, name, unbuffered):
+    argv, written = CLOSED_STDOUT_RUNS[name]
+    out = tmp_path / "out"
+    env = dict(ENV, PYTHONUNBUFFERED=unbuffered)
+    proc = subprocess.Popen([sys.executable, "-m", "wtrace", *(a.format(out=out) for a in argv)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # as `| true`: the reader is gone before the first line
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0 and err == b"", err.decode()
+    if written:
+        assert sorted(p.name for p in out.iterdir()) == written
+
+
+def test_a_pipe_closed_after_the_first_line_is_quiet(tmp_path):
+    """``wtrace info sponza | head -1``: the first line arrives, nothing else is said, status 0."""
+    proc = subprocess.Popen([sys.executable, "-m", "wtrace", "info", "bunny"], env=dict(ENV, PYTHONUNBUFFERED="1"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    first = proc.stdout.readline()
+    proc.stdout.close()
+    _, err = proc.communicate(timeout=300)
+    assert first.startswith(b"scene ") and proc.returncode == 0 and err == b"", err.decode()
+
+
+# --------------------------------------------- undecodable bytes in argv
+LATIN1 = b"caf\xe9"
+LOCALES = {"C": dict(LANG="C", LC_ALL="C"), "C.UTF-8": dict(LANG="C.UTF-8", LC_ALL="C.UTF-8"),
+           "strict-stdout": dict(LANG="C.UTF-8", LC_ALL="C.UTF-8", PYTHONIOENCODING="utf-8")}
+
+
+COHERENCE = [b"coherence", b"bunny", b"--size", b"8"]
+
+
+@pytest.mark.parametrize("command, locale", [
+    pytest.param(COHERENCE, "C", id="coherence-C"),
+    pytest.param(COHERENCE, "C.UTF-8", id="coherence-C.UTF-8"),
+    pytest.param(COHERENCE, "strict-stdout", id="coherence-strict-stdout"),
+    pytest.param([*COHERENCE, b"--shadow", b"0"], "strict-stdout", id="shadow-strict-stdout"),
+    pytest.param([b"bench", *(a.encode() for a in SWEEP)], "C", id="bench-C"),
+])
+def test_a_latin1_out_folder_works_under_any_locale(tmp_path, command, locale):
+    out = os.fsencode(tmp_path) + b"/" + LATIN1
+    run = run_wtrace(*command, b"--out", out, env=dict(ENV, **LOCALES[locale]))
+    assert run.returncode == 0 and b"Traceback" not in run.stderr, run.stderr.decode(errors="replace")
+    assert b"codec" not in run.stderr
+    names = sorted(os.listdir(out))
+    assert names and not [n for n in names if n.startswith(b".")], names
+
+
+def test_a_latin1_scene_file_benches_and_resumes(tmp_path, capsys):
+    """A scene path with undecodable bytes keys its rows as results.csv holds them: a resume measures only the new row."""
+    scene = os.fsdecode(os.fsencode(tmp_path) + b"/" + LATIN1 + b".ply")
+    Path(scene).write_bytes((REPO / "scenes" / "bunny.ply").read_bytes())
+    argv = ["--scenes", scene, "--sizes", "8", "--opts", "none", "--repeat", "1", "--no-progress", "--out",
+            str(tmp_path / "out")]
+    assert bench.main(argv + ["--orders", "hilbert"]) == 0
+    assert bench.main(argv + ["--orders", "hilbert", "scanline", "--resume"]) == 0
+    assert "holds 2 rows" in capsys.readouterr().out.splitlines()[-1]
+    assert len(read_rows(tmp_path / "out" / "results.csv")) == 2
+
+
+def test_the_lock_names_a_latin1_command_line_in_valid_utf8(tmp_path, monkeypatch):
+    monkeypatch.setattr(sys, "argv", ["wtrace", "coherence", os.fsdecode(LATIN1)])
+    with folder_lock(tmp_path / "out") as out:
+        text = (out / LOCK_NAME).read_bytes().decode("utf-8")
+    assert "coherence caf\\xe9" in text
+    assert "caf\\xe9" in mark_partial(tmp_path / "out", "a test").read_text("utf-8")

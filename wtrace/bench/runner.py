@@ -40,7 +40,7 @@ _DIST_MISSING = "--workers / --scheduler need Dask: pip install 'dask[distribute
 
 def sweep_id(runs: list[Run]) -> str:
     """A short id of the plan: the same runs give the same id (so a resumed sweep keeps it)."""
-    return hashlib.sha1("\n".join(r.key for r in runs).encode()).hexdigest()[:12]
+    return hashlib.sha1("\n".join(r.key for r in runs).encode("utf-8", "surrogatepass")).hexdigest()[:12]
 
 
 def columns_for(runs: list[Run]) -> list[str]:
@@ -195,7 +195,7 @@ def _run_dask(todo: list[Run], sid: str, workers, scheduler, retries: int, arriv
     token = uuid.uuid4().hex[:8]  # two sweeps on one scheduler never share a task key
     with dask_client(workers, scheduler) as client:
         futures = [
-            client.submit(execute, run, sid, key=f"wtrace-{run.sweep}-{hashlib.sha1(run.key.encode()).hexdigest()[:12]}"
+            client.submit(execute, run, sid, key=f"wtrace-{run.sweep}-{hashlib.sha1(run.key.encode('utf-8', 'surrogatepass')).hexdigest()[:12]}"
                           f"-{token}", retries=retries, pure=False)
             for run in todo
         ]

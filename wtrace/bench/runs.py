@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..output.files import printable
 from .peers import time_build
 from .rows import COUNTERS, KINDS, RENDER_COLUMNS, row_machine
 
@@ -83,7 +84,7 @@ class Run:
                  f"{self.size}px", f"t{self.threads}", f"r{self.repeat}", f"d{self.max_depth}"]
         if self.peers:
             parts.append("peers")
-        return "/".join(parts)
+        return printable("/".join(parts))  # as results.csv holds it: a file name's undecodable bytes escaped
 
 
 def subdivided_scene(scene, min_triangles: int = 1_000_000, levels: int | None = None):

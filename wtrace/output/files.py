@@ -33,6 +33,7 @@ __all__ = [
     "check_out_dir",
     "check_out_file",
     "open_own_file",
+    "printable",
     "safe_stem",
     "save_npy",
     "save_npz",
@@ -259,6 +260,19 @@ def check_out_file(path: PathLike, suffixes: tuple[str, ...]) -> Path:
         raise OutputError(f"{p}: is a folder, expected a file name")
     check_out_dir(p.parent if str(p.parent) else Path("."))
     return p
+
+
+def printable(text: str) -> str:
+    """``text`` as valid Unicode: the undecodable bytes Python keeps as lone surrogates in a file name or argument
+    (a Latin-1 name under a UTF-8 locale) become ``\\xNN`` escapes, so it can be written to any UTF-8 file.
+
+    >>> printable("caf\\udce9")
+    'caf\\\\xe9'
+    """
+    try:
+        return text.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
+    except UnicodeEncodeError:  # a surrogate that no byte stands for
+        return text.encode("utf-8", "backslashreplace").decode("utf-8")
 
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9._+-]+")

@@ -29,7 +29,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from ..base.signals import held
-from .files import OutputError, WriteError, check_out_dir, open_own_file, write_text
+from .files import OutputError, WriteError, check_out_dir, open_own_file, printable, write_text
 
 __all__ = ["AFTER_COMMIT", "LOCK_NAME", "PARTIAL_MARKER", "FolderBusy", "Staging", "clear_partial", "folder_lock", "mark_partial",
            "staged"]
@@ -48,13 +48,8 @@ class FolderBusy(OutputError):
 def _describe_this_process() -> str:
     """``pid N (command line, started T)`` as text that encodes to UTF-8 (argv bytes that are not are shown as ``\\xNN``)."""
     started = _dt.datetime.now().astimezone().isoformat(timespec="seconds")
-    argv = " ".join(_printable(Path(a).name if i == 0 else a) for i, a in enumerate(sys.argv)) or "python"
+    argv = " ".join(printable(Path(a).name if i == 0 else a) for i, a in enumerate(sys.argv)) or "python"
     return f"pid {os.getpid()} ({argv}, started {started})"
-
-
-def _printable(arg: str) -> str:
-    """A command-line argument as valid text: undecodable bytes (a Latin-1 file name under a UTF-8 locale) escaped."""
-    return os.fsencode(arg).decode("utf-8", "backslashreplace")
 
 
 def _try_flock(path: Path):
