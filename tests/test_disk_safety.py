@@ -344,3 +344,48 @@ def test_the_lock_names_a_latin1_command_line_in_valid_utf8(tmp_path, monkeypatc
         text = (out / LOCK_NAME).read_bytes().decode("utf-8")
     assert "coherence caf\\xe9" in text
     assert "caf\\xe9" in mark_partial(tmp_path / "out", "a test").read_text("utf-8")
+
+
+# --------------------------------------------- an earlier sweep's charts
+@pytest.fixture(scope="module")
+def plotted_sweep(tmp_path_factory) -> dict[str, bytes]:
+    """A finished sweep drawn with --plots."""
+    out = tmp_path_factory.mktemp("plotted")
+    assert bench.main(SWEEP + ["--plots", "--out", str(out)]) == 0
+    return snapshot(out)
+
+
+def test_an_overwrite_without_plots_removes_the_earlier_charts(tmp_path, plotted_sweep):
+    out = copy_of(plotted_sweep, tmp_path / "out")
+    assert {"mrays.png", "steps.png"} <= set(plotted_sweep)
+    (out / "notes.txt").write_text("the user's own file")
+    assert bench.main(SWEEP[:6] + ["scanline"] + SWEEP[6:] + ["--overwrite", "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "report.md", "results.csv"]
+    assert "mrays.png" not in (out / "report.md").read_text()
+
+
+def test_an_overwrite_with_plots_removes_a_chart_it_does_not_draw(tmp_path, plotted_sweep):
+    out = copy_of(plotted_sweep, tmp_path / "out")
+    (out / "triangles.png").write_bytes(plotted_sweep["mrays.png"])  # as an earlier scaling sweep drew
+    assert bench.main(SWEEP + ["--plots", "--overwrite", "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["mrays.png", "report.md", "results.csv", "steps.png"]
+
+
+def test_a_report_written_in_place_removes_the_charts_it_does_not_draw(tmp_path, plotted_sweep):
+    from wtrace.bench.report import write_report
+
+    out = tmp_path / "out"
+    assert bench.main(SWEEP + ["--out", str(out)]) == 0
+    rows = read_rows(out / "results.csv")
+    for plots, kept in ((True, {"mrays.png", "steps.png"}), (False, set())):
+        (out / "triangles.png").write_bytes(plotted_sweep["mrays.png"])
+        write_report(rows, out, plots=plots)
+        assert {p.name for p in out.glob("*.png")} == kept
+
+
+def test_a_commit_removes_only_the_named_files_it_replaces(tmp_path):
+    for name in ("a.txt", "b.txt", "c.txt"):
+        (tmp_path / name).write_text("old")
+    with staged(tmp_path, "a run", replaces=("a.txt", "b.txt", "missing.txt")) as st:
+        files.write_text(st.dir / "a.txt", "new")
+    assert {p.name: p.read_text() for p in tmp_path.iterdir()} == {"a.txt": "new", "c.txt": "old"}

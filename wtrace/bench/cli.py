@@ -120,7 +120,10 @@ def run_sweep_config(name: str | None, overrides: dict | None = None, *, workers
         measure = dict(sweep=sweep, cfg=cfg, workers=workers, scheduler=scheduler, resume=resume,
                        progress=progress, plots=plots, on_row=arrived)
         if overwrite:
-            with staged(out, "the new sweep's results.csv and report.md") as st:
+            from .report import CHART_NAMES
+
+            with staged(out, "the new sweep's results.csv and report.md", replaces=("results.csv", "report.md",
+                                                                                     *CHART_NAMES)) as st:
                 rows, sections, path = _measure(st.dir, **measure)
             return rows, sections, st.final(path)
         marked_before = (out / PARTIAL_MARKER).exists()

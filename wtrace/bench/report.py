@@ -8,7 +8,9 @@ CPU model, logical CPUs, Warp version); the report lists the kinds and says so.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 from collections import Counter
 from pathlib import Path
 
@@ -17,7 +19,10 @@ import numpy as np
 from ..base.optimizations import Optimizations
 from .rows import machine_info, machine_kind
 
-__all__ = ["chart_figures", "charts", "markdown_table", "mesh_figure", "target_lines", "write_report"]
+__all__ = ["CHART_NAMES", "chart_figures", "charts", "markdown_table", "mesh_figure", "target_lines", "write_report"]
+
+#: Every chart a report may draw (:func:`charts`); those a report does not draw are removed from its folder.
+CHART_NAMES = ("mrays.png", "steps.png", "triangles.png")
 
 
 def markdown_table(headers: list[str], rows: list[list]) -> str:
@@ -338,7 +343,11 @@ def charts(rows: list[dict], out: Path, title: str) -> list[str]:
 # ------------------------------------------------------------------- report
 def write_report(rows: list[dict], out_dir, *, title: str = "wtrace benchmark sweep",
                  sections: list[str] | None = None, plots: bool = False) -> Path:
-    """Write ``report.md``: machines, run table, speed-ups over ``none``, peers, targets, extra sections, charts."""
+    """Write ``report.md``: machines, run table, speed-ups over ``none``, peers, targets, extra sections, charts.
+
+    Charts of :data:`CHART_NAMES` this report does not draw (an earlier
+    report's) are removed from ``out_dir``.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     info = machine_info()
@@ -372,9 +381,14 @@ def write_report(rows: list[dict], out_dir, *, title: str = "wtrace benchmark sw
             parts += ["## Targets", ""] + tl + [""]
     for s in sections or []:
         parts += [s, ""]
+    made: list[str] = []
     if plots and (rr or mesh_rows(rows)):
         made = charts(rows, out, title)
         parts += ["## Charts", ""] + [f"![{m}]({m})" for m in made] + [""]
     from ..output.io import write_text
 
-    return write_text(out / "report.md", "\n".join(parts))
+    path = write_text(out / "report.md", "\n".join(parts))
+    for stale in set(CHART_NAMES) - set(made):  # an earlier report's charts do not stay beside this one
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(out / stale)
+    return path

@@ -25,7 +25,7 @@ import os
 import shutil
 import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from ..base.signals import held
@@ -143,11 +143,16 @@ class Staging:
         The destination folder (created if missing).
     what : str
         What the run writes, for the messages ("Table 1", "the coherence map").
+    replaces : iterable of str
+        Names of files in ``out`` that belong to the kind of run being staged
+        (an earlier sweep's charts): :meth:`commit` removes those this run did
+        not write, so no earlier run's file is left beside the new ones.
     """
 
-    def __init__(self, out: str | os.PathLike, what: str):
+    def __init__(self, out: str | os.PathLike, what: str, replaces: Iterable[str] = ()):
         self.out = check_out_dir(out)
         self.what = what
+        self.replaces = tuple(replaces)
         self.dir = Path(tempfile.mkdtemp(prefix=_STAGING_PREFIX, dir=self.out))
         self.committed: list[Path] = []
 
@@ -182,6 +187,15 @@ class Staging:
                                      f"of {self.what} were moved in, so {self.out} mixes two runs (see "
                                      f"{PARTIAL_MARKER})", str(self.out / name)) from None
                 moved.append(self.out / name)
+            for name in sorted(set(self.replaces) - set(names)):
+                try:
+                    os.unlink(self.out / name)
+                except FileNotFoundError:
+                    pass
+                except OSError as exc:
+                    raise WriteError(exc.errno or errno.EIO, f"{_reason(exc)}; the files of {self.what} were moved in, "
+                                     f"but this earlier one is left beside them (see {PARTIAL_MARKER})",
+                                     str(self.out / name)) from None
             clear_partial(self.out)
             self.discard()
         return moved
@@ -196,15 +210,15 @@ def _reason(exc: OSError) -> str:
 
 
 @contextlib.contextmanager
-def staged(out: str | os.PathLike, what: str) -> Iterator[Staging]:
+def staged(out: str | os.PathLike, what: str, replaces: Iterable[str] = ()) -> Iterator[Staging]:
     """A :class:`Staging` for the block, committed when the block ends, discarded if it raises.
 
     The caller writes into ``staging.dir``; :attr:`Staging.committed` lists the
-    final paths afterwards.  A write that fails (a full disk) is re-raised as a
+    final paths afterwards; ``replaces`` as in :class:`Staging`.  A write that fails (a full disk) is re-raised as a
     :class:`~wtrace.output.io.WriteError` naming the destination file and saying
     that nothing in ``out`` changed.
     """
-    staging = Staging(out, what)
+    staging = Staging(out, what, replaces)
     try:
         yield staging
     except OSError as exc:
