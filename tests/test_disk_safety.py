@@ -8,6 +8,7 @@ undecodable bytes in the command line.  The CLI cases run as ``python -m wtrace`
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -389,3 +390,131 @@ def test_a_commit_removes_only_the_named_files_it_replaces(tmp_path):
     with staged(tmp_path, "a run", replaces=("a.txt", "b.txt", "missing.txt")) as st:
         files.write_text(st.dir / "a.txt", "new")
     assert {p.name: p.read_text() for p in tmp_path.iterdir()} == {"a.txt": "new", "c.txt": "old"}
+
+
+# -------------------------------------------- maps too large for a picture
+@pytest.fixture(scope="module")
+def rendering() -> None:
+    from wtrace.output import gl
+
+    try:
+        gl.probe_rendering()
+    except gl.RenderingUnavailable as exc:
+        pytest.skip(str(exc))
+
+
+@pytest.fixture(scope="module")
+def maps():
+    """Real coherence maps of 40 x 30 pixels (not square: a transposed picture shows)."""
+    from wtrace.study.coherence import coherence_map
+
+    return coherence_map("bunny", 40, 30, "hilbert"), coherence_map("bunny", 40, 30, "scanline")
+
+
+def block_means(image: np.ndarray, k: int) -> np.ndarray:
+    """The oracle: each k x k block's mean, pixel by pixel (partial blocks at the right and bottom)."""
+    h, w = image.shape[:2]
+    out = np.zeros((-(-h // k), -(-w // k)) + image.shape[2:])
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            out[i, j] = image[i * k:(i + 1) * k, j * k:(j + 1) * k].astype(np.float64).mean(axis=(0, 1))
+    return out
+
+
+def small_window(monkeypatch, pixels: int, side: int = 10_000) -> None:
+    from wtrace.output import viz
+
+    monkeypatch.setattr(viz, "MAX_WINDOW_PIXELS", pixels)
+    monkeypatch.setattr(viz, "MAX_WINDOW_SIDE", side)
+
+
+@pytest.mark.parametrize("h, w, k", [(30, 40, 3), (7, 5, 2), (16, 16, 4), (1, 9, 5), (5, 5, 7)])
+def test_block_mean_is_each_blocks_mean(h, w, k):
+    from wtrace.output.viz import _block_mean
+
+    values = np.random.default_rng(h * w + k).integers(0, 256, (h, w, 3)).astype(np.uint8)
+    np.testing.assert_allclose(_block_mean(values, k), block_means(values, k), rtol=1e-12)
+
+
+@pytest.mark.parametrize("pixels, side, k", [(1200, 10_000, 3), (2000, 10_000, 2), (10_000, 120, 1)])
+def test_a_map_too_large_for_a_window_is_drawn_smaller_with_a_note(rendering, tmp_path, monkeypatch, maps, pixels,
+                                                                    side, k):
+    from wtrace.output import viz
+
+    small_window(monkeypatch, pixels, side)
+    with pytest.warns(viz.PictureScaled, match=f"a map of 40 x 30 pixels does not fit.*1/{k} of the size") \
+            if k > 1 else contextlib.nullcontext():
+        viz.coherence_plot(maps[0], screenshot=tmp_path / "c.png").close()
+    png = viz.read_png(tmp_path / "c.png")[..., :3]
+    mh, mw = -(-30 // k), -(-40 // k)
+    assert png.shape[:2] == (viz.TITLE_PX + mh + viz.LEGEND_PX, mw)
+    assert png.shape[0] * png.shape[1] <= pixels and max(png.shape[:2]) <= side
+    expected = np.round(block_means(viz.coherence_rgb(maps[0].same), k)).astype(np.uint8)
+    np.testing.assert_array_equal(png[viz.TITLE_PX:viz.TITLE_PX + mh], expected)
+
+
+def test_every_map_plot_and_grid_is_drawn_smaller_rather_than_refused(rendering, tmp_path, monkeypatch, maps):
+    from wtrace.output import viz
+    from wtrace.study.shadow_coherence import shadow_coherence_map
+
+    small_window(monkeypatch, 6000)
+    shadow = shadow_coherence_map("bunny", 40, 30, "hilbert", 0)
+    calls = {
+        "grid": lambda path: viz.coherence_grid([list(maps), list(maps[::-1])], screenshot=path),
+        "shadow": lambda path: viz.shadow_coherence_plot(shadow, "both", screenshot=path),
+        "steps": lambda path: viz.steps_heatmap(maps[0], screenshot=path),
+        "comparison": lambda path: viz.comparison_grid(list(maps), kind="primary", screenshot=path),
+    }
+    for name, call in calls.items():
+        with pytest.warns(viz.PictureScaled, match="do(es)? not fit"):
+            call(tmp_path / f"{name}.png").close()
+        h, w = viz.read_png(tmp_path / f"{name}.png").shape[:2]
+        assert h * w <= 6000, name
+    with pytest.raises(ValueError, match="too large"):  # an explicit scale is still the caller's to change
+        viz.coherence_plot(maps[0], scale=2)
+
+
+@pytest.mark.parametrize("command, stem", [
+    pytest.param(["coherence", "bunny", "--size", "40"], "bunny_hilbert", id="coherence"),
+    pytest.param(["coherence", "bunny", "--size", "40", "--shadow", "0"], "bunny_hilbert_shadow0", id="shadow"),
+    pytest.param(["coherence", "bunny", "--size", "40", "--depth", "1"], "bunny_hilbert_depth1", id="secondary"),
+])
+def test_a_cli_map_too_large_for_a_picture_keeps_its_data_and_a_smaller_png(rendering, tmp_path, monkeypatch,
+                                                                            command, stem, capsys):
+    small_window(monkeypatch, 1500)
+    out = tmp_path / "out"
+    assert main([*command, "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "wtrace: warning:" in one_line(err) and "of the size" in err and "Traceback" not in err
+    assert sorted(p.name for p in out.iterdir()) == [f"{stem}.npz", f"{stem}.png"]
+
+
+def test_table1_whose_grid_is_too_large_writes_every_file(rendering, tmp_path, monkeypatch, capsys):
+    """At 16 pixels the maps and each scene's figure fit a 4000-pixel window, the five-row grid does not."""
+    small_window(monkeypatch, 4000)
+    out = tmp_path / "out"
+    assert main(["table1", "--size", "16", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "2 x 5 maps of 16 x 16 pixels do not fit" in one_line(err, "wtrace: warning:")
+    names = {p.name for p in out.iterdir()}
+    assert {"table1.md", "table1.csv", "table1_grid.png", "sponza_table1.png", "bunny_hilbert.png"} <= names
+    assert len(names) == 28
+
+
+def test_a_picture_that_fails_keeps_the_map_and_removes_an_earlier_png(tmp_path, monkeypatch, maps):
+    from wtrace.output import viz
+    from wtrace.output.io import write_coherence
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "bunny_hilbert.png").write_bytes(b"an earlier run's picture")
+
+    def fails(*args, **kwargs):
+        raise RuntimeError("the GL driver gave up")
+
+    monkeypatch.setattr(viz, "coherence_plot", fails)
+    with pytest.warns(UserWarning, match="PNG not drawn.*the GL driver gave up.*bunny_hilbert.npz"):
+        written = write_coherence(maps[0], out)
+    assert written == [out / "bunny_hilbert.npz"] and sorted(os.listdir(out)) == ["bunny_hilbert.npz"]
+    with np.load(out / "bunny_hilbert.npz") as z:
+        np.testing.assert_array_equal(z["same"], maps[0].same)

@@ -15,6 +15,7 @@ import os
 import signal
 import threading
 from collections.abc import Iterator
+from typing import Any
 
 __all__ = ["TERMINATING", "Terminated", "as_interrupts", "held"]
 
@@ -48,7 +49,7 @@ def as_interrupts() -> Iterator[None]:
 
     A signal that is ignored (``nohup``) or already handled stays as it is.
     """
-    previous = {}
+    previous: dict[int, Any] = {}
     if _main_thread():
         for sig in TERMINATING:
             if signal.getsignal(sig) == signal.SIG_DFL:
@@ -56,8 +57,8 @@ def as_interrupts() -> Iterator[None]:
     try:
         yield
     finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 @contextlib.contextmanager
@@ -71,25 +72,25 @@ def held(after: str) -> Iterator[None]:
     have, after the block).  Outside the main thread nothing is held.
     """
     caught: list[int] = []
-    previous = {}
+    previous: dict[int, Any] = {}
     if _main_thread():
         for sig in (signal.SIGINT, *TERMINATING):
-            old = signal.getsignal(sig)
-            if old not in (signal.SIG_IGN, None):
+            if signal.getsignal(sig) not in (signal.SIG_IGN, None):
                 previous[sig] = signal.signal(sig, lambda signum, frame: caught.append(signum))
     try:
         yield
     finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
     if not caught:
         return
-    sig, old = caught[0], previous[caught[0]]
-    if old is _raise_terminated:
-        raise Terminated(sig, after)
-    if old is signal.default_int_handler:
+    first = caught[0]
+    handler = previous[first]
+    if handler is _raise_terminated:
+        raise Terminated(first, after)
+    if handler is signal.default_int_handler:
         raise KeyboardInterrupt(after)
-    if old == signal.SIG_DFL:
-        os.kill(os.getpid(), sig)
-    elif callable(old):
-        old(sig, None)
+    if handler == signal.SIG_DFL:
+        os.kill(os.getpid(), first)
+    elif callable(handler):
+        handler(first, None)

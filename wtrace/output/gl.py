@@ -27,6 +27,7 @@ import sys
 import threading
 
 __all__ = [
+    "PictureScaled",
     "RenderingUnavailable",
     "APT_PACKAGES",
     "configure_headless",
@@ -56,6 +57,10 @@ print("PROBE_OK", type(p.ren_win).__name__ if p.ren_win is not None else "")
 
 _lock = threading.Lock()
 _probe_result: RenderingUnavailable | bool | None = None
+
+
+class PictureScaled(UserWarning):
+    """Maps too large for a window were drawn at 1/k of their size (the message says k and why); see :mod:`wtrace.output.viz`."""
 
 
 class RenderingUnavailable(RuntimeError):

@@ -7,6 +7,7 @@ itself, destination checks and safe file names, whose names this module also off
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 from typing import Any
 
@@ -241,21 +242,30 @@ def _write_npz_and_map(out_dir: PathLike, stem: str, arrays: dict, draw, what: s
 
     Both files are written aside (:func:`wtrace.output.outdir.staged`), so an
     interrupted or failed write never leaves one run's ``.npz`` beside another
-    run's ``.png``.  A machine without a GL library gets the ``.npz`` and a
-    warning instead of a crash.
+    run's ``.png``.  The picture never costs the data: a map too large for a
+    window is drawn smaller (:class:`wtrace.output.viz.PictureScaled`), and a
+    machine without a GL library, or a picture that fails otherwise, gets the
+    ``.npz`` and a warning instead of losing the traced map.  Without a
+    ``.png`` from this run, an earlier run's is removed (it would not match).
     """
     import warnings
 
     from .gl import RenderingUnavailable
     from .outdir import staged
 
-    with staged(out_dir, f"the {what} ({stem}.npz, .png)") as st:
+    png_name = f"{stem}.png"
+    with staged(out_dir, f"the {what} ({stem}.npz, .png)", replaces=(png_name,)) as st:
         written = [save_npz(st.dir / f"{stem}.npz", arrays)]
         if draw is not None:
-            png = st.dir / f"{stem}.png"
+            png = st.dir / png_name
             try:
                 draw(png)
                 written.append(png)
             except RenderingUnavailable as e:
                 warnings.warn(f"{what} PNG skipped: {e}", stacklevel=3)
+            except (ValueError, RuntimeError, MemoryError) as e:  # not OSError: a full disk is reported as it is
+                with contextlib.suppress(OSError):
+                    png.unlink()
+                warnings.warn(f"{what} PNG not drawn ({' '.join(str(e).split()) or type(e).__name__}); the map "
+                              f"is in {stem}.npz", stacklevel=3)
     return [st.final(p) for p in written]

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..study.table1 import Row, markdown
 from .files import safe_stem, write_text
-from .gl import RenderingUnavailable
+from .gl import PictureScaled, RenderingUnavailable
 from .io import write_coherence
 from .outdir import staged
 
@@ -43,7 +43,9 @@ def write(rows: list[Row], out: Path, *, figures: bool = True) -> list[Path]:
     if twice:
         raise ValueError(f"two Table 1 scenes have the same name ({', '.join(twice)}): their files would overwrite "
                          "each other; give them distinct names")
-    with staged(out, "Table 1") as st:
+    pictures = [f"{safe_stem(m.scene)}_{safe_stem(m.order)}.png" for r in rows for m in r.maps.values()]
+    pictures += [f"{stem}_table1.png" for stem in stems] + ["table1_grid.png"]
+    with staged(out, "Table 1", replaces=pictures) as st:  # an earlier table's pictures go if these are not drawn
         written = _write_files(rows, st.dir, figures)
     return [st.final(p) for p in written]
 
@@ -64,14 +66,17 @@ def _write_files(rows: list[Row], out: Path, figures: bool) -> list[Path]:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 written += write_coherence(res, out, camera=r.camera, png=png)
-            if caught:  # no off-screen rendering: stop trying PNGs
-                png = False
-                warnings.warn(str(caught[0].message), stacklevel=3)
+            for note in caught:
+                warnings.warn(note.message, stacklevel=3)
+                if not issubclass(note.category, PictureScaled):  # no off-screen rendering: stop trying PNGs
+                    png = False
     if figures and png:
         try:
             written += write_figures(rows, out)
         except RenderingUnavailable as e:  # pragma: no cover - probed above
             warnings.warn(f"Table 1 figures skipped: {e}", stacklevel=3)
+        except (ValueError, RuntimeError, MemoryError) as e:  # the maps and the tables are kept
+            warnings.warn(f"Table 1 figures not drawn ({' '.join(str(e).split()) or type(e).__name__})", stacklevel=3)
     return written
 
 

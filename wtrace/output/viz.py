@@ -15,7 +15,11 @@ map.  All five plots are laid out by one helper, ``_figure``: a grid of map
 cells, an optional scalar-bar column and an optional legend row.
 
 Picture sizes are bounded (:data:`MAX_WINDOW_SIDE`, :data:`MAX_WINDOW_PIXELS`):
-a larger request raises ``ValueError`` instead of aborting the process in VTK.
+a larger request raises ``ValueError`` instead of aborting the process in VTK,
+except at the default scale, where maps too large for a window (a 8192 x
+8192 coherence map, Table 1's grid at 2600) are drawn at 1/k of their size,
+each picture pixel the mean of a k x k block, with a :class:`PictureScaled`
+warning: the traced data is never lost to the picture.
 
 Importing this module changes no environment variable: headless set-up
 (:func:`wtrace.output.gl.configure_headless`) runs when a plotter is made.
@@ -27,6 +31,8 @@ needs matplotlib or colorcet).
 
 from __future__ import annotations
 
+import dataclasses
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,6 +43,7 @@ import numpy as np
 import pyvista as pv
 
 from wtrace.output import gl
+from wtrace.output.gl import PictureScaled
 from wtrace.output.colormaps import colormap_rgb
 from wtrace.geometry.orders import pixel_order
 from wtrace.output.png import to_rgb_uint8
@@ -48,6 +55,7 @@ __all__ = [
     "LEGEND_PX",
     "MAX_WINDOW_PIXELS",
     "MAX_WINDOW_SIDE",
+    "PictureScaled",
     "STEP_KINDS",
     "TITLE_FONT",
     "TITLE_PX",
@@ -238,10 +246,15 @@ def _check_int(value: Any, name: str, lo: int = 1) -> int:
     return int(value)
 
 
+def _fits(size: tuple[float, float]) -> bool:
+    w, h = size
+    return max(w, h) <= MAX_WINDOW_SIDE and w * h <= MAX_WINDOW_PIXELS
+
+
 def _check_window(size: tuple[int, int], what: str) -> tuple[int, int]:
     """``size`` as ints, or ValueError when the picture would exceed the bounds."""
     w, h = size
-    if max(w, h) > MAX_WINDOW_SIDE or w * h > MAX_WINDOW_PIXELS:
+    if not _fits((w, h)):
         raise ValueError(
             f"picture of {w} x {h} pixels ({what}) is too large: at most {MAX_WINDOW_SIDE} pixels a side "
             f"and {MAX_WINDOW_PIXELS:,} in all; use a smaller scale or window_size"
@@ -454,7 +467,10 @@ def _figure(
     margin when no cell has a title); the bar column is :data:`BAR_PX` wide
     and spans the rows; the legend row is :data:`LEGEND_PX` tall and spans
     the columns.  With ``window_size`` the cells share what the bar and
-    legend leave, and each map is fitted (letterboxed) in its cell.
+    legend leave, and each map is fitted (letterboxed) in its cell.  At the
+    default ``scale`` a picture too large for a window takes the largest
+    up-scale that fits, or the maps are drawn at 1/k of their size
+    (:class:`PictureScaled` warning).
     """
     rows, cols = len(cells), len(cells[0])
     top = TITLE_PX if any(c.title for row in cells for c in row) else 0
@@ -465,7 +481,24 @@ def _figure(
     cell_w: float
     cell_h: float
     if window_size is None:
+        def picture(k: int, s: int) -> tuple[int, int]:  # the window of maps at 1/k of their size, at scale s
+            return cols * -(-w // k) * s + bar_w, rows * (-(-h // k) * s + top) + legend_h
+
         s = _auto_scale(w, h) if scale is None else _check_int(scale, "scale")
+        k = 1
+        if scale is None:  # the default scale never refuses: the largest up-scale that fits, else 1/k of the size
+            while s > 1 and not _fits(picture(1, s)):
+                s -= 1
+            while k < max(w, h) and not _fits(picture(k, 1)):
+                k += 1
+        if k > 1:
+            cells = [[_shrunk(c, w, h, k) for c in row] for row in cells]
+            maps = f"{cols} x {rows} maps of {w} x {h} pixels do" if rows * cols > 1 else f"a map of {w} x {h} pixels does"
+            warnings.warn(PictureScaled(
+                f"{maps} not fit in a picture (at most {MAX_WINDOW_SIDE} pixels a side and {MAX_WINDOW_PIXELS:,} "
+                f"in all): drawn at 1/{k} of the size, each picture pixel the mean of {k} x {k} map pixels"),
+                stacklevel=3)
+            w, h = -(-w // k), -(-h // k)
         cell_w, cell_h = w * s, h * s + top
         size = _check_window((cols * cell_w + bar_w, rows * cell_h + legend_h), f"{cols} x {rows} maps of {w} x {h} at scale {s}")
     else:
@@ -504,6 +537,31 @@ def _figure(
         p.subplot(rows, 0)
         _draw_legend(p, size[0], legend_h, entries)
     return _finish(p, screenshot)
+
+
+def _shrunk(cell: _Cell, w: int, h: int, k: int) -> _Cell:
+    """``cell``'s ``w x h`` map at 1/k of its size: each k x k block (partial at the right and bottom) is its mean."""
+    values = np.asarray(cell.mesh.cell_data[cell.scalars]).reshape(h, w, -1)[::-1]  # VTK's rows are bottom first
+    small = _block_mean(values, k)
+    small = np.round(small).astype(np.uint8) if cell.rgb else small
+    return dataclasses.replace(cell, mesh=image_data(small if small.shape[2] > 1 else small[:, :, 0], cell.scalars))
+
+
+def _block_mean(values: np.ndarray, k: int) -> np.ndarray:
+    """The mean of each ``k x k`` block of an (H, W, C) array: (ceil(H/k), ceil(W/k), C) float64.
+
+    Blocks at the right and bottom edges are partial (the mean of the pixels
+    they hold).  Computed a block row at a time, so a 16384^2 map needs no
+    second full-size array.
+    """
+    h, w, c = values.shape
+    starts = np.arange(0, w, k)
+    widths = np.diff(np.append(starts, w))
+    out = np.empty((-(-h // k), len(starts), c), np.float64)
+    for i in range(out.shape[0]):
+        band = values[i * k:(i + 1) * k].sum(axis=0, dtype=np.float64)
+        out[i] = np.add.reduceat(band, starts, axis=0) / (len(values[i * k:(i + 1) * k]) * widths)[:, None]
+    return out
 
 
 def _draw_legend(p: pv.Plotter, width: int, height: int,
