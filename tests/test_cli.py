@@ -524,3 +524,26 @@ def test_png_skipped_without_gl_is_one_warning_line(monkeypatch, capsys, tmp_pat
     cap = capsys.readouterr()
     assert cap.err.splitlines() == ["wtrace: warning: coherence map PNG skipped: Off-screen rendering is unavailable: test. Second line."]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bunny_hilbert.npz"]
+
+
+@pytest.mark.parametrize("depth", [5, 8])
+def test_coherence_depths_beyond_the_default_max_depth(tmp_path, capsys, depth) -> None:
+    """Depths 5..8, which the API accepts with max_depth=8, can be asked for from the CLI: the same rays and hits."""
+    from wtrace.study.secondary import secondary_coherence_map
+
+    out = tmp_path / "out"
+    assert main(["coherence", "conference", "--size", "12", "--depth", str(depth), "--out", str(out)]) == 0
+    ref = secondary_coherence_map("conference", 12, 12, depth, max_depth=8)
+    assert f"depth {depth}" in capsys.readouterr().out
+    with np.load(out / f"conference_hilbert_depth{depth}.npz") as z:
+        assert int(z["depth"]) == depth
+        for key in ("pixel", "triangle", "same", "origins"):
+            np.testing.assert_array_equal(z[key], getattr(ref, key))
+
+
+@pytest.mark.parametrize("depth", ["0", "9", "x"])
+def test_coherence_depth_outside_the_renderers_bounces_is_a_usage_error(capsys, depth) -> None:
+    with pytest.raises(SystemExit) as e:
+        main(["coherence", "bunny", "--depth", depth])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and len(err.splitlines()) == 1 and "1..8" in err

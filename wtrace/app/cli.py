@@ -51,15 +51,15 @@ def _warnings_as_lines() -> Iterator[None]:
                 print(f"wtrace: warning: {_one_line(w.message)}", file=sys.stderr)
 
 
-def _int_at_least(minimum: int, what: str):
-    """An argparse type: an int >= ``minimum``, else one line naming ``what`` was expected."""
+def _int_at_least(minimum: int, what: str, maximum: int | None = None):
+    """An argparse type: an int >= ``minimum`` (and <= ``maximum``), else one line naming ``what`` was expected."""
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-        if value < minimum:
+        if value < minimum or (maximum is not None and value > maximum):
             raise argparse.ArgumentTypeError(f"expected {what}, got {value}")
         return value
 
@@ -201,7 +201,8 @@ def _secondary_coherence(args: argparse.Namespace, scene) -> int:
     _warm("build")
     warp_init.load_kernels([secondary.spawn_kernel, secondary.sort_keys_kernel, coherence.coherence_kernel])
     r = secondary_coherence_map(scene, args.size, args.size, args.depth, kind=args.kind or "all", order=args.order,
-                                sort=args.sort, strand=args.strand, threads=args.threads)
+                                sort=args.sort, strand=args.strand, threads=args.threads,
+                                max_depth=max(args.depth, 4))  # a render of that many bounces spawns them
     how = "pixel order" if r.sort is None else f"sorted by {r.sort} ({1e3 * r.sort_seconds:.1f} ms)"
     print(f"{r.scene} {r.order} {r.width}x{r.height} depth {r.depth} ({r.kind}, {how}): {r.count} / {r.rays} rays "
           f"coherent ({100 * r.fraction:.1f}%), {r.hit_count} counting only hits, "
@@ -312,6 +313,7 @@ def _add_info(sub: argparse._SubParsersAction) -> None:
 
 def _add_coherence(sub: argparse._SubParsersAction) -> None:
     """``wtrace coherence``: primary, shadow (``--shadow``) or secondary (``--depth``) ray coherence."""
+    from ..base.limits import MAX_DEPTH
     from ..geometry.orders import ORDERS
 
     orders = ", ".join(ORDERS)
@@ -337,9 +339,9 @@ def _add_coherence(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--occ-keep", default=None, choices=("first", "closest", "light"),
                    help="with --shadow: the blocker OCC keeps after a traversal: the first found (default), the "
                         "closest to the ray's origin or the closest to the light")
-    p.add_argument("--depth", type=_positive_int, default=None, metavar="N",
-                   help="secondary-ray coherence instead: the mirror and glass rays spawned at bounce N (1..4, "
-                        "the render's default max depth), each against the ray traced before it")
+    p.add_argument("--depth", type=_int_at_least(1, f"a bounce in 1..{MAX_DEPTH}", MAX_DEPTH), default=None,
+                   metavar="N", help=f"secondary-ray coherence instead: the mirror and glass rays spawned at bounce N "
+                                     f"(1..{MAX_DEPTH}), each against the ray traced before it")
     p.add_argument("--sort", default=None, choices=("morton", "direction", "parent"),
                    help="with --depth: trace the batch sorted by origin Morton code, octahedral direction cell or "
                         "parent triangle (default: pixel order)")
@@ -375,6 +377,7 @@ def _add_table1(sub: argparse._SubParsersAction) -> None:
 
 def _add_render(sub: argparse._SubParsersAction) -> None:
     """``wtrace render``: an image with the optimization switches."""
+    from ..base.limits import MAX_DEPTH
     from ..base.optimizations import SWITCHES
     from ..geometry.orders import ORDERS
 
@@ -389,7 +392,8 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--order", default="hilbert", choices=ORDERS, metavar="ORDER",
                    help=f"pixel traversal order that strands follow: {orders} (default hilbert)")
     p.add_argument("--opt", default="all", help=opts_help)
-    p.add_argument("--max-depth", type=int, default=4, help="bounces of reflection and refraction, 0..8 (default 4)")
+    p.add_argument("--max-depth", type=int, default=4,
+                   help=f"bounces of reflection and refraction, 0..{MAX_DEPTH} (default 4)")
     p.add_argument("--strand", type=_positive_int, default=None,
                    help="pixels per Warp thread; seed and occluder state carry along a strand (default: 128 strands per thread)")
     p.add_argument("--threads", type=_positive_int, default=None, help="CPU threads (default: all cores)")
