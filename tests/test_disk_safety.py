@@ -302,6 +302,18 @@ def test_a_pipe_closed_after_the_first_line_is_quiet(tmp_path):
     assert first.startswith(b"scene ") and proc.returncode == 0 and err == b"", err.decode()
 
 
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+@pytest.mark.parametrize("name", ["render", "coherence"])
+def test_a_stdout_on_a_full_disk_is_reported_after_the_files_are_written(tmp_path, name):
+    argv, written = CLOSED_STDOUT_RUNS[name]
+    out = tmp_path / "out"
+    with open("/dev/full", "w") as full:
+        run = subprocess.run([sys.executable, "-m", "wtrace", *(a.format(out=out) for a in argv)],
+                             env=dict(ENV, PYTHONUNBUFFERED="1"), stdout=full, stderr=subprocess.PIPE, timeout=300)
+    assert run.returncode == 2 and "No space left" in one_line(run.stderr.decode(), "wtrace: error:")
+    assert sorted(p.name for p in out.iterdir()) == written
+
+
 # --------------------------------------------- undecodable bytes in argv
 LATIN1 = b"caf\xe9"
 LOCALES = {"C": dict(LANG="C", LC_ALL="C"), "C.UTF-8": dict(LANG="C.UTF-8", LC_ALL="C.UTF-8"),

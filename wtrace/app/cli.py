@@ -154,20 +154,30 @@ def _coherence(args: argparse.Namespace, scene) -> int:
 
     _warm("build", "coherence")
     r = coherence_map(scene, args.size, args.size, args.order, strand=args.strand, threads=args.threads)
+    written = _write_maps(args.out, lambda: write_coherence(r, args.out, camera=scene.camera))
     print(f"{r.scene} {r.order} {r.width}x{r.height}: {r.count} / {r.pixels} coherent ({100 * r.fraction:.1f}%), "
           f"{r.hit_count} counting only hits ({100 * r.hit_fraction:.1f}%), "
           f"{r.steps.mean():.1f} steps/ray, {r.seconds:.3f} s")
-    if args.out is not None:
-        _write_listed(lambda: write_coherence(r, args.out, camera=scene.camera))
+    _print_written(written)
     return 0
 
 
-def _write_listed(write) -> None:
-    """Run a writer of map files (its warnings as one-line notes) and print each path it wrote."""
+def _write_maps(out: Path | None, write) -> list[Path]:
+    """Run a writer of map files (its warnings as one-line notes) unless there is no ``--out``; the paths written.
+
+    The files come before anything is printed: the run's work must not hang on its output (a closed pipe, a full
+    disk under a redirected stdout).
+    """
+    if out is None:
+        return []
     with _warnings_as_lines():
         written = write()
     _WROTE.append(True)
-    for p in written:
+    return written
+
+
+def _print_written(paths: list[Path]) -> None:
+    for p in paths:
         print(f"wrote {p}")
 
 
@@ -181,13 +191,13 @@ def _shadow_coherence(args: argparse.Namespace, scene) -> int:
     r = shadow_coherence_map(scene, args.size, args.size, args.order, args.shadow, strand=args.strand,
                              threads=args.threads, occ_cache=args.occ_cache or "triangle",
                              shadow_order=args.shadow_order or "pixel", occ_keep=args.occ_keep or "first")
+    written = _write_maps(args.out, lambda: write_shadow_coherence(r, args.out, camera=scene.camera))
     print(f"{r.scene} {r.order} {r.width}x{r.height} light {r.light}: {r.count} / {r.rays} shadow rays coherent "
           f"({100 * r.fraction:.1f}%), {100 * r.blocked_fraction:.1f}% blocked; OCC ({r.optimizations}, "
           f"{r.occ_cache} cache, {r.shadow_order} order, keeps {r.occ_keep}) answered {100 * r.occ_hit_rate:.1f}% of the rays, "
           f"missed {r.miss_after_unblocked} after an unblocked ray and {r.miss_changed} where the occluder changed; "
           f"{r.steps_per_ray:.1f} steps/ray, {r.seconds:.3f} s")
-    if args.out is not None:
-        _write_listed(lambda: write_shadow_coherence(r, args.out, camera=scene.camera))
+    _print_written(written)
     return 0
 
 
@@ -203,12 +213,12 @@ def _secondary_coherence(args: argparse.Namespace, scene) -> int:
     r = secondary_coherence_map(scene, args.size, args.size, args.depth, kind=args.kind or "all", order=args.order,
                                 sort=args.sort, strand=args.strand, threads=args.threads,
                                 max_depth=max(args.depth, 4))  # a render of that many bounces spawns them
+    written = _write_maps(args.out, lambda: write_secondary_coherence(r, args.out, camera=scene.camera))
     how = "pixel order" if r.sort is None else f"sorted by {r.sort} ({1e3 * r.sort_seconds:.1f} ms)"
     print(f"{r.scene} {r.order} {r.width}x{r.height} depth {r.depth} ({r.kind}, {how}): {r.count} / {r.rays} rays "
           f"coherent ({100 * r.fraction:.1f}%), {r.hit_count} counting only hits, "
           f"{r.steps.mean() if r.rays else 0.0:.1f} steps/ray, {r.seconds:.3f} s")
-    if args.out is not None:
-        _write_listed(lambda: write_secondary_coherence(r, args.out, camera=scene.camera))
+    _print_written(written)
     return 0
 
 
@@ -236,11 +246,9 @@ def _table1(args: argparse.Namespace) -> int:
     else:
         rows = table1(size=args.size, poses=args.poses, seed=args.seed, threads=args.threads,
                       spheres=args.with_spheres)
+    written = _write_maps(args.out, lambda: write(rows, args.out))
     print(markdown(rows))
     if args.out is not None:
-        with _warnings_as_lines():
-            written = write(rows, args.out)
-        _WROTE.append(True)
         print(f"wrote {len(written)} files to {args.out}")
     print(f"({time.perf_counter() - t0:.1f} s)")
     return 0
@@ -258,6 +266,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     _warm("build", "render")
     r = render(scene, w, h, order=args.order, optimizations=args.opt, max_depth=args.max_depth,
                strand=args.strand, threads=args.threads, stats=True)
+    written = None if args.out is None else write_render(args.out, r, camera=scene.camera, strand=args.strand)
     s = r.stats
     print(f"{r.scene} {w}x{h} order={r.order} opt={r.optimizations} threads={r.threads}: "
           f"{s['seconds']:.3f} s, {s['mrays_per_s']:.2f} Mrays/s, OCC hit rate {100 * s['occ_hit_rate']:.1f}%")
@@ -267,8 +276,8 @@ def cmd_render(args: argparse.Namespace) -> int:
         n = s[f"{kind}_rays"]
         per = s[f"{kind}_steps"] / n if n else 0.0
         print(f"| {kind} | {n:,} | {s[f'{kind}_nodes']:,} | {s[f'{kind}_leaves']:,} | {s[f'{kind}_tests']:,} | {per:.1f} |")
-    if args.out is not None:
-        print(f"wrote {write_render(args.out, r, camera=scene.camera, strand=args.strand)}")
+    if written is not None:
+        print(f"wrote {written}")
     return 0
 
 
