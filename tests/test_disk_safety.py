@@ -292,6 +292,15 @@ def test_a_closed_stdout_is_a_quiet_exit_after_the_files_are_written(tmp_path, n
         assert sorted(p.name for p in out.iterdir()) == written
 
 
+def test_no_stdout_at_all_is_quiet_too(tmp_path):
+    """Descriptor 1 closed before the start (``wtrace ... >&-``): Python has no sys.stdout; the run goes on."""
+    out = tmp_path / "out"
+    run = subprocess.run(["sh", "-c", 'exec >&-; exec "$0" -m wtrace coherence bunny --size 8 --out "$1"',
+                          sys.executable, str(out)], env=ENV, stderr=subprocess.PIPE, timeout=300)
+    assert run.returncode == 0 and run.stderr == b"", run.stderr.decode()
+    assert sorted(p.name for p in out.iterdir()) == ["bunny_hilbert.npz", "bunny_hilbert.png"]
+
+
 def test_a_pipe_closed_after_the_first_line_is_quiet(tmp_path):
     """``wtrace info sponza | head -1``: the first line arrives, nothing else is said, status 0."""
     proc = subprocess.Popen([sys.executable, "-m", "wtrace", "info", "bunny"], env=dict(ENV, PYTHONUNBUFFERED="1"),

@@ -61,9 +61,15 @@ class GuardedStdout:
 
 
 @contextlib.contextmanager
-def guarded() -> Iterator[GuardedStdout]:
-    """``sys.stdout`` as a :class:`GuardedStdout` for the block (flushed at its end, then restored)."""
+def guarded() -> Iterator[GuardedStdout | None]:
+    """``sys.stdout`` as a :class:`GuardedStdout` for the block (flushed at its end, then restored).
+
+    Without a stdout at all (descriptor 1 closed: ``sys.stdout`` is None, which ``print`` skips) nothing changes.
+    """
     real = sys.stdout
+    if real is None:
+        yield None
+        return
     guard = GuardedStdout(real)
     sys.stdout = guard  # type: ignore[assignment]
     try:
