@@ -175,12 +175,10 @@ def signalled(argv: list[str], ready, sig: int) -> tuple[int, str]:
     return proc.returncode, err
 
 
-@pytest.fixture(scope="module")
-def older_table1(tmp_path_factory) -> dict[str, bytes]:
-    """The files of a Table 1 of 4x4 maps."""
-    out = tmp_path_factory.mktemp("table1")
-    assert main(["table1", "--size", "4", "--out", str(out)]) == 0
-    return snapshot(out)
+@pytest.fixture
+def older_table1() -> dict[str, bytes]:
+    """An earlier run's files (what they hold does not matter: they must stay byte for byte)."""
+    return {"table1.md": b"| an older table |\n", "table1.csv": b"scene\nbunny\n", "notes.txt": b"the user's own"}
 
 
 def copy_of(files: dict[str, bytes], dest: Path) -> Path:
@@ -190,7 +188,7 @@ def copy_of(files: dict[str, bytes], dest: Path) -> Path:
     return dest
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+@pytest.mark.parametrize("sig", [signal.SIGTERM])  # SIGHUP: the bench case below
 def test_a_termination_signal_while_table1_writes_leaves_the_folder_as_it_was(tmp_path, older_table1, sig):
     out = copy_of(older_table1, tmp_path / "out")
     before = snapshot(out)
@@ -295,10 +293,10 @@ def test_a_closed_stdout_is_a_quiet_exit_after_the_files_are_written(tmp_path, n
 def test_no_stdout_at_all_is_quiet_too(tmp_path):
     """Descriptor 1 closed before the start (``wtrace ... >&-``): Python has no sys.stdout; the run goes on."""
     out = tmp_path / "out"
-    run = subprocess.run(["sh", "-c", 'exec >&-; exec "$0" -m wtrace coherence bunny --size 8 --out "$1"',
+    run = subprocess.run(["sh", "-c", 'exec >&-; exec "$0" -m wtrace render bunny --size 8 8 --out "$1"/x.npz',
                           sys.executable, str(out)], env=ENV, stderr=subprocess.PIPE, timeout=300)
     assert run.returncode == 0 and run.stderr == b"", run.stderr.decode()
-    assert sorted(p.name for p in out.iterdir()) == ["bunny_hilbert.npz", "bunny_hilbert.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["x.npz"]
 
 
 def test_a_pipe_closed_after_the_first_line_is_quiet(tmp_path):
@@ -312,7 +310,7 @@ def test_a_pipe_closed_after_the_first_line_is_quiet(tmp_path):
 
 
 @pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
-@pytest.mark.parametrize("name", ["render", "coherence"])
+@pytest.mark.parametrize("name", ["render", "bench"])
 def test_a_stdout_on_a_full_disk_is_reported_after_the_files_are_written(tmp_path, name):
     argv, written = CLOSED_STDOUT_RUNS[name]
     out = tmp_path / "out"
@@ -329,15 +327,14 @@ LOCALES = {"C": dict(LANG="C", LC_ALL="C"), "C.UTF-8": dict(LANG="C.UTF-8", LC_A
            "strict-stdout": dict(LANG="C.UTF-8", LC_ALL="C.UTF-8", PYTHONIOENCODING="utf-8")}
 
 
-COHERENCE = [b"coherence", b"bunny", b"--size", b"8"]
+BENCH = [b"bench", *(a.encode() for a in SWEEP)]
 
 
 @pytest.mark.parametrize("command, locale", [
-    pytest.param(COHERENCE, "C", id="coherence-C"),
-    pytest.param(COHERENCE, "C.UTF-8", id="coherence-C.UTF-8"),
-    pytest.param(COHERENCE, "strict-stdout", id="coherence-strict-stdout"),
-    pytest.param([*COHERENCE, b"--shadow", b"0"], "strict-stdout", id="shadow-strict-stdout"),
-    pytest.param([b"bench", *(a.encode() for a in SWEEP)], "C", id="bench-C"),
+    pytest.param(BENCH, "C", id="bench-C"),
+    pytest.param(BENCH, "C.UTF-8", id="bench-C.UTF-8"),
+    pytest.param(BENCH, "strict-stdout", id="bench-strict-stdout"),
+    pytest.param([b"coherence", b"bunny", b"--size", b"8"], "strict-stdout", id="coherence-strict-stdout"),
 ])
 def test_a_latin1_out_folder_works_under_any_locale(tmp_path, command, locale):
     out = os.fsencode(tmp_path) + b"/" + LATIN1

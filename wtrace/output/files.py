@@ -133,11 +133,11 @@ def write_bytes(path: PathLike, data: bytes) -> Path:
 def write_text(path: PathLike, text: str, *, newline: str | None = None) -> Path:
     """Write ``text`` to ``path`` as UTF-8, atomically; returns ``Path(path)``.
 
-    Lone surrogates (undecodable bytes of a file name or argument) are written
-    as ``\\udcNN`` escapes, so the file is valid UTF-8 whatever the locale.
+    Undecodable bytes of a file name or argument are written as ``\\xNN``
+    escapes (:func:`printable`), so the file is valid UTF-8 whatever the locale.
     """
-    with atomic_write(path, "w", encoding="utf-8", errors="backslashreplace", newline=newline) as fh:
-        fh.write(text)
+    with atomic_write(path, "w", encoding="utf-8", newline=newline) as fh:
+        fh.write(printable(text))
     return Path(path)
 
 
