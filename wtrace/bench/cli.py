@@ -7,7 +7,7 @@ import errno
 import sys
 from pathlib import Path
 
-from ..output.io import WriteError
+from ..output.io import OutputError, WriteError
 from .rows import BenchError, count_rows, read_rows
 
 __all__ = ["add_arguments", "main", "run", "run_sweep_config"]
@@ -120,7 +120,10 @@ def run_sweep_config(name: str | None, overrides: dict | None = None, *, workers
         measure = dict(sweep=sweep, cfg=cfg, workers=workers, scheduler=scheduler, resume=resume,
                        progress=progress, plots=plots, on_row=arrived)
         if overwrite:
-            with staged(out, "the new sweep's results.csv and report.md") as st:
+            from .report import CHART_NAMES
+
+            with staged(out, "the new sweep's results.csv and report.md", replaces=("results.csv", "report.md",
+                                                                                     *CHART_NAMES)) as st:
                 rows, sections, path = _measure(st.dir, **measure)
             return rows, sections, st.final(path)
         marked_before = (out / PARTIAL_MARKER).exists()
@@ -132,7 +135,7 @@ def run_sweep_config(name: str | None, overrides: dict | None = None, *, workers
                              f"started, nothing in {out} was changed", exc.filename) from None
         try:
             result = _measure(out, **measure)
-        except BenchError:
+        except (BenchError, OutputError):
             if not appended and not marked_before:  # refused before any row (a damaged file): as it was
                 clear_partial(out)
             raise
@@ -188,12 +191,14 @@ def run(args) -> int:
     except (ValueError, OSError) as exc:  # BenchError, bad switch names, a locked folder, a full disk
         print(f"wtrace bench: {_error_line(exc)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt as exc:
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGHUP under wtrace.base.signals.as_interrupts
+        from ..base.signals import Terminated
         from ..output.outdir import AFTER_COMMIT
 
         committed = exc.args == (AFTER_COMMIT,)
-        print(f"wtrace bench: interrupted; {_interrupted(out, args.overwrite, committed)}", file=sys.stderr)
-        return 130
+        what = f"terminated by {exc.name}" if isinstance(exc, Terminated) else "interrupted"
+        print(f"wtrace bench: {what}; {_interrupted(out, args.overwrite, committed)}", file=sys.stderr)
+        return 128 + exc.signum if isinstance(exc, Terminated) else 130
     if get_sweep(name).print_report:
         print(path.read_text())
     else:
@@ -230,4 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m wtrace.bench`` (the same options as ``wtrace bench``)."""
     parser = argparse.ArgumentParser(prog="wtrace bench", description="wtrace benchmark sweeps: results.csv and report.md")
     add_arguments(parser)
-    return run(parser.parse_args(argv))
+    from ..base import signals, stdout
+
+    with signals.as_interrupts(), stdout.guarded():
+        return run(parser.parse_args(argv))
