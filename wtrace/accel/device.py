@@ -10,10 +10,10 @@ import numpy as np
 import warp as wp
 
 from ..base.checks import as_numbers
-from ..base.limits import MATERIAL_KINDS, MIN_EXTENT, SURFACE_OFFSET
+from ..base.limits import MATERIAL_KINDS, MIN_EXTENT, SURFACE_OFFSET, WIDE_WIDTH
 from ..kernels import render as rk
 from ..kernels.types import BvhArrays, ChildBoxes, Switches
-from ..kernels.wide import WideArrays
+from ..kernels.wide import wide_arrays_type
 from .bvh import Bvh, padded_boxes
 
 
@@ -105,20 +105,20 @@ def node_boxes(bvh: Bvh, device: str = "cpu") -> tuple[wp.array, wp.array]:
     return cached
 
 
-def wide_arrays(bvh: Bvh, device: str = "cpu") -> WideArrays:
-    """The 4-wide tree collapsed from ``bvh``, on ``device`` (built and uploaded once)."""
-    key = (device, "wide")
+def wide_arrays(bvh: Bvh, device: str = "cpu", width: int = WIDE_WIDTH):
+    """The ``width``-wide tree collapsed from ``bvh``, on ``device`` (built and uploaded once)."""
+    key = (device, "wide", width)
     cached = bvh._device_cache.get(key)
     if cached is None:
-        from ..kernels.wide import WideBoxes
         from .wide import collapse
 
-        w = collapse(bvh)
-        cached = WideArrays()
+        w = collapse(bvh, width)
+        cached = wide_arrays_type(width)()
         cached.root = int(w.root)
-        cached.boxes = wrap(w.boxes, WideBoxes, device)
-        cached.child = wrap(w.child, wp.vec4i, device)
-        cached.leaf = wrap(w.leaf, wp.vec2i, device)
+        cached.boxes = wrap(w.boxes.reshape(-1, width), wp.types.vector(length=width, dtype=wp.float32), device)
+        cached.child = wrap(w.child, wp.types.vector(length=width, dtype=wp.int32), device)
+        cached.child_ref = wrap(w.child.reshape(-1), wp.int32, device)
+        cached.order = wrap(w.order.reshape(-1), wp.int32, device)
         bvh._device_cache[key] = cached
     return cached
 
@@ -126,18 +126,18 @@ def wide_arrays(bvh: Bvh, device: str = "cpu") -> WideArrays:
 _NO_WIDE: dict = {}
 
 
-def no_wide(device: str = "cpu") -> WideArrays:
+def no_wide(device: str = "cpu", width: int = WIDE_WIDTH):
     """An empty wide tree: the argument of kernels compiled without the wide traversal."""
-    if device not in _NO_WIDE:
-        from ..kernels.wide import WideBoxes
-
-        w = WideArrays()
+    key = (device, width)
+    if key not in _NO_WIDE:
+        w = wide_arrays_type(width)()
         w.root = -1
-        w.boxes = wp.empty(0, dtype=WideBoxes, device=device)
-        w.child = wp.empty(0, dtype=wp.vec4i, device=device)
-        w.leaf = wp.empty(0, dtype=wp.vec2i, device=device)
-        _NO_WIDE[device] = w
-    return _NO_WIDE[device]
+        w.boxes = wp.empty(0, dtype=wp.types.vector(length=width, dtype=wp.float32), device=device)
+        w.child = wp.empty(0, dtype=wp.types.vector(length=width, dtype=wp.int32), device=device)
+        w.child_ref = wp.empty(0, dtype=wp.int32, device=device)
+        w.order = wp.empty(0, dtype=wp.int32, device=device)
+        _NO_WIDE[key] = w
+    return _NO_WIDE[key]
 
 
 def switches(opts) -> Switches:

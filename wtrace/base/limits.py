@@ -6,6 +6,17 @@ the same numbers, so a limit is written once.
 
 #: Entries of a traversal stack; every BVH must be shallower than this.
 STACK_SIZE: int = 64
+#: Children per node of the wide BVH that single rays walk (collapsed from the binary tree).
+WIDE_WIDTH: int = 8
+#: Widths the wide walk is compiled for (tests run every one).
+WIDE_WIDTHS: tuple[int, ...] = (4, 8)
+#: Entries of the wide walk's stack: a node with k children hit pushes up to k and pops one, so a
+#: path needs its ancestors' (children - 1) plus the last node's children (checked when collapsing).
+WIDE_STACK_SIZE: int = 96
+#: Child reference of an empty slot of a wide node (a wide node is >= 0).
+NO_CHILD: int = -1
+#: A leaf child reference is ``-2 - (first << LEAF_COUNT_BITS | count - 1)``: first slot and count in one int32.
+LEAF_COUNT_BITS: int = 6
 #: "No hit" distance of the kernels (largest float32 well below infinity).
 T_FAR: float = 3.0e38
 #: Triangle id / leaf slot of a miss.

@@ -82,15 +82,18 @@ def launch_chunked(kernel, n_jobs: int, scratch, inputs: list, outputs: list, th
         list(pool.map(run, range(slices)))
 
 
-def map_slices(fn, n: int, threads: int, device: str = "cpu") -> list:
-    """``[fn(a, b), ...]`` over ``threads`` contiguous slices ``[a, b)`` of ``range(n)``, run at once.
+def map_slices(fn, n: int, threads: int, device: str = "cpu", per_thread: int = 1) -> list:
+    """``[fn(a, b), ...]`` over contiguous slices ``[a, b)`` of ``range(n)``, ``threads`` at once.
 
     For work that is split by input rows (independent rays) rather than
     strands; on a GPU device, or with one thread, it is a single ``fn(0, n)``.
+    ``per_thread`` > 1 cuts ``threads * per_thread`` slices that the threads
+    take in turn, so a costly stretch of rays (a camera's busy rows) is shared.
     """
-    slices = max(1, min(threads, n)) if str(device).startswith("cpu") else 1
-    if slices == 1:
+    workers = max(1, min(threads, n)) if str(device).startswith("cpu") else 1
+    if workers == 1:
         return [fn(0, n)]
+    slices = max(1, min(workers * per_thread, n))
     cuts = np.linspace(0, n, slices + 1).astype(int)
-    with ThreadPoolExecutor(max_workers=slices) as pool:
+    with ThreadPoolExecutor(max_workers=workers) as pool:
         return list(pool.map(lambda j: fn(int(cuts[j]), int(cuts[j + 1])), range(slices)))

@@ -1,4 +1,4 @@
-"""The batch kernel behind ``trace()``: one thread per ray, binary or 4-wide tree."""
+"""The batch kernel behind ``trace()``: one thread per ray, binary or wide tree."""
 
 import functools
 
@@ -7,17 +7,20 @@ import warp as wp
 from .intersect import make_ray
 from .traverse import hit_triangle, traverse
 from .types import MISS, T_FAR, BvhArrays
-from .wide import WideArrays, traverse_wide
+from ..base.limits import WIDE_WIDTH
+from .wide import traverse_wide_func, wide_arrays_type
 
 
 @functools.lru_cache(maxsize=None)
-def trace_kernel(wide: bool):
-    """Closest- or any-hit of independent rays; ``wide`` walks the 4-wide tree."""
+def trace_kernel(wide: bool, width: int = WIDE_WIDTH):
+    """Closest- or any-hit of independent rays; ``wide`` walks the ``width``-wide tree."""
+    wide_arrays = wide_arrays_type(width)
+    traverse_wide = traverse_wide_func(width)
 
     def kernel(
         # In:
         bvh: BvhArrays,
-        wbvh: WideArrays,
+        wbvh: wide_arrays,
         origins: wp.array(dtype=wp.vec3),
         directions: wp.array(dtype=wp.vec3),
         t_min: wp.array(dtype=float),
@@ -49,6 +52,6 @@ def trace_kernel(wide: bool):
         leaves_out[i] = h.leaves
         tests_out[i] = h.tests
 
-    kernel.__name__ = f"trace_{'wide' if wide else 'binary'}"
+    kernel.__name__ = f"trace_wide{width}" if wide else "trace_binary"
     kernel.__qualname__ = kernel.__name__
     return wp.kernel(kernel, enable_backward=False, module="unique")

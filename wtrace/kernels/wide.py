@@ -1,160 +1,195 @@
-"""Single-ray traversal of the 4-wide BVH (``wtrace/wide.py`` collapses the binary tree into it).
+"""Single-ray traversal of the wide BVH (``wtrace/accel/wide.py`` collapses the binary tree into it).
 
-A wide node stores its four children's boxes structure-of-arrays (rows
-lo x, lo y, lo z, hi x, hi y, hi z; one column per child), so one load
-serves four straight-line slab tests.  The children hit are sorted by entry
-distance with a five-swap network; the nearest is visited next and the
-others pushed farthest first.  :func:`wide_walk` takes the visitors of
-``traverse.py`` (and ``multihit.py``); leaves, PET bounds, the seed and the
-tie rule are theirs: the same hit, in fewer, wider steps.
+The width is one compile-time constant per walk (``WIDE_WIDTH``, 8 by
+default; 4 is compiled too).  A wide node stores its children's boxes as six
+rows of ``width`` floats (lo x, lo y, lo z, hi x, hi y, hi z; a lane per
+child), each one contiguous vector load, so the slab tests of all children
+are one straight-line, branch-free vector computation.  Then, by the number
+of children hit: none pops; one is visited next without touching the stack;
+of two the farther is pushed and the nearer visited; of more, every hit child
+is pushed in the node's precomputed order for the ray's direction octant
+(farthest first), and the nearest is popped.  No sorting: the order along the
+octant's diagonal is nearly as good and costs one load.
+
+:func:`wide_walk` takes the visitors of ``traverse.py`` (and ``multihit.py``);
+leaves, PET bounds, the seed and the tie rule are theirs: the same hit as the
+binary walk, in fewer, wider steps.  Array and lane indices go through
+``& 0x7FFFFFFF`` (they are never negative), which spares Warp's
+negative-index wrap.
 """
 
 import functools
 
 import warp as wp
 
-from .intersect import slab_entry
+from ..base import limits
+from .intersect import SLAB_EPS, fmax, fmin, slab_entry
 from .traverse import NEAREST, Visitor, hit_query, rounding_slack, start_walk, walk_name, widen
-from .types import T_FAR, BvhArrays, DistStack, Hit, NodeStack, Ray
+from .types import T_FAR, BvhArrays, Hit, Ray
 
-
-#: Children's boxes of a wide node: rows lo x, lo y, lo z, hi x, hi y, hi z; a column per child.
-WideBoxes = wp.types.matrix(shape=(6, 4), dtype=wp.float32)
-#: A child reference: >= 0 a wide node, -1 no child, <= -2 leaf ``-(ref + 2)``.
-NO_CHILD = wp.constant(-1)
-
-
-@wp.struct
-class WideArrays:
-    """Device arrays of a 4-wide BVH over the same leaf slots as the binary tree."""
-
-    root: int  # reference of the root (a wide node, or a leaf when the tree is one leaf)
-    boxes: wp.array(dtype=WideBoxes)
-    child: wp.array(dtype=wp.vec4i)
-    leaf: wp.array(dtype=wp.vec2i)  # (first slot, count)
+#: A child reference: >= 0 a wide node, -1 no child, <= -2 leaf ``-2 - (first << LEAF_COUNT_BITS | count - 1)``.
+NO_CHILD = wp.constant(limits.NO_CHILD)
+LEAF_COUNT_BITS = wp.constant(limits.LEAF_COUNT_BITS)
+LEAF_COUNT_MASK = wp.constant((1 << limits.LEAF_COUNT_BITS) - 1)
+#: Octants per node in ``order`` (one child order per direction octant).
+OCTANTS = wp.constant(8)
+#: Local stacks of the wide walk (the collapse checks every tree fits).
+WideNodeStack = wp.types.vector(length=limits.WIDE_STACK_SIZE, dtype=wp.int32)
+WideDistStack = wp.types.vector(length=limits.WIDE_STACK_SIZE, dtype=wp.float32)
 
 
 @wp.func
-def child_entry(ray: Ray, b: WideBoxes, j: int, ref: int, t_min: float, bound: float) -> float:
-    if ref == NO_CHILD:
-        return T_FAR
-    return slab_entry(ray, wp.vec3(b[0, j], b[1, j], b[2, j]), wp.vec3(b[3, j], b[4, j], b[5, j]), t_min, bound)
-
-
-@wp.struct
-class ChildOrder:
-    """A wide node's children hit by the ray, nearest first (entry T_FAR where missed)."""
-
-    t: wp.vec4
-    ref: wp.vec4i
-
-
-@wp.func
-def children_by_entry(ray: Ray, b: WideBoxes, c: wp.vec4i, t_min: float, bound: float) -> ChildOrder:
-    """Four slab tests, then a five-swap sorting network on the entry distances."""
-    r0 = c[0]
-    r1 = c[1]
-    r2 = c[2]
-    r3 = c[3]
-    t0 = child_entry(ray, b, 0, r0, t_min, bound)
-    t1 = child_entry(ray, b, 1, r1, t_min, bound)
-    t2 = child_entry(ray, b, 2, r2, t_min, bound)
-    t3 = child_entry(ray, b, 3, r3, t_min, bound)
-    if t1 < t0:
-        tt = t0
-        t0 = t1
-        t1 = tt
-        rr = r0
-        r0 = r1
-        r1 = rr
-    if t3 < t2:
-        tt = t2
-        t2 = t3
-        t3 = tt
-        rr = r2
-        r2 = r3
-        r3 = rr
-    if t2 < t0:
-        tt = t0
-        t0 = t2
-        t2 = tt
-        rr = r0
-        r0 = r2
-        r2 = rr
-    if t3 < t1:
-        tt = t1
-        t1 = t3
-        t3 = tt
-        rr = r1
-        r1 = r3
-        r3 = rr
-    if t2 < t1:
-        tt = t1
-        t1 = t2
-        t2 = tt
-        rr = r1
-        r1 = r2
-        r2 = rr
-    o = ChildOrder()
-    o.t = wp.vec4(t0, t1, t2, t3)
-    o.ref = wp.vec4i(r0, r1, r2, r3)
-    return o
+def ix(i: int) -> int:
+    """An index known to be >= 0, so that the compiler drops the negative-index wrap."""
+    return i & 0x7FFFFFFF
 
 
 @functools.lru_cache(maxsize=None)
-def wide_walk(v: Visitor):
-    """The 4-wide tree's walk with visitor ``v``: ``walk(bvh, wide, ray, t_min, ctx, state) -> state``.
+def wide_arrays_type(width: int):
+    """The ``wp.struct`` of a ``width``-wide tree's device arrays."""
+    vec_f = wp.types.vector(length=width, dtype=wp.float32)
+    vec_i = wp.types.vector(length=width, dtype=wp.int32)
+
+    class WideArrays:
+        root: int  # reference of the root (a wide node, or a leaf when the tree is one leaf)
+        boxes: wp.array(dtype=vec_f)  # six rows per node: lo x, lo y, lo z, hi x, hi y, hi z
+        child: wp.array(dtype=vec_i)  # children's references, a node per element
+        child_ref: wp.array(dtype=wp.int32)  # the same memory, a child per element (lane by runtime index)
+        order: wp.array(dtype=wp.int32)  # OCTANTS child orders per node
+
+    WideArrays.__name__ = WideArrays.__qualname__ = f"WideArrays{width}"
+    WideArrays.__doc__ = f"Device arrays of a {width}-wide BVH over the same leaf slots as the binary tree."
+    return wp.struct(WideArrays)
+
+
+#: The default width's arrays, the argument of every kernel that walks the wide tree.
+WideArrays = wide_arrays_type(limits.WIDE_WIDTH)
+
+
+@wp.func
+def lowest_lane(mask: int) -> int:
+    """Index of the lowest set bit of a non-zero mask (a ``tzcnt``)."""
+    return wp.bit_count((mask & (-mask)) - 1)
+
+
+@functools.lru_cache(maxsize=None)
+def wide_walk(v: Visitor, width: int = limits.WIDE_WIDTH):
+    """The ``width``-wide tree's walk with visitor ``v``: ``walk(bvh, wide, ray, t_min, ctx, state) -> state``.
 
     For a valid ray over a non-empty tree (the caller checks); the root box is tested here.
     """
+    arrays = wide_arrays_type(width)
+    vec_f = wp.types.vector(length=width, dtype=wp.float32)
+    vec_i = wp.types.vector(length=width, dtype=wp.int32)
+    bits = width.bit_length() - 1
 
-    def walk(bvh: BvhArrays, wide: WideArrays, ray: Ray, t_min: float, ctx: v.context, s: v.state) -> v.state:
+    def walk(bvh: BvhArrays, wide: arrays, ray: Ray, t_min: float, ctx: v.context, s: v.state) -> v.state:
         t_eps = rounding_slack(ray, bvh.root_lo, bvh.root_hi)
         bound = widen(wp.static(v.reach)(ctx, s), t_eps)
         if slab_entry(ray, bvh.root_lo, bvh.root_hi, t_min, bound) >= T_FAR:
             return s
-        node_stack = NodeStack()
-        dist_stack = DistStack()
+        ox = ray.org[0]
+        oy = ray.org[1]
+        oz = ray.org[2]
+        dx = ray.inv_dir[0]
+        dy = ray.inv_dir[1]
+        dz = ray.inv_dir[2]
+        octant = wp.where(dx < 0.0, 1, 0) + wp.where(dy < 0.0, 2, 0) + wp.where(dz < 0.0, 4, 0)
+        node_stack = WideNodeStack()
+        dist_stack = WideDistStack()
         sp = int(0)
         node = wide.root
         while node != NO_CHILD:
-            if node < NO_CHILD:
-                link = wide.leaf[-node - 2]
-                s = wp.static(v.leaf)(bvh, ray, link[0], link[1], t_min, t_eps, ctx, s)
+            if node >= 0:
+                s = wp.static(v.node)(s)
+                at = ix(node * 6)
+                lo_x = wide.boxes[at]
+                lo_y = wide.boxes[ix(at + 1)]
+                lo_z = wide.boxes[ix(at + 2)]
+                hi_x = wide.boxes[ix(at + 3)]
+                hi_y = wide.boxes[ix(at + 4)]
+                hi_z = wide.boxes[ix(at + 5)]
+                refs = wide.child[ix(node)]
+                entry = vec_f()
+                hit = vec_i()
+                for j in range(wp.static(width)):
+                    # slab_entry's arithmetic, one lane per child (no branch: compiled to vector code)
+                    tx0 = (lo_x[j] - ox) * dx
+                    tx1 = (hi_x[j] - ox) * dx
+                    ty0 = (lo_y[j] - oy) * dy
+                    ty1 = (hi_y[j] - oy) * dy
+                    tz0 = (lo_z[j] - oz) * dz
+                    tz1 = (hi_z[j] - oz) * dz
+                    t_near = fmax(fmax(fmin(tx0, tx1), fmin(ty0, ty1)), fmax(fmin(tz0, tz1), t_min))
+                    t_far = fmin(fmin(fmax(tx0, tx1), fmax(ty0, ty1)), fmax(tz0, tz1))
+                    t_far = wp.where(t_far > 0.0, t_far * SLAB_EPS, t_far / SLAB_EPS)
+                    t_far = fmin(t_far, bound)
+                    entry[j] = t_near
+                    hit[j] = wp.where(t_near <= t_far, 1, 0) * wp.where(refs[j] != NO_CHILD, 1, 0)
+                mask = int(0)
+                for j in range(wp.static(width)):
+                    mask = mask | (hit[j] << j)
+                hits = wp.bit_count(mask)
+                here = ix(node)
+                lanes = ix(here * wp.static(width))
+                node = NO_CHILD
+                if hits == 1:
+                    node = wide.child_ref[ix(lanes + lowest_lane(mask))]
+                elif hits == 2:
+                    # Go to the nearer, push the farther.
+                    j0 = lowest_lane(mask)
+                    j1 = lowest_lane(mask & (mask - 1))
+                    t0 = entry[ix(j0)]
+                    t1 = entry[ix(j1)]
+                    c0 = wide.child_ref[ix(lanes + j0)]
+                    c1 = wide.child_ref[ix(lanes + j1)]
+                    near1 = t1 < t0
+                    node_stack[ix(sp)] = wp.where(near1, c0, c1)
+                    dist_stack[ix(sp)] = wp.where(near1, t0, t1)
+                    sp += 1
+                    node = wp.where(near1, c1, c0)
+                elif hits > 2:
+                    # Push every child hit, farthest first in the octant's order; the nearest is popped next.
+                    code = wide.order[ix(here * OCTANTS + octant)]
+                    for k in range(wp.static(width)):
+                        j = (code >> wp.static(bits * (width - 1 - k))) & wp.static(width - 1)
+                        node_stack[ix(sp)] = wide.child_ref[ix(lanes + j)]
+                        dist_stack[ix(sp)] = entry[ix(j)]
+                        sp += hit[ix(j)]
+            else:
+                e = ix(-2 - node)
+                s = wp.static(v.leaf)(bvh, ray, e >> LEAF_COUNT_BITS, (e & LEAF_COUNT_MASK) + 1, t_min, t_eps, ctx, s)
                 if wp.static(v.done)(ctx, s):
                     return s
                 bound = widen(wp.static(v.reach)(ctx, s), t_eps)
                 node = NO_CHILD
-            else:
-                # Wide node: go to the nearest child hit, push the others farthest first.
-                s = wp.static(v.node)(s)
-                o = children_by_entry(ray, wide.boxes[node], wide.child[node], t_min, bound)
-                node = NO_CHILD
-                if o.t[0] < T_FAR:
-                    node = o.ref[0]
-                    for j in range(3, 0, -1):
-                        if o.t[j] < T_FAR:
-                            node_stack[sp] = o.ref[j]
-                            dist_stack[sp] = o.t[j]
-                            sp += 1
             # Pop; drop entries whose box starts beyond the bound (with PET, the current hit).
             while node == NO_CHILD and sp > 0:
                 sp -= 1
-                if dist_stack[sp] <= bound:
-                    node = node_stack[sp]
+                if dist_stack[ix(sp)] <= bound:
+                    node = node_stack[ix(sp)]
         return s
 
-    walk.__name__ = walk.__qualname__ = walk_name("wide", v)
+    walk.__name__ = walk.__qualname__ = walk_name(f"wide{width}", v)
     return wp.func(walk)
 
 
-@wp.func
-def traverse_wide(
-    bvh: BvhArrays, wide: WideArrays, ray: Ray, t_min: float, t_max: float, seed_slot: int, pet: int, any_hit: int
-) -> Hit:
-    """``traverse`` on the wide tree; ``nodes`` counts wide nodes, ``leaves`` leaves."""
-    q = hit_query(t_max, pet, any_hit)
-    s = start_walk(bvh, ray, t_min, seed_slot, q)
-    if s.walk == 0:
-        return s.h
-    return wp.static(wide_walk(NEAREST))(bvh, wide, ray, t_min, q, s.h)
+@functools.lru_cache(maxsize=None)
+def traverse_wide_func(width: int = limits.WIDE_WIDTH):
+    """``traverse`` on the ``width``-wide tree; ``nodes`` counts wide nodes, ``leaves`` leaves."""
+    arrays = wide_arrays_type(width)
+
+    def traverse_wide(bvh: BvhArrays, wide: arrays, ray: Ray, t_min: float, t_max: float, seed_slot: int, pet: int,
+                      any_hit: int) -> Hit:
+        q = hit_query(t_max, pet, any_hit)
+        s = start_walk(bvh, ray, t_min, seed_slot, q)
+        if s.walk == 0:
+            return s.h
+        return wp.static(wide_walk(NEAREST, width))(bvh, wide, ray, t_min, q, s.h)
+
+    traverse_wide.__name__ = traverse_wide.__qualname__ = f"traverse_wide{width}"
+    return wp.func(traverse_wide)
+
+
+#: The default width's closest- and any-hit walk.
+traverse_wide = traverse_wide_func()

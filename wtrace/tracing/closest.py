@@ -13,7 +13,8 @@ from ..accel.bvh import Bvh
 from ..accel.device import bvh_arrays, no_wide, wide_arrays
 from ..kernels.batch import trace_kernel
 from ..base.checks import as_numbers
-from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO, STACK_SIZE, T_FAR, traceable
+from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO, STACK_SIZE, T_FAR, WIDE_WIDTH, traceable
+from ..base.parallel import map_slices, resolve_threads
 from ..base.optimizations import Optimizations, OptimizationsLike
 
 
@@ -173,6 +174,7 @@ def trace(
     tmin: float | np.ndarray | None = None,
     optimizations: OptimizationsLike = "pet",
     device: str = "cpu",
+    threads: int | None = 1,
 ) -> Hits:
     """Trace rays against ``bvh``.
 
@@ -190,10 +192,14 @@ def trace(
         ``t``/``triangle`` are then that triangle's, not necessarily the closest.
     optimizations : str or Optimizations
         Of the switches, ``pet`` (cull boxes beyond the current closest hit)
-        and ``wide`` (walk the 4-wide tree) apply; results are identical,
-        only the counters change.
+        and ``wide`` (walk the 8-wide tree, the fast path for rays that are
+        not in a camera tile) apply; results are identical, only the counters
+        change (``nodes`` counts wide nodes there).
     device : str
         Warp device; the kernels run unchanged on "cuda" where one exists.
+    threads : int or None
+        CPU threads (default 1; None: all cores), each launching a share of
+        the rays; the result does not depend on it.
 
     Returns
     -------
@@ -212,31 +218,41 @@ def trace(
     opts = Optimizations.parse(optimizations)
     if not isinstance(any_hit, (bool, np.bool_)):
         raise TypeError(f"any_hit must be a bool, got {any_hit!r}")
+    workers = resolve_threads(threads)
     o, d, t0, t1, scale = ray_batch(origins, directions, tmin, tmax, bvh)
-    n = len(o)
-    arrays = bvh_arrays(bvh, device)
-    outs = [wp.empty(n, dtype=dt, device=device) for dt in (float, wp.int32, float, float, wp.int32, wp.int32, wp.int32)]
-    if n:
-        wide = wide_arrays(bvh, device) if opts.wide else no_wide(device)
-        wp.launch(
-            trace_kernel(opts.wide),
-            dim=n,
-            inputs=[
-                arrays,
-                wide,
-                wp.array(o, dtype=wp.vec3, device=device),
-                wp.array(d, dtype=wp.vec3, device=device),
-                wp.array(t0, dtype=float, device=device),
-                wp.array(t1, dtype=float, device=device),
-                int(opts.pet),
-                int(any_hit),
-            ],
-            outputs=outs,
-            device=device,
-        )
-    t, tri, u, v, nodes, leaves, tests = (a.numpy() for a in outs)
+    t, tri, u, v, nodes, leaves, tests = trace_batch(bvh, o, d, t0, t1, opts.pet, bool(any_hit), opts.wide,
+                                                     device=device, threads=workers)
     if scale is not None:
         with np.errstate(over="ignore"):
             t = (t.astype(np.float64) * scale).astype(np.float32)
     t = np.where(tri >= 0, t, np.inf).astype(np.float32)
     return Hits(t=t, triangle=tri, u=u, v=v, nodes=nodes, leaves=leaves, tests=tests)
+
+
+#: Rays per thread slice below which more slices than threads do not pay.
+_SLICE_RAYS = 16384
+
+
+def trace_batch(bvh: Bvh, o: np.ndarray, d: np.ndarray, t0: np.ndarray, t1: np.ndarray, pet: bool, any_hit: bool,
+                wide: bool, width: int = WIDE_WIDTH, device: str = "cpu", threads: int = 1) -> tuple[np.ndarray, ...]:
+    """The kernel of :func:`trace` on checked float32 rays: (t, triangle, u, v, nodes, leaves, tests) arrays.
+
+    ``wide`` walks the ``width``-wide tree (every width in ``WIDE_WIDTHS`` is
+    compiled; tests compare them); ``threads`` launch independent slices.
+    """
+    n = len(o)
+    arrays = bvh_arrays(bvh, device)
+    outs = [wp.empty(n, dtype=dt, device=device) for dt in (float, wp.int32, float, float, wp.int32, wp.int32, wp.int32)]
+    if n:
+        tree = wide_arrays(bvh, device, width) if wide else no_wide(device, width)
+        kernel = trace_kernel(wide, width)
+        ins: list[wp.array] = [wp.array(a, dtype=dt, device=device) for a, dt in ((o, wp.vec3), (d, wp.vec3), (t0, float), (t1, float))]
+
+        def run(a: int, b: int) -> None:
+            if b > a:
+                wp.launch(kernel, dim=b - a, inputs=[arrays, tree, *(x[a:b] for x in ins), int(pet), int(any_hit)],
+                          outputs=[x[a:b] for x in outs], device=device)
+
+        wp.load_module(kernel.module, device=device)  # compile before threads start
+        map_slices(run, n, threads, device, per_thread=max(1, min(8, n // (_SLICE_RAYS * max(threads, 1)))))
+    return tuple(a.numpy() for a in outs)
