@@ -8,9 +8,11 @@ box, directions uniform on the sphere, seed 1), ``sub2:sponza`` (``--big``)
 sponza subdivided twice (1.1M triangles), camera rays.  One thread; every
 row of a set is timed once per round, rounds interleaved, best of
 ``--rounds``; Mrays/s and the ratio to embreex.  Each row's whole Python call
-is timed (embreex's ``scene.run`` is one ``rtcIntersect1`` per ray).  The ids,
-t, u and v of the wide walks are checked bit for bit against the binary walk
-first.  Other processes may share the cores: state the load with the numbers.
+is timed (embreex's ``scene.run`` is one ``rtcIntersect1`` per ray), as the
+calling thread's CPU time (``time.thread_time``: every row runs on the calling
+thread, and other processes sharing the cores then cost it little; ``--wall``
+times wall clock instead).  The ids, t, u and v of the wide walks are checked
+bit for bit against the binary walk first.  State the load with the numbers.
 """
 
 from __future__ import annotations
@@ -74,13 +76,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rounds", type=int, default=7)
     p.add_argument("--sets", default=",".join(DEFAULT_SETS))
     p.add_argument("--big", action="store_true", help="add sub2:sponza (1.1M triangles)")
-    p.add_argument("--threads", type=int, default=1, help="threads of the wtrace rows (embreex: one)")
+    p.add_argument("--wall", action="store_true", help="wall-clock times instead of the thread's CPU time")
     a = p.parse_args(argv)
     sets = a.sets.split(",") + (["sub2:sponza"] if a.big else [])
     print(f"# cpu: {cpu_model()}; vector width: AVX2 (8 float32 lanes) assumed by the 8-wide walk; "
-          f"load {os.getloadavg()[0]:.2f}; wtrace threads {a.threads}, embreex 1; best of {a.rounds}")
-    print("| ray set | rays | embreex | trace binary | trace 4-wide | trace 8-wide | 8-wide / embreex | answers |")
+          f"load {os.getloadavg()[0]:.2f}; one thread; best of {a.rounds}, {'wall' if a.wall else 'thread CPU'} time")
+    print("| ray set | rays | embreex | trace binary | trace 4-wide | trace 8-wide | 8-wide, counters=False | answers |")
     print("|---|---:|---:|---:|---:|---:|---:|---|")
+    clock = time.perf_counter if a.wall else time.thread_time
     for spec in sets:
         bvh, o, d, v, f = ray_set(spec, a.size, a.rays)
         emb = EmbreePeer(v, f)
@@ -89,28 +92,29 @@ def main(argv: list[str] | None = None) -> int:
         same = check_same(bvh, o[:65536], d[:65536])
         rows = {
             "embreex": lambda: emb.scene.run(o, d),
-            "binary": lambda: wtrace.trace(bvh, o, d, optimizations="pet", threads=a.threads),
-            "wide4": lambda: _wide(bvh, o, d, 4, a.threads),
-            "wide8": lambda: wtrace.trace(bvh, o, d, optimizations="pet,wide", threads=a.threads),
+            "binary": lambda: wtrace.trace(bvh, o, d, optimizations="pet"),
+            "wide4": lambda: _wide(bvh, o, d, 4),
+            "wide8": lambda: wtrace.trace(bvh, o, d, optimizations="pet,wide"),
+            "quiet": lambda: wtrace.trace(bvh, o, d, optimizations="pet,wide", counters=False),
         }
         best = {k: np.inf for k in rows}
         for fn in rows.values():
             fn()  # warm-up: compile, caches
         for _ in range(a.rounds):
             for k, fn in rows.items():
-                start = time.perf_counter()
+                start = clock()
                 fn()
-                best[k] = min(best[k], time.perf_counter() - start)
+                best[k] = min(best[k], clock() - start)
         mr = {k: len(o) / s / 1e6 for k, s in best.items()}
         e = mr["embreex"]
-        cells = [f"{mr[k]:.2f} ({mr[k] / e:.2f}x)" for k in ("binary", "wide4", "wide8")]
-        print(f"| {spec} | {len(o)} | {e:.2f} | {' | '.join(cells)} | **{mr['wide8'] / e:.2f}x** | {same} |", flush=True)
+        cells = [f"{mr[k]:.2f} ({mr[k] / e:.2f}x)" for k in ("binary", "wide4", "wide8", "quiet")]
+        print(f"| {spec} | {len(o)} | {e:.2f} | {' | '.join(cells)} | {same} |", flush=True)
     return 0
 
 
-def _wide(bvh, o, d, width: int, threads: int):
+def _wide(bvh, o, d, width: int):
     o, d, t0, t1, _ = ray_batch(o, d, None, None, bvh)
-    return trace_batch(bvh, o, d, t0, t1, True, False, True, width, threads=threads)
+    return trace_batch(bvh, o, d, t0, t1, True, False, True, width)
 
 
 if __name__ == "__main__":

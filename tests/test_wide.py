@@ -220,3 +220,17 @@ def test_trace_threads_give_the_same_hits() -> None:
         np.testing.assert_array_equal(a, b)
     with pytest.raises(ValueError, match="threads"):
         wtrace.trace(bvh, o, d, threads=0)
+
+
+def test_counters_compiled_out_give_the_same_hits_and_zero_counts() -> None:
+    sc = wtrace.load_scene("office")
+    bvh = scene_bvh(sc)
+    o, d = O.random_rays(sc.vertices, sc.faces, 3000, np.random.default_rng(4))
+    for opts in ("pet", "pet,wide"):
+        for any_hit in (False, True):
+            ref = wtrace.trace(bvh, o, d, any_hit=any_hit, optimizations=opts)
+            quiet = wtrace.trace(bvh, o, d, any_hit=any_hit, optimizations=opts, counters=False)
+            _assert_same_bits((quiet.t, quiet.triangle, quiet.u, quiet.v), (ref.t, ref.triangle, ref.u, ref.v))
+            assert ref.nodes.sum() > 0 and not quiet.nodes.any() and not quiet.leaves.any() and not quiet.tests.any()
+    with pytest.raises(TypeError, match="counters"):
+        wtrace.trace(bvh, o, d, counters=1)

@@ -115,6 +115,7 @@ def wide_arrays(bvh: Bvh, device: str = "cpu", width: int = WIDE_WIDTH):
         w = collapse(bvh, width)
         cached = wide_arrays_type(width)()
         cached.root = int(w.root)
+        cached.stack_need = int(w.stack_need)
         cached.boxes = wrap(w.boxes.reshape(-1, width), wp.types.vector(length=width, dtype=wp.float32), device)
         cached.child = wrap(w.child, wp.types.vector(length=width, dtype=wp.int32), device)
         cached.child_ref = wrap(w.child.reshape(-1), wp.int32, device)
@@ -132,6 +133,7 @@ def no_wide(device: str = "cpu", width: int = WIDE_WIDTH):
     if key not in _NO_WIDE:
         w = wide_arrays_type(width)()
         w.root = -1
+        w.stack_need = 0
         w.boxes = wp.empty(0, dtype=wp.types.vector(length=width, dtype=wp.float32), device=device)
         w.child = wp.empty(0, dtype=wp.types.vector(length=width, dtype=wp.int32), device=device)
         w.child_ref = wp.empty(0, dtype=wp.int32, device=device)

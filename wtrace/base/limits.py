@@ -13,6 +13,9 @@ WIDE_WIDTHS: tuple[int, ...] = (4, 8)
 #: Entries of the wide walk's stack: a node with k children hit pushes up to k and pops one, so a
 #: path needs its ancestors' (children - 1) plus the last node's children (checked when collapsing).
 WIDE_STACK_SIZE: int = 96
+#: A smaller stack the batch kernel of ``trace()`` is also compiled with, for the trees that fit it
+#: (a local stack is zeroed per ray: 64 entries cost a few % less than 96).
+WIDE_STACK_SMALL: int = 64
 #: Child reference of an empty slot of a wide node (a wide node is >= 0).
 NO_CHILD: int = -1
 #: A leaf child reference is ``-2 - (first << LEAF_COUNT_BITS | count - 1)``: first slot and count in one int32.

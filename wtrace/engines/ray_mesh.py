@@ -34,7 +34,7 @@ import numpy as np
 
 from ..accel.bvh import build_bvh, referenced
 from ..tracing.multihit import AllHits, trace_all
-from ..base.parallel import map_slices, resolve_threads
+from ..base.parallel import resolve_threads
 from ..tracing.closest import trace
 
 #: The negative float32 closest to zero (minus the smallest denormal): the kernels count hits with
@@ -138,9 +138,7 @@ class RayMeshIntersector:
             hits = frame.all_hits(o, d, max_hits, self.threads)
             tri, ray, t = hits.triangle, hits.ray, hits.t
         else:
-            parts = _in_slices(frame.first, o, d, self.threads)
-            first = np.concatenate([p[0] for p in parts])
-            t_first = np.concatenate([p[1] for p in parts])
+            first, t_first = frame.first(o, d, self.threads)
             ray = np.flatnonzero(first >= 0)
             tri, t = first[ray], t_first[ray]
         if return_locations:
@@ -156,13 +154,12 @@ class RayMeshIntersector:
     def intersects_first(self, ray_origins, ray_directions) -> np.ndarray:
         """(n,) int64 index of the first triangle each ray hits, -1 where it hits nothing."""
         o, d = self._rays(ray_origins, ray_directions)
-        frame = self._local()
-        return np.concatenate(_in_slices(lambda a, b: frame.first(a, b)[0], o, d, self.threads))
+        return self._local().first(o, d, self.threads)[0]
 
     def intersects_any(self, ray_origins, ray_directions) -> np.ndarray:
         """(n,) bool: does each ray hit the surface (an any-hit query, which stops at the first triangle found)."""
         o, d = self._rays(ray_origins, ray_directions)
-        return np.concatenate(_in_slices(self._local().any, o, d, self.threads))
+        return self._local().any(o, d, self.threads)
 
     def contains_points(self, points) -> np.ndarray:
         """(n,) bool: is each point inside the mesh, by the parity of surface crossings along a ray.
@@ -221,15 +218,6 @@ class RayMeshIntersector:
         return self.__copy__()
 
 
-def _in_slices(fn, o: np.ndarray, d: np.ndarray, threads: int) -> list:
-    """``fn`` on ``threads`` contiguous slices of the rays at once (Warp releases the GIL while it traces)."""
-    if threads > 1 and len(o) >= 1024 * threads:
-        fn(o[:1], d[:1])  # compile before the threads start
-    else:
-        threads = 1
-    return map_slices(lambda a, b: fn(o[a:b], d[a:b]), len(o), threads)
-
-
 class _Frame:
     """A mesh in its local frame: ``x_local = (x - center) * scale`` with ``scale`` a power of two."""
 
@@ -258,17 +246,19 @@ class _Frame:
     def _local(self, o: np.ndarray) -> np.ndarray:
         return (o - self.center) * self.scale
 
-    def first(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(id, t) of the closest hit per ray; id -1 and t inf on a miss."""
+    def first(self, o: np.ndarray, d: np.ndarray, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """(id, t) of the closest hit per ray; id -1 and t inf on a miss (one ``trace`` call on ``threads``)."""
         if self.bvh is None or not len(o):
             return np.full(len(o), -1, np.int64), np.full(len(o), np.inf)
-        h = trace(self.bvh, self._local(o), d, tmin=_TMIN_BELOW_ZERO, optimizations="pet,wide")
+        h = trace(self.bvh, self._local(o), d, tmin=_TMIN_BELOW_ZERO, optimizations="pet,wide", threads=threads,
+                  counters=False)
         return h.triangle.astype(np.int64), h.t.astype(np.float64) / self.scale
 
-    def any(self, o: np.ndarray, d: np.ndarray) -> np.ndarray:
+    def any(self, o: np.ndarray, d: np.ndarray, threads: int = 1) -> np.ndarray:
         if self.bvh is None or not len(o):
             return np.zeros(len(o), bool)
-        return trace(self.bvh, self._local(o), d, any_hit=True, tmin=_TMIN_BELOW_ZERO, optimizations="pet,wide").hit
+        return trace(self.bvh, self._local(o), d, any_hit=True, tmin=_TMIN_BELOW_ZERO, optimizations="pet,wide",
+                     threads=threads, counters=False).hit
 
     def all_hits(self, o: np.ndarray, d: np.ndarray, max_hits, threads: int) -> AllHits:
         if self.bvh is None or not len(o):

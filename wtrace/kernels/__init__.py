@@ -3,6 +3,7 @@
 
 def warm_list(job: str) -> list:
     """The kernels a job ("build", "coherence", "render", "shadows", "trace") runs with its default switches."""
+    from ..base.limits import WIDE_STACK_SMALL, WIDE_WIDTH
     from . import batch, build, coherence, packets, render, shadow_packets, shadows
 
     table = {
@@ -16,7 +17,8 @@ def warm_list(job: str) -> list:
             packets.camera_kernel(8, True),
             shadow_packets.shadow_kernel(8, True, True),
         ],
-        "trace": lambda: [batch.trace_kernel(False), batch.trace_kernel(True)],
+        "trace": lambda: [batch.trace_kernel(False), batch.trace_kernel(True),
+                          batch.trace_kernel(True, WIDE_WIDTH, WIDE_STACK_SMALL)],
         "shadows": lambda: [render.primary_shadow_rays_kernel, shadows.shadow_kernel("triangle"), shadows.shadow_kernel("leaf")],
     }
     if job not in table:

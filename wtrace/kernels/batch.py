@@ -7,15 +7,18 @@ import warp as wp
 from .intersect import make_ray
 from .traverse import hit_triangle, traverse
 from .types import MISS, T_FAR, BvhArrays
-from ..base.limits import WIDE_WIDTH
+from ..base.limits import WIDE_STACK_SIZE, WIDE_WIDTH
 from .wide import traverse_wide_func, wide_arrays_type
 
 
 @functools.lru_cache(maxsize=None)
-def trace_kernel(wide: bool, width: int = WIDE_WIDTH):
-    """Closest- or any-hit of independent rays; ``wide`` walks the ``width``-wide tree."""
+def trace_kernel(wide: bool, width: int = WIDE_WIDTH, stack: int = WIDE_STACK_SIZE, counters: bool = True):
+    """Closest- or any-hit of independent rays; ``wide`` walks the ``width``-wide tree with a ``stack``-entry stack.
+
+    Without ``counters`` the kernel leaves the counter outputs alone and counts nothing (compiled out).
+    """
     wide_arrays = wide_arrays_type(width)
-    traverse_wide = traverse_wide_func(width)
+    traverse_wide = traverse_wide_func(width, stack, counters)
 
     def kernel(
         # In:
@@ -48,10 +51,11 @@ def trace_kernel(wide: bool, width: int = WIDE_WIDTH):
         prim_out[i] = prim
         u_out[i] = h.u
         v_out[i] = h.v
-        nodes_out[i] = h.nodes
-        leaves_out[i] = h.leaves
-        tests_out[i] = h.tests
+        if wp.static(counters):
+            nodes_out[i] = h.nodes
+            leaves_out[i] = h.leaves
+            tests_out[i] = h.tests
 
-    kernel.__name__ = f"trace_wide{width}" if wide else "trace_binary"
+    kernel.__name__ = (f"trace_wide{width}_s{stack}" if wide else "trace_binary") + ("" if counters else "_quiet")
     kernel.__qualname__ = kernel.__name__
     return wp.kernel(kernel, enable_backward=False, module="unique")

@@ -150,8 +150,16 @@ def nearest_reach(q: HitQuery, h: Hit) -> float:
     return q.t_max
 
 
+@wp.func
+def quiet_node(h: Hit) -> Hit:
+    """Count nothing (the speed paths: their callers read no counters)."""
+    return h
+
+
 #: The closest-hit (and, with ``any_hit``, any-hit) visitor.
 NEAREST = Visitor("nearest", HitQuery, Hit, nearest_leaf, nearest_node, nearest_done, nearest_reach)
+#: ``NEAREST`` without the interior-node counter (the leaves' counters die unread in kernels that drop them).
+NEAREST_QUIET = NEAREST._replace(name="nearest_quiet", node=quiet_node)
 
 
 @wp.struct

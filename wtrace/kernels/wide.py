@@ -24,7 +24,7 @@ import warp as wp
 
 from ..base import limits
 from .intersect import SLAB_EPS, fmax, fmin, slab_entry
-from .traverse import NEAREST, Visitor, hit_query, rounding_slack, start_walk, walk_name, widen
+from .traverse import NEAREST, NEAREST_QUIET, Visitor, hit_query, rounding_slack, start_walk, walk_name, widen
 from .types import T_FAR, BvhArrays, Hit, Ray
 
 #: A child reference: >= 0 a wide node, -1 no child, <= -2 leaf ``-2 - (first << LEAF_COUNT_BITS | count - 1)``.
@@ -33,9 +33,8 @@ LEAF_COUNT_BITS = wp.constant(limits.LEAF_COUNT_BITS)
 LEAF_COUNT_MASK = wp.constant((1 << limits.LEAF_COUNT_BITS) - 1)
 #: Octants per node in ``order`` (one child order per direction octant).
 OCTANTS = wp.constant(8)
-#: Local stacks of the wide walk (the collapse checks every tree fits).
-WideNodeStack = wp.types.vector(length=limits.WIDE_STACK_SIZE, dtype=wp.int32)
-WideDistStack = wp.types.vector(length=limits.WIDE_STACK_SIZE, dtype=wp.float32)
+#: A negative exit times this moves toward +inf by more than ``/ SLAB_EPS`` does (no division).
+SLAB_SHRINK = wp.constant(1.0 - 2.0 * (float(SLAB_EPS) - 1.0))
 
 
 @wp.func
@@ -52,6 +51,7 @@ def wide_arrays_type(width: int):
 
     class WideArrays:
         root: int  # reference of the root (a wide node, or a leaf when the tree is one leaf)
+        stack_need: int  # most stack entries its walk holds (the collapse's count)
         boxes: wp.array(dtype=vec_f)  # six rows per node: lo x, lo y, lo z, hi x, hi y, hi z
         child: wp.array(dtype=vec_i)  # children's references, a node per element
         child_ref: wp.array(dtype=wp.int32)  # the same memory, a child per element (lane by runtime index)
@@ -73,12 +73,15 @@ def lowest_lane(mask: int) -> int:
 
 
 @functools.lru_cache(maxsize=None)
-def wide_walk(v: Visitor, width: int = limits.WIDE_WIDTH):
+def wide_walk(v: Visitor, width: int = limits.WIDE_WIDTH, stack: int = limits.WIDE_STACK_SIZE):
     """The ``width``-wide tree's walk with visitor ``v``: ``walk(bvh, wide, ray, t_min, ctx, state) -> state``.
 
-    For a valid ray over a non-empty tree (the caller checks); the root box is tested here.
+    For a valid ray over a non-empty tree (the caller checks); the root box is tested here.  Its
+    local stack holds ``stack`` entries: only for trees whose ``stack_need`` is at most that.
     """
     arrays = wide_arrays_type(width)
+    node_stack_type = wp.types.vector(length=stack, dtype=wp.int32)
+    dist_stack_type = wp.types.vector(length=stack, dtype=wp.float32)
     vec_f = wp.types.vector(length=width, dtype=wp.float32)
     vec_i = wp.types.vector(length=width, dtype=wp.int32)
     bits = width.bit_length() - 1
@@ -95,8 +98,8 @@ def wide_walk(v: Visitor, width: int = limits.WIDE_WIDTH):
         dy = ray.inv_dir[1]
         dz = ray.inv_dir[2]
         octant = wp.where(dx < 0.0, 1, 0) + wp.where(dy < 0.0, 2, 0) + wp.where(dz < 0.0, 4, 0)
-        node_stack = WideNodeStack()
-        dist_stack = WideDistStack()
+        node_stack = node_stack_type()
+        dist_stack = dist_stack_type()
         sp = int(0)
         node = wide.root
         while node != NO_CHILD:
@@ -113,7 +116,10 @@ def wide_walk(v: Visitor, width: int = limits.WIDE_WIDTH):
                 entry = vec_f()
                 hit = vec_i()
                 for j in range(wp.static(width)):
-                    # slab_entry's arithmetic, one lane per child (no branch: compiled to vector code)
+                    # slab_entry's arithmetic, one lane per child (no branch: compiled to vector code),
+                    # but the exit is widened as max(t * SLAB_EPS, t * SLAB_SHRINK): no division, a
+                    # negative exit a little wider still.  (A select between the two constants stops
+                    # clang vectorising the lanes: keep this form.)
                     tx0 = (lo_x[j] - ox) * dx
                     tx1 = (hi_x[j] - ox) * dx
                     ty0 = (lo_y[j] - oy) * dy
@@ -122,7 +128,7 @@ def wide_walk(v: Visitor, width: int = limits.WIDE_WIDTH):
                     tz1 = (hi_z[j] - oz) * dz
                     t_near = fmax(fmax(fmin(tx0, tx1), fmin(ty0, ty1)), fmax(fmin(tz0, tz1), t_min))
                     t_far = fmin(fmin(fmax(tx0, tx1), fmax(ty0, ty1)), fmax(tz0, tz1))
-                    t_far = wp.where(t_far > 0.0, t_far * SLAB_EPS, t_far / SLAB_EPS)
+                    t_far = fmax(t_far * SLAB_EPS, t_far * SLAB_SHRINK)
                     t_far = fmin(t_far, bound)
                     entry[j] = t_near
                     hit[j] = wp.where(t_near <= t_far, 1, 0) * wp.where(refs[j] != NO_CHILD, 1, 0)
@@ -170,14 +176,17 @@ def wide_walk(v: Visitor, width: int = limits.WIDE_WIDTH):
                     node = node_stack[ix(sp)]
         return s
 
-    walk.__name__ = walk.__qualname__ = walk_name(f"wide{width}", v)
+    suffix = "" if stack == limits.WIDE_STACK_SIZE else f"_s{stack}"
+    walk.__name__ = walk.__qualname__ = walk_name(f"wide{width}{suffix}", v)
     return wp.func(walk)
 
 
 @functools.lru_cache(maxsize=None)
-def traverse_wide_func(width: int = limits.WIDE_WIDTH):
-    """``traverse`` on the ``width``-wide tree; ``nodes`` counts wide nodes, ``leaves`` leaves."""
+def traverse_wide_func(width: int = limits.WIDE_WIDTH, stack: int = limits.WIDE_STACK_SIZE, counters: bool = True):
+    """``traverse`` on the ``width``-wide tree; ``nodes`` counts wide nodes, ``leaves`` leaves (without
+    ``counters``, ``nodes`` stays 0)."""
     arrays = wide_arrays_type(width)
+    visitor = NEAREST if counters else NEAREST_QUIET
 
     def traverse_wide(bvh: BvhArrays, wide: arrays, ray: Ray, t_min: float, t_max: float, seed_slot: int, pet: int,
                       any_hit: int) -> Hit:
@@ -185,9 +194,9 @@ def traverse_wide_func(width: int = limits.WIDE_WIDTH):
         s = start_walk(bvh, ray, t_min, seed_slot, q)
         if s.walk == 0:
             return s.h
-        return wp.static(wide_walk(NEAREST, width))(bvh, wide, ray, t_min, q, s.h)
+        return wp.static(wide_walk(visitor, width, stack))(bvh, wide, ray, t_min, q, s.h)
 
-    traverse_wide.__name__ = traverse_wide.__qualname__ = f"traverse_wide{width}"
+    traverse_wide.__name__ = traverse_wide.__qualname__ = f"traverse_wide{width}_s{stack}{'' if counters else '_quiet'}"
     return wp.func(traverse_wide)
 
 

@@ -10,10 +10,10 @@ import warp as wp
 
 from ..base.counters import TraversalSteps
 from ..accel.bvh import Bvh
-from ..accel.device import bvh_arrays, no_wide, wide_arrays
+from ..accel.device import bvh_arrays, no_wide, wide_arrays, wrap
 from ..kernels.batch import trace_kernel
 from ..base.checks import as_numbers
-from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO, STACK_SIZE, T_FAR, WIDE_WIDTH, traceable
+from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO, STACK_SIZE, T_FAR, WIDE_STACK_SIZE, WIDE_STACK_SMALL, WIDE_WIDTH, traceable
 from ..base.parallel import map_slices, resolve_threads
 from ..base.optimizations import Optimizations, OptimizationsLike
 
@@ -59,7 +59,8 @@ def _rescale_tiny(d: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
     (1e30), which a direction of 1e-30 would compete with; scaling by 2**k
     keeps the very same line and rounding, and ``t`` scales back exactly.
     """
-    m = np.abs(d).max(axis=1) if len(d) else np.zeros(0, np.float32)
+    # Per row max |component| from the columns (numpy's max over a length-3 axis costs ~30x more).
+    m = np.maximum(np.maximum(np.abs(d[:, 0]), np.abs(d[:, 1])), np.abs(d[:, 2]))
     tiny = (m > 0) & (m < TINY_DIRECTION)
     if not tiny.any():
         return d, None
@@ -130,8 +131,10 @@ def far_origins(o: np.ndarray, bvh: Bvh | None = None) -> str | None:
     """
     if not len(o):
         return None
-    a = np.abs(o)
-    biggest = float(np.where(np.isfinite(a), a, 0.0).max())
+    biggest = max(float(o.max()), -float(o.min()))  # two reductions, no temporaries
+    if not np.isfinite(biggest):  # some origin is not finite: the largest finite |coordinate|
+        a = np.abs(o)
+        biggest = float(np.where(np.isfinite(a), a, 0.0).max())
     extent = float((bvh.root_box[1] - bvh.root_box[0]).max()) if bvh is not None else 0.0
     if traceable(extent, biggest):
         return None
@@ -175,6 +178,7 @@ def trace(
     optimizations: OptimizationsLike = "pet",
     device: str = "cpu",
     threads: int | None = 1,
+    counters: bool = True,
 ) -> Hits:
     """Trace rays against ``bvh``.
 
@@ -200,6 +204,9 @@ def trace(
     threads : int or None
         CPU threads (default 1; None: all cores), each launching a share of
         the rays; the result does not depend on it.
+    counters : bool
+        Count the work per ray (``nodes``, ``leaves``, ``tests``); False
+        compiles the counting out (a few % faster) and leaves them 0.
 
     Returns
     -------
@@ -216,12 +223,13 @@ def trace(
     check_bvh(bvh)
     check_device(device)
     opts = Optimizations.parse(optimizations)
-    if not isinstance(any_hit, (bool, np.bool_)):
-        raise TypeError(f"any_hit must be a bool, got {any_hit!r}")
+    for name, flag in (("any_hit", any_hit), ("counters", counters)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise TypeError(f"{name} must be a bool, got {flag!r}")
     workers = resolve_threads(threads)
     o, d, t0, t1, scale = ray_batch(origins, directions, tmin, tmax, bvh)
     t, tri, u, v, nodes, leaves, tests = trace_batch(bvh, o, d, t0, t1, opts.pet, bool(any_hit), opts.wide,
-                                                     device=device, threads=workers)
+                                                     device=device, threads=workers, counters=bool(counters))
     if scale is not None:
         with np.errstate(over="ignore"):
             t = (t.astype(np.float64) * scale).astype(np.float32)
@@ -234,19 +242,23 @@ _SLICE_RAYS = 16384
 
 
 def trace_batch(bvh: Bvh, o: np.ndarray, d: np.ndarray, t0: np.ndarray, t1: np.ndarray, pet: bool, any_hit: bool,
-                wide: bool, width: int = WIDE_WIDTH, device: str = "cpu", threads: int = 1) -> tuple[np.ndarray, ...]:
+                wide: bool, width: int = WIDE_WIDTH, device: str = "cpu", threads: int = 1,
+                counters: bool = True) -> tuple[np.ndarray, ...]:
     """The kernel of :func:`trace` on checked float32 rays: (t, triangle, u, v, nodes, leaves, tests) arrays.
 
     ``wide`` walks the ``width``-wide tree (every width in ``WIDE_WIDTHS`` is
-    compiled; tests compare them); ``threads`` launch independent slices.
+    compiled; tests compare them); ``threads`` launch independent slices;
+    without ``counters`` the counter arrays are zeros.
     """
     n = len(o)
     arrays = bvh_arrays(bvh, device)
-    outs = [wp.empty(n, dtype=dt, device=device) for dt in (float, wp.int32, float, float, wp.int32, wp.int32, wp.int32)]
+    outs = [wp.empty(n, dtype=dt, device=device) for dt in (float, wp.int32, float, float)]
+    outs += [(wp.empty if counters else wp.zeros)(n, dtype=wp.int32, device=device) for _ in range(3)]
     if n:
         tree = wide_arrays(bvh, device, width) if wide else no_wide(device, width)
-        kernel = trace_kernel(wide, width)
-        ins: list[wp.array] = [wp.array(a, dtype=dt, device=device) for a, dt in ((o, wp.vec3), (d, wp.vec3), (t0, float), (t1, float))]
+        kernel = trace_kernel(wide, width, WIDE_STACK_SMALL if tree.stack_need <= WIDE_STACK_SMALL else WIDE_STACK_SIZE,
+                              counters)
+        ins: list[wp.array] = [wrap(a, dt, device) for a, dt in ((o, wp.vec3), (d, wp.vec3), (t0, float), (t1, float))]
 
         def run(a: int, b: int) -> None:
             if b > a:
