@@ -79,7 +79,7 @@ SCENE = Scene(**scene_kwargs())
 #: name -> (callable, valid keyword arguments); every parameter is listed.
 CALLS = {
     "trace": (trace, lambda: dict(bvh=BVH, origins=ORG, directions=DIR, tmax=None, any_hit=False, tmin=None,
-                                  optimizations="pet", device="cpu")),
+                                  optimizations="pet", device="cpu", threads=1, counters=True)),
     "trace_camera": (trace_camera, lambda: dict(bvh=BVH, camera=CAM, width=4, height=4, tile=4, threads=1,
                                                 counters=True, device="cpu")),
     "trace_all": (wtrace.trace_all, lambda: dict(bvh=BVH, origins=ORG, directions=DIR, max_hits=100, tmin=None,
@@ -169,7 +169,8 @@ def spec(call: str, kinds: dict) -> None:
 
 spec("trace", {"bvh": (OBJECT + ["x"],), "origins": (ARRAY,), "directions": (ARRAY,),
                "tmax": (no_none(FLOAT) + [np.array(["1"] * N)],), "any_hit": (BOOL,),
-               "tmin": (no_none(FLOAT) + [np.ones(N, bool)],), "optimizations": (NAME,), "device": (DEVICE,)})
+               "tmin": (no_none(FLOAT) + [np.ones(N, bool)],), "optimizations": (NAME,), "device": (DEVICE,),
+               "threads": (no_none(INT),), "counters": (BOOL,)})
 spec("trace_all", {"bvh": (OBJECT + ["x"],), "origins": (ARRAY,), "directions": (ARRAY,),
                    "max_hits": (no_none(INT),), "tmin": (no_none(FLOAT),), "tmax": (no_none(FLOAT),),
                    "threads": (no_none(INT),), "device": (DEVICE,)})
@@ -225,7 +226,7 @@ spec("Frame.of", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order"
 
 #: Parameters taking ints / floats: numpy scalars of the right kind must be accepted.
 INT_ARGS = {("trace_camera", a) for a in ("width", "height", "tile", "threads")} | {
-    ("trace_all", "max_hits"), ("trace_all", "threads")} | {
+    ("trace_all", "max_hits"), ("trace_all", "threads"), ("trace", "threads")} | {
     ("trace_shadows", a) for a in ("width", "height", "tile", "threads")} | {
     ("trace_shadow_strands", "strand"), ("trace_shadow_strands", "threads"),
     ("build_bvh", "leaf_size"), ("build_bvh", "bins"), ("build_bvh", "threads"),
