@@ -97,10 +97,14 @@ class RayMeshIntersector:
             raise ValueError("Ray origin and direction don't match!")
         if o.ndim != 2 or o.shape[1] != 3:
             raise ValueError(f"rays must have shape (n, 3), got {o.shape}")
+        # Row maxima and norms from the columns (the same numbers; numpy's reductions over a length-3
+        # axis cost about as much as the whole trace's Python share, and run serially with threads).
+        a = np.abs(d)
+        big = np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])[:, None]
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            big = np.abs(d).max(axis=1, keepdims=True)
             d = np.where(big > 0, d / big, 0.0)  # first to [-1, 1]: 1e300 components must not overflow the norm
-            norm = np.linalg.norm(d, axis=1, keepdims=True)
+            sq = d * d
+            norm = np.sqrt(sq[:, 0] + sq[:, 1] + sq[:, 2])[:, None]
             d = np.where(norm > 0, d / norm, 0.0)  # zero (and non-finite) directions miss
         return o, d
 
