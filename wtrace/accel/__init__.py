@@ -1,1 +1,1 @@
-"""Layer 5: the ``Bvh`` (build, validate, stats), its 4-wide collapse, device uploads and their caches."""
+"""Layer 5: the ``Bvh`` (build, validate, stats), its wide (8-child) collapse, device uploads and their caches."""

@@ -194,7 +194,7 @@ def _packet_shadow(tile: int):
 
 #: wtrace on a frame's primary rays: ``wtrace_trace`` = plain ``trace()`` (PET as the row says),
 #: ``wtrace`` = the coherence strand kernel with the row's PET / seed, ``wtrace_wide`` =
-#: ``trace()`` on the 4-wide BVH, ``wtrace_packetN`` = ``trace_camera`` with N x N tiles.
+#: ``trace()`` on the 8-wide BVH, ``wtrace_packetN`` = ``trace_camera`` with N x N tiles.
 PRIMARY_VARIANTS: list[Variant] = [
     Variant("wtrace_trace", _trace_primary),
     Variant("wtrace", _strand_primary),
@@ -203,7 +203,7 @@ PRIMARY_VARIANTS: list[Variant] = [
 ]
 #: wtrace on a frame's shadow rays: ``wtrace_trace`` = ``trace()`` (any-hit with SET),
 #: ``wtrace`` = the OCC / SET shadow strand kernel, ``wtrace_wide`` = any-hit ``trace()`` on
-#: the 4-wide BVH, ``wtrace_packetN`` = shadow packets with the tile occluder cache.
+#: the 8-wide BVH, ``wtrace_packetN`` = shadow packets with the tile occluder cache.
 SHADOW_VARIANTS: list[Variant] = [
     Variant("wtrace_trace", _trace_shadow),
     Variant("wtrace", _strand_shadow),

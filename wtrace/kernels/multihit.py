@@ -1,6 +1,6 @@
 """Multi-hit traversal (Gribble, Naveros, Kerzner, JCGT 3(1), 2014): every triangle a ray crosses, nearest first.
 
-One walk of the 4-wide tree per ray (``wide.wide_walk`` with the visitor
+One walk of the 8-wide tree per ray (``wide.wide_walk`` with the visitor
 ``MULTI_HIT``) fills a buffer of the ``capacity`` nearest hits
 kept sorted by (t, triangle id).  Once the buffer is full its last entry bounds
 the walk exactly as a closest hit bounds PET: a box that starts beyond it
@@ -190,7 +190,7 @@ def multi_hit_kernel(
     flag_buf: wp.array2d(dtype=wp.int32),
     count_out: wp.array(dtype=wp.int32),
 ):
-    """Buffer row ``k`` receives the nearest hits of ray ``rows[k]``, walking the 4-wide tree."""
+    """Buffer row ``k`` receives the nearest hits of ray ``rows[k]``, walking the 8-wide tree."""
     k = wp.tid()
     i = rows[k]
     ray = make_ray(origins[i], directions[i])

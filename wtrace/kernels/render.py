@@ -354,7 +354,7 @@ def packet_hit(pk: PacketPass, px: int) -> Hit:
 def trace_at_depth(bvh: BvhArrays, wide: WideArrays, sw: Switches, org: wp.vec3, dir: wp.vec3, depth: int,
                    prev_slot: int) -> Hit:
     """Closest hit of a ray of the tree, seeded (``sw.seed``) by ``prev_slot``; ``sw.wide`` sends secondary rays
-    (``depth`` > 0, incoherent) through the 4-wide BVH, primary rays always take the binary one."""
+    (``depth`` > 0, incoherent) through the 8-wide BVH, primary rays always take the binary one."""
     seed_slot = wp.where(sw.seed != 0, prev_slot, MISS)
     ray = make_ray(org, dir)
     if depth > 0 and sw.wide != 0:

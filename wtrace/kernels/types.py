@@ -25,7 +25,7 @@ class Switches:
     seed: int  # previous ray's triangle tested first
     occ: int  # occlusion cache
     set: int  # shadow early termination (any-hit shadow rays)
-    wide: int  # single rays through the 4-wide BVH
+    wide: int  # single rays through the 8-wide BVH
 
 
 #: Boxes of an interior node's two children, stored in the parent: rows are

@@ -179,7 +179,7 @@ def render(
         ``packet`` the primary rays and their shadow rays are traced as
         ``packet_tile`` packets before the strands shade, on frames where
         they pay (:func:`packets_pay`; ``RenderResult.packets``); ``wide``
-        sends secondary rays through the 4-wide BVH; ``sort`` traces them
+        sends secondary rays through the 8-wide BVH; ``sort`` traces them
         as a batch per bounce (``rendering/wavefront.py``) in ``sort_key``
         order (see ``RenderResult.wavefront``).
     max_depth : int
