@@ -34,7 +34,7 @@ import numpy as np
 
 from ..accel.bvh import build_bvh, referenced
 from ..tracing.multihit import AllHits, trace_all
-from ..base.parallel import resolve_threads
+from ..base.parallel import map_slices, resolve_threads
 from ..tracing.closest import trace
 
 #: The negative float32 closest to zero (minus the smallest denormal): the kernels count hits with
@@ -47,6 +47,25 @@ _PROBES = np.array([
     [-0.7745966692, 0.3872983346, 0.5],
     [0.2672612419, -0.5345224838, 0.8017837257],
 ])
+
+
+#: Rays below which the directions are normalised on one thread.
+_PARALLEL_ROWS = 65536
+
+
+def _unit(d: np.ndarray) -> np.ndarray:
+    """Unit directions; zero and non-finite ones become 0 (they miss).
+
+    Row maxima and norms come from the columns (the same numbers as numpy's reductions over the
+    length-3 axis, at half the cost).
+    """
+    a = np.abs(d)
+    big = np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])[:, None]
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        d = np.where(big > 0, d / big, 0.0)  # first to [-1, 1]: 1e300 components must not overflow the norm
+        sq = d * d
+        norm = np.sqrt(sq[:, 0] + sq[:, 1] + sq[:, 2])[:, None]
+        return np.where(norm > 0, d / norm, 0.0)
 
 
 class RayMeshIntersector:
@@ -97,16 +116,13 @@ class RayMeshIntersector:
             raise ValueError("Ray origin and direction don't match!")
         if o.ndim != 2 or o.shape[1] != 3:
             raise ValueError(f"rays must have shape (n, 3), got {o.shape}")
-        # Row maxima and norms from the columns (the same numbers; numpy's reductions over a length-3
-        # axis cost about as much as the whole trace's Python share, and run serially with threads).
-        a = np.abs(d)
-        big = np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])[:, None]
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            d = np.where(big > 0, d / big, 0.0)  # first to [-1, 1]: 1e300 components must not overflow the norm
-            sq = d * d
-            norm = np.sqrt(sq[:, 0] + sq[:, 1] + sq[:, 2])[:, None]
-            d = np.where(norm > 0, d / norm, 0.0)  # zero (and non-finite) directions miss
-        return o, d
+        out = np.empty_like(d)
+
+        def unit(a: int, b: int) -> None:
+            out[a:b] = _unit(d[a:b])
+
+        map_slices(unit, len(d), self.threads if len(d) >= _PARALLEL_ROWS else 1)  # numpy lets go of the GIL
+        return o, out
 
     # ------------------------------------------------------------ queries
     def intersects_id(
