@@ -46,7 +46,7 @@ class Optimizations:
     occ : occlusion cache: test a shadow ray first against the light's last occluder.
     set : shadow early termination: stop a shadow ray at its first blocker.
     packet : trace primary and shadow rays as screen-tile packets.
-    wide : trace single (secondary, incoherent) rays through the 8-wide BVH.
+    wide : trace single rays (secondary rays, shadow rays outside packets, ``trace()``) through the 8-wide BVH.
     sort : render secondary rays as a batch per bounce (a wavefront pass), sorted by a key
         (``render(..., sort_key=...)``); not in "all", as it does not pay (only in "every").
     """

@@ -394,9 +394,10 @@ def direct_light(packet: bool, occ_cache: str):
     pass unless it handed them back; every other shadow ray is an OCC/SET
     query on ``occ_cache``, carrying each light's occluder along the strand.
     """
-    query = occlusion_query(occ_cache)
+    query = occlusion_query(occ_cache, wide=True)
 
-    def light(bvh: BvhArrays, leaf_range: wp.array(dtype=wp.vec2i), lights: Lights, sw: Switches, shading: Shading,
+    def light(bvh: BvhArrays, wide: WideArrays, leaf_range: wp.array(dtype=wp.vec2i), lights: Lights, sw: Switches,
+              shading: Shading,
               s: Surface, dir: wp.vec3, depth: int, px: int, pk: PacketPass, occluder: SlotPerLight,
               shad: Counters) -> Lit:
         above = s.p + shading.eps * s.n
@@ -415,7 +416,7 @@ def direct_light(packet: bool, occ_cache: str):
             if packet_answer:
                 ans = packet_shadow(pk, l, px)
             else:
-                ans = wp.static(query)(bvh, leaf_range, make_ray(r.org, r.dir), r.t_max, occ[l], sw)
+                ans = wp.static(query)(bvh, wide, leaf_range, make_ray(r.org, r.dir), r.t_max, occ[l], sw)
                 occ[l] = ans.occluder
             occ_hits += ans.cached
             shad_c = count(shad_c, ans.nodes, ans.leaves, ans.tests)
@@ -562,7 +563,7 @@ def render_kernel(packet: bool, occ_cache: str = "triangle", wavefront: bool = F
                     continue
                 s = surface_at(bvh, mats, h.slot, h.u, h.v, dir)
                 if s.local > 0.0:
-                    lit = wp.static(light)(bvh, leaf_range, lights, sw, shading, s, dir, depth, px, pk, lit.occluder,
+                    lit = wp.static(light)(bvh, wide, leaf_range, lights, sw, shading, s, dir, depth, px, pk, lit.occluder,
                                            lit.shad)
                     occ_hits += lit.occ_hits
                     color += wp.cw_mul(weight, lit.color) * s.local

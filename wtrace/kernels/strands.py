@@ -4,7 +4,8 @@ import warp as wp
 
 from .intersect import triangle_hit
 from .traverse import traverse
-from .types import MISS, T_FAR, BvhArrays, Ray, Switches
+from .types import MISS, T_FAR, BvhArrays, Hit, Ray, Switches
+from .wide import WideArrays, traverse_wide
 
 
 @wp.func
@@ -26,16 +27,14 @@ class ShadowAnswer:
 
 
 @wp.func
-def occluded_among(
+def cached_answer(
     bvh: BvhArrays, ray: Ray, t_max: float, occluder: int, first: int, count: int, sw: Switches
 ) -> ShadowAnswer:
-    """Is anything in (0, t_max] along ``ray``?  OCC re-tests ``occluder``, then slots ``[first, first + count)``.
+    """OCC's part of the shadow query: ``cached`` = 1 when a re-tested slot blocks the ray.
 
-    OCC (``sw.occ``): first re-test the light's last occluder (none when the
+    With OCC (``sw.occ``), re-test the light's last occluder (none when the
     last shadow ray to it was unblocked), then the other given slots, in
-    order, stopping at the first blocker.  Otherwise traverse: any-hit with
-    SET (``sw.set``), closest-hit without, culled by PET (``sw.pet``); the
-    blocker found becomes the light's occluder.  One traversal call site.
+    order, stopping at the first blocker.
     """
     a = ShadowAnswer()
     a.blocked = 0
@@ -60,7 +59,12 @@ def occluded_among(
                 a.cached = 1
                 a.occluder = i
                 return a
-    h = traverse(bvh, ray, 0.0, t_max, MISS, sw.pet, sw.set)
+    return a
+
+
+@wp.func
+def traversed_answer(a: ShadowAnswer, h: Hit) -> ShadowAnswer:
+    """The answer of a traversal (after OCC missed): its blocker becomes the light's occluder."""
     a.nodes = h.nodes
     a.leaves = h.leaves
     a.tests += h.tests
@@ -68,6 +72,36 @@ def occluded_among(
     if h.slot >= 0:
         a.blocked = 1
     return a
+
+
+@wp.func
+def occluded_among(
+    bvh: BvhArrays, ray: Ray, t_max: float, occluder: int, first: int, count: int, sw: Switches
+) -> ShadowAnswer:
+    """Is anything in (0, t_max] along ``ray``?  OCC re-tests ``occluder``, then slots ``[first, first + count)``.
+
+    OCC (``sw.occ``): :func:`cached_answer`.  Otherwise traverse the binary
+    tree: any-hit with SET (``sw.set``), closest-hit without, culled by PET
+    (``sw.pet``); the blocker found becomes the light's occluder.
+    """
+    a = cached_answer(bvh, ray, t_max, occluder, first, count, sw)
+    if a.cached != 0:
+        return a
+    return traversed_answer(a, traverse(bvh, ray, 0.0, t_max, MISS, sw.pet, sw.set))
+
+
+@wp.func
+def occluded_among_wide(
+    bvh: BvhArrays, wide: WideArrays, ray: Ray, t_max: float, occluder: int, first: int, count: int, sw: Switches
+) -> ShadowAnswer:
+    """:func:`occluded_among` whose traversal walks the 8-wide tree when ``sw.wide`` is on (the renderer's
+    single shadow rays; the shadow strands, the thesis's instrument, keep the binary walk)."""
+    a = cached_answer(bvh, ray, t_max, occluder, first, count, sw)
+    if a.cached != 0:
+        return a
+    if sw.wide != 0:
+        return traversed_answer(a, traverse_wide(bvh, wide, ray, 0.0, t_max, MISS, sw.pet, sw.set))
+    return traversed_answer(a, traverse(bvh, ray, 0.0, t_max, MISS, sw.pet, sw.set))
 
 
 @wp.func
@@ -102,13 +136,32 @@ def occluded_by_leaf(bvh: BvhArrays, leaf_range: wp.array(dtype=wp.vec2i), ray: 
     return occluded_among(bvh, ray, t_max, occluder, rng[0], rng[1], sw)
 
 
-def occlusion_query(occ_cache: str):
+@wp.func
+def occluded_by_triangle_wide(bvh: BvhArrays, wide: WideArrays, leaf_range: wp.array(dtype=wp.vec2i), ray: Ray,
+                              t_max: float, occluder: int, sw: Switches) -> ShadowAnswer:
+    """:func:`occluded_by_triangle`, traversing the wide tree with ``sw.wide``."""
+    return occluded_among_wide(bvh, wide, ray, t_max, occluder, 0, 0, sw)
+
+
+@wp.func
+def occluded_by_leaf_wide(bvh: BvhArrays, wide: WideArrays, leaf_range: wp.array(dtype=wp.vec2i), ray: Ray,
+                          t_max: float, occluder: int, sw: Switches) -> ShadowAnswer:
+    """:func:`occluded_by_leaf`, traversing the wide tree with ``sw.wide``."""
+    rng = wp.vec2i(0, 0)
+    if occluder >= 0:
+        rng = leaf_range[occluder]
+    return occluded_among_wide(bvh, wide, ray, t_max, occluder, rng[0], rng[1], sw)
+
+
+def occlusion_query(occ_cache: str, wide: bool = False):
     """The shadow query of one occluder-cache granularity (:data:`OCC_CACHES`), for ``wp.static``.
 
-    Both take ``(bvh, leaf_range, ray, t_max, occluder, sw)``.
+    Both take ``(bvh, leaf_range, ray, t_max, occluder, sw)``; with ``wide``
+    ``(bvh, wide, leaf_range, ray, t_max, occluder, sw)``, and ``sw.wide``
+    sends the traversal through the wide tree.
     """
     if occ_cache == "triangle":
-        return occluded_by_triangle
+        return occluded_by_triangle_wide if wide else occluded_by_triangle
     if occ_cache == "leaf":
-        return occluded_by_leaf
+        return occluded_by_leaf_wide if wide else occluded_by_leaf
     raise ValueError(f"unknown occ_cache {occ_cache!r}; valid: {', '.join(OCC_CACHES)}")

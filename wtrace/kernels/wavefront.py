@@ -103,7 +103,7 @@ def bounce_kernel(occ_cache: str = "triangle"):
                 s = surface_at(bvh, mats, h.slot, h.u, h.v, dir)
                 adds = 0
                 if s.local > 0.0:
-                    lit = wp.static(light)(bvh, leaf_range, lights, sw, shading, s, dir, depth, 0, PacketPass(),
+                    lit = wp.static(light)(bvh, wide, leaf_range, lights, sw, shading, s, dir, depth, 0, PacketPass(),
                                            occluder, lit.shad)
                     occluder = lit.occluder
                     color = wp.cw_mul(weight, lit.color) * s.local

@@ -179,8 +179,8 @@ def render(
         ``packet`` the primary rays and their shadow rays are traced as
         ``packet_tile`` packets before the strands shade, on frames where
         they pay (:func:`packets_pay`; ``RenderResult.packets``); ``wide``
-        sends secondary rays through the 8-wide BVH; ``sort`` traces them
-        as a batch per bounce (``rendering/wavefront.py``) in ``sort_key``
+        sends secondary rays and the shadow rays outside packets through
+        the 8-wide BVH; ``sort`` traces secondary rays as a batch per bounce (``rendering/wavefront.py``) in ``sort_key``
         order (see ``RenderResult.wavefront``).
     max_depth : int
         Bounces of reflection/refraction, 0..8.
