@@ -49,6 +49,38 @@ def height_kernel(link: wp.array(dtype=wp.vec2i), height: wp.array(dtype=wp.int3
 
 
 @functools.lru_cache(maxsize=None)
+def opening(width: int):
+    """(``largest_interior``, ``fits_below``) of a wide node's ``width`` children, for the plan kernel."""
+    VecI = wp.types.vector(length=width, dtype=wp.int32)
+    VecD = wp.types.vector(length=width, dtype=wp.float64)
+
+    def largest_interior(link: wp.array(dtype=wp.vec2i), kid: VecI, area: VecD, n: int) -> int:
+        """The first of the largest-area interior children, -1 when all ``n`` are leaves."""
+        best = int(-1)
+        best_area = wp.float64(-1.0)
+        for j in range(n):
+            if link[kid[j]][1] == 0 and area[j] > best_area:
+                best = j
+                best_area = area[j]
+        return best
+
+    def fits_below(link: wp.array(dtype=wp.vec2i), height: wp.array(dtype=wp.int32), kid: VecI, n: int, best: int,
+                   occ: int, cap: int) -> bool:
+        """Whether opening child ``best`` keeps every path below within ``cap`` stack entries: occupancy +
+        children + the deepest binary height left (each level below may leave one entry behind)."""
+        c = kid[best]
+        deepest = wp.max(height[c + 1], height[link[c][0]])
+        for j in range(n):
+            if j != best:
+                deepest = wp.max(deepest, height[kid[j]])
+        return occ + n + 1 + deepest <= cap
+
+    for f in (largest_interior, fits_below):
+        f.__name__ = f.__qualname__ = f"{f.__name__}_{width}"
+    return wp.func(largest_interior), wp.func(fits_below)
+
+
+@functools.lru_cache(maxsize=None)
 def plan_kernel(width: int):
     """The sequential collapse for ``width`` children per node.
 
@@ -58,6 +90,7 @@ def plan_kernel(width: int):
     """
     VecI = wp.types.vector(length=width, dtype=wp.int32)
     VecD = wp.types.vector(length=width, dtype=wp.float64)
+    largest_interior, fits_below = opening(width)
 
     def kernel(link: wp.array(dtype=wp.vec2i), child_box: wp.array(dtype=ChildBoxes),
                height: wp.array(dtype=wp.int32), cap: int,
@@ -82,24 +115,12 @@ def plan_kernel(width: int):
             area[1] = half_area(boxes, 2)
             n = int(2)
             while n < wp.static(width):
-                best = int(-1)
-                best_area = wp.float64(-1.0)
-                for j in range(n):
-                    if link[kid[j]][1] == 0 and area[j] > best_area:
-                        best = j
-                        best_area = area[j]
+                best = wp.static(largest_interior)(link, kid, area, n)
                 if best < 0:
                     break
+                if cap > 0 and not wp.static(fits_below)(link, height, kid, n, best, occ[k], cap):
+                    break
                 c = kid[best]
-                if cap > 0:
-                    # Open c only if the stack still fits below: occupancy + children + the deepest
-                    # remaining binary height (each level below may leave one entry behind).
-                    deepest = wp.max(height[c + 1], height[link[c][0]])
-                    for j in range(n):
-                        if j != best:
-                            deepest = wp.max(deepest, height[kid[j]])
-                    if occ[k] + n + 1 + deepest > cap:
-                        break
                 cb = child_box[c]
                 for j in range(n - 1, best, -1):
                     kid[j + 1] = kid[j]

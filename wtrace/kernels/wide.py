@@ -73,6 +73,68 @@ def lowest_lane(mask: int) -> int:
 
 
 @functools.lru_cache(maxsize=None)
+def child_tests(width: int = limits.WIDE_WIDTH):
+    """``test_children(wide, node, ray, t_min, bound) -> ChildHits``: the slab tests of a node's ``width`` children."""
+    arrays = wide_arrays_type(width)
+    vec_f = wp.types.vector(length=width, dtype=wp.float32)
+    vec_i = wp.types.vector(length=width, dtype=wp.int32)
+
+    class ChildHits:
+        entry: vec_f  # entry distance per lane
+        hit: vec_i  # 1 where the child exists and its box is entered within the bound
+        mask: int  # the hit lanes as bits
+
+    ChildHits.__name__ = ChildHits.__qualname__ = f"ChildHits{width}"
+    hits_type = wp.struct(ChildHits)
+
+    def test_children(wide: arrays, node: int, ray: Ray, t_min: float, bound: float) -> hits_type:
+        out = hits_type()
+        ox = ray.org[0]
+        oy = ray.org[1]
+        oz = ray.org[2]
+        dx = ray.inv_dir[0]
+        dy = ray.inv_dir[1]
+        dz = ray.inv_dir[2]
+        at = ix(node * 6)
+        lo_x = wide.boxes[at]
+        lo_y = wide.boxes[ix(at + 1)]
+        lo_z = wide.boxes[ix(at + 2)]
+        hi_x = wide.boxes[ix(at + 3)]
+        hi_y = wide.boxes[ix(at + 4)]
+        hi_z = wide.boxes[ix(at + 5)]
+        refs = wide.child[node]
+        entry = vec_f()
+        hit = vec_i()
+        for j in range(wp.static(width)):
+            # slab_entry's arithmetic, one lane per child (no branch: compiled to vector code),
+            # but the exit is widened as max(t * SLAB_EPS, t * SLAB_SHRINK): no division, a
+            # negative exit a little wider still.  (A select between the two constants stops
+            # clang vectorising the lanes: keep this form.)
+            tx0 = (lo_x[j] - ox) * dx
+            tx1 = (hi_x[j] - ox) * dx
+            ty0 = (lo_y[j] - oy) * dy
+            ty1 = (hi_y[j] - oy) * dy
+            tz0 = (lo_z[j] - oz) * dz
+            tz1 = (hi_z[j] - oz) * dz
+            t_near = fmax(fmax(fmin(tx0, tx1), fmin(ty0, ty1)), fmax(fmin(tz0, tz1), t_min))
+            t_far = fmin(fmin(fmax(tx0, tx1), fmax(ty0, ty1)), fmax(tz0, tz1))
+            t_far = fmax(t_far * SLAB_EPS, t_far * SLAB_SHRINK)
+            t_far = fmin(t_far, bound)
+            entry[j] = t_near
+            hit[j] = wp.where(t_near <= t_far, 1, 0) * wp.where(refs[j] != NO_CHILD, 1, 0)
+        mask = int(0)
+        for j in range(wp.static(width)):
+            mask = mask | (hit[j] << j)
+        out.entry = entry
+        out.hit = hit
+        out.mask = mask
+        return out
+
+    test_children.__name__ = test_children.__qualname__ = f"test_children{width}"
+    return wp.func(test_children)
+
+
+@functools.lru_cache(maxsize=None)
 def wide_walk(v: Visitor, width: int = limits.WIDE_WIDTH, stack: int = limits.WIDE_STACK_SIZE):
     """The ``width``-wide tree's walk with visitor ``v``: ``walk(bvh, wide, ray, t_min, ctx, state) -> state``.
 
@@ -80,10 +142,9 @@ def wide_walk(v: Visitor, width: int = limits.WIDE_WIDTH, stack: int = limits.WI
     local stack holds ``stack`` entries: only for trees whose ``stack_need`` is at most that.
     """
     arrays = wide_arrays_type(width)
+    test_children = child_tests(width)
     node_stack_type = wp.types.vector(length=stack, dtype=wp.int32)
     dist_stack_type = wp.types.vector(length=stack, dtype=wp.float32)
-    vec_f = wp.types.vector(length=width, dtype=wp.float32)
-    vec_i = wp.types.vector(length=width, dtype=wp.int32)
     bits = width.bit_length() - 1
 
     def walk(bvh: BvhArrays, wide: arrays, ray: Ray, t_min: float, ctx: v.context, s: v.state) -> v.state:
@@ -91,13 +152,8 @@ def wide_walk(v: Visitor, width: int = limits.WIDE_WIDTH, stack: int = limits.WI
         bound = widen(wp.static(v.reach)(ctx, s), t_eps)
         if slab_entry(ray, bvh.root_lo, bvh.root_hi, t_min, bound) >= T_FAR:
             return s
-        ox = ray.org[0]
-        oy = ray.org[1]
-        oz = ray.org[2]
-        dx = ray.inv_dir[0]
-        dy = ray.inv_dir[1]
-        dz = ray.inv_dir[2]
-        octant = wp.where(dx < 0.0, 1, 0) + wp.where(dy < 0.0, 2, 0) + wp.where(dz < 0.0, 4, 0)
+        d = ray.inv_dir
+        octant = wp.where(d[0] < 0.0, 1, 0) + wp.where(d[1] < 0.0, 2, 0) + wp.where(d[2] < 0.0, 4, 0)
         node_stack = node_stack_type()
         dist_stack = dist_stack_type()
         sp = int(0)
@@ -105,38 +161,12 @@ def wide_walk(v: Visitor, width: int = limits.WIDE_WIDTH, stack: int = limits.WI
         while node != NO_CHILD:
             if node >= 0:
                 s = wp.static(v.node)(s)
-                at = ix(node * 6)
-                lo_x = wide.boxes[at]
-                lo_y = wide.boxes[ix(at + 1)]
-                lo_z = wide.boxes[ix(at + 2)]
-                hi_x = wide.boxes[ix(at + 3)]
-                hi_y = wide.boxes[ix(at + 4)]
-                hi_z = wide.boxes[ix(at + 5)]
-                refs = wide.child[ix(node)]
-                entry = vec_f()
-                hit = vec_i()
-                for j in range(wp.static(width)):
-                    # slab_entry's arithmetic, one lane per child (no branch: compiled to vector code),
-                    # but the exit is widened as max(t * SLAB_EPS, t * SLAB_SHRINK): no division, a
-                    # negative exit a little wider still.  (A select between the two constants stops
-                    # clang vectorising the lanes: keep this form.)
-                    tx0 = (lo_x[j] - ox) * dx
-                    tx1 = (hi_x[j] - ox) * dx
-                    ty0 = (lo_y[j] - oy) * dy
-                    ty1 = (hi_y[j] - oy) * dy
-                    tz0 = (lo_z[j] - oz) * dz
-                    tz1 = (hi_z[j] - oz) * dz
-                    t_near = fmax(fmax(fmin(tx0, tx1), fmin(ty0, ty1)), fmax(fmin(tz0, tz1), t_min))
-                    t_far = fmin(fmin(fmax(tx0, tx1), fmax(ty0, ty1)), fmax(tz0, tz1))
-                    t_far = fmax(t_far * SLAB_EPS, t_far * SLAB_SHRINK)
-                    t_far = fmin(t_far, bound)
-                    entry[j] = t_near
-                    hit[j] = wp.where(t_near <= t_far, 1, 0) * wp.where(refs[j] != NO_CHILD, 1, 0)
-                mask = int(0)
-                for j in range(wp.static(width)):
-                    mask = mask | (hit[j] << j)
-                hits = wp.bit_count(mask)
                 here = ix(node)
+                tested = wp.static(test_children)(wide, here, ray, t_min, bound)
+                entry = tested.entry
+                hit = tested.hit
+                mask = tested.mask
+                hits = wp.bit_count(mask)
                 lanes = ix(here * wp.static(width))
                 node = NO_CHILD
                 if hits == 1:
