@@ -27,7 +27,7 @@ import numpy as np
 import wtrace
 from wtrace.accel.device import scene_bvh, wide_arrays
 from wtrace.bench.peers import EmbreePeer
-from wtrace.bench.rows import cpu_model
+from wtrace.bench.rows import machine_line
 from wtrace.tracing.closest import ray_batch, trace_batch
 
 DEFAULT_SETS = ("cam:sponza", "cam:sibenik", "cam:conference", "rand:sponza", "rand:conference")
@@ -79,8 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--wall", action="store_true", help="wall-clock times instead of the thread's CPU time")
     a = p.parse_args(argv)
     sets = a.sets.split(",") + (["sub2:sponza"] if a.big else [])
-    print(f"# cpu: {cpu_model()}; vector width: AVX2 (8 float32 lanes) assumed by the 8-wide walk; "
-          f"load {os.getloadavg()[0]:.2f}; one thread; best of {a.rounds}, {'wall' if a.wall else 'thread CPU'} time")
+    print(f"# {machine_line()}; load {os.getloadavg()[0]:.2f}; one thread; best of {a.rounds}, "
+          f"{'wall' if a.wall else 'thread CPU'} time")
     print("| ray set | rays | embreex | trace binary | trace 4-wide | trace 8-wide | 8-wide, counters=False | answers |")
     print("|---|---:|---:|---:|---:|---:|---:|---|")
     clock = time.perf_counter if a.wall else time.thread_time
