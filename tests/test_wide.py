@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import warp as wp
 
 import wtrace
 from wtrace.accel.bvh import Bvh
 from wtrace.accel.device import scene_bvh
 from wtrace.accel.wide import collapse, leaf_of_ref
 from wtrace.base.limits import NO_CHILD, WIDE_STACK_SIZE, WIDE_WIDTH, WIDE_WIDTHS
+from wtrace.kernels.wide import lane_mask8
 from wtrace.tracing.closest import ray_batch, trace_batch
 
 import oracles as O
@@ -234,3 +236,26 @@ def test_counters_compiled_out_give_the_same_hits_and_zero_counts() -> None:
             assert ref.nodes.sum() > 0 and not quiet.nodes.any() and not quiet.leaves.any() and not quiet.tests.any()
     with pytest.raises(TypeError, match="counters"):
         wtrace.trace(bvh, o, d, counters=1)
+
+
+_Lanes8 = wp.types.vector(length=8, dtype=wp.int32)
+
+
+@wp.kernel(enable_backward=False)
+def _masks_kernel(out: wp.array2d(dtype=wp.int32)):
+    i = wp.tid()
+    v = _Lanes8()
+    plain = int(0)
+    for j in range(8):
+        v[j] = ((i >> j) & 1) * (j + 1)  # any non-zero value is a hit
+        plain = plain | (wp.where(v[j] != 0, 1, 0) << j)
+    out[i, 0] = lane_mask8(v)
+    out[i, 1] = plain
+
+
+def test_the_native_lane_mask_equals_the_plain_one() -> None:
+    out = wp.zeros((256, 2), dtype=wp.int32)
+    wp.launch(_masks_kernel, dim=256, outputs=[out])
+    m = out.numpy()
+    np.testing.assert_array_equal(m[:, 0], np.arange(256))
+    np.testing.assert_array_equal(m[:, 1], np.arange(256))

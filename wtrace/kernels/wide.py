@@ -72,6 +72,29 @@ def lowest_lane(mask: int) -> int:
     return wp.bit_count((mask & (-mask)) - 1)
 
 
+_vec8i = wp.types.vector(length=8, dtype=wp.int32)
+
+
+@wp.func_native("""
+#if defined(__AVX__) && !defined(__CUDA_ARCH__)
+typedef int wt_v8i __attribute__((vector_size(32)));
+typedef float wt_v8f __attribute__((vector_size(32)));
+wt_v8i x;
+__builtin_memcpy(&x, &hit.c[0], 32);
+wt_v8i zero = {0, 0, 0, 0, 0, 0, 0, 0};
+return __builtin_ia32_movmskps256((wt_v8f)(x != zero));
+#else
+int m = 0;
+for (int j = 0; j < 8; ++j) m |= (hit.c[j] != 0) << j;
+return m;
+#endif
+""")
+def lane_mask8(hit: _vec8i) -> int:
+    """The 8 lanes' hit flags as bits: one ``vmovmskps`` on AVX CPUs (clang assembles it from ~20
+    instructions otherwise), a plain loop on CUDA and other CPUs; the same int everywhere."""
+    ...
+
+
 @functools.lru_cache(maxsize=None)
 def child_tests(width: int = limits.WIDE_WIDTH):
     """``test_children(wide, node, ray, t_min, bound) -> ChildHits``: the slab tests of a node's ``width`` children."""
@@ -123,8 +146,11 @@ def child_tests(width: int = limits.WIDE_WIDTH):
             entry[j] = t_near
             hit[j] = wp.where(t_near <= t_far, 1, 0) * wp.where(refs[j] != NO_CHILD, 1, 0)
         mask = int(0)
-        for j in range(wp.static(width)):
-            mask = mask | (hit[j] << j)
+        if wp.static(width == 8):
+            mask = lane_mask8(hit)
+        else:
+            for j in range(wp.static(width)):
+                mask = mask | (hit[j] << j)
         out.entry = entry
         out.hit = hit
         out.mask = mask
