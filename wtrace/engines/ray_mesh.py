@@ -49,6 +49,25 @@ _PROBES = np.array([
 ])
 
 
+#: Rays below which the directions are normalised on one thread.
+_PARALLEL_ROWS = 65536
+
+
+def _unit(d: np.ndarray) -> np.ndarray:
+    """Unit directions; zero and non-finite ones become 0 (they miss).
+
+    Row maxima and norms come from the columns (the same numbers as numpy's reductions over the
+    length-3 axis, at half the cost).
+    """
+    a = np.abs(d)
+    big = np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])[:, None]
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        d = np.where(big > 0, d / big, 0.0)  # first to [-1, 1]: 1e300 components must not overflow the norm
+        sq = d * d
+        norm = np.sqrt(sq[:, 0] + sq[:, 1] + sq[:, 2])[:, None]
+        return np.where(norm > 0, d / norm, 0.0)
+
+
 class RayMeshIntersector:
     """Ray queries on a trimesh ``Trimesh`` with wtrace's BVH and watertight kernels.
 
@@ -97,12 +116,13 @@ class RayMeshIntersector:
             raise ValueError("Ray origin and direction don't match!")
         if o.ndim != 2 or o.shape[1] != 3:
             raise ValueError(f"rays must have shape (n, 3), got {o.shape}")
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            big = np.abs(d).max(axis=1, keepdims=True)
-            d = np.where(big > 0, d / big, 0.0)  # first to [-1, 1]: 1e300 components must not overflow the norm
-            norm = np.linalg.norm(d, axis=1, keepdims=True)
-            d = np.where(norm > 0, d / norm, 0.0)  # zero (and non-finite) directions miss
-        return o, d
+        out = np.empty_like(d)
+
+        def unit(a: int, b: int) -> None:
+            out[a:b] = _unit(d[a:b])
+
+        map_slices(unit, len(d), self.threads if len(d) >= _PARALLEL_ROWS else 1)  # numpy lets go of the GIL
+        return o, out
 
     # ------------------------------------------------------------ queries
     def intersects_id(
@@ -142,9 +162,7 @@ class RayMeshIntersector:
             hits = frame.all_hits(o, d, max_hits, self.threads)
             tri, ray, t = hits.triangle, hits.ray, hits.t
         else:
-            parts = _in_slices(frame.first, o, d, self.threads)
-            first = np.concatenate([p[0] for p in parts])
-            t_first = np.concatenate([p[1] for p in parts])
+            first, t_first = frame.first(o, d, self.threads)
             ray = np.flatnonzero(first >= 0)
             tri, t = first[ray], t_first[ray]
         if return_locations:
@@ -160,13 +178,12 @@ class RayMeshIntersector:
     def intersects_first(self, ray_origins, ray_directions) -> np.ndarray:
         """(n,) int64 index of the first triangle each ray hits, -1 where it hits nothing."""
         o, d = self._rays(ray_origins, ray_directions)
-        frame = self._local()
-        return np.concatenate(_in_slices(lambda a, b: frame.first(a, b)[0], o, d, self.threads))
+        return self._local().first(o, d, self.threads)[0]
 
     def intersects_any(self, ray_origins, ray_directions) -> np.ndarray:
         """(n,) bool: does each ray hit the surface (an any-hit query, which stops at the first triangle found)."""
         o, d = self._rays(ray_origins, ray_directions)
-        return np.concatenate(_in_slices(self._local().any, o, d, self.threads))
+        return self._local().any(o, d, self.threads)
 
     def contains_points(self, points) -> np.ndarray:
         """(n,) bool: is each point inside the mesh, by the parity of surface crossings along a ray.
@@ -225,15 +242,6 @@ class RayMeshIntersector:
         return self.__copy__()
 
 
-def _in_slices(fn, o: np.ndarray, d: np.ndarray, threads: int) -> list:
-    """``fn`` on ``threads`` contiguous slices of the rays at once (Warp releases the GIL while it traces)."""
-    if threads > 1 and len(o) >= 1024 * threads:
-        fn(o[:1], d[:1])  # compile before the threads start
-    else:
-        threads = 1
-    return map_slices(lambda a, b: fn(o[a:b], d[a:b]), len(o), threads)
-
-
 class _Frame:
     """A mesh in its local frame: ``x_local = (x - center) * scale`` with ``scale`` a power of two."""
 
@@ -262,17 +270,19 @@ class _Frame:
     def _local(self, o: np.ndarray) -> np.ndarray:
         return (o - self.center) * self.scale
 
-    def first(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(id, t) of the closest hit per ray; id -1 and t inf on a miss."""
+    def first(self, o: np.ndarray, d: np.ndarray, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """(id, t) of the closest hit per ray; id -1 and t inf on a miss (one ``trace`` call on ``threads``)."""
         if self.bvh is None or not len(o):
             return np.full(len(o), -1, np.int64), np.full(len(o), np.inf)
-        h = trace(self.bvh, self._local(o), d, tmin=_TMIN_BELOW_ZERO, optimizations="pet,wide")
+        h = trace(self.bvh, self._local(o), d, tmin=_TMIN_BELOW_ZERO, optimizations="pet,wide", threads=threads,
+                  counters=False)
         return h.triangle.astype(np.int64), h.t.astype(np.float64) / self.scale
 
-    def any(self, o: np.ndarray, d: np.ndarray) -> np.ndarray:
+    def any(self, o: np.ndarray, d: np.ndarray, threads: int = 1) -> np.ndarray:
         if self.bvh is None or not len(o):
             return np.zeros(len(o), bool)
-        return trace(self.bvh, self._local(o), d, any_hit=True, tmin=_TMIN_BELOW_ZERO, optimizations="pet,wide").hit
+        return trace(self.bvh, self._local(o), d, any_hit=True, tmin=_TMIN_BELOW_ZERO, optimizations="pet,wide",
+                     threads=threads, counters=False).hit
 
     def all_hits(self, o: np.ndarray, d: np.ndarray, max_hits, threads: int) -> AllHits:
         if self.bvh is None or not len(o):
