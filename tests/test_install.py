@@ -74,6 +74,13 @@ def _can_build_here() -> bool:
     return (major, minor) >= (70, 1) or (major >= 68 and importlib.util.find_spec("wheel") is not None)
 
 
+def _borrow_this_environment(py: Path, cwd: Path) -> None:
+    """Give the venv of ``py`` this environment's packages, appended after its own site-packages (a .pth)."""
+    purelib = Path(_run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], cwd).strip())
+    ours = [sysconfig.get_paths()["purelib"], *site.getsitepackages()]
+    (purelib / "_borrowed.pth").write_text("\n".join(dict.fromkeys(ours)) + "\n")
+
+
 @pytest.fixture(scope="module")
 def wheel_build(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
     """The wheel of a clean copy and everything its build printed (``pip -v``: the backend's output too)."""
@@ -106,7 +113,8 @@ def test_editable_install_prints_no_setuptools_warning(tmp_path: Path) -> None:
     py = venv / "bin" / "python"
     cmd = [sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps", "-v", "-e", str(src)]
     if _can_build_here():
-        cmd.insert(6, "--no-build-isolation")
+        cmd.insert(6, "--no-build-isolation")  # the backend runs in the new venv: it sees this setuptools
+        _borrow_this_environment(py, tmp_path)
     log = _run(cmd, tmp_path, _build_env(), stderr=True)
     assert "Successfully installed wtrace" in log
     assert _setuptools_warnings(log) == [], log[-6000:]
@@ -144,10 +152,7 @@ def test_installed_wheel_loads_a_bundled_scene_from_another_folder(wheel: Path, 
     venv = tmp_path / "venv"
     _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], tmp_path)
     py = venv / "bin" / "python"
-    purelib = Path(_run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], tmp_path).strip())
-    # Borrow this environment's dependencies (appended after the venv's own site-packages).
-    ours = [sysconfig.get_paths()["purelib"], *site.getsitepackages()]
-    (purelib / "_borrowed.pth").write_text("\n".join(dict.fromkeys(ours)) + "\n")
+    _borrow_this_environment(py, tmp_path)
     _run([sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps", "--no-index", "-q", str(wheel)],
          tmp_path)  # fmt: skip
     work = tmp_path / "elsewhere"
