@@ -115,6 +115,12 @@ CALLS = {
     "pixel_order": (pixel_order, lambda: dict(kind="hilbert", width=4, height=4, tile=8)),
     "load_scene": (load_scene, lambda: dict(name_or_path="bunny")),
     "Frame.of": (Frame.of, lambda: dict(scene=SCENE, width=4, height=4, order="hilbert", camera=None, tile=8)),
+    "camera_path": (wtrace.camera_path, lambda: dict(scene=SCENE, kind="orbit", frames=2, step=1.0, camera=None)),
+    "CameraPath": (wtrace.CameraPath, lambda: dict(cameras=(CAM, CAM))),
+    "CameraPath.from_poses": (wtrace.CameraPath.from_poses, lambda: dict(poses=[CAM, CAM])),
+    "frame_coherence_map": (wtrace.frame_coherence_map, lambda: dict(
+        scene=SCENE, path=wtrace.CameraPath((CAM, CAM)), width=4, height=4, order="hilbert", strand=None, threads=1,
+        optimizations="pet,seed", tile=8, device="cpu")),
 }
 
 #: Callables in wtrace.__all__ with no argument to get wrong, or plain result containers.
@@ -131,6 +137,8 @@ NOT_IN_TABLE = {
     "CoherenceResult": "a result container that coherence_map() fills",
     "ShadowCoherenceResult": "a result container that shadow_coherence_map() fills",
     "SecondaryCoherenceResult": "a result container that secondary_coherence_map() fills",
+    "TemporalCoherenceResult": "a result container that frame_coherence_map() fills",
+    "CameraPathError": "an exception class",
 }
 
 
@@ -218,6 +226,13 @@ spec("secondary_coherence_map", {"scene": (OBJECT,), "width": (INT,), "height": 
                                  "device": (DEVICE,)})
 spec("pixel_order", {"kind": (NAME,), "width": (INT,), "height": (INT,), "tile": (INT,)})
 spec("load_scene", {"name_or_path": (OBJECT + [b"bunny", ["bunny"]],)})
+spec("camera_path", {"scene": (OBJECT,), "kind": (NAME,), "frames": (INT,), "step": (no_none(FLOAT),),
+                     "camera": (no_none(OBJECT) + ["x"],)})
+spec("CameraPath", {"cameras": (OBJECT + ["x", [1]],)})
+spec("CameraPath.from_poses", {"poses": (OBJECT + ["x"],)})
+spec("frame_coherence_map", {"scene": (OBJECT,), "path": (OBJECT + ["x", [CAM]],), "width": (INT,), "height": (INT,),
+                             "order": (NAME,), "strand": (no_none(INT),), "threads": (no_none(INT),),
+                             "optimizations": (NAME,), "tile": (INT,), "device": (DEVICE,)})
 spec("Frame.of", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,),
                   "camera": (no_none(OBJECT) + ["x"],), "tile": (INT,)})
 
@@ -238,10 +253,12 @@ INT_ARGS = {("trace_camera", a) for a in ("width", "height", "tile", "threads")}
     ("secondary_coherence_map", "depth"), ("secondary_coherence_map", "threads"),
     ("secondary_coherence_map", "strand"), ("secondary_coherence_map", "max_depth"),
     ("secondary_coherence_map", "tile"),
-    ("Frame.of", "width"), ("Frame.of", "height"), ("Frame.of", "tile")}
+    ("Frame.of", "width"), ("Frame.of", "height"), ("Frame.of", "tile"),
+    ("camera_path", "frames"), ("frame_coherence_map", "width"), ("frame_coherence_map", "height"),
+    ("frame_coherence_map", "strand"), ("frame_coherence_map", "threads"), ("frame_coherence_map", "tile")}
 FLOAT_ARGS = {("trace", "tmax"), ("trace", "tmin"), ("trace_all", "tmax"), ("trace_all", "tmin"), ("BuildConfig", "traversal_cost"),
               ("BuildConfig", "intersection_cost"), ("Camera", "fov"),
-              ("render", "ambient")} | {("Material", k) for k in ("specular", "shininess", "reflectivity", "ior")}
+              ("render", "ambient"), ("camera_path", "step")} | {("Material", k) for k in ("specular", "shininess", "reflectivity", "ior")}
 
 def _value_id(x) -> str:
     r = repr(x)

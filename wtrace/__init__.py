@@ -1,7 +1,8 @@
 """wtrace: a Warp ray tracer for measuring and exploiting ray coherence.
 
 The top-level verbs: :func:`load_scene`, :func:`build_bvh`, :func:`trace`,
-:func:`pixel_order`, :func:`coherence_map`, :func:`render`, and the
+:func:`pixel_order`, :func:`coherence_map`, :func:`render`, the camera paths
+:func:`camera_path` / :class:`CameraPath` and their :func:`frame_coherence_map`, and the
 tile-packet tracers :func:`trace_camera` and :func:`trace_shadows`; :func:`trace_all`
 (multi-hit) and :class:`RayMeshIntersector`, a trimesh ray engine.
 """
@@ -24,6 +25,8 @@ from .study.shadow_coherence import ShadowCoherenceResult, shadow_coherence_map 
 from .study.secondary import SecondaryCoherenceResult, secondary_coherence_map  # noqa: E402
 from .tracing.multihit import AllHits, trace_all  # noqa: E402
 from .engines.ray_mesh import RayMeshIntersector  # noqa: E402
+from .geometry.path import CameraPath, CameraPathError  # noqa: E402
+from .study.temporal import TemporalCoherenceResult, camera_path, frame_coherence_map  # noqa: E402
 
 
 # The two constants are assigned here, not only imported, so that their docstrings reach the reference
@@ -49,6 +52,8 @@ __all__ = [
     "BuildConfig",
     "Bvh",
     "Camera",
+    "CameraPath",
+    "CameraPathError",
     "CoherenceResult",
     "Hits",
     "Light",
@@ -61,8 +66,11 @@ __all__ = [
     "SecondaryCoherenceResult",
     "ShadowCoherenceResult",
     "Shadows",
+    "TemporalCoherenceResult",
     "build_bvh",
+    "camera_path",
     "coherence_map",
+    "frame_coherence_map",
     "list_scenes",
     "load_scene",
     "pixel_order",

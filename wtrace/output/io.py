@@ -255,3 +255,30 @@ def _write_npz_and_map(out_dir: PathLike, stem: str, arrays: dict, draw, what: s
             except RenderingUnavailable as e:
                 warnings.warn(f"{what} PNG skipped: {e}", stacklevel=3)
     return [st.final(p) for p in written]
+
+
+# --------------------------------------------------------------------------- #
+# Camera paths (format in docs/formats.md)
+# --------------------------------------------------------------------------- #
+#: Extensions a camera path file takes (its format follows the extension).
+CAMERA_PATH_FORMATS: tuple[str, ...] = (".toml", ".json")
+
+
+def write_camera_path(path: PathLike, camera_path: Any) -> Path:
+    """Write a :class:`wtrace.CameraPath` to a ``.toml`` or ``.json`` file, atomically; returns the path.
+
+    :meth:`wtrace.CameraPath.load` reads it back equal, pose for pose.
+
+    Raises
+    ------
+    TypeError
+        ``camera_path`` is not a ``CameraPath``.
+    OutputError
+        Another extension, or a folder that cannot be written.
+    """
+    from ..geometry.path import CameraPath
+
+    if not isinstance(camera_path, CameraPath):
+        raise TypeError(f"camera_path must be a wtrace.CameraPath, got {type(camera_path).__name__}")
+    p = check_out_file(path, CAMERA_PATH_FORMATS)
+    return write_text(p, camera_path.dumps(p.suffix.lower().lstrip(".")))
