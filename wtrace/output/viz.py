@@ -75,6 +75,14 @@ __all__ = [
     "title_lines",
     "add_label",
     "to_rgb_uint8",
+    "GIF_WRITERS",
+    "SPATIAL_RGB",
+    "TEMPORAL_LEGEND",
+    "TEMPORAL_RGB",
+    "frame_coherence_frames",
+    "frame_coherence_gif",
+    "frame_coherence_plot",
+    "temporal_chart",
 ]
 
 COHERENT_RGB = (0, 0, 255)
@@ -1145,3 +1153,211 @@ def comparison_grid(
     ]]  # fmt: skip
     return _figure(cells, w, h, scale=scale, window_size=_window_arg(window_size), screenshot=screenshot,
                    bar=_Bar(lookup_table(cmap, clim), clim, "steps"))
+
+
+# --------------------------------------------------------------------------- #
+# Temporal coherence along a camera path (wtrace.frame_coherence_map)
+# --------------------------------------------------------------------------- #
+_TEMPORAL = "a TemporalCoherenceResult (with a 'same' (F, H, W) bool stack)"
+TEMPORAL_LEGEND: tuple[tuple[str, tuple[int, int, int]], ...] = (
+    ("same triangle as this pixel in the previous frame", COHERENT_RGB),
+    ("different (a miss is triangle -1)", (0, 0, 0)),
+)
+"""The legend of :func:`frame_coherence_plot`: (text, RGB) per colour."""
+TEMPORAL_RGB: tuple[int, int, int] = COHERENT_RGB
+"""Line colour of temporal coherence in :func:`temporal_chart`."""
+SPATIAL_RGB: tuple[int, int, int] = (230, 140, 0)
+"""Line colour of spatial coherence in :func:`temporal_chart`."""
+GIF_WRITERS: tuple[str, ...] = ("imageio", "PIL")
+"""Packages :func:`frame_coherence_gif` writes with, in order of preference (the first importable one)."""
+
+
+def _temporal_frames(result: Any) -> np.ndarray:
+    _require(result, "result", ("same",), _TEMPORAL)
+    same = np.asarray(result.same)
+    if same.ndim != 3 or same.dtype != bool:
+        raise TypeError(f"result must be {_TEMPORAL}, its 'same' is {same.dtype} of shape {same.shape}")
+    return same
+
+
+def _frame_index(frame: Any, frames: int) -> int:
+    if isinstance(frame, bool) or not isinstance(frame, (int, np.integer)):
+        raise TypeError(f"frame must be an int, got {type(frame).__name__}")
+    if not -frames <= frame < frames:
+        raise ValueError(f"frame must be in 0..{frames - 1} (or negative from the end), got {frame}")
+    return int(frame) % frames
+
+
+def frame_coherence_plot(
+    result: Any,
+    frame: int = -1,
+    *,
+    screenshot: PathLike | None = None,
+    title: str | bool | None = None,
+    legend: bool = True,
+    scale: int | None = None,
+    window_size: tuple[int, int] | None = None,
+) -> pv.Plotter:
+    """The temporal coherence map of one frame: blue where the pixel hit the triangle it hit in the frame before.
+
+    Parameters
+    ----------
+    result : TemporalCoherenceResult
+    frame : int
+        Which frame (default the last; negative counts from the end). Frame 0
+        has no frame before it: its map is all black.
+    screenshot, title, legend, scale, window_size
+        As in :func:`coherence_plot` (the default title is
+        ``scene · frame f/F · count/pixels (pct%) · spatial (order) pct%``).
+
+    Returns
+    -------
+    pyvista.Plotter
+    """
+    same = _temporal_frames(result)
+    f = _frame_index(frame, len(same))
+    rgb = coherence_rgb(same[f])
+    w, h = _result_size(result, rgb)
+    count = int(same[f].sum())
+    pct = 100.0 * count / same[f].size if same[f].size else 0.0
+    default = f"{getattr(result, 'scene', '?')} · frame {f}/{len(same)} · {count}/{same[f].size} ({pct:.1f}%)"
+    spatial = getattr(result, "spatial", None)
+    if spatial is not None:
+        default += f" · spatial ({getattr(result, 'order', '?')}) {100.0 * float(spatial[f]):.1f}%"
+    cell = _Cell(image_data(rgb, "rgb"), "rgb", _resolve_title(title, default), rgb=True)
+    return _figure([[cell]], w, h, scale=scale, window_size=_window_arg(window_size), screenshot=screenshot,
+                   legend=TEMPORAL_LEGEND if legend else False)
+
+
+def temporal_chart(
+    result: Any,
+    *,
+    screenshot: PathLike | None = None,
+    title: str | bool | None = None,
+    window_size: tuple[int, int] = (640, 360),
+) -> pv.Plotter:
+    """Temporal against spatial coherence over a camera path: one line each, fraction against frame.
+
+    The temporal line starts at frame 1 (frame 0 has no frame before it);
+    the spatial line (the frame's own coherence in the result's order) covers
+    every frame.  Blue (:data:`TEMPORAL_RGB`) temporal, orange
+    (:data:`SPATIAL_RGB`) spatial, on white.
+
+    Parameters
+    ----------
+    result : TemporalCoherenceResult
+        Needs ``same`` (F, H, W) and ``spatial`` (F,).
+    screenshot, title
+        As in :func:`coherence_plot`.
+    window_size : (int, int)
+        The picture's size in pixels.
+
+    Returns
+    -------
+    pyvista.Plotter
+    """
+    same = _temporal_frames(result)
+    _require(result, "result", ("spatial",), _TEMPORAL)
+    size = _check_window(window_size, "window_size")
+    frames = len(same)
+    temporal = same.reshape(frames, -1).mean(axis=1) if same[0].size else np.zeros(frames)
+    spatial = np.asarray(result.spatial, np.float64)
+    p = _new_plotter(size, screenshot)
+    p.set_background("white")  # type: ignore[arg-type]  # pyvista's decorator hides the signature
+    chart = pv.Chart2D()
+    x = np.arange(frames, dtype=np.float64)
+    if frames > 1:
+        chart.line(x[1:], temporal[1:], color=TEMPORAL_RGB, width=2.0, label="temporal (previous frame)")
+    else:
+        chart.scatter(x, temporal, color=TEMPORAL_RGB, size=6, label="temporal (previous frame)")
+    chart.line(x, spatial, color=SPATIAL_RGB, width=2.0, label=f"spatial ({getattr(result, 'order', '?')} order)")
+    chart.x_axis.label = "frame"
+    chart.y_axis.label = "coherent pixels (fraction)"
+    chart.x_range = [0.0, float(max(frames - 1, 1))]
+    chart.y_range = [0.0, 1.0]
+    chart.title = _resolve_title(title, f"{getattr(result, 'scene', '?')} · {frames} frames · "
+                                        f"{getattr(result, 'width', '?')}x{getattr(result, 'height', '?')}")
+    chart.background_color = "white"
+    p.add_chart(chart)
+    return _finish(p, screenshot)
+
+
+def frame_coherence_frames(result: Any, scale: int | None = None) -> np.ndarray:
+    """Each frame's temporal map (:func:`coherence_rgb`) as pixels, each map pixel a ``scale x scale`` square.
+
+    Parameters
+    ----------
+    result : TemporalCoherenceResult
+    scale : int, optional
+        Default as in :func:`coherence_plot` (1 for maps of 256 pixels or more).
+
+    Returns
+    -------
+    ndarray of uint8, shape (F, H * scale, W * scale, 3)
+    """
+    same = _temporal_frames(result)
+    h, w = same.shape[1:]
+    s = _auto_scale(w, h) if scale is None else _check_int(scale, "scale")
+    _check_window((w * s, h * s), f"frames of {w} x {h} at scale {s}")
+    rgb = np.zeros(same.shape + (3,), np.uint8)
+    rgb[same] = COHERENT_RGB
+    return np.repeat(np.repeat(rgb, s, axis=1), s, axis=2)
+
+
+def frame_coherence_gif(result: Any, path: PathLike, *, fps: float = 10.0, scale: int | None = None) -> Path:
+    """Write the temporal maps along the path as an animated GIF (one frame per path frame, looping); returns the path.
+
+    Written atomically (:mod:`wtrace.output.files`) by imageio where it is
+    installed, else by Pillow (:data:`GIF_WRITERS`); Pillow stores
+    consecutive equal maps as one GIF frame lasting as long as both.
+
+    Parameters
+    ----------
+    result : TemporalCoherenceResult
+    path : str or Path
+        Destination, ending in ``.gif``.
+    fps : float
+        Frames per second, > 0 (GIF stores whole hundredths of a second).
+    scale : int, optional
+        As :func:`frame_coherence_frames`.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    ImportError
+        Neither imageio nor Pillow is installed (the message says what to install).
+    """
+    from .files import atomic_write, check_out_file
+
+    frames = frame_coherence_frames(result, scale)
+    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) or not 0 < fps <= 100:
+        raise ValueError(f"fps must be a number in (0, 100], got {fps!r}")
+    out = check_out_file(path, (".gif",))
+    writer = _gif_writer()
+    ms = max(10, int(round(1000.0 / float(fps) / 10.0)) * 10)
+    with atomic_write(out) as fh:
+        writer(fh, frames, ms)
+    return out
+
+
+def _gif_writer() -> Any:
+    """The first importable writer of :data:`GIF_WRITERS`: ``write(file, frames, ms_per_frame)``."""
+    import importlib
+
+    for name in GIF_WRITERS:
+        try:
+            module = importlib.import_module("imageio.v3" if name == "imageio" else "PIL.Image")
+        except ImportError:
+            continue
+        if name == "imageio":
+            return lambda fh, frames, ms: fh.write(module.imwrite("<bytes>", frames, extension=".gif", duration=ms, loop=0))
+        return lambda fh, frames, ms: _pillow_gif(module, fh, frames, ms)
+    raise ImportError("writing an animated GIF needs imageio or Pillow; install one: pip install imageio")
+
+
+def _pillow_gif(image: Any, fh: Any, frames: np.ndarray, ms: int) -> None:
+    first, *rest = [image.fromarray(f, "RGB") for f in frames]
+    first.save(fh, format="GIF", save_all=True, append_images=rest, duration=ms, loop=0, optimize=False)
