@@ -15,8 +15,14 @@
 Keys (:data:`KEYS`; none collides with a VTK or pyvista default binding,
 :data:`RESERVED_KEYS`): ``n`` next panel, ``o`` next traversal order,
 ``F1``-``F6`` toggle ``pet``/``seed``/``occ``/``set``/``packet``/``wide``,
-``h`` puts the 3-D pane back at the scene camera; a left click on the 2D panel
-picks a pixel.
+``h`` puts the 3-D pane and the panel back at the scene camera; a left click on
+the 2D panel picks a pixel.
+
+The panel follows the 3-D pane's camera: orbiting, zooming or panning there
+asks :class:`LiveRenderer` for a frame from that viewpoint, rendered on a
+worker thread (throttled, the latest request wins, so the window never waits
+for a frame) and shown when it is done; the panel's title gives the frame's
+time and switches.
 
 Two classes: :class:`ViewerState` holds the order, switches, panel, pick and
 the cached render, with no pyvista in it -- one render per state change, the
@@ -35,6 +41,9 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import threading
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -46,6 +55,9 @@ from wtrace.geometry.orders import ORDERS
 
 __all__ = [
     "KEYS",
+    "LIVE_INTERVAL",
+    "LiveFrame",
+    "LiveRenderer",
     "NO_DISPLAY_MESSAGE",
     "PANELS",
     "PixelInfo",
@@ -56,7 +68,9 @@ __all__ = [
     "ViewerWindow",
     "derive_coherence",
     "add_arguments",
+    "camera_of_view",
     "display_to_world",
+    "parse_camera",
     "pixel_to_world",
     "run",
     "world_to_pixel",
@@ -71,7 +85,7 @@ KEYS: dict[str, str] = {
     "n": "next 2D panel (image, coherence, heatmap)",
     "o": "next traversal order",
     **{k: f"toggle {v}" for k, v in TOGGLE_KEYS.items()},
-    "h": "3-D pane back to the scene camera",
+    "h": "3-D pane and panel back to the scene camera",
 }
 #: Keys VTK's vtkInteractorStyle (e/q exit, f fly-to, p pick, r reset, s/w surface/wireframe,
 #: u user, 3 stereo, j/t joystick/trackball, c/a camera/actor, m animation) and pyvista
@@ -81,6 +95,9 @@ RESERVED_KEYS: frozenset[str] = frozenset(
 )
 #: Printed by :func:`run` on a headless machine without ``--screenshot``.
 NO_DISPLAY_MESSAGE = "no display found; use --screenshot FILE to render the viewer off-screen"
+#: Seconds at least between the starts of two live frames (the throttle of :class:`LiveRenderer`).
+LIVE_INTERVAL = 0.05
+_POLL_MS = 30  # how often the window looks for a finished live frame
 
 _PANEL_TARGET = 384  # maps smaller than this get an integer up-scale in the panel
 _FONT = 8
@@ -146,7 +163,7 @@ class PixelInfo:
     x, y : int
         Pixel (``y = 0`` is the top row).
     origin, direction : ndarray, shape (3,), float32
-        The pixel's primary ray, ``scene.camera.pixel_ray(x, y, W, H)``.
+        The pixel's primary ray, ``camera.pixel_ray(x, y, W, H)`` of the state's camera.
     triangle : int
         Hit triangle id from :func:`wtrace.trace`, -1 on a miss.
     t : float
@@ -239,6 +256,178 @@ def derive_coherence(result: Any, order_xy: np.ndarray) -> Any:
     )  # fmt: skip
 
 
+@dataclass(frozen=True)
+class FrameRequest:
+    """What one panel frame is rendered with: a camera, a traversal order and the switches."""
+
+    camera: Any
+    order: str
+    opts: Any
+
+
+@dataclass(frozen=True)
+class LiveFrame:
+    """One rendered panel frame: its request, the render, the coherence derived from it and its time.
+
+    Attributes
+    ----------
+    request : FrameRequest
+    result : RenderResult
+    coherence : CoherenceResult
+        :func:`derive_coherence` of ``result``.
+    rank : (W * H,) int64
+        Position of each row-major pixel in the order.
+    seconds : float
+        Wall time of the render and the derivation.
+    """
+
+    request: FrameRequest
+    result: Any
+    coherence: Any
+    rank: np.ndarray
+    seconds: float
+
+
+class LiveRenderer:
+    """Renders panel frames on one worker thread: throttled, and the latest request wins.
+
+    :meth:`request` only stores the request (a newer one replaces one not yet
+    started) and returns at once, so the window's event thread never waits
+    for a frame; the worker starts frames at least ``interval`` seconds apart
+    and leaves each finished one for :meth:`take` (the window polls it from a
+    timer and shows it there, on the event thread).
+
+    Parameters
+    ----------
+    render : callable
+        ``render(request) -> LiveFrame``, run on the worker thread
+        (:meth:`ViewerState.render_frame`).
+    interval : float
+        Seconds at least between the starts of two frames (:data:`LIVE_INTERVAL`).
+
+    Attributes
+    ----------
+    rendered : int
+        Frames finished so far.
+    error : str or None
+        The last frame's error message (that frame is dropped), None after a good frame.
+    """
+
+    def __init__(self, render: Callable[[FrameRequest], LiveFrame], interval: float = LIVE_INTERVAL) -> None:
+        if not callable(render):
+            raise TypeError(f"render must be callable, got {type(render).__name__}")
+        if isinstance(interval, bool) or not isinstance(interval, (int, float)) or not 0.0 <= interval < 10.0:
+            raise ValueError(f"interval must be seconds in [0, 10), got {interval!r}")
+        self._render = render
+        self.interval = float(interval)
+        self.rendered = 0
+        self.error: str | None = None
+        self._cond = threading.Condition()
+        self._pending: FrameRequest | None = None
+        self._done: LiveFrame | None = None
+        self._busy = False
+        self._closed = False
+        self._last_start = -math.inf
+        self._thread = threading.Thread(target=self._run, name="wtrace-live-panel", daemon=True)
+        self._thread.start()
+
+    def request(self, request: FrameRequest) -> None:
+        """Ask for a frame; replaces a request that has not started yet."""
+        with self._cond:
+            self._pending = request
+            self._cond.notify_all()
+
+    def take(self) -> LiveFrame | None:
+        """The newest finished frame not taken yet, or None."""
+        with self._cond:
+            frame, self._done = self._done, None
+            return frame
+
+    @property
+    def busy(self) -> bool:
+        """True while a frame renders or a request waits."""
+        with self._cond:
+            return self._busy or self._pending is not None
+
+    def wait_idle(self, timeout: float = 60.0) -> bool:
+        """Wait until no frame renders and none is asked for; False on timeout."""
+        with self._cond:
+            return self._cond.wait_for(lambda: not self._busy and self._pending is None, timeout)
+
+    def close(self) -> None:
+        """Stop the worker after the frame in progress (a waiting request is dropped)."""
+        with self._cond:
+            self._closed = True
+            self._pending = None
+            self._cond.notify_all()
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout=60.0)
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                self._cond.wait_for(lambda: self._pending is not None or self._closed)
+                if self._closed:
+                    return
+                self._busy = True  # the request waits in the slot through the throttle: a newer one replaces it
+                delay = self._last_start + self.interval - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            with self._cond:
+                req, self._pending = self._pending, None
+                if req is None or self._closed:
+                    self._busy = False
+                    self._cond.notify_all()
+                    continue
+            self._last_start = time.perf_counter()
+            frame, error = None, None
+            try:
+                frame = self._render(req)
+            except Exception as exc:  # a bad frame must not kill the worker; the status shows it
+                error = f"{type(exc).__name__}: {exc}"
+            with self._cond:
+                if frame is not None:
+                    self._done = frame
+                self.error = error
+                self.rendered += 1
+                self._busy = False
+                self._cond.notify_all()
+
+
+def camera_of_view(position: Any, focal_point: Any, view_up: Any, view_angle: float) -> Any:
+    """The :class:`wtrace.Camera` of a VTK camera's pose (``view_angle`` is its vertical field of view), or None
+    when the pose makes no camera (eye on the focal point, up along the view)."""
+    from wtrace.geometry.camera import Camera
+
+    try:
+        return Camera(_vec3(position), _vec3(focal_point), _vec3(view_up), float(view_angle))
+    except (TypeError, ValueError):
+        return None
+
+
+def _vec3(v: Any) -> tuple[float, float, float]:
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+def parse_camera(text: str, fov: float = 45.0) -> Any:
+    """``--camera``'s value: 9 comma-separated numbers ``ex,ey,ez,tx,ty,tz,ux,uy,uz`` (eye, target, up) or 6
+    (up ``0,1,0``), as a :class:`wtrace.Camera` of field of view ``fov``; ``ValueError`` saying what is wrong."""
+    from wtrace.geometry.camera import Camera
+
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise ValueError(f"--camera takes numbers eye,target,up (9, or 6 with up 0,1,0), got {text!r}") from None
+    if len(values) not in (6, 9):
+        raise ValueError(f"--camera takes 9 numbers eye,target,up (or 6: up 0,1,0), got {len(values)}")
+    up = _vec3(values[6:9]) if len(values) == 9 else (0.0, 1.0, 0.0)
+    try:
+        return Camera(_vec3(values[0:3]), _vec3(values[3:6]), up, fov)
+    except ValueError as exc:
+        raise ValueError(f"--camera: {exc}") from None
+
+
 class ViewerState:
     """What the viewer shows, with no pyvista: order, switches, panel, pick and the cached render.
 
@@ -262,9 +451,15 @@ class ViewerState:
         Initial 2D panel, one of :data:`PANELS`.
     max_depth, threads : int
         Passed to :func:`wtrace.rendering.renderer.render`.
+    camera : Camera, optional
+        The panel's camera (default the scene's).
 
     Attributes
     ----------
+    camera : Camera
+        The camera of the current render (:meth:`set_camera`, :meth:`apply`).
+    frame_seconds : float
+        Wall time of the current render.
     result : RenderResult
         Of the current order and switches.
     coherence : CoherenceResult
@@ -289,11 +484,16 @@ class ViewerState:
         panel: str = "image",
         max_depth: int = 4,
         threads: int | None = 1,
+        camera: Any = None,
     ) -> None:
         from wtrace.base.optimizations import Optimizations
+        from wtrace.geometry.camera import Camera
         from wtrace.scene import as_scene
 
         self.scene = as_scene(scene)
+        if camera is not None and not isinstance(camera, Camera):
+            raise TypeError(f"camera must be a wtrace.Camera, got {type(camera).__name__}")
+        self.camera = self.scene.camera if camera is None else camera
         self.width = int(width)
         self.height = int(width if height is None else height)
         if order not in ORDERS:
@@ -309,6 +509,7 @@ class ViewerState:
         self.result: Any = None
         self.coherence: Any = None
         self.renders = 0
+        self.frame_seconds = 0.0
         self.heat_max = 1.0
         self._rank = np.empty(0, dtype=np.int64)  # pixel -> position in the order; set by retrace()
         self.retrace()
@@ -340,21 +541,49 @@ class ViewerState:
 
     # -------------------------------------------------------------- tracing
     def retrace(self) -> None:
-        """Render the current order and switches once and derive the coherence map from it."""
+        """Render the current camera, order and switches once and derive the coherence map from it."""
+        self.apply(self.render_frame(self.request()))
+
+    def request(self, camera: Any = None) -> "FrameRequest":
+        """What a frame of the current order and switches from ``camera`` (default the current one) needs."""
+        return FrameRequest(self.camera if camera is None else camera, self.order, self.opts)
+
+    def render_frame(self, request: "FrameRequest") -> "LiveFrame":
+        """Render one frame of ``request`` without changing the state (safe on a worker thread)."""
         from wtrace.geometry.orders import pixel_order
         from wtrace.rendering.renderer import render
 
         w, h = self.size
-        self.result = render(self.scene, w, h, self.order, self.opts, max_depth=self.max_depth, threads=self.threads, stats=True)
-        self.renders += 1
-        xy = pixel_order(self.order, w, h)
-        self.coherence = derive_coherence(self.result, xy)
+        start = time.perf_counter()
+        result = render(self.scene, w, h, request.order, request.opts, max_depth=self.max_depth, threads=self.threads,
+                        stats=True, camera=request.camera)
+        xy = pixel_order(request.order, w, h)
+        coherence = derive_coherence(result, xy)
         rank = np.empty(w * h, dtype=np.int64)
         rank[xy[:, 1].astype(np.int64) * w + xy[:, 0]] = np.arange(len(xy))
-        self._rank = rank
+        return LiveFrame(request, result, coherence, rank, time.perf_counter() - start)
+
+    def apply(self, frame: "LiveFrame") -> bool:
+        """Show ``frame`` (its camera becomes the state's); False, and nothing changes, when its order or
+        switches are no longer the state's (a live frame overtaken by a key)."""
+        if frame.request.order != self.order or frame.request.opts != self.opts:
+            return False
+        self.camera = frame.request.camera
+        self.result, self.coherence, self._rank = frame.result, frame.coherence, frame.rank
+        self.frame_seconds = frame.seconds
+        self.renders += 1
         self.heat_max = max(self.heat_max, float(self.result.total_steps.max()))
         if self.picked is not None:
             self.picked = self.pick(self.picked.x, self.picked.y)
+        return True
+
+    def set_camera(self, camera: Any) -> None:
+        """Render from ``camera`` (a :class:`wtrace.Camera`), here and now."""
+        from wtrace.geometry.camera import Camera
+
+        if not isinstance(camera, Camera):
+            raise TypeError(f"camera must be a wtrace.Camera, got {type(camera).__name__}")
+        self.apply(self.render_frame(self.request(camera)))
 
     def previous_pixel(self, x: int, y: int) -> tuple[int, int] | None:
         """The pixel traced just before ``(x, y)`` in the current order (None for the first)."""
@@ -376,7 +605,7 @@ class ViewerState:
         from wtrace.tracing.closest import trace
 
         w, h = self.size
-        origin, direction = self.scene.camera.pixel_ray(x, y, w, h)
+        origin, direction = self.camera.pixel_ray(x, y, w, h)
         x, y = int(x), int(y)
         hits = trace(scene_bvh(self.scene), origin[None, :], direction[None, :])
         tri = int(hits.triangle[0])
@@ -456,13 +685,17 @@ class ViewerState:
         return np.asarray(self.result.total_steps, np.float64), False
 
     def panel_title(self) -> str:
+        """The panel's title: what it shows, the switches and the frame's time."""
+        frame = f"opt {self.opt_name} · {1000.0 * self.frame_seconds:.0f} ms"
+        if self.camera != self.scene.camera:
+            frame += " · view camera"
         if self.panel == "image":
-            return f"image · {self.order} · opt {self.opt_name}"
+            return f"image · {self.order} · {frame}"
         if self.panel == "coherence":
             c = self.coherence
-            return f"coherence · {self.order} · {c.count}/{c.pixels} ({100.0 * c.fraction:.1f}%)"
+            return f"coherence · {self.order} · {c.count}/{c.pixels} ({100.0 * c.fraction:.1f}%) · {frame}"
         total = int(np.asarray(self.result.total_steps).sum())
-        return f"steps (all rays) · opt {self.opt_name} · {total:,}"
+        return f"steps (all rays) · {total:,} · {frame}"
 
     def panel_scale(self) -> int:
         """Screen pixels per image pixel in the panel (integer, pixel exact)."""
@@ -486,6 +719,9 @@ class ViewerWindow:
         self.state = state
         self._plotter: Any = None
         self._bar = False
+        self.live: LiveRenderer | None = None
+        self._last_pose: tuple | None = None  # the 3-D pane's pose last turned into a request
+        self._quiet = False  # True while the window itself moves the 3-D camera
 
     # -------------------------------------------------------------- layout
     def panel_layout(self) -> tuple[tuple[int, int], tuple[int, int, int, int]]:
@@ -527,6 +763,13 @@ class ViewerWindow:
         self._draw_panel()
         self._draw_pick()
         self._draw_status()
+        if self.live is None:
+            self.live = LiveRenderer(lambda request: self.state.render_frame(request))
+        self._last_pose = self._view_pose()
+        p.renderers[0].camera.AddObserver("ModifiedEvent", lambda *_: self._on_view_changed())
+        if p.iren is not None and not off_screen:  # show finished live frames (tests call poll themselves)
+            p.iren.add_observer("TimerEvent", lambda *_: self.poll())
+            p.iren.create_timer(_POLL_MS)
         if p.iren is not None:  # off-screen plotters have one too (tests drive it)
             for key in KEYS:
                 p.add_key_event(key, lambda key=key: self.on_key(key))  # type: ignore[arg-type]  # as above
@@ -543,16 +786,63 @@ class ViewerWindow:
             self.refresh()
 
     def home(self) -> None:
-        """Put the 3-D pane's camera at the scene camera (eye, target, up, field of view)."""
+        """Put the 3-D pane's camera at the scene camera (eye, target, up, field of view) and ask for the
+        panel's frame from there."""
         p = self._plotter
         if p is None:
             return
         cam = self.state.scene.camera
         ren = p.renderers[0]
-        ren.camera_position = [tuple(map(float, cam.eye)), tuple(map(float, cam.target)), tuple(map(float, cam.up))]
-        ren.camera.view_angle = float(cam.fov)
-        ren.reset_camera_clipping_range()
+        self._quiet = True
+        try:
+            ren.camera_position = [tuple(map(float, cam.eye)), tuple(map(float, cam.target)), tuple(map(float, cam.up))]
+            ren.camera.view_angle = float(cam.fov)
+            ren.reset_camera_clipping_range()
+        finally:
+            self._quiet = False
+        self._last_pose = self._view_pose()
+        if self.live is not None:
+            self.live.request(self.state.request(cam))
         self._render()
+
+    # ------------------------------------------------------------ live panel
+    def _view_pose(self) -> tuple | None:
+        """The 3-D pane's camera pose (position, focal point, view up, view angle), or None without a plotter."""
+        if self._plotter is None:
+            return None
+        c = self._plotter.renderers[0].camera
+        return (tuple(c.GetPosition()), tuple(c.GetFocalPoint()), tuple(c.GetViewUp()), float(c.GetViewAngle()))
+
+    def _on_view_changed(self) -> None:
+        """The 3-D camera moved (orbit, zoom, pan): ask for the panel's frame from its new pose."""
+        pose = self._view_pose()
+        if self._quiet or pose is None or pose == self._last_pose or self.live is None:
+            return  # a clipping-range update, say: the pose is the same
+        self._last_pose = pose
+        cam = camera_of_view(*pose)
+        if cam is not None:
+            self.live.request(self.state.request(cam))
+
+    def poll(self) -> bool:
+        """Show the newest finished live frame, if any (on the event thread); True when the panel changed."""
+        frame = self.live.take() if self.live is not None else None
+        if frame is None:
+            if self.live is not None and self.live.error and self._plotter is not None:
+                self._draw_status()
+            return False
+        if not self.state.apply(frame):
+            return False
+        self.refresh()
+        return True
+
+    def close(self) -> None:
+        """Stop the live worker and close the plotter."""
+        if self.live is not None:
+            self.live.close()
+            self.live = None
+        if self._plotter is not None:
+            self._plotter.close()
+            self._plotter = None
 
     def on_click(self, display_xy: tuple[float, float]) -> PixelInfo | None:
         """Pick the pixel under window display coordinates (VTK, origin bottom-left).
@@ -581,9 +871,10 @@ class ViewerWindow:
         self.on_click(position)
 
     def refresh(self) -> None:
-        """Redraw the 2D panel, the pick and the status text after a state change."""
+        """Redraw the 2D panel, the frustum, the pick and the status text after a state change."""
         if self._plotter is None:
             return
+        self._draw_frustum()
         self._draw_panel()
         self._draw_pick()
         self._draw_status()
@@ -615,7 +906,7 @@ class ViewerWindow:
         import pyvista as pv
 
         st = self.state
-        cam = st.scene.camera
+        cam = st.camera
         right, up, forward = cam.basis()
         eye = np.asarray(cam.eye, np.float64)
         dist = float(distance) if distance else float(np.linalg.norm(np.subtract(cam.target, cam.eye)))
@@ -629,7 +920,7 @@ class ViewerWindow:
     def _draw_scene(self, p: Any) -> None:
         scene = self.state.scene
         p.add_mesh(self._scene_polydata(), scalars="material", rgb=True, show_scalar_bar=False, name="scene")
-        p.add_mesh(self.frustum(), color=_FRUSTUM_RGB, line_width=2, lighting=False, name="frustum")
+        self._draw_frustum()
         lights = np.array([l.position for l in scene.lights], np.float64).reshape(-1, 3)
         if len(lights):
             p.add_points(lights, color=_FRUSTUM_RGB, point_size=14, render_points_as_spheres=True, name="lights")
@@ -649,6 +940,16 @@ class ViewerWindow:
         p.camera_position = [tuple(pos), tuple(eye + 0.65 * d * forward), tuple(up)]
         p.camera.view_angle = 50.0
         p.reset_camera_clipping_range()
+
+    def _draw_frustum(self) -> None:
+        """The panel camera's frustum in the 3-D pane."""
+        p = self._plotter
+        self._quiet = True  # adding an actor may touch the 3-D camera's clipping range
+        try:
+            p.subplot(0, 0)
+            p.add_mesh(self.frustum(), color=_FRUSTUM_RGB, line_width=2, lighting=False, name="frustum", reset_camera=False)
+        finally:
+            self._quiet = False
 
     def _unoccluded(self, start: np.ndarray, end: np.ndarray) -> np.ndarray:
         """``end``, or the point 80% of the way to the first surface between ``start`` and ``end``."""
@@ -704,7 +1005,10 @@ class ViewerWindow:
     def _draw_status(self) -> None:
         p = self._plotter
         p.subplot(0, 0)
-        _text(p, self.state.status(), position="upper_left", font_size=_FONT + 2, color="white", name="status")
+        text = self.state.status()
+        if self.live is not None and self.live.error:
+            text += f"\nlive frame failed: {self.live.error}"
+        _text(p, text, position="upper_left", font_size=_FONT + 2, color="white", name="status")
         p.subplot(0, 1)
 
     def _draw_pick(self) -> None:
@@ -797,6 +1101,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pick", type=int, nargs=2, default=None, metavar=("X", "Y"),
                         help="pre-pick pixel X Y (y = 0 is the top row); handy with --screenshot")
     parser.add_argument("--threads", type=int, default=None, help="CPU threads for tracing (default: all cores)")
+    parser.add_argument("--camera", default=None, metavar="EYE,TARGET,UP",
+                        help="the panel's camera: 9 numbers ex,ey,ez,tx,ty,tz,ux,uy,uz (or 6, up 0,1,0), the scene's "
+                             "field of view; write --camera=... when it starts with a minus (default the scene camera)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -815,9 +1122,20 @@ def run(args: argparse.Namespace) -> int:
     except gl.RenderingUnavailable as exc:
         print(f"wtrace view: {_one_line(exc)}", file=sys.stderr)
         return 2
+    camera = None
+    if getattr(args, "camera", None) is not None:
+        from wtrace.scene import SceneError, as_scene
+
+        try:
+            scene = as_scene(args.scene)
+            camera = parse_camera(args.camera, scene.camera.fov)
+        except (SceneError, ValueError) as exc:
+            print(f"wtrace view: {_one_line(exc)}", file=sys.stderr)
+            return 2
+        args.scene = scene
     viewer = Viewer(
         args.scene, width, height, args.order, args.opt,
-        panel=getattr(args, "panel", "image"), threads=getattr(args, "threads", None),
+        panel=getattr(args, "panel", "image"), threads=getattr(args, "threads", None), camera=camera,
     )  # fmt: skip
     if args.pick is not None:
         viewer.state.pick(int(args.pick[0]), int(args.pick[1]))
@@ -832,11 +1150,14 @@ def run(args: argparse.Namespace) -> int:
         path = Path(screenshot)
         path.parent.mkdir(parents=True, exist_ok=True)
         write_png(path, np.ascontiguousarray(p.screenshot(None, return_img=True)[..., :3]))
-        p.close()
+        viewer.close()
         print(path)
         return 0
     print(viewer.state.status())
-    p.show(title=f"wtrace view {viewer.state.scene.name}")
+    try:
+        p.show(title=f"wtrace view {viewer.state.scene.name}")
+    finally:
+        viewer.close()
     return 0
 
 
