@@ -120,7 +120,7 @@ CALLS = {
     "CameraPath.from_poses": (wtrace.CameraPath.from_poses, lambda: dict(poses=[CAM, CAM])),
     "frame_coherence_map": (wtrace.frame_coherence_map, lambda: dict(
         scene=SCENE, path=wtrace.CameraPath((CAM, CAM)), width=4, height=4, order="hilbert", strand=None, threads=1,
-        optimizations="pet,seed", tile=8, device="cpu")),
+        optimizations="pet,seed", tile=8, device="cpu", frame_seed=False)),
 }
 
 #: Callables in wtrace.__all__ with no argument to get wrong, or plain result containers.
@@ -232,7 +232,7 @@ spec("CameraPath", {"cameras": (OBJECT + ["x", [1]],)})
 spec("CameraPath.from_poses", {"poses": (OBJECT + ["x"],)})
 spec("frame_coherence_map", {"scene": (OBJECT,), "path": (OBJECT + ["x", [CAM]],), "width": (INT,), "height": (INT,),
                              "order": (NAME,), "strand": (no_none(INT),), "threads": (no_none(INT),),
-                             "optimizations": (NAME,), "tile": (INT,), "device": (DEVICE,)})
+                             "optimizations": (NAME,), "tile": (INT,), "device": (DEVICE,), "frame_seed": (BOOL,)})
 spec("Frame.of", {"scene": (OBJECT,), "width": (INT,), "height": (INT,), "order": (NAME,),
                   "camera": (no_none(OBJECT) + ["x"],), "tile": (INT,)})
 

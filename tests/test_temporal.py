@@ -79,3 +79,49 @@ def test_bad_arguments(bundled_scene) -> None:
         wtrace.frame_coherence_map(scene, path, 0, H)
     with pytest.raises(ValueError, match="order"):
         wtrace.frame_coherence_map(scene, path, W, H, "zigzag")
+
+
+@pytest.mark.parametrize("scene_name", ["bunny", "conference"])
+def test_frame_seed_changes_no_hit_only_the_work(bundled_scene, scene_name) -> None:
+    scene = bundled_scene(scene_name)
+    path = wtrace.camera_path(scene, "orbit", frames=3, step=0.5)
+    seeded = wtrace.frame_coherence_map(scene, path, W, H, frame_seed=True, threads=2)
+    plain = wtrace.frame_coherence_map(scene, path, W, H, frame_seed=True, optimizations="pet")
+    spatial = wtrace.frame_coherence_map(scene, path, W, H)
+    ids = np.stack([_trace_ids(scene, cam) for cam in path])
+    for r in (seeded, plain, spatial):
+        np.testing.assert_array_equal(r.triangle, ids)
+        np.testing.assert_array_equal(r.same, spatial.same)
+        np.testing.assert_allclose(r.spatial, [_spatial(i, "hilbert") for i in ids])
+    assert (seeded.seeding, plain.seeding, spatial.seeding) == ("frame", "none", "spatial")
+    assert seeded.steps[0] == plain.steps[0]  # frame 0 has nothing to seed from
+    assert not np.array_equal(seeded.steps, plain.steps)
+    # A still camera: each seed is the ray's own hit, so the walk only visits boxes it would have visited
+    # anyway (the cull bound starts at the final t); the seed costs at most its one test per hit ray.
+    still = wtrace.CameraPath.from_poses([scene.camera, scene.camera])
+    a = wtrace.frame_coherence_map(scene, still, W, H, frame_seed=True)
+    b = wtrace.frame_coherence_map(scene, still, W, H, frame_seed=True, optimizations="pet")
+    assert a.steps[1] <= b.steps[1] + (a.triangle[1] >= 0).mean()
+    if scene_name == "conference":  # every ray hits, deep in the tree: the seed pays
+        assert a.steps[1] < b.steps[1] - 1.0
+
+
+def test_frame_seed_on_rays_through_shared_edges() -> None:
+    """A fan of triangles around one vertex, seen head-on with the camera's rays crossing edges and the
+    vertex: seeded or not, every hit is trace()'s (the smallest (t, id))."""
+    k = 8
+    ang = np.linspace(0, 2 * np.pi, k, endpoint=False)
+    v = np.vstack([[0.0, 0.0, 0.0], np.c_[np.cos(ang), np.sin(ang), np.zeros(k)]]).astype(np.float32)
+    f = np.array([[0, 1 + i, 1 + (i + 1) % k] for i in range(k)], np.int32)
+    f = np.vstack([f, f])  # every triangle twice: exact ties in t everywhere
+    cam = wtrace.Camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 30.0)
+    scene = wtrace.Scene(name="fan", vertices=v, faces=f, camera=cam, lights=[wtrace.Light((0, 0, 3), (1, 1, 1))],
+                         materials=[wtrace.Material("m", "diffuse", (0.5, 0.5, 0.5))], material_ids=np.zeros(len(f), np.int32),
+                         mesh_triangles=len(f), path=None, description="", default_material=0)
+    path = wtrace.CameraPath.from_poses([cam, cam, wtrace.Camera((0.0, 0.0, 2.5), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 30.0)])
+    r = wtrace.frame_coherence_map(scene, path, 17, 17, frame_seed=True)
+    for frame, c in enumerate(path):
+        o, d = c.rays(17, 17)
+        np.testing.assert_array_equal(r.triangle[frame].reshape(-1), wtrace.trace(scene_bvh(scene), o, d).triangle)
+    assert (r.triangle[0] < k).all()  # the lower id of each duplicated pair wins
+    assert r.temporal[1] == 1.0

@@ -14,12 +14,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import warp as wp
+
+from ..accel.device import bvh_arrays, scene_bvh
 from ..base.memory import check_bytes
-from ..base.optimizations import OptimizationsLike
+from ..base.optimizations import Optimizations, OptimizationsLike
+from ..base.parallel import check_strand, launch_strands, resolve_threads
 from ..geometry.camera import Camera
-from ..geometry.orders import check_image_size
+from ..geometry.orders import check_image_size, order_index, pixel_order
 from ..geometry.path import KINDS, CameraPath, CameraPathError, moved
+from ..kernels.frame_seed import frame_seed_kernel
 from ..scene import as_scene
+from ..tracing.closest import check_device
 from .coherence import coherence_map
 
 __all__ = ["TemporalCoherenceResult", "camera_path", "frame_coherence_map", "temporal_same"]
@@ -94,6 +100,10 @@ class TemporalCoherenceResult:
         Wall time of all the frames' traces.
     switches : str
         The switches the frames were traced with.
+    seeding : str
+        Which triangle each ray tested first: ``"spatial"`` (the previous ray's
+        in the order: the ``seed`` switch), ``"frame"`` (its pixel's in the
+        previous frame: ``frame_seed=True``) or ``"none"``.
     """
 
     scene: str
@@ -107,6 +117,7 @@ class TemporalCoherenceResult:
     steps: np.ndarray
     seconds: float
     switches: str
+    seeding: str = "spatial"
 
     @property
     def frames(self) -> int:
@@ -138,7 +149,7 @@ class TemporalCoherenceResult:
 def frame_coherence_map(scene, path: CameraPath, width: int = 64, height: int = 64, order: str = "hilbert", *,
                         strand: int | None = None, threads: int | None = 1,
                         optimizations: OptimizationsLike = "pet,seed", tile: int = 8,
-                        device: str = "cpu") -> TemporalCoherenceResult:
+                        device: str = "cpu", frame_seed: bool = False) -> TemporalCoherenceResult:
     """Trace every frame of ``path`` and compare each pixel's triangle with the previous frame's.
 
     Parameters
@@ -150,7 +161,13 @@ def frame_coherence_map(scene, path: CameraPath, width: int = 64, height: int = 
         Image size of every frame.
     order, strand, threads, optimizations, tile, device
         As :func:`wtrace.coherence_map`, for each frame (the spatial coherence
-        is taken in ``order``; no switch changes a triangle id).
+        is taken in ``order``, restarting at each strand; no switch changes a
+        triangle id).
+    frame_seed : bool
+        Seed each pixel's ray with the triangle its pixel hit in the previous
+        frame (:mod:`wtrace.kernels.frame_seed`) instead of the previous ray's
+        (the ``seed`` switch then means this seed); frame 0 is unseeded.  Hits
+        are unchanged, only ``steps``.
 
     Returns
     -------
@@ -158,6 +175,10 @@ def frame_coherence_map(scene, path: CameraPath, width: int = 64, height: int = 
     """
     if not isinstance(path, CameraPath):
         raise TypeError(f"path must be a wtrace.CameraPath, got {type(path).__name__}")
+    if not isinstance(frame_seed, (bool, np.bool_)):
+        raise TypeError(f"frame_seed must be a bool, got {frame_seed!r}")
+    if frame_seed:
+        return _frame_seeded(scene, path, width, height, order, strand, threads, optimizations, tile, device)
     scene = as_scene(scene)
     width, height = check_image_size("width", width), check_image_size("height", height)
     frames = len(path)
@@ -178,4 +199,54 @@ def frame_coherence_map(scene, path: CameraPath, width: int = 64, height: int = 
     seconds = time.perf_counter() - start
     return TemporalCoherenceResult(scene=scene.name, order=order, width=width, height=height, path=path,
                                    triangle=triangle, same=temporal_same(triangle), spatial=spatial, steps=steps,
-                                   seconds=seconds, switches=switches)
+                                   seconds=seconds, switches=switches,
+                                   seeding="spatial" if Optimizations.parse(optimizations).seed else "none")
+
+
+#: Rays a thread of the frame-seed kernel traces in one run (they do not depend on each other).
+FRAME_SEED_STRAND = 4096
+
+
+def spatial_fraction(triangle: np.ndarray, flat: np.ndarray, strand: int) -> float:
+    """Spatial coherence of one (H, W) id map along the order ``flat`` (row-major pixel per position),
+    each strand of ``strand`` positions starting afresh: :func:`wtrace.coherence_map`'s fraction."""
+    seq = triangle.reshape(-1)[flat]
+    same = seq[1:] == seq[:-1]
+    same[np.arange(1, len(seq)) % strand == 0] = False
+    return float(same.sum()) / len(seq) if len(seq) else 0.0
+
+
+def _frame_seeded(scene, path: CameraPath, width, height, order, strand, threads, optimizations, tile,
+                  device) -> TemporalCoherenceResult:
+    """:func:`frame_coherence_map` with the frame seed: every frame by :data:`frame_seed_kernel`."""
+    opts = Optimizations.parse(optimizations)
+    check_device(device)
+    scene = as_scene(scene)
+    width, height = check_image_size("width", width), check_image_size("height", height)
+    n, frames = width * height, len(path)
+    check_bytes(f"frame_coherence_map of {frames} frames at {width}x{height}", frames * n * 5 + n * 64,
+                "5 B per pixel and frame, and one frame's rays and results")
+    strand = check_strand(n if strand is None else strand, n)
+    threads = resolve_threads(threads)
+    flat = order_index(pixel_order(order, width, height, tile=tile), width)
+    arrays = bvh_arrays(scene_bvh(scene), device)
+    triangle = np.empty((frames, height, width), np.int32)
+    spatial, steps = np.empty(frames), np.empty(frames)
+    slots = wp.full(n, -1, dtype=wp.int32, device=device)
+    start = time.perf_counter()
+    for f, cam in enumerate(path):
+        origins, directions = cam.rays(width, height)
+        outs = [wp.empty(n, dtype=wp.int32, device=device) for _ in range(5)] + [wp.empty(n, dtype=float, device=device)]
+        inputs = [arrays, wp.array(origins, dtype=wp.vec3, device=device),
+                  wp.array(directions, dtype=wp.vec3, device=device), slots, FRAME_SEED_STRAND, int(opts.pet)]
+        launch_strands(frame_seed_kernel, -(-n // FRAME_SEED_STRAND), inputs, outs, threads, device)
+        slots = outs[0] if opts.seed else slots  # without the seed switch every frame stays unseeded
+        ids = outs[1].numpy().reshape(height, width)
+        triangle[f] = ids
+        steps[f] = float(sum(a.numpy().astype(np.int64).sum() for a in outs[2:5])) / n
+        spatial[f] = spatial_fraction(ids, flat, strand)
+    seconds = time.perf_counter() - start
+    return TemporalCoherenceResult(scene=scene.name, order=order, width=width, height=height, path=path,
+                                   triangle=triangle, same=temporal_same(triangle), spatial=spatial, steps=steps,
+                                   seconds=seconds, switches=str(Optimizations(pet=opts.pet, seed=opts.seed)),
+                                   seeding="frame" if opts.seed else "none")
