@@ -57,6 +57,7 @@ __all__ = [
     "KEYS",
     "LIVE_INTERVAL",
     "LiveFrame",
+    "LivePanel",
     "LiveRenderer",
     "NO_DISPLAY_MESSAGE",
     "PANELS",
@@ -705,7 +706,78 @@ class ViewerState:
 # --------------------------------------------------------------------------- #
 # Window
 # --------------------------------------------------------------------------- #
-class ViewerWindow:
+class LivePanel:
+    """The live part of :class:`ViewerWindow`: the 2D panel follows the 3-D pane's camera.
+
+    Every move of the 3-D camera (orbit, zoom, pan: VTK's camera ``ModifiedEvent``)
+    that changes its pose becomes a :class:`LiveRenderer` request; a timer on the
+    event thread (:meth:`poll`) shows each finished frame.
+    """
+
+    state: ViewerState
+    _plotter: Any
+
+    def __init__(self) -> None:
+        self.live: LiveRenderer | None = None
+        self._last_pose: tuple | None = None  # the 3-D pane's pose last turned into a request
+        self._quiet = False  # True while the window itself moves the 3-D camera
+
+    def refresh(self) -> None:  # pragma: no cover - ViewerWindow's
+        raise NotImplementedError
+
+    def _draw_status(self) -> None:  # pragma: no cover - ViewerWindow's
+        raise NotImplementedError
+
+    def _attach_live(self, p: Any, off_screen: bool) -> None:
+        """Start the worker, watch the 3-D camera and, on screen, poll for frames from a timer (tests poll themselves)."""
+        if self.live is None:
+            self.live = LiveRenderer(lambda request: self.state.render_frame(request))
+        self._last_pose = self._view_pose()
+        p.renderers[0].camera.AddObserver("ModifiedEvent", lambda *_: self._on_view_changed())
+        if p.iren is not None and not off_screen:
+            p.iren.add_observer("TimerEvent", lambda *_: self.poll())
+            p.iren.create_timer(_POLL_MS)
+
+    def _view_pose(self) -> tuple | None:
+        """The 3-D pane's camera pose (position, focal point, view up, view angle), or None without a plotter."""
+        if self._plotter is None:
+            return None
+        c = self._plotter.renderers[0].camera
+        return (tuple(c.GetPosition()), tuple(c.GetFocalPoint()), tuple(c.GetViewUp()), float(c.GetViewAngle()))
+
+    def _on_view_changed(self) -> None:
+        """The 3-D camera moved (orbit, zoom, pan): ask for the panel's frame from its new pose."""
+        pose = self._view_pose()
+        if self._quiet or pose is None or pose == self._last_pose or self.live is None:
+            return  # a clipping-range update, say: the pose is the same
+        self._last_pose = pose
+        cam = camera_of_view(*pose)
+        if cam is not None:
+            self.live.request(self.state.request(cam))
+
+    def poll(self) -> bool:
+        """Show the newest finished live frame, if any (on the event thread); True when the panel changed."""
+        frame = self.live.take() if self.live is not None else None
+        if frame is None:
+            if self.live is not None and self.live.error and self._plotter is not None:
+                self._draw_status()
+            return False
+        if not self.state.apply(frame):
+            return False
+        self.refresh()
+        return True
+
+    def close(self) -> None:
+        """Stop the live worker and close the plotter."""
+        if self.live is not None:
+            self.live.close()
+            self.live = None
+        if self._plotter is not None:
+            self._plotter.close()
+            self._plotter = None
+
+
+class ViewerWindow(LivePanel):
     """Draws a :class:`ViewerState` into a two-viewport pyvista plotter; keys and clicks change the state.
 
     Parameters
@@ -716,12 +788,10 @@ class ViewerWindow:
     def __init__(self, state: ViewerState) -> None:
         if not isinstance(state, ViewerState):
             raise TypeError(f"state must be a ViewerState, got {type(state).__name__}")
+        super().__init__()
         self.state = state
-        self._plotter: Any = None
+        self._plotter = None
         self._bar = False
-        self.live: LiveRenderer | None = None
-        self._last_pose: tuple | None = None  # the 3-D pane's pose last turned into a request
-        self._quiet = False  # True while the window itself moves the 3-D camera
 
     # -------------------------------------------------------------- layout
     def panel_layout(self) -> tuple[tuple[int, int], tuple[int, int, int, int]]:
@@ -763,13 +833,7 @@ class ViewerWindow:
         self._draw_panel()
         self._draw_pick()
         self._draw_status()
-        if self.live is None:
-            self.live = LiveRenderer(lambda request: self.state.render_frame(request))
-        self._last_pose = self._view_pose()
-        p.renderers[0].camera.AddObserver("ModifiedEvent", lambda *_: self._on_view_changed())
-        if p.iren is not None and not off_screen:  # show finished live frames (tests call poll themselves)
-            p.iren.add_observer("TimerEvent", lambda *_: self.poll())
-            p.iren.create_timer(_POLL_MS)
+        self._attach_live(p, bool(off_screen))
         if p.iren is not None:  # off-screen plotters have one too (tests drive it)
             for key in KEYS:
                 p.add_key_event(key, lambda key=key: self.on_key(key))  # type: ignore[arg-type]  # as above
@@ -804,45 +868,6 @@ class ViewerWindow:
         if self.live is not None:
             self.live.request(self.state.request(cam))
         self._render()
-
-    # ------------------------------------------------------------ live panel
-    def _view_pose(self) -> tuple | None:
-        """The 3-D pane's camera pose (position, focal point, view up, view angle), or None without a plotter."""
-        if self._plotter is None:
-            return None
-        c = self._plotter.renderers[0].camera
-        return (tuple(c.GetPosition()), tuple(c.GetFocalPoint()), tuple(c.GetViewUp()), float(c.GetViewAngle()))
-
-    def _on_view_changed(self) -> None:
-        """The 3-D camera moved (orbit, zoom, pan): ask for the panel's frame from its new pose."""
-        pose = self._view_pose()
-        if self._quiet or pose is None or pose == self._last_pose or self.live is None:
-            return  # a clipping-range update, say: the pose is the same
-        self._last_pose = pose
-        cam = camera_of_view(*pose)
-        if cam is not None:
-            self.live.request(self.state.request(cam))
-
-    def poll(self) -> bool:
-        """Show the newest finished live frame, if any (on the event thread); True when the panel changed."""
-        frame = self.live.take() if self.live is not None else None
-        if frame is None:
-            if self.live is not None and self.live.error and self._plotter is not None:
-                self._draw_status()
-            return False
-        if not self.state.apply(frame):
-            return False
-        self.refresh()
-        return True
-
-    def close(self) -> None:
-        """Stop the live worker and close the plotter."""
-        if self.live is not None:
-            self.live.close()
-            self.live = None
-        if self._plotter is not None:
-            self._plotter.close()
-            self._plotter = None
 
     def on_click(self, display_xy: tuple[float, float]) -> PixelInfo | None:
         """Pick the pixel under window display coordinates (VTK, origin bottom-left).
