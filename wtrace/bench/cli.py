@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import math
 import sys
 from pathlib import Path
 
@@ -12,7 +13,7 @@ from .rows import BenchError, count_rows, read_rows
 
 __all__ = ["add_arguments", "main", "run", "run_sweep_config"]
 
-SWEEP_NAMES = ("table1", "ablation", "peers", "scaling", "trace")
+SWEEP_NAMES = ("table1", "ablation", "peers", "scaling", "trace", "temporal")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -37,6 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tri-levels", nargs="+", type=int, default=None, metavar="L",
                         help="scaling sweep: subdivision levels of the triangle sweep's mesh (default 0 1 2 3 4: "
                              "the bunny from 72k to 18.4M triangles)")
+    parser.add_argument("--speeds", nargs="+", type=float, default=None, metavar="DEG",
+                        help="temporal sweep: orbit speeds in degrees per frame (default 0.1 1 5)")
+    parser.add_argument("--frames", type=int, default=None, help="temporal sweep: frames per path (default 8)")
     parser.add_argument("--workers", type=int, default=None, metavar="N",
                         help="run the sweep's runs on a local Dask cluster of N worker processes (needs dask[distributed])")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -64,6 +68,10 @@ def _validate(args) -> None:
             raise BenchError(f"--{name} must be positive")
     if args.tri_levels is not None and min(args.tri_levels) < 0:
         raise BenchError("--tri-levels must be >= 0")
+    if args.speeds is not None and not all(math.isfinite(v) for v in args.speeds):
+        raise BenchError("--speeds must be finite numbers of degrees")
+    if args.frames is not None and args.frames < 1:
+        raise BenchError("--frames must be >= 1")
     if args.repeat is not None and args.repeat < 1:
         raise BenchError("--repeat must be >= 1")
     if args.workers is not None and args.workers < 1:
@@ -161,7 +169,8 @@ def _measure(out: Path, *, sweep, cfg, workers, scheduler, resume, progress, plo
     rows = run_plan(sweep.plan(cfg), out / "results.csv", workers=workers, scheduler=scheduler, resume=resume,
                     progress=progress, on_row=on_row)
     sections = sweep.sections(rows, cfg)
-    path = write_report(rows, out, title=sweep.title, sections=sections, plots=plots)
+    path = write_report(rows, out, title=sweep.title, sections=sections, plots=plots,
+                        figures=sweep.figures(rows) if plots else None)
     return rows, sections, path
 
 
@@ -177,6 +186,9 @@ def run(args) -> int:
         overrides["tri_levels"] = list(args.tri_levels)
     if args.no_big:
         overrides["big"] = False
+    for key in ("speeds", "frames"):
+        if getattr(args, key, None) is not None:
+            overrides[key] = getattr(args, key)
     out = Path(args.out or get_sweep(name).defaults["out"])
     new: list[dict] = []
     try:

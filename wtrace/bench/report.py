@@ -314,8 +314,9 @@ def mesh_figure(rows: list[dict], title: str = "BVH build and trace speed vs tri
     return fig
 
 
-def charts(rows: list[dict], out: Path, title: str) -> list[str]:
-    """Write :func:`chart_figures` (and :func:`mesh_figure` for mesh rows) as PNGs into ``out``; the file names."""
+def charts(rows: list[dict], out: Path, title: str, extra: dict | None = None) -> list[str]:
+    """Write :func:`chart_figures` (and :func:`mesh_figure` for mesh rows, and a sweep's ``extra`` figures by file
+    name) as PNGs into ``out``; the file names."""
     import matplotlib.pyplot as plt
 
     from ..output.io import atomic_write
@@ -325,6 +326,7 @@ def charts(rows: list[dict], out: Path, title: str) -> list[str]:
     tri = mesh_figure(rows)
     if tri is not None:
         figs["triangles.png"] = tri
+    figs.update(extra or {})
     for name, fig in figs.items():
         try:
             with atomic_write(Path(out) / name) as fh:
@@ -337,8 +339,9 @@ def charts(rows: list[dict], out: Path, title: str) -> list[str]:
 
 # ------------------------------------------------------------------- report
 def write_report(rows: list[dict], out_dir, *, title: str = "wtrace benchmark sweep",
-                 sections: list[str] | None = None, plots: bool = False) -> Path:
-    """Write ``report.md``: machines, run table, speed-ups over ``none``, peers, targets, extra sections, charts."""
+                 sections: list[str] | None = None, plots: bool = False, figures: dict | None = None) -> Path:
+    """Write ``report.md``: machines, run table, speed-ups over ``none``, peers, targets, extra sections, charts
+    (with ``plots``; ``figures``: a sweep's own matplotlib figures by file name)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     info = machine_info()
@@ -372,8 +375,8 @@ def write_report(rows: list[dict], out_dir, *, title: str = "wtrace benchmark sw
             parts += ["## Targets", ""] + tl + [""]
     for s in sections or []:
         parts += [s, ""]
-    if plots and (rr or mesh_rows(rows)):
-        made = charts(rows, out, title)
+    if plots and (rr or mesh_rows(rows) or figures):
+        made = charts(rows, out, title, figures)
         parts += ["## Charts", ""] + [f"![{m}]({m})" for m in made] + [""]
     from ..output.io import write_text
 

@@ -56,6 +56,10 @@ def columns_for(runs: list[Run]) -> list[str]:
             add = FRAME_HEAD + frame_columns()
         elif run.kind == "mesh":
             add = MESH_COLUMNS
+        elif run.kind == "temporal":
+            from .temporal import TEMPORAL_COLUMNS
+
+            add = TEMPORAL_COLUMNS
         else:
             add = BUILD_COLUMNS
         cols += [c for c in add if c not in cols]

@@ -17,6 +17,7 @@ Run kinds:
 * ``frame``: raw throughput on one frame (the ``trace`` sweep): the wtrace
   variants with the thesis switches, the peers and the BVH build times.
 * ``build``: BVH build times of a (subdivided) mesh.
+* ``temporal``: one orbit speed and seeding of the temporal sweep (:mod:`.temporal`).
 * ``mesh``: one mesh size of the scaling sweep: builds on 1 and ``threads``
   threads, bytes per triangle and primary-ray throughput of wtrace, ``wp.Mesh``
   and Embree (:mod:`.meshes`).
@@ -65,7 +66,7 @@ class Run:
     """Everything a worker needs to measure one row."""
 
     sweep: str
-    kind: str  # "render", "frame", "build" or "mesh"
+    kind: str  # "render", "frame", "build", "mesh" or "temporal"
     scene: SceneSpec
     order: str = "hilbert"
     optimizations: str = "all"
@@ -75,6 +76,9 @@ class Run:
     max_depth: int = 4
     peers: bool = False
     group: str = ""
+    step: float = 0.0  # temporal: orbit degrees per frame
+    frames: int = 0  # temporal: frames of the path
+    seeding: str = ""  # temporal: none, spatial or frame (wtrace.bench.temporal.SEEDINGS)
 
     @property
     def key(self) -> str:
@@ -83,6 +87,8 @@ class Run:
                  f"{self.size}px", f"t{self.threads}", f"r{self.repeat}", f"d{self.max_depth}"]
         if self.peers:
             parts.append("peers")
+        if self.kind == "temporal":
+            parts += [f"step{self.step:g}", f"f{self.frames}", self.seeding]
         return "/".join(parts)
 
 
@@ -169,6 +175,10 @@ def execute(run: Run, sweep_id: str = "") -> dict:
         from .meshes import mesh_row
 
         body = mesh_row(run.scene.load(), run.size, run.order, run.repeat, run.threads)  # not cached: big
+    elif run.kind == "temporal":
+        from .temporal import temporal_row
+
+        body = temporal_row(run, _scene(run.scene))
     else:
         raise ValueError(f"unknown run kind {run.kind!r}")
     row.update(row_machine(name, nthreads))

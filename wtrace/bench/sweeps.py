@@ -12,6 +12,9 @@ peers      the same frames by wtrace, ``wp.mesh_query_ray`` and Embree, with
 scaling    resolution, triangle count (the bunny subdivided to 18.4M: builds,
            bytes per triangle and trace speed vs the peers), threads
 trace      raw ray throughput vs the peers and BVH build times (1M triangles)
+temporal   coherence from one frame to the next along orbits: scenes x orbit
+           speeds (``speeds``, degrees per frame) x seeding (none, spatial,
+           frame), ``frames`` frames each
 =========  ==================================================================
 
 A sweep's configuration is a dict (``scenes``, ``orders``, ``opts``, ``sizes``,
@@ -37,7 +40,8 @@ class Sweep:
     """A predefined sweep.
 
     ``plan(cfg)`` lists its runs; ``sections(rows, cfg)`` gives its own Markdown
-    sections (also printed at the end); ``needs_embree`` makes a missing embreex a one-line error.
+    sections (also printed at the end); ``needs_embree`` makes a missing embreex a one-line error;
+    ``figures(rows)`` its own charts (``--plots``), by file name.
     """
 
     name: str
@@ -47,6 +51,7 @@ class Sweep:
     sections: Callable[[list[dict], dict], list[str]] = field(default=lambda rows, cfg: [])
     needs_embree: bool = False
     print_report: bool = False  # print the whole report.md instead of the sections
+    figures: Callable[[list[dict]], dict] = field(default=lambda rows: {})  # the sweep's own charts, by file name
 
 
 def _all_scenes() -> list[str]:
@@ -335,8 +340,44 @@ TRACE = Sweep(
     needs_embree=True,
 )
 
+# ---------------------------------------------------------------- temporal
+def _temporal_plan(cfg: dict) -> list[Run]:
+    from .temporal import SEEDINGS
+
+    scenes = cfg.get("scenes") or _all_scenes()
+    for s in cfg["seedings"]:
+        if s not in SEEDINGS:
+            raise ValueError(f"unknown seeding {s!r}; valid: {', '.join(SEEDINGS)}")
+    return [Run("temporal", "temporal", SceneSpec(str(sc)), order, SEEDINGS[seeding][0].replace(",", "+"), int(size),
+                int(th), int(cfg["repeat"]), step=float(speed), frames=int(cfg["frames"]), seeding=seeding)
+            for sc in scenes for size in cfg["sizes"] for th in cfg["threads"] for order in cfg["orders"]
+            for speed in cfg["speeds"] for seeding in cfg["seedings"]]
+
+
+def _temporal_sections(rows: list[dict], cfg: dict) -> list[str]:
+    from .temporal import temporal_sections
+
+    return temporal_sections(rows, cfg)
+
+
+def _temporal_figures(rows: list[dict]) -> dict:
+    from .temporal import temporal_figure
+
+    fig = temporal_figure(rows)
+    return {"temporal.png": fig} if fig is not None else {}
+
+
+TEMPORAL = Sweep(
+    "temporal", "Temporal coherence along orbits: scenes x speeds x seeding",
+    dict(scenes=None, orders=["hilbert"], opts=[], sizes=[128], threads=[1], repeat=1, out="bench-out/temporal",
+         speeds=[0.1, 1.0, 5.0], frames=8, seedings=["none", "spatial", "frame"]),
+    _temporal_plan,
+    _temporal_sections,
+    figures=_temporal_figures,
+)
+
 #: The predefined sweeps by name (``custom`` is the one without a name).
-SWEEPS: dict[str, Sweep] = {s.name: s for s in (TABLE1, ABLATION, PEERS, SCALING, TRACE)}
+SWEEPS: dict[str, Sweep] = {s.name: s for s in (TABLE1, ABLATION, PEERS, SCALING, TRACE, TEMPORAL)}
 
 
 def get_sweep(name: str | None) -> Sweep:
