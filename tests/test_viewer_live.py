@@ -194,3 +194,32 @@ def test_state_camera_and_screenshot_camera(tmp_path, monkeypatch, capsys) -> No
         assert message in err and err.count("\n") == 1
     with pytest.raises(TypeError, match="camera"):
         vw.ViewerState(scene, 8, camera="front")
+
+
+def test_recording_the_panel_cameras_as_a_path(window, tmp_path, monkeypatch, capsys) -> None:
+    st = window.state
+    st.record_to = tmp_path / "rec.toml"
+    window.on_key("k")
+    assert "recording 1 frames" in st.status()
+    cam3d = window._plotter.renderers[0].camera
+    seen = [st.camera]
+    for _ in range(3):
+        cam3d.Azimuth(10.0)
+        assert window.live.wait_idle(60) and window.poll()
+        seen.append(st.camera)
+    window.on_key("k")  # stop: written
+    assert st.recording is None
+    path = wtrace.CameraPath.load(tmp_path / "rec.toml")
+    assert list(path) == seen and len(set(seen)) == 4
+    r = wtrace.frame_coherence_map(st.scene, path, W, H)  # the recorded path replays: the panel's own frames
+    np.testing.assert_array_equal(r.triangle[-1], st.result.triangle)
+
+    import wtrace.output.gl as gl
+
+    monkeypatch.setattr(gl, "has_display", lambda: False)
+    out = tmp_path / "one.json"
+    assert vw.run(_args("bunny", "--size", "8", "--record", str(out), "--screenshot", str(tmp_path / "s.png"))) == 0
+    assert list(wtrace.CameraPath.load(out)) == [st.scene.camera]
+    capsys.readouterr()
+    assert vw.run(_args("bunny", "--size", "8", "--record", str(tmp_path / "p.txt"), "--screenshot", str(tmp_path / "s.png"))) == 2
+    assert ".toml, .json" in capsys.readouterr().err

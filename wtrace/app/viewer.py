@@ -87,6 +87,7 @@ KEYS: dict[str, str] = {
     "o": "next traversal order",
     **{k: f"toggle {v}" for k, v in TOGGLE_KEYS.items()},
     "h": "3-D pane and panel back to the scene camera",
+    "k": "start / stop recording the panel's cameras as a camera path (--record FILE saves it)",
 }
 #: Keys VTK's vtkInteractorStyle (e/q exit, f fly-to, p pick, r reset, s/w surface/wireframe,
 #: u user, 3 stereo, j/t joystick/trackball, c/a camera/actor, m animation) and pyvista
@@ -510,6 +511,8 @@ class ViewerState:
         self.result: Any = None
         self.coherence: Any = None
         self.renders = 0
+        self.recording: list | None = None  # the cameras of the frames shown while recording (key k)
+        self.record_to: Path | None = None  # where stop_recording writes the path (--record FILE)
         self.frame_seconds = 0.0
         self.heat_max = 1.0
         self._rank = np.empty(0, dtype=np.int64)  # pixel -> position in the order; set by retrace()
@@ -535,9 +538,10 @@ class ViewerState:
         """One-line summary: scene, size, order, switches, coherence count."""
         c = self.coherence
         pct = 100.0 * c.count / c.pixels if c.pixels else 0.0
+        rec = "" if self.recording is None else f" · recording {len(self.recording)} frames"
         return (
             f"{self.scene.name} {self.width}x{self.height} · {self.order} · opt {self.opt_name} · "
-            f"coherent {c.count}/{c.pixels} ({pct:.1f}%)"
+            f"coherent {c.count}/{c.pixels} ({pct:.1f}%){rec}"
         )
 
     # -------------------------------------------------------------- tracing
@@ -570,6 +574,8 @@ class ViewerState:
         if frame.request.order != self.order or frame.request.opts != self.opts:
             return False
         self.camera = frame.request.camera
+        if self.recording is not None and (not self.recording or self.recording[-1] != self.camera):
+            self.recording.append(self.camera)
         self.result, self.coherence, self._rank = frame.result, frame.coherence, frame.rank
         self.frame_seconds = frame.seconds
         self.renders += 1
@@ -577,6 +583,24 @@ class ViewerState:
         if self.picked is not None:
             self.picked = self.pick(self.picked.x, self.picked.y)
         return True
+
+    def start_recording(self) -> None:
+        """Record the camera of every frame shown from now on (the current one first)."""
+        self.recording = [self.camera]
+
+    def stop_recording(self) -> Any:
+        """Stop recording: the recorded :class:`wtrace.CameraPath` (None if not recording), written to
+        :attr:`record_to` when set (:func:`wtrace.output.io.write_camera_path`)."""
+        from wtrace.geometry.path import CameraPath
+        from wtrace.output.io import write_camera_path
+
+        if self.recording is None:
+            return None
+        path = CameraPath(tuple(self.recording))
+        self.recording = None
+        if self.record_to is not None:
+            write_camera_path(self.record_to, path)
+        return path
 
     def set_camera(self, camera: Any) -> None:
         """Render from ``camera`` (a :class:`wtrace.Camera`), here and now."""
@@ -656,6 +680,11 @@ class ViewerState:
             self.cycle_order()
         elif key in TOGGLE_KEYS:
             self.toggle(TOGGLE_KEYS[key])
+        elif key == "k":
+            if self.recording is None:
+                self.start_recording()
+            else:
+                self.stop_recording()
         else:
             return False
         return True
@@ -768,7 +797,9 @@ class LivePanel:
         return True
 
     def close(self) -> None:
-        """Stop the live worker and close the plotter."""
+        """Stop the live worker, save a recording in progress (:meth:`ViewerState.stop_recording`), close the plotter."""
+        if self.state.recording is not None and self.state.record_to is not None:
+            self.state.stop_recording()
         if self.live is not None:
             self.live.close()
             self.live = None
@@ -950,7 +981,7 @@ class ViewerWindow(LivePanel):
         if len(lights):
             p.add_points(lights, color=_FRUSTUM_RGB, point_size=14, render_points_as_spheres=True, name="lights")
         _text(
-            p, "keys: n panel · o order · F1-F6 pet/seed/occ/set/packet/wide · h scene camera · click the map",
+            p, "keys: n panel · o order · F1-F6 pet/seed/occ/set/packet/wide · h scene camera · k record · click the map",
             position="lower_left", font_size=_FONT - 1, color="gray", name="help",
         )  # fmt: skip
         # Look at the render camera from behind, above and to the side, so the
@@ -1126,6 +1157,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pick", type=int, nargs=2, default=None, metavar=("X", "Y"),
                         help="pre-pick pixel X Y (y = 0 is the top row); handy with --screenshot")
     parser.add_argument("--threads", type=int, default=None, help="CPU threads for tracing (default: all cores)")
+    parser.add_argument("--record", type=Path, default=None, metavar="FILE",
+                        help="record the panel's cameras from the start (key k stops and starts) and save them as a "
+                             "camera path, .toml or .json (docs/formats.md), when recording stops or the window closes")
     parser.add_argument("--camera", default=None, metavar="EYE,TARGET,UP",
                         help="the panel's camera: 9 numbers ex,ey,ez,tx,ty,tz,ux,uy,uz (or 6, up 0,1,0), the scene's "
                              "field of view; write --camera=... when it starts with a minus (default the scene camera)")
@@ -1164,6 +1198,15 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     if args.pick is not None:
         viewer.state.pick(int(args.pick[0]), int(args.pick[1]))
+    if getattr(args, "record", None) is not None:
+        from wtrace.output.io import CAMERA_PATH_FORMATS, OutputError, check_out_file
+
+        try:
+            viewer.state.record_to = check_out_file(args.record, CAMERA_PATH_FORMATS)
+        except OutputError as exc:
+            print(f"wtrace view: {_one_line(exc)}", file=sys.stderr)
+            return 2
+        viewer.state.start_recording()
     try:
         p = viewer.plotter(off_screen=screenshot is not None)
     except gl.RenderingUnavailable as exc:  # pragma: no cover - probe already passed
