@@ -52,9 +52,10 @@ def viewer(folder: Path = DOCS) -> Path:
     out = Path(folder) / "viewer_bunny.png"
     v = Viewer("bunny", 128, 128, "hilbert", "all", panel="coherence", threads=1)
     v.state.pick(66, 60)
+    v.state.show_time = False  # the frame time changes from run to run
     p = v.plotter(off_screen=True)
     write_png(out, np.ascontiguousarray(p.screenshot(None, return_img=True)[..., :3]))
-    p.close()
+    v.close()
     return out
 
 

@@ -462,6 +462,8 @@ class ViewerState:
         The camera of the current render (:meth:`set_camera`, :meth:`apply`).
     frame_seconds : float
         Wall time of the current render.
+    show_time : bool
+        Whether the panel's title gives the frame time (default True; off for reproducible figures).
     result : RenderResult
         Of the current order and switches.
     coherence : CoherenceResult
@@ -514,6 +516,7 @@ class ViewerState:
         self.recording: list | None = None  # the cameras of the frames shown while recording (key k)
         self.record_to: Path | None = None  # where stop_recording writes the path (--record FILE)
         self.frame_seconds = 0.0
+        self.show_time = True  # the frame time in the panel's title (off for reproducible figures)
         self.heat_max = 1.0
         self._rank = np.empty(0, dtype=np.int64)  # pixel -> position in the order; set by retrace()
         self.retrace()
@@ -716,7 +719,7 @@ class ViewerState:
 
     def panel_title(self) -> str:
         """The panel's title: what it shows, the switches and the frame's time."""
-        frame = f"opt {self.opt_name} · {1000.0 * self.frame_seconds:.0f} ms"
+        frame = f"opt {self.opt_name}" + (f" · {1000.0 * self.frame_seconds:.0f} ms" if self.show_time else "")
         if self.camera != self.scene.camera:
             frame += " · view camera"
         if self.panel == "image":
