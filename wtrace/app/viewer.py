@@ -15,8 +15,10 @@
 Keys (:data:`KEYS`; none collides with a VTK or pyvista default binding,
 :data:`RESERVED_KEYS`): ``n`` next panel, ``o`` next traversal order,
 ``F1``-``F6`` toggle ``pet``/``seed``/``occ``/``set``/``packet``/``wide``,
-``h`` puts the 3-D pane and the panel back at the scene camera; a left click on
-the 2D panel picks a pixel.
+``h`` puts the 3-D pane and the panel back at the scene camera, ``k`` starts
+and stops recording the panel's cameras (``--record FILE`` saves them as a
+camera path, :mod:`wtrace.geometry.path`); a left click on the 2D panel picks a
+pixel.
 
 The panel follows the 3-D pane's camera: orbiting, zooming or panning there
 asks :class:`LiveRenderer` for a frame from that viewpoint, rendered on a
