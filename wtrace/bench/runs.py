@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..output.files import printable
 from .peers import time_build
 from .rows import COUNTERS, KINDS, RENDER_COLUMNS, row_machine
 
@@ -89,7 +90,7 @@ class Run:
             parts.append("peers")
         if self.kind == "temporal":
             parts += [f"step{self.step:g}", f"f{self.frames}", self.seeding]
-        return "/".join(parts)
+        return printable("/".join(parts))  # as results.csv holds it: a file name's undecodable bytes escaped
 
 
 def subdivided_scene(scene, min_triangles: int = 1_000_000, levels: int | None = None):
