@@ -599,11 +599,8 @@ class ViewerState:
         from wtrace.geometry.path import CameraPath
         from wtrace.output.io import write_camera_path
 
-        if self.recording is None:
-            return None
-        path = CameraPath(tuple(self.recording))
-        self.recording = None
-        if self.record_to is not None:
+        path, self.recording = (None if self.recording is None else CameraPath(tuple(self.recording))), None
+        if path is not None and self.record_to is not None:
             write_camera_path(self.record_to, path)
         return path
 
@@ -686,10 +683,7 @@ class ViewerState:
         elif key in TOGGLE_KEYS:
             self.toggle(TOGGLE_KEYS[key])
         elif key == "k":
-            if self.recording is None:
-                self.start_recording()
-            else:
-                self.stop_recording()
+            self.start_recording() if self.recording is None else self.stop_recording()
         else:
             return False
         return True
