@@ -503,24 +503,7 @@ def _figure(
     cell_w: float
     cell_h: float
     if window_size is None:
-        def picture(k: int, s: int) -> tuple[int, int]:  # the window of maps at 1/k of their size, at scale s
-            return cols * -(-w // k) * s + bar_w, rows * (-(-h // k) * s + top) + legend_h
-
-        s = _auto_scale(w, h) if scale is None else _check_int(scale, "scale")
-        k = 1
-        if scale is None:  # the default scale never refuses: the largest up-scale that fits, else 1/k of the size
-            while s > 1 and not _fits(picture(1, s)):
-                s -= 1
-            while k < max(w, h) and not _fits(picture(k, 1)):
-                k += 1
-        if k > 1:
-            cells = [[_shrunk(c, w, h, k) for c in row] for row in cells]
-            maps = f"{cols} x {rows} maps of {w} x {h} pixels do" if rows * cols > 1 else f"a map of {w} x {h} pixels does"
-            warnings.warn(PictureScaled(
-                f"{maps} not fit in a picture (at most {MAX_WINDOW_SIDE} pixels a side and {MAX_WINDOW_PIXELS:,} "
-                f"in all): drawn at 1/{k} of the size, each picture pixel the mean of {k} x {k} map pixels"),
-                stacklevel=3)
-            w, h = -(-w // k), -(-h // k)
+        cells, w, h, s = _fitted_scale(cells, w, h, scale, (cols, rows), top, (bar_w, legend_h))
         cell_w, cell_h = w * s, h * s + top
         size = _check_window((cols * cell_w + bar_w, rows * cell_h + legend_h), f"{cols} x {rows} maps of {w} x {h} at scale {s}")
     else:
@@ -559,6 +542,37 @@ def _figure(
         p.subplot(rows, 0)
         _draw_legend(p, size[0], legend_h, entries)
     return _finish(p, screenshot)
+
+
+def _fitted_scale(cells: list[list[_Cell]], w: int, h: int, scale: int | None, grid: tuple[int, int], top: int,
+                  margins: tuple[int, int]) -> tuple[list[list[_Cell]], int, int, int]:
+    """The cells, map size and up-scale of a picture drawn at ``scale`` (None: the default, which never refuses).
+
+    The default takes the largest up-scale that fits a window, or else draws the maps at 1/k of their size
+    (:class:`PictureScaled` warning); an explicit ``scale`` is kept (and refused later if too large).
+    """
+    cols, rows = grid
+    bar_w, legend_h = margins
+
+    def picture(k: int, s: int) -> tuple[int, int]:  # the window of maps at 1/k of their size, at scale s
+        return cols * -(-w // k) * s + bar_w, rows * (-(-h // k) * s + top) + legend_h
+
+    s = _auto_scale(w, h) if scale is None else _check_int(scale, "scale")
+    k = 1
+    if scale is None:
+        while s > 1 and not _fits(picture(1, s)):
+            s -= 1
+        while k < max(w, h) and not _fits(picture(k, 1)):
+            k += 1
+    if k > 1:
+        cells = [[_shrunk(c, w, h, k) for c in row] for row in cells]
+        maps = f"{cols} x {rows} maps of {w} x {h} pixels do" if rows * cols > 1 else f"a map of {w} x {h} pixels does"
+        warnings.warn(PictureScaled(
+            f"{maps} not fit in a picture (at most {MAX_WINDOW_SIDE} pixels a side and {MAX_WINDOW_PIXELS:,} "
+            f"in all): drawn at 1/{k} of the size, each picture pixel the mean of {k} x {k} map pixels"),
+            stacklevel=4)
+        w, h = -(-w // k), -(-h // k)
+    return cells, w, h, s
 
 
 def _shrunk(cell: _Cell, w: int, h: int, k: int) -> _Cell:
