@@ -419,10 +419,12 @@ def padded_boxes(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
     """Every node's box grown by one float32 ulp outward: the boxes every kernel tests, (N, 3) lo and hi.
 
     A ray lying in a box face's plane, with a zero direction component there,
-    gets ``(hi - o) * 1e30 = 0`` from the slab test: the box would end at t = 0
-    and the ray would miss the triangles whose edges it runs along.  One ulp
-    out puts such a ray strictly inside the slab.  Boxes only grow, so no hit
-    is lost.  The tree stores them padded (``child_box``); these are gathered
+    would get ``(hi - o) * inf = NaN`` from the slab test.  One ulp out puts
+    such a ray strictly inside the slab, so it gets ``+-inf`` (inside for every
+    t; the slab test's inverse of a zero component is ``inf``, since a finite
+    one gives a face at coordinate 0 the exit ``1.4e-45 * 1e30`` ~ 0 and the
+    ray would miss the triangles whose edges it runs along).  Boxes only grow,
+    so no hit is lost.  The tree stores them padded (``child_box``); these are gathered
     from it on each call (read-only, not cached).
     """
     lo, hi = (node_rows(bvh.node_link, bvh.child_box, bvh.root_box, side, padded=True) for side in (0, 1))

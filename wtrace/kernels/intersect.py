@@ -11,7 +11,19 @@ SLAB_EPS = wp.constant(1.0000003576)
 
 @wp.func
 def safe_inverse(d: float) -> float:
-    # Zero components get a huge finite inverse: (lo - o) * inf could be NaN.
+    """1 / d for the slab test: +inf for an exactly zero d, +-1e30 for a tiny one (|d| < 1e-30).
+
+    A zero component means the ray never leaves the plane it starts in, so
+    the slab must say "inside forever" (+-inf) or "never": with a finite
+    inverse, a ray lying in a box face's plane gets ``(face - o) * 1e30``,
+    which is tiny (or 0) and ends the box at t ~ 0.  The boxes are stored one
+    ulp out (``accel.bvh.padded_boxes``), so a ray inside the closed box has
+    ``face - o != 0`` and gets +-inf exactly; ``0 * inf = NaN`` only when the
+    origin lies outside the box by that ulp, where the slab functions'
+    selects make it a miss or a (conservative) visit, never a lost hit.
+    """
+    if d == 0.0:
+        return wp.inf
     if wp.abs(d) < 1.0e-30:
         if d < 0.0:
             return -1.0e30

@@ -54,7 +54,7 @@ TINY_DIRECTION = 2.0**-40
 def _rescale_tiny(d: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
     """Scale tiny (but non-zero) directions by exact powers of two to unit size.
 
-    The kernels' slab test gives a zero component a huge finite inverse
+    The kernels' slab test gives a component below 1e-30 a capped inverse
     (1e30), which a direction of 1e-30 would compete with; scaling by 2**k
     keeps the very same line and rounding, and ``t`` scales back exactly.
     """
