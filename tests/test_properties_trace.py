@@ -22,8 +22,8 @@ edges and centres, axis-aligned, with random ``tmin``/``tmax``):
 
 Kernel bugs these properties found keep a test each:
 ``test_negative_tmin_finds_hits_behind_the_origin`` and
-``test_occ_strands_never_block_a_row_without_a_ray`` (both fixed), and ``SLIVER``
-(t of a hit on a rounding-level sliver, still a strict xfail).  The generators
+``test_occ_strands_never_block_a_row_without_a_ray`` and ``SLIVER`` (t of a
+hit on a rounding-level sliver), all fixed.  The generators
 keep degenerate triangles exactly degenerate and tmin >= 0.
 
 Profiles: ``ci`` (default, conftest.py) and ``--hypothesis-profile=long``.
@@ -234,6 +234,11 @@ def reference_near_ends(v, f, o, d, tmin, tmax, ours):
     return ref_t, ref_id
 
 
+def in_interval(t, tmin, tmax):
+    """The kernels' interval rule: tmin < t <= tmax, and t = 0 (a ray starting on a face) when tmin = 0."""
+    return ((t > tmin) | ((t == 0) & (tmin == 0))) & (t <= tmax)
+
+
 def bits(a):
     return np.ascontiguousarray(a, np.float32).view(np.uint32)
 
@@ -266,7 +271,7 @@ def check_any_hit(h, v, f, o, d, tmin, tmax, what):
     p = o[m].astype(np.float64) + h.t[m, None].astype(np.float64) * d[m]
     dist = O.point_triangle_distance(v, f, p, h.triangle[m])
     assert np.all(dist <= T_RTOL * O._pos_scale(o[m], d[m], h.t[m])), f"{what}: blocker not on its triangle"
-    assert np.all(h.t[m] > tmin[m]) and np.all(h.t[m] <= tmax[m]), f"{what}: blocker outside the interval"
+    assert np.all(in_interval(h.t[m], tmin[m], tmax[m])), f"{what}: blocker outside the interval"
     assert O.triangle_areas(v, f)[h.triangle[m]].min(initial=1.0) > 0, f"{what}: a zero-area blocker"
     return len(mism)
 
@@ -296,7 +301,7 @@ def test_closest_hits_match_brute_force_for_every_set(mesh, seed, leaf_size):
         if lo is None:  # rays come from outside straight at mesh points: not a vacuous check
             assert base.hit.any(), f"{what}: none of {len(o)} rays hit"
         if lo is not None:
-            assert np.all(base.t[base.hit] > tmin[base.hit]) and np.all(base.t[base.hit] <= tmax[base.hit])
+            assert np.all(in_interval(base.t[base.hit], tmin[base.hit], tmax[base.hit]))
 
 
 @given(mesh=meshes(), seed=st.integers(0, 2**32 - 1))
@@ -324,10 +329,10 @@ def test_any_hit_matches_brute_force_occlusion_for_every_set(mesh, seed):
 
 #: Found by test_closest_hits_match_brute_force_for_every_set (a collinear triangle whose float32
 #: rounding leaves an area of 3.8e-9): rays passing within ~1 ulp of this sliver are ambiguous
-#: (hit or miss), but wtrace reports a hit at t = 0.99665 where the ray meets the sliver at
-#: t = 1.0000 (float64), a hit point 3.8e-3 (0.3 % of the mesh size) off the triangle; such a
-#: wrong t can hide the true closest triangle behind it. Embree misses these rays. The
-#: watertight test divides by a determinant that is rounding noise here (kernels/intersect.py).
+#: (hit or miss); wtrace used to report a hit at t = 0.99665 where the ray meets the sliver at
+#: t = 1.0000 (float64), a hit point 3.8e-3 (0.3 % of the mesh size) off the triangle, because
+#: the watertight test divides by a determinant that is rounding noise here. Fixed: such a t
+#: is refined in double precision (kernels/intersect.py ``watertight``). Embree misses these rays.
 SLIVER = (
     np.array([[0.8574042916297913, 0.033585574477910995, 0.7296554446220398],
               [0.17565561830997467, 0.8631789088249207, 0.5414612293243408],
@@ -340,7 +345,6 @@ SLIVER = (
 )
 
 
-@pytest.mark.xfail(strict=True, reason="kernel: t of a hit on a rounding-level sliver is off by 0.3 % (see SLIVER)")
 def test_a_hit_on_a_sliver_lies_on_the_sliver():
     v, f, o, d = SLIVER
     for opts in TRACE_SETS:

@@ -14,15 +14,16 @@ import oracles as O
 
 INF = np.inf
 
-#: Known limitation (reported): the watertight (Woop) test's t on long thin triangles
-#: can be ~2e-5 relative below the exact distance (Embree: ~1e-6), more than the
-#: traversal's culling slack (CULL_REL = 1e-5), so with tmax = that t the box entry
-#: (computed accurately) lies beyond tmax and the hit is lost.  Repro: conference
-#: triangle 4 alone, o = (-234.4669189453125, 454.1572265625, 749.8341674804688),
-#: d = (0.29246458411216736, 0.2196701467037201, -0.23085208237171173): t = 669.6286
-#: (exact 669.6418), trace(..., tmax=t) misses.
-SLIVER_T = pytest.mark.xfail(
-    reason="wtrace: Woop t error on a conference sliver exceeds the culling slack (see comment above)", strict=True
+#: Was a known limitation: the watertight (Woop) test's t on long thin triangles was up to
+#: ~2e-5 relative below the exact distance, more than the traversal's culling slack
+#: (CULL_REL = 1e-5), so with tmax = that t the box entry lay beyond tmax and the hit was lost.
+#: Repro: conference triangle 4 alone, o = (-234.4669189453125, 454.1572265625, 749.8341674804688),
+#: d = (0.29246458411216736, 0.2196701467037201, -0.23085208237171173): t was 669.6286 (exact
+#: 669.6418).  Fixed: such a t is refined in double precision (``intersect.watertight``).
+CONFERENCE_SLIVER = (
+    (-234.4669189453125, 454.1572265625, 749.8341674804688),
+    (0.29246458411216736, 0.2196701467037201, -0.23085208237171173),
+    669.6418,
 )
 
 
@@ -294,16 +295,30 @@ def test_scene_pet_matches_no_pet(scene):
     assert np.all(b.tests >= a.tests)
 
 
-def test_tmax_at_hit_distance_still_hits(scene, request):
+def test_tmax_at_hit_distance_still_hits(scene):
     """Hits count for t <= tmax: tmax = the hit's own t keeps the hit."""
     name, v, f, o, d, bvh, emb = scene
-    if name == "conference":
-        request.applymarker(SLIVER_T)
     h = trace(bvh, o, d)
     m = np.flatnonzero(h.hit)
     again = trace(bvh, o[m], d[m], tmax=h.t[m])
     np.testing.assert_array_equal(again.triangle, h.triangle[m])
     np.testing.assert_array_equal(again.t, h.t[m])
+
+
+def test_conference_sliver_t_is_accurate_and_tmax_at_it_hits():
+    """CONFERENCE_SLIVER: t within 1e-6 of the float64 distance, and tmax = that t keeps the hit, every set."""
+    v, f, co, cd = O.scene_with_camera("conference", 4, 4)
+    tri = v[f[4]]
+    vv, ff = tri.astype(np.float32), np.arange(3, dtype=np.int32)[None]
+    o, d, exact = CONFERENCE_SLIVER
+    bvh = build_bvh(vv, ff)
+    t64, _ = O.ray_triangle_t(vv, ff, np.float32([o]), np.float32([d]), np.array([0]))
+    assert abs(t64[0] - exact) < 1e-3
+    for opts in ("none", "pet", "wide", "pet,wide"):
+        h = one(bvh, o, d, optimizations=opts)
+        assert h.triangle[0] == 0 and abs(h.t[0] - t64[0]) <= 1e-6 * t64[0], (opts, h.t, t64)
+        again = one(bvh, o, d, tmax=h.t, optimizations=opts)
+        assert again.triangle[0] == 0 and again.t[0] == h.t[0], opts
 
 
 def test_tmax_tmin_around_hit_distance(scene):
@@ -428,23 +443,29 @@ def test_parallel_to_face_above_misses():
 
 
 def test_origin_on_face():
+    """A ray starting on a face hits it at t = 0 exactly (Embree's answer), whatever its direction; tmin > 0 skips it."""
     # Two parallel squares, z = 0 (ids 0, 1) and z = -1 (ids 2, 3).
     v, f = quad_mesh()
     v2 = np.concatenate([v, v - [0, 0, 1]]).astype(np.float32)
     f2 = np.concatenate([f, f + 4])
     bvh = build_bvh(v2, f2, leaf_size=1)
-    # Pointing away: no hit at t = 0.
-    h = one(bvh, [0.3, 0.6, 0], [0, 0, 1])
-    assert h.triangle[0] == -1
-    # Pointing through: the face it starts on is not hit (t = 0 is excluded), the one behind is.
-    h = one(bvh, [0.3, 0.6, 0], [0, 0, -1])
-    assert h.triangle[0] in (2, 3) and h.t[0] == pytest.approx(1.0)
-    # Oblique.
-    h = one(bvh, [0.6, 0.3, 0], [0.1, 0.05, -1])
-    assert h.triangle[0] in (2, 3) and h.t[0] == pytest.approx(1.0)
-    # With a negative tmin, the face it starts on counts (t = 0 > tmin).
-    h = one(bvh, [0.3, 0.6, 0], [0, 0, -1], tmin=-1.0)
-    assert h.triangle[0] == 1 and h.t[0] == 0.0
+    for opts in ("none", "pet", "wide", "pet,wide"):
+        # Pointing away, through, obliquely: the face it starts on, at t = 0 (t = 0 counts with tmin = 0).
+        for o, d, tri in (([0.3, 0.6, 0], [0, 0, 1], 1), ([0.3, 0.6, 0], [0, 0, -1], 1),
+                          ([0.6, 0.3, 0], [0.1, 0.05, -1], 0), ([0.6, 0.3, 0], [0.7, -0.2, 0.1], 0)):
+            h = one(bvh, o, d, optimizations=opts)
+            assert h.triangle[0] == tri and h.t[0] == 0.0, (opts, o, d, h.t, h.triangle)
+            # Any-hit: blocked at t = 0 too.
+            assert one(bvh, o, d, any_hit=True, optimizations=opts).triangle[0] >= 0
+        # A tmin above 0 skips it: the face behind, or nothing.
+        h = one(bvh, [0.3, 0.6, 0], [0, 0, -1], tmin=1e-6, optimizations=opts)
+        assert h.triangle[0] in (2, 3) and h.t[0] == pytest.approx(1.0)
+        h = one(bvh, [0.6, 0.3, 0], [0.1, 0.05, -1], tmin=1e-6, optimizations=opts)
+        assert h.triangle[0] in (2, 3) and h.t[0] == pytest.approx(1.0)
+        assert one(bvh, [0.3, 0.6, 0], [0, 0, 1], tmin=1e-6, optimizations=opts).triangle[0] == -1
+        # With a negative tmin too (t = 0 > tmin).
+        h = one(bvh, [0.3, 0.6, 0], [0, 0, -1], tmin=-1.0, optimizations=opts)
+        assert h.triangle[0] == 1 and h.t[0] == 0.0
 
 
 def test_tmax_tmin_boundaries():

@@ -112,8 +112,13 @@ def permute(v: wp.vec3, kx: int, ky: int, kz: int) -> wp.vec3:
 @wp.func
 def sheared(ray: Ray, p: wp.vec3) -> wp.vec3:
     """Vertex ``p`` in the ray's watertight frame: (x, y) sheared onto the ray, z scaled by Sz."""
-    q = permute(p - ray.org, ray.kx, ray.ky, ray.kz)
-    return wp.vec3(q[0] - ray.shear[0] * q[2], q[1] - ray.shear[1] * q[2], ray.shear[2] * q[2])
+    return shear_vertex(permute(p - ray.org, ray.kx, ray.ky, ray.kz), ray.shear)
+
+
+@wp.func
+def shear_vertex(q: wp.vec3, sh: wp.vec3) -> wp.vec3:
+    """A vertex relative to the origin, on the ray's axes, in the watertight frame (x, y sheared, z scaled)."""
+    return wp.vec3(q[0] - sh[0] * q[2], q[1] - sh[1] * q[2], sh[2] * q[2])
 
 
 @wp.func
@@ -130,21 +135,147 @@ def edge_functions(A: wp.vec3, B: wp.vec3, C: wp.vec3) -> wp.vec3:
     return wp.vec3(U, V, W)
 
 
-@wp.func
-def triangle_hit(ray: Ray, a: wp.vec3, b: wp.vec3, c: wp.vec3, t_min: float, t_max: float) -> wp.vec3:
-    """Watertight test: (t, u, v) of a hit with t_min < t <= t_max, else t = T_FAR.
+def _gamma(n: int) -> float:
+    """pbrt's gamma(n) = n u / (1 - n u) for float32 (u = 2^-24): the bound on n roundings' relative error."""
+    u = 2.0**-24
+    return n * u / (1.0 - n * u)
 
-    u, v weight vertices b and c (hit = (1 - u - v) a + u b + v c).  A
-    zero-area or edge-on triangle has det = 0 and is never hit.
+
+#: Rounding bounds of the float32 triangle test (pbrt-v4 ``IntersectTriangle``'s error analysis).
+GAMMA2 = wp.constant(_gamma(2))
+GAMMA3 = wp.constant(_gamma(3))
+GAMMA5 = wp.constant(_gamma(5))
+D_GAMMA2 = wp.constant(wp.float64(2.0 * 2.0**-53 / (1.0 - 2.0 * 2.0**-53)))
+D_GAMMA3 = wp.constant(wp.float64(3.0 * 2.0**-53 / (1.0 - 3.0 * 2.0**-53)))
+D_GAMMA5 = wp.constant(wp.float64(5.0 * 2.0**-53 / (1.0 - 5.0 * 2.0**-53)))
+#: The float32 t is refined in double precision when its first-order error may exceed this
+#: fraction of t: far below the walks' culling slack (CULL_REL = 1e-5), so a box never culls
+#: a triangle whose reported t lies before the box.
+T_REFINE_REL = wp.constant(2.0**-21)
+
+
+@wp.func
+def edge_nearest(px: wp.float64, py: wp.float64, qx: wp.float64, qy: wp.float64) -> wp.vec2d:
+    """(s, squared distance) of the point p + s (q - p), s in [0, 1], nearest the 2-D origin."""
+    ex = qx - px
+    ey = qy - py
+    ll = ex * ex + ey * ey
+    s = wp.float64(0.0)
+    if ll > wp.float64(0.0):
+        s = wp.min(wp.max(-(px * ex + py * ey) / ll, wp.float64(0.0)), wp.float64(1.0))
+    x = px + s * ex
+    y = py + s * ey
+    return wp.vec2d(s, x * x + y * y)
+
+
+@wp.func
+def refined_hit(a: wp.vec3, b: wp.vec3, c: wp.vec3, po: wp.vec3, pd: wp.vec3, k: wp.vec3i, t32: float,
+                u32: float, v32: float) -> wp.vec4:
+    """(t, u, v, error bound of t) of a hit the float32 test found, recomputed in double precision.
+
+    The ray's frame (axes ``k``) with its shear in double from the direction
+    on those axes ``pd`` (the float32 shear's rounding tilts the ray, which
+    moves t a lot on a triangle met at a grazing angle); the vertices
+    relative to the origin on the axes ``po`` exact.  The point is kept on
+    the triangle: the float32 test decided it is a hit, so where double says
+    the ray passes a rounding-level distance outside, the hit is the point of
+    the triangle's edges nearest the ray (the plane's t would leave the
+    triangle's box for a ray met at a grazing angle).  Left as float32
+    (bound 0) when the double determinant vanishes.
     """
-    A = sheared(ray, a)
-    B = sheared(ray, b)
-    C = sheared(ray, c)
+    dz = wp.float64(pd[2])
+    Sx = wp.float64(pd[0]) / dz
+    Sy = wp.float64(pd[1]) / dz
+    Sz = wp.float64(1.0) / dz
+    ox = wp.float64(po[0])
+    oy = wp.float64(po[1])
+    oz = wp.float64(po[2])
+    pa = permute(a, k[0], k[1], k[2])
+    pb = permute(b, k[0], k[1], k[2])
+    pc = permute(c, k[0], k[1], k[2])
+    qaz = wp.float64(pa[2]) - oz
+    qbz = wp.float64(pb[2]) - oz
+    qcz = wp.float64(pc[2]) - oz
+    ax = wp.float64(pa[0]) - ox - Sx * qaz
+    ay = wp.float64(pa[1]) - oy - Sy * qaz
+    bx = wp.float64(pb[0]) - ox - Sx * qbz
+    by = wp.float64(pb[1]) - oy - Sy * qbz
+    cx = wp.float64(pc[0]) - ox - Sx * qcz
+    cy = wp.float64(pc[1]) - oy - Sy * qcz
+    zero = wp.float64(0.0)
+    one = wp.float64(1.0)
+    U = cx * by - cy * bx
+    V = ax * cy - ay * cx
+    W = bx * ay - by * ax
+    det = U + V + W
+    if det == zero:
+        return wp.vec4(t32, u32, v32, 0.0)
+    if U * det < zero or V * det < zero or W * det < zero:
+        # Outside by rounding: the triangle's point nearest the ray, on one of its edges.
+        e = edge_nearest(bx, by, cx, cy)  # b -> c
+        best = e[1]
+        u = one - e[0]
+        v = e[0]
+        e = edge_nearest(cx, cy, ax, ay)  # c -> a
+        if e[1] < best:
+            best = e[1]
+            u = zero
+            v = one - e[0]
+        e = edge_nearest(ax, ay, bx, by)  # a -> b
+        if e[1] < best:
+            u = e[0]
+            v = zero
+        U = (one - u - v) * det
+        V = u * det
+        W = v * det
+    T = (U * qaz + V * qbz + W * qcz) * Sz
+    # pbrt-v4's deltaT with double's rounding (x2 for the final float32 rounding of t).
+    max_x = wp.max(wp.max(wp.abs(ax), wp.abs(bx)), wp.abs(cx))
+    max_y = wp.max(wp.max(wp.abs(ay), wp.abs(by)), wp.abs(cy))
+    max_qz = wp.max(wp.max(wp.abs(qaz), wp.abs(qbz)), wp.abs(qcz))
+    max_z = max_qz * wp.abs(Sz)
+    dx = D_GAMMA5 * (max_x + max_qz)
+    dy = D_GAMMA5 * (max_y + max_qz)
+    de = D_GAMMA2 * max_x * max_y + dy * max_x + dx * max_y
+    delta_t = wp.float64(12.0) * (D_GAMMA3 * max_z + de * max_z / wp.abs(det))
+    return wp.vec4(float(T / det), float(V / det), float(W / det), float(delta_t))
+
+
+@wp.func
+def watertight(qa: wp.vec3, qb: wp.vec3, qc: wp.vec3, sh: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3,
+               po: wp.vec3, pd: wp.vec3, k: wp.vec3i) -> wp.vec4:
+    """The one ray/triangle test of every kernel: (t, u, v, 1) of a hit, (T_FAR, 0, 0, 0) of a miss; no interval.
+
+    ``qa``, ``qb``, ``qc``: the vertices relative to the origin on the ray's
+    axes (float32, as the kernels share them: ``permute(a - o)``); ``sh`` the
+    shear; ``a``, ``b``, ``c`` the world vertices, ``po`` and ``pd`` the
+    origin and direction on the ray's axes and ``k`` the axes, for the rare
+    double-precision refinement.
+    u, v weight vertices b and c.  A zero-area or edge-on triangle has det = 0
+    and is never hit.
+
+    The hit/miss decision is the watertight float32 one (Woop, Benthin, Wald
+    2013; double-precision edge functions on an exact zero).  ``t`` is what
+    the caller compares, so nothing before it rejects on an intermediate:
+
+    * where its rounding error (to first order: the edge functions' error,
+      from pbrt-v4's terms, times the triangle's depth spread over det, plus
+      the depths' own) may exceed ``T_REFINE_REL`` of t (a sliver whose det
+      is rounding noise, or t near 0) it is recomputed in double precision
+      (:func:`refined_hit`), whose t is within a tiny fraction of that;
+    * a refined t within its conservative error bound of 0 (pbrt-v4's
+      ``deltaT``, in double) is reported as exactly 0: a ray starting on the
+      face hits it at t = 0 whatever the rounding (Embree's answer).  An
+      unrefined t is farther from 0 than its error, so it is never 0.
+    """
+    A = shear_vertex(qa, sh)
+    B = shear_vertex(qb, sh)
+    C = shear_vertex(qc, sh)
     e = edge_functions(A, B, C)
     U = e[0]
     V = e[1]
     W = e[2]
-    miss = wp.vec3(T_FAR, 0.0, 0.0)
+    miss = wp.vec4(T_FAR, 0.0, 0.0, 0.0)
     if (U < 0.0 or V < 0.0 or W < 0.0) and (U > 0.0 or V > 0.0 or W > 0.0):
         return miss
     det = U + V + W
@@ -153,6 +284,44 @@ def triangle_hit(ray: Ray, a: wp.vec3, b: wp.vec3, c: wp.vec3, t_min: float, t_m
     T = U * A[2] + V * B[2] + W * C[2]
     inv_det = 1.0 / det
     t = T * inv_det
-    if not (t > t_min and t <= t_max):
-        return miss
-    return wp.vec3(t, V * inv_det, W * inv_det)
+    u = V * inv_det
+    v = W * inv_det
+    # Rounding (pbrt-v4's terms): sheared x, y are off by dx, dy, so each edge function by e_err.
+    max_x = wp.max(wp.max(wp.abs(A[0]), wp.abs(B[0])), wp.abs(C[0]))
+    max_y = wp.max(wp.max(wp.abs(A[1]), wp.abs(B[1])), wp.abs(C[1]))
+    max_qz = wp.max(wp.max(wp.abs(qa[2]), wp.abs(qb[2])), wp.abs(qc[2]))
+    dx = GAMMA5 * (max_x + max_qz)
+    dy = GAMMA5 * (max_y + max_qz)
+    e_err = 2.0 * (GAMMA2 * max_x * max_y + dy * max_x + dx * max_y)
+    # First order, t = sum(e z) / sum(e) moves by sum(de (z - t)) / det: the depth spread, not
+    # the depth, carries the edge functions' error (pbrt's deltaT, which uses the depth, would
+    # call t = 1 uncertain by more than 1 on a small triangle seen from 3000 units away).
+    spread = wp.max(wp.max(A[2], B[2]), C[2]) - wp.min(wp.min(A[2], B[2]), C[2])
+    tz = wp.abs(U * A[2]) + wp.abs(V * B[2]) + wp.abs(W * C[2])
+    room = wp.abs(det) - 3.0 * e_err
+    if room <= 0.0 or GAMMA3 * tz + 3.0 * e_err * spread > T_REFINE_REL * wp.abs(t) * room:
+        r = refined_hit(a, b, c, po, pd, k, t, u, v)
+        t = r[0]
+        u = r[1]
+        v = r[2]
+        if wp.abs(t) <= r[3]:
+            t = 0.0  # within rounding of 0: the ray starts on the face
+    return wp.vec4(t, u, v, 1.0)
+
+
+@wp.func
+def in_interval(t: float, t_min: float, t_max: float) -> bool:
+    """The one interval rule: ``t_min < t <= t_max``, and t = 0 (a ray starting on the face) when ``t_min`` is 0."""
+    return (t > t_min or (t == 0.0 and t_min == 0.0)) and t <= t_max
+
+
+@wp.func
+def triangle_hit(ray: Ray, a: wp.vec3, b: wp.vec3, c: wp.vec3, t_min: float, t_max: float) -> wp.vec3:
+    """:func:`watertight` on one ray, in the interval: (t, u, v) of a hit (:func:`in_interval`), else t = T_FAR."""
+    k = wp.vec3i(ray.kx, ray.ky, ray.kz)
+    r = watertight(permute(a - ray.org, ray.kx, ray.ky, ray.kz), permute(b - ray.org, ray.kx, ray.ky, ray.kz),
+                   permute(c - ray.org, ray.kx, ray.ky, ray.kz), ray.shear, a, b, c,
+                   permute(ray.org, ray.kx, ray.ky, ray.kz), permute(ray.dir, ray.kx, ray.ky, ray.kz), k)
+    if r[3] == 0.0 or not in_interval(r[0], t_min, t_max):
+        return wp.vec3(T_FAR, 0.0, 0.0)
+    return wp.vec3(r[0], r[1], r[2])

@@ -23,7 +23,7 @@ vertices, or reversed, is two hits.
 import warp as wp
 
 from .intersect import edge_functions, make_ray, sheared, triangle_hit
-from .traverse import Visitor
+from .traverse import Visitor, precedes
 from .types import T_FAR, BvhArrays, Ray
 from .wide import WideArrays, wide_walk
 
@@ -68,12 +68,6 @@ def same_crossing(
     if shared == 3:
         return True  # the same triangle twice
     return shared > 0 and (f0 & ON_EDGE) != 0 and (f1 & ON_EDGE) != 0
-
-
-@wp.func
-def precedes(t0: float, p0: int, t1: float, p1: int) -> bool:
-    """(t, id) order: nearer first, ties to the lower triangle id."""
-    return t0 < t1 or (t0 == t1 and p0 < p1)
 
 
 @wp.struct

@@ -30,11 +30,11 @@ import functools
 import warp as wp
 
 from .camera import PinholeCamera, camera_direction
-from .intersect import fmax, make_ray
-from .tile import (RETIRED, PacketNode, TileRays, TileStack, add_ray, box_search, close_hull,
+from .intersect import fmax, in_interval, make_ray, watertight
+from .tile import (RETIRED, PacketNode, TileRays, TileStack, add_ray, axes, box_search, close_hull,
                    compact_bits, descend, enters, in_ray_frame, misses_tile, no_rays, permuted, pop, read, stack_start,
-                   tile_corner, tile_pixel, tile_types, watertight)
-from .traverse import rounding_slack, widen
+                   tile_corner, tile_pixel, tile_types)
+from .traverse import hit_triangle, precedes, rounding_slack, widen
 from .types import MISS, T_FAR, BvhArrays
 
 
@@ -62,17 +62,14 @@ def camera_setup(tile: int):
     """
     TT, VF, VI, RF, RI = tile_types(tile)
 
-    def set_up_rays(cam: PinholeCamera, bvh: BvhArrays, corner: wp.vec2i, ix: RF, iy: RF, iz: RF, sx: RF, sy: RF,
-                    sz: RF, best: RF, bnd: RF, eps: RF, slot: RI, perm: RI) -> TileRays:
+    def set_up_rays(cam: PinholeCamera, bvh: BvhArrays, corner: wp.vec2i, dxs: RF, dys: RF, dzs: RF, ix: RF, iy: RF,
+                    iz: RF, sx: RF, sy: RF, sz: RF, best: RF, bnd: RF, eps: RF, slot: RI, perm: RI) -> TileRays:
         width = cam.width
         height = cam.height
         x0 = corner[0]
         y0 = corner[1]
         rays = no_rays()
         empty = bvh.tri_a.shape[0] == 0
-        dxs = VF()
-        dys = VF()
-        dzs = VF()
         for i in range(TT):
             x = wp.min(x0 + compact_bits(i), width - 1)  # past the image edge: a copy of the last pixel
             y = wp.min(y0 + compact_bits(i >> 1), height - 1)
@@ -86,7 +83,7 @@ def camera_setup(tile: int):
             bnd[i] = RETIRED
             px = tile_pixel(i, x0, y0, width, height)
             if px >= 0 and not empty:
-                ray = make_ray(cam.eye, wp.vec3(dxs[i], dys[i], dzs[i]))
+                ray = make_ray(cam.eye, wp.vec3(read(dxs[i]), read(dys[i]), read(dzs[i])))
                 if ray.valid != 0:
                     ix[i] = ray.inv_dir[0]
                     iy[i] = ray.inv_dir[1]
@@ -139,13 +136,9 @@ def camera_keep(tile: int):
                     rays: wp.ref[TileRays], unhit: wp.ref[int], stale: wp.ref[int]):
         t = r[0]
         bt = read(best[i])
-        if r[3] == 0.0 or not (t > 0.0 and t <= bt):
+        if r[3] == 0.0 or not in_interval(t, 0.0, bt):
             return
-        closer = t < bt
-        if t == bt:
-            cur = read(slot[i])
-            closer = cur < 0 or bvh.prim_id[s] < bvh.prim_id[cur]
-        if closer:
+        if precedes(t, bvh.prim_id[s], bt, hit_triangle(bvh, read(slot[i]))):
             if read(slot[i]) < 0:
                 unhit -= 1
             if read(bnd[i]) >= rays.bound:
@@ -172,7 +165,8 @@ def camera_leaf(tile: int, count: bool):
     keep_closer = camera_keep(tile)
 
     def visit_leaf(bvh: BvhArrays, eye: wp.vec3, a: wp.vec3, b: wp.vec3, link: wp.vec2i, found: int,
-                   rays: wp.ref[TileRays], cone: Cone, ix: RF, iy: RF, iz: RF, sx: RF, sy: RF, sz: RF, eps: RF,
+                   rays: wp.ref[TileRays], cone: Cone, dxs: RF, dys: RF, dzs: RF, ix: RF, iy: RF, iz: RF, sx: RF,
+                   sy: RF, sz: RF, eps: RF,
                    perm: RI, best: RF, bnd: RF, uu: RF, vv: RF, slot: RI, n_leaf: RI, n_tri: RI, unhit: wp.ref[int],
                    stale: wp.ref[int]):
         enter = VI()
@@ -207,7 +201,10 @@ def camera_leaf(tile: int, count: bool):
                 A = in_ray_frame(qa, pa, rays.uni, p)
                 B = in_ray_frame(qb, pb, rays.uni, p)
                 C = in_ray_frame(qc, pc, rays.uni, p)
-                r = watertight(A, B, C, read(sx[i]), read(sy[i]), read(sz[i]))
+                k = axes(p)
+                r = watertight(A, B, C, wp.vec3(read(sx[i]), read(sy[i]), read(sz[i])), bvh.tri_a[s], bvh.tri_b[s],
+                               bvh.tri_c[s], permuted(eye, k),
+                               permuted(wp.vec3(read(dxs[i]), read(dys[i]), read(dzs[i])), k), k)
                 keep_closer(bvh, i, s, r, eps, best, bnd, uu, vv, slot, rays, unhit, stale)
         # The hull's bound matters once every ray has a hit: re-take it when its ray moved closer.
         if stale != 0 and unhit == 0:
@@ -274,11 +271,12 @@ def camera_kernel(tile: int, count: bool):
         tl = first_tile + wp.tid() * tile_stride
         corner = tile_corner(tl, cam.width, wp.static(tile))
         eye = cam.eye
+        dxs, dys, dzs = VF(), VF(), VF()  # per ray: direction
         ix, iy, iz, sx, sy, sz = VF(), VF(), VF(), VF(), VF(), VF()  # per ray: inverse direction, shear
         best, bnd, eps, uu, vv = VF(), VF(), VF(), VF(), VF()  # closest t, bound, slack, barycentrics
         slot, perm = VI(), VI()  # closest leaf slot, packed watertight axes
         n_node, n_leaf, n_tri = VI(), VI(), VI()
-        rays = set_up_rays(cam, bvh, corner, ix, iy, iz, sx, sy, sz, best, bnd, eps, slot, perm)
+        rays = set_up_rays(cam, bvh, corner, dxs, dys, dzs, ix, iy, iz, sx, sy, sz, best, bnd, eps, slot, perm)
         cone = corner_cone(cam, corner)
         unhit = rays.alive  # rays without a hit yet: the hull's bound stays T_FAR until none is left
         stale = int(0)  # a ray that set the hull's bound moved closer
@@ -297,8 +295,8 @@ def camera_kernel(tile: int, count: bool):
             if not leaf:
                 push_children(stk_node, stk_first, sp, top[0], nd, rays.dc, found, visits)
                 continue
-            visit_leaf(bvh, eye, a, b, nd.link, found, rays, cone, ix, iy, iz, sx, sy, sz, eps, perm, best, bnd, uu,
-                       vv, slot, n_leaf, n_tri, unhit, stale)
+            visit_leaf(bvh, eye, a, b, nd.link, found, rays, cone, dxs, dys, dzs, ix, iy, iz, sx, sy, sz, eps, perm,
+                       best, bnd, uu, vv, slot, n_leaf, n_tri, unhit, stale)
         write_hits(cam.width, cam.height, corner, slot, best, uu, vv, n_node, n_leaf, n_tri, t_out, slot_out, u_out,
                    v_out, work_out)
         if wp.static(count):

@@ -7,8 +7,8 @@ between the float ray and that segment, so the cull stays conservative.
 The walk is the camera packets' (a node's box tested once at its pop: the
 first active ray, the hull, then the rest).  At a leaf the rays that enter
 its box are compacted into a list (few rays of a shadow tile enter a leaf),
-and each triangle is tested on the original ray with ``triangle_hit``'s
-arithmetic over ``0 < t <= t_max``.  A ray retires at its first blocker and
+and each triangle is tested on the original ray with ``intersect.watertight``
+over ``in_interval(t, 0, t_max)``.  A ray retires at its first blocker and
 the tile stops when every ray has.
 
 With ``occ`` the strand's last blockers (up to four distinct triangles, from
@@ -28,11 +28,11 @@ import functools
 
 import warp as wp
 
-from .intersect import make_ray, pick, safe_inverse
+from .intersect import in_interval, make_ray, pick, safe_inverse, watertight
 from .render import HANDED_BACK, PrimaryHits, primary_shadow_ray
-from .tile import (RETIRED, PacketNode, TileRays, TileStack, add_ray, box_search, close_hull, descend,
+from .tile import (RETIRED, PacketNode, TileRays, TileStack, add_ray, axes, box_search, close_hull, descend,
                    enters, hull_misses, in_ray_frame, max3, min3, no_rays, permuted, pop, read, stack_start,
-                   tile_corner, tile_pixel, tile_types, watertight)
+                   tile_corner, tile_pixel, tile_types)
 from .types import MISS, BvhArrays
 
 
@@ -50,10 +50,12 @@ OccCache = wp.types.vector(length=4, dtype=wp.int32)
 
 
 @wp.func
-def blocks(A: wp.vec3, B: wp.vec3, C: wp.vec3, po: wp.vec3, shx: float, shy: float, shz: float, t_max: float) -> bool:
-    """Permuted vertices (relative to the light-free frame) block the ray from permuted origin ``po`` by ``t_max``."""
-    r = watertight(A - po, B - po, C - po, shx, shy, shz)
-    return r[3] != 0.0 and r[0] > 0.0 and r[0] <= t_max
+def blocks(A: wp.vec3, B: wp.vec3, C: wp.vec3, va: wp.vec3, vb: wp.vec3, vc: wp.vec3, po: wp.vec3, pd: wp.vec3,
+           k: wp.vec3i, sh: wp.vec3, t_max: float) -> bool:
+    """Vertices ``va, vb, vc`` (``A, B, C`` on the ray's axes ``k``) block the ray (origin ``po``, direction ``pd``,
+    both on those axes) by ``t_max``."""
+    r = watertight(A - po, B - po, C - po, sh, va, vb, vc, po, pd, k)
+    return r[3] != 0.0 and in_interval(r[0], 0.0, t_max)
 
 
 @wp.func
@@ -82,7 +84,7 @@ def shadow_setup(tile: int, from_hits: bool):
 
     def set_up_rays(bvh: BvhArrays, origins: wp.array(dtype=wp.vec3), directions: wp.array(dtype=wp.vec3),
                     t_max: wp.array(dtype=float), hits: PrimaryHits, light: wp.vec3, width: int, height: int,
-                    corner: wp.vec2i, ix: RF, iy: RF, iz: RF, pox: RF, poy: RF, poz: RF, sx: RF, sy: RF, sz: RF,
+                    corner: wp.vec2i, ix: RF, iy: RF, iz: RF, pox: RF, poy: RF, poz: RF, pdx: RF, pdy: RF, pdz: RF, sx: RF, sy: RF, sz: RF,
                     tm: RF, bnd: RF, perm: RI, slot: RI) -> TileRays:
         rays = no_rays()
         empty = bvh.tri_a.shape[0] == 0
@@ -116,6 +118,9 @@ def shadow_setup(tile: int, from_hits: bool):
                     pox[i] = pick(o, ray.kx)
                     poy[i] = pick(o, ray.ky)
                     poz[i] = pick(o, ray.kz)
+                    pdx[i] = pick(ray.dir, ray.kx)
+                    pdy[i] = pick(ray.dir, ray.ky)
+                    pdz[i] = pick(ray.dir, ray.kz)
                     sx[i] = ray.shear[0]
                     sy[i] = ray.shear[1]
                     sz[i] = ray.shear[2]
@@ -147,7 +152,7 @@ def shadow_block(tile: int, count: bool):
     TT, VF, VI, RF, RI = tile_types(tile)
 
     def block_ray(i: int, s: int, va: wp.vec3, vb: wp.vec3, vc: wp.vec3, pa: wp.vec3, pb: wp.vec3, pc: wp.vec3,
-                  rays: wp.ref[TileRays], pox: RF, poy: RF, poz: RF, sx: RF, sy: RF, sz: RF, tm: RF, perm: RI,
+                  rays: wp.ref[TileRays], pox: RF, poy: RF, poz: RF, pdx: RF, pdy: RF, pdz: RF, sx: RF, sy: RF, sz: RF, tm: RF, perm: RI,
                   bnd: RF, slot: RI, n_tri: RI) -> int:
         if read(bnd[i]) < 0.0:
             return 0
@@ -158,7 +163,8 @@ def shadow_block(tile: int, count: bool):
         B = in_ray_frame(vb, pb, rays.uni, p)
         C = in_ray_frame(vc, pc, rays.uni, p)
         po = wp.vec3(read(pox[i]), read(poy[i]), read(poz[i]))
-        if not blocks(A, B, C, po, read(sx[i]), read(sy[i]), read(sz[i]), read(tm[i])):
+        pd = wp.vec3(read(pdx[i]), read(pdy[i]), read(pdz[i]))
+        if not blocks(A, B, C, va, vb, vc, po, pd, axes(p), wp.vec3(read(sx[i]), read(sy[i]), read(sz[i])), read(tm[i])):
             return 0
         slot[i] = s
         bnd[i] = RETIRED
@@ -175,7 +181,7 @@ def shadow_cache(tile: int, count: bool):
     block_ray = shadow_block(tile, count)
 
     def test_cache(cache: OccCache, bvh: BvhArrays, light: wp.vec3, grow: wp.vec3, rays: wp.ref[TileRays], pox: RF,
-                   poy: RF, poz: RF, sx: RF, sy: RF, sz: RF, tm: RF, perm: RI, bnd: RF, slot: RI, hit_by_cache: RI,
+                   poy: RF, poz: RF, pdx: RF, pdy: RF, pdz: RF, sx: RF, sy: RF, sz: RF, tm: RF, perm: RI, bnd: RF, slot: RI, hit_by_cache: RI,
                    n_tri: RI):
         for c in range(4):
             s = cache[c]
@@ -190,7 +196,7 @@ def shadow_cache(tile: int, count: bool):
                     pb = permuted(vb, rays.k0)
                     pc = permuted(vc, rays.k0)
                     for i in range(TT):
-                        if block_ray(i, s, va, vb, vc, pa, pb, pc, rays, pox, poy, poz, sx, sy, sz, tm, perm, bnd,
+                        if block_ray(i, s, va, vb, vc, pa, pb, pc, rays, pox, poy, poz, pdx, pdy, pdz, sx, sy, sz, tm, perm, bnd,
                                      slot, n_tri) != 0:
                             hit_by_cache[i] = 1
 
@@ -209,7 +215,7 @@ def shadow_leaf(tile: int, count: bool):
     block_ray = shadow_block(tile, count)
 
     def visit_leaf(bvh: BvhArrays, a: wp.vec3, b: wp.vec3, link: wp.vec2i, found: int, rays: wp.ref[TileRays], ix: RF,
-                   iy: RF, iz: RF, pox: RF, poy: RF, poz: RF, sx: RF, sy: RF, sz: RF, tm: RF, perm: RI, bnd: RF,
+                   iy: RF, iz: RF, pox: RF, poy: RF, poz: RF, pdx: RF, pdy: RF, pdz: RF, sx: RF, sy: RF, sz: RF, tm: RF, perm: RI, bnd: RF,
                    slot: RI, n_leaf: RI, n_tri: RI):
         enter = VI()
         for i in range(TT):
@@ -233,7 +239,7 @@ def shadow_leaf(tile: int, count: bool):
             pb = permuted(vb, rays.k0)
             pc = permuted(vc, rays.k0)
             for q in range(m):
-                block_ray(listed[q], s, va, vb, vc, pa, pb, pc, rays, pox, poy, poz, sx, sy, sz, tm, perm, bnd, slot,
+                block_ray(listed[q], s, va, vb, vc, pa, pb, pc, rays, pox, poy, poz, pdx, pdy, pdz, sx, sy, sz, tm, perm, bnd, slot,
                           n_tri)
 
     return wp.func(visit_leaf, name=f"shadow_visit_leaf_{tile}_{'counted' if count else 'lean'}", module="unique")
@@ -307,13 +313,14 @@ def shadow_kernel(tile: int, occ: bool, count: bool, from_hits: bool = False):
         for tl in range(strand * wp.static(TILES_PER_STRAND), t_end):
             corner = tile_corner(tl, width, wp.static(tile))
             ix, iy, iz, pox, poy, poz = VF(), VF(), VF(), VF(), VF(), VF()  # light-side inverse direction, origin
+            pdx, pdy, pdz = VF(), VF(), VF()  # direction (on the ray's axes, as the origin)
             sx, sy, sz, tm, bnd = VF(), VF(), VF(), VF(), VF()  # shear, t_max, LIGHT_S_MAX while the ray is live
             perm, slot, hit_by_cache = VI(), VI(), VI()
             n_node, n_leaf, n_tri = VI(), VI(), VI()
             rays = set_up_rays(bvh, origins, directions, t_max, hits, light, width, height, corner, ix, iy, iz, pox,
-                               poy, poz, sx, sy, sz, tm, bnd, perm, slot)
+                               poy, poz, pdx, pdy, pdz, sx, sy, sz, tm, bnd, perm, slot)
             if wp.static(occ):
-                test_cache(cache, bvh, light, grow, rays, pox, poy, poz, sx, sy, sz, tm, perm, bnd, slot,
+                test_cache(cache, bvh, light, grow, rays, pox, poy, poz, pdx, pdy, pdz, sx, sy, sz, tm, perm, bnd, slot,
                            hit_by_cache, n_tri)
             visits = wp.vec2i(0)
             stk_node, stk_first = TileStack(), TileStack()
@@ -330,7 +337,7 @@ def shadow_kernel(tile: int, occ: bool, count: bool, from_hits: bool = False):
                 if not leaf:
                     push_children(stk_node, stk_first, sp, top[0], nd, rays.dc, found, visits)
                     continue
-                visit_leaf(bvh, a, b, nd.link, found, rays, ix, iy, iz, pox, poy, poz, sx, sy, sz, tm, perm, bnd,
+                visit_leaf(bvh, a, b, nd.link, found, rays, ix, iy, iz, pox, poy, poz, pdx, pdy, pdz, sx, sy, sz, tm, perm, bnd,
                            slot, n_leaf, n_tri)
                 if rays.alive == 0:
                     break

@@ -3,11 +3,10 @@
 A packet tile keeps its rays in local fixed-size vectors and tests boxes from
 one shared origin (the eye for camera rays, the light for shadow rays), so a
 box costs one subtraction per node and six multiplications per ray.  The
-triangle test is ``intersect.triangle_hit``'s arithmetic split in two: the
-vertex relative to the origin and the watertight axis permutation once per
-tile (when the tile's rays share one permutation), the shear and edge
-functions per ray, the same float operations in the same order, so the bits
-match the single-ray test.
+triangle test is ``intersect.watertight``, the one every kernel calls, on
+vertices made relative to the origin and permuted onto the watertight axes
+once per tile (when the tile's rays share one permutation): the same float
+operations as the single-ray test, so the bits match.
 
 Both walks are built from the steps here: ``TileRays`` (the hull and shared
 axes of a tile's live rays), the stack (``stack_start``, ``pop``), the box
@@ -152,38 +151,6 @@ def in_ray_frame(q: wp.vec3, shared: wp.vec3, uni: int, p: int) -> wp.vec3:
     if uni != 0:
         return shared
     return permuted(q, axes(p))
-
-
-@wp.func
-def watertight(A: wp.vec3, B: wp.vec3, C: wp.vec3, shx: float, shy: float, shz: float) -> wp.vec4:
-    """``triangle_hit`` on vertices already relative to the origin and permuted: (t, u, v, 1) or (.., 0) on a miss.
-
-    The same operations in the same order as ``intersect.triangle_hit``
-    (double-precision edge functions on an exact zero included); the caller
-    checks the interval on t.
-    """
-    ax = A[0] - shx * A[2]
-    ay = A[1] - shy * A[2]
-    bx = B[0] - shx * B[2]
-    by = B[1] - shy * B[2]
-    cx = C[0] - shx * C[2]
-    cy = C[1] - shy * C[2]
-    U = cx * by - cy * bx
-    V = ax * cy - ay * cx
-    W = bx * ay - by * ax
-    if U == 0.0 or V == 0.0 or W == 0.0:
-        U = float(wp.float64(cx) * wp.float64(by) - wp.float64(cy) * wp.float64(bx))
-        V = float(wp.float64(ax) * wp.float64(cy) - wp.float64(ay) * wp.float64(cx))
-        W = float(wp.float64(bx) * wp.float64(ay) - wp.float64(by) * wp.float64(ax))
-    miss = wp.vec4(T_FAR, 0.0, 0.0, 0.0)
-    if (U < 0.0 or V < 0.0 or W < 0.0) and (U > 0.0 or V > 0.0 or W > 0.0):
-        return miss
-    det = U + V + W
-    if det == 0.0:
-        return miss
-    T = U * (shz * A[2]) + V * (shz * B[2]) + W * (shz * C[2])
-    inv_det = 1.0 / det
-    return wp.vec4(T * inv_det, V * inv_det, W * inv_det, 1.0)
 
 
 @wp.func

@@ -15,9 +15,14 @@ intersected triangle, keep the closest"), ``any_hit`` stops at the first
 blocker, and ``seed_slot`` is a triangle tested before traversal starts (-1
 for none).  The multi-hit visitor lives in ``multihit.py``.
 
-Ties in t are broken by the lower triangle id, so the closest hit is the
-minimum of (t, id) over all hits: the same triangle whatever tree was built
-and whatever order it is walked in, seeded or not, culled or not.
+Ties in t are broken by the lower triangle id (:func:`precedes`), so the
+closest hit is the minimum of (t, id) over all hits: the same triangle
+whatever tree was built and whatever order it is walked in, seeded or not,
+culled or not.  Culling agrees with the reported t: a triangle's t is never
+below its (padded) box's entry by more than the culling slack (``widen``:
+``intersect.watertight`` refines a t whose rounding could be larger), and a
+box entered exactly at the bound is still visited (``<=``), so a smaller id
+at the same t is never culled.
 """
 
 import functools
@@ -70,18 +75,29 @@ def empty_hit(t_max: float) -> Hit:
 
 
 @wp.func
+def precedes(t: float, prim: int, best_t: float, best_prim: int) -> bool:
+    """The one closest-hit rule: (t, prim) < (best_t, best_prim) exactly, a tie in t to the lower triangle id.
+
+    ``best_prim`` < 0: nothing kept yet, so a hit at ``best_t`` (the ray's
+    ``t_max``) is kept.  Every kernel that keeps a closest hit (or orders
+    hits) asks this, so the answer never depends on the order of the tests.
+    """
+    if t != best_t:
+        return t < best_t
+    return best_prim < 0 or prim < best_prim
+
+
+@wp.func
 def test_triangle(bvh: BvhArrays, ray: Ray, slot: int, t_min: float, h: Hit) -> Hit:
-    """Test one leaf slot and keep it if it is closer (ties: lower original triangle id)."""
+    """Test one leaf slot and keep it if it :func:`precedes` the hit so far."""
     h.tests += 1
     r = triangle_hit(ray, bvh.tri_a[slot], bvh.tri_b[slot], bvh.tri_c[slot], t_min, h.t)
-    closer = r[0] < h.t
-    if r[0] == h.t and r[0] < T_FAR:
-        closer = h.slot < 0 or bvh.prim_id[slot] < bvh.prim_id[h.slot]
-    if closer:
-        h.t = r[0]
-        h.u = r[1]
-        h.v = r[2]
-        h.slot = slot
+    if r[0] < T_FAR:
+        if precedes(r[0], bvh.prim_id[slot], h.t, hit_triangle(bvh, h.slot)):
+            h.t = r[0]
+            h.u = r[1]
+            h.v = r[2]
+            h.slot = slot
     return h
 
 
