@@ -174,11 +174,8 @@ def _on_box_faces(m: trimesh.Trimesh, n: int, rng: np.random.Generator):
 
 @pytest.mark.parametrize("offset", [0.0, 0.3, 1e4])
 def test_origin_exactly_on_a_face_follows_the_documented_rule(offset):
-    """The true rule (README, trimesh ray engine): t = 0 is exact, so reported, when the face is perpendicular
-    to the ray's largest direction component; otherwise the origin's face is reported or, if t rounded below 0,
-    the next surface along the ray: never any other triangle (float64 brute force decides the next one)."""
-    from oracles import brute_force
-
+    """The rule (README, trimesh ray engine; Embree's answer): a ray from exactly on a face reports that face at
+    t = 0, whatever its direction (it used to depend on rounding: 75 % own face, 12 % next surface, 13 % none)."""
     m = trimesh.creation.box(extents=(1.0, 2.0, 0.5)).apply_translation([offset, -offset, 0.5 * offset])
     o, d, axis, side = _on_box_faces(m, 3000, np.random.default_rng(7))
     v, f = np.asarray(m.vertices), np.asarray(m.faces)
@@ -188,18 +185,9 @@ def test_origin_exactly_on_a_face_follows_the_documented_rule(offset):
     ri = RayMeshIntersector(m)
     first = ri.intersects_first(o, d)
     tri, ray, loc = ri.intersects_id(o, d, multiple_hits=False, return_locations=True)
-    dominant = np.abs(d).argmax(axis=1) == axis
     rows = np.arange(len(o))
-    assert np.all(on_face[rows[dominant], first[dominant]]), "a ray along the face normal lost its own face"
-    hit_here = np.isin(rows, ray)
-    assert np.all(first[hit_here] >= 0)
+    assert np.all(first >= 0) and np.array_equal(np.sort(ray), rows)
+    assert np.all(on_face[rows, first]), f"{np.mean(~on_face[rows, first]):.3f} of the rays lost their own face"
     at = {r: k for k, r in enumerate(ray)}
-    np.testing.assert_allclose([loc[at[r], axis[r]] for r in rows[dominant]], plane[dominant], rtol=0, atol=0)
-    # Every other answer is the origin's face or the next surface the float64 brute force finds.
-    margin = 1e-6 * float(np.linalg.norm(hi - lo))
-    next_t, next_id = brute_force(v, f, o, d, tmin=margin)
-    own = on_face[rows, np.maximum(first, 0)] & (first >= 0)
-    assert np.all(own | (first == next_id)), "a ray from a face reported a triangle that is neither"
-    shares = f"own face {own.mean():.3f}, next surface {np.mean(~own & (first >= 0)):.3f}, none {np.mean(first < 0):.3f}"
-    assert own.mean() > 0.6, shares  # most report their own face (75 %: all along the normal, 63 % of the others)
+    np.testing.assert_allclose([loc[at[r], axis[r]] for r in rows], plane, rtol=0, atol=0)
     assert np.array_equal(ri.intersects_any(o, d), first >= 0)

@@ -9,12 +9,11 @@ Same names, arguments, defaults and return conventions as trimesh's
 * A ray through a shared edge or vertex reports **one hit per surface
   crossing** (the first of the triangles meeting there in (t, id) order); a ray
   that only touches a ridge reports both faces (it enters and leaves).
-* Hits at a computed ``t >= 0`` count.  A ray starting exactly on a face has
-  ``t = 0`` exactly, and reports that face, when the face is perpendicular to
-  the direction's largest component (every term of ``t`` is then zero);
-  otherwise float32 rounding puts ``t`` a hair either side of 0, and a ray
-  whose ``t`` rounded below 0 reports the next surface along it (or nothing).
-  Start a ray a little behind the surface to be sure of reporting it.
+* Hits at ``t >= 0`` count.  A ray starting exactly on a face reports that
+  face at ``t = 0``, whatever its direction (Embree's answer: the kernels'
+  triangle test reports a t within its rounding bound of 0 as 0); a ray
+  lying in the face's plane never hits it.  Start a ray a little in front
+  of the surface to skip the face it starts on.
 * Only vertices that faces use take part (frame, checks): unused NaN or
   far-away vertices change no answer.
 * The mesh is traced in a local frame (centred on its bounding box, scaled by a
@@ -37,8 +36,8 @@ from ..tracing.multihit import AllHits, trace_all
 from ..base.parallel import map_slices, resolve_threads
 from ..tracing.closest import trace
 
-#: The negative float32 closest to zero (minus the smallest denormal): the kernels count hits with
-#: t > tmin, so with this tmin a hit at t = 0 counts too.
+#: The negative float32 closest to zero (minus the smallest denormal): hits at t >= 0 count
+#: (the kernels count t = 0 with tmin = 0 too; the multi-hit walk's merging is kept as it was).
 _TMIN_BELOW_ZERO = float(-np.float32(1.4e-45))
 
 #: Fixed probe directions of ``contains_points`` (trimesh's first one, then two others), for repeatable answers.
@@ -173,8 +172,11 @@ class RayMeshIntersector:
         that is the answer; if one way escapes with no hit the point is outside;
         otherwise two more fixed directions vote.  On a mesh that is not
         watertight the answer is this same vote (as trimesh's engines give it):
-        meaningful where the probes do not pass through a hole.  Points on the
-        surface are undefined, as in trimesh.
+        meaningful where the probes do not pass through a hole.  A point
+        exactly on the surface is outside (False): each probe meets the face
+        it lies on at t = 0 both ways, so the two ways always disagree and the
+        six rays tie 3 to 3, which is outside (trimesh leaves such points
+        undefined).
         """
         p = np.asanyarray(points, dtype=np.float64)
         if p.size == 0:

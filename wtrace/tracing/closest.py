@@ -183,8 +183,11 @@ def trace(
         Directions need not be unit length; ``t`` is in their units.  A ray
         with a non-finite component or a zero direction misses.
     tmax, tmin : float or (N,) array, optional
-        Hits count for ``tmin < t <= tmax`` (defaults 0 and infinity); hits
-        beyond ``T_FAR`` (3e38, in units of the direction) miss.
+        Hits count for ``tmin < t <= tmax`` (defaults 0 and infinity), and
+        at ``t = 0`` when ``tmin`` is 0: a ray starting on a face hits it at
+        t = 0 exactly, whatever its direction (pass a small ``tmin > 0`` to
+        skip it); hits beyond ``T_FAR`` (3e38, in units of the direction)
+        miss.  Ties in t go to the lower triangle id.
     any_hit : bool
         Stop at the first triangle found in the interval (occlusion query);
         ``t``/``triangle`` are then that triangle's, not necessarily the closest.

@@ -69,7 +69,7 @@ def trace_all(
     threads: int | None = 1,
     device: str = "cpu",
 ) -> AllHits:
-    """All hits along each ray with ``tmin < t <= tmax``, up to the nearest ``max_hits``.
+    """All hits along each ray with ``tmin < t <= tmax`` (``t = 0`` too when tmin is 0), up to the nearest ``max_hits``.
 
     A ray through a shared edge or vertex reports one hit per surface crossing
     (see ``wtrace.kernels.multihit``); a ray that touches a ridge from outside
