@@ -135,19 +135,18 @@ def edge_functions(A: wp.vec3, B: wp.vec3, C: wp.vec3) -> wp.vec3:
     return wp.vec3(U, V, W)
 
 
-def _gamma(n: int) -> float:
-    """pbrt's gamma(n) = n u / (1 - n u) for float32 (u = 2^-24): the bound on n roundings' relative error."""
-    u = 2.0**-24
+def _gamma(n: int, u: float = 2.0**-24) -> float:
+    """pbrt's gamma(n) = n u / (1 - n u): the bound on n roundings' relative error (u: float32's, or double's)."""
     return n * u / (1.0 - n * u)
 
 
-#: Rounding bounds of the float32 triangle test (pbrt-v4 ``IntersectTriangle``'s error analysis).
+#: Rounding bounds of the triangle test, float32 and double (pbrt-v4 ``IntersectTriangle``'s error analysis).
 GAMMA2 = wp.constant(_gamma(2))
 GAMMA3 = wp.constant(_gamma(3))
 GAMMA5 = wp.constant(_gamma(5))
-D_GAMMA2 = wp.constant(wp.float64(2.0 * 2.0**-53 / (1.0 - 2.0 * 2.0**-53)))
-D_GAMMA3 = wp.constant(wp.float64(3.0 * 2.0**-53 / (1.0 - 3.0 * 2.0**-53)))
-D_GAMMA5 = wp.constant(wp.float64(5.0 * 2.0**-53 / (1.0 - 5.0 * 2.0**-53)))
+D_GAMMA2 = wp.constant(wp.float64(_gamma(2, 2.0**-53)))
+D_GAMMA3 = wp.constant(wp.float64(_gamma(3, 2.0**-53)))
+D_GAMMA5 = wp.constant(wp.float64(_gamma(5, 2.0**-53)))
 #: The float32 t is refined in double precision when its first-order error may exceed this
 #: fraction of t: far below the walks' culling slack (CULL_REL = 1e-5), so a box never culls
 #: a triangle whose reported t lies before the box.
@@ -306,7 +305,7 @@ def watertight(qa: wp.vec3, qb: wp.vec3, qc: wp.vec3, sh: wp.vec3, a: wp.vec3, b
         v = r[2]
         if wp.abs(t) <= r[3]:
             t = 0.0  # within rounding of 0: the ray starts on the face
-    return wp.vec4(t, u, v, 1.0)
+    return wp.vec4(t + 0.0, u, v, 1.0)  # + 0: a t of -0 is reported as 0
 
 
 @wp.func

@@ -150,8 +150,11 @@ class Shadows(TraversalSteps):
     Attributes
     ----------
     blocked : bool, a triangle lies between the point and the light.
-    triangle : int32, a blocker's triangle id (which one depends on the
-        switches), -1 where unblocked or no ray was sent.
+    triangle : int32, a blocker's triangle id, -1 where unblocked or no ray
+        was sent.  Which blocker depends on the switches and the batch: the
+        cache's triangle when OCC answered, the first one the walk met with
+        SET (or in a packet), the closest by (t, id) without SET; ``blocked``
+        never does.
     cached : bool, answered by the occluder cache.
     nodes, leaves, tests : int32, box tests (packets) or interior nodes (strands),
         leaf visits and triangle tests spent on the ray.
