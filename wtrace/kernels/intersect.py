@@ -142,15 +142,15 @@ def _gamma(n: int, u: float = 2.0**-24) -> float:
 
 #: Rounding bounds of the triangle test, float32 and double (pbrt-v4 ``IntersectTriangle``'s error analysis).
 GAMMA2 = wp.constant(_gamma(2))
-GAMMA3 = wp.constant(_gamma(3))
-GAMMA5 = wp.constant(_gamma(5))
 D_GAMMA2 = wp.constant(wp.float64(_gamma(2, 2.0**-53)))
 D_GAMMA3 = wp.constant(wp.float64(_gamma(3, 2.0**-53)))
 D_GAMMA5 = wp.constant(wp.float64(_gamma(5, 2.0**-53)))
+#: float32's unit roundoff.
+UNIT32 = wp.constant(2.0**-24)
 #: The float32 t is refined in double precision when its first-order error may exceed this
-#: fraction of t: far below the walks' culling slack (CULL_REL = 1e-5), so a box never culls
-#: a triangle whose reported t lies before the box.
-T_REFINE_REL = wp.constant(2.0**-21)
+#: fraction of t: below the walks' culling slack (CULL_REL = 1e-5), so a box never culls a
+#: triangle whose reported t lies before the box (sponza's camera: 5 % of the hits refined).
+T_REFINE_REL = wp.constant(2.0**-17)
 
 
 @wp.func
@@ -170,7 +170,7 @@ def edge_nearest(px: wp.float64, py: wp.float64, qx: wp.float64, qy: wp.float64)
 @wp.func
 def refined_hit(a: wp.vec3, b: wp.vec3, c: wp.vec3, po: wp.vec3, pd: wp.vec3, k: wp.vec3i, t32: float,
                 u32: float, v32: float) -> wp.vec4:
-    """(t, u, v, error bound of t) of a hit the float32 test found, recomputed in double precision.
+    """(t, u, v, error bound of t) of a hit the float32 test found, recomputed in double precision (:func:`refine`).
 
     The ray's frame (axes ``k``) with its shear in double from the direction
     on those axes ``pd`` (the float32 shear's rounding tilts the ray, which
@@ -240,72 +240,10 @@ def refined_hit(a: wp.vec3, b: wp.vec3, c: wp.vec3, po: wp.vec3, pd: wp.vec3, k:
     return wp.vec4(float(T / det), float(V / det), float(W / det), float(delta_t))
 
 
-@wp.func
-def watertight(qa: wp.vec3, qb: wp.vec3, qc: wp.vec3, sh: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3,
-               po: wp.vec3, pd: wp.vec3, k: wp.vec3i) -> wp.vec4:
-    """The one ray/triangle test of every kernel: (t, u, v, 1) of a hit, (T_FAR, 0, 0, 0) of a miss; no interval.
-
-    ``qa``, ``qb``, ``qc``: the vertices relative to the origin on the ray's
-    axes (float32, as the kernels share them: ``permute(a - o)``); ``sh`` the
-    shear; ``a``, ``b``, ``c`` the world vertices, ``po`` and ``pd`` the
-    origin and direction on the ray's axes and ``k`` the axes, for the rare
-    double-precision refinement.
-    u, v weight vertices b and c.  A zero-area or edge-on triangle has det = 0
-    and is never hit.
-
-    The hit/miss decision is the watertight float32 one (Woop, Benthin, Wald
-    2013; double-precision edge functions on an exact zero).  ``t`` is what
-    the caller compares, so nothing before it rejects on an intermediate:
-
-    * where its rounding error (to first order: the edge functions' error,
-      from pbrt-v4's terms, times the triangle's depth spread over det, plus
-      the depths' own) may exceed ``T_REFINE_REL`` of t (a sliver whose det
-      is rounding noise, or t near 0) it is recomputed in double precision
-      (:func:`refined_hit`), whose t is within a tiny fraction of that;
-    * a refined t within its conservative error bound of 0 (pbrt-v4's
-      ``deltaT``, in double) is reported as exactly 0: a ray starting on the
-      face hits it at t = 0 whatever the rounding (Embree's answer).  An
-      unrefined t is farther from 0 than its error, so it is never 0.
-    """
-    A = shear_vertex(qa, sh)
-    B = shear_vertex(qb, sh)
-    C = shear_vertex(qc, sh)
-    e = edge_functions(A, B, C)
-    U = e[0]
-    V = e[1]
-    W = e[2]
-    miss = wp.vec4(T_FAR, 0.0, 0.0, 0.0)
-    if (U < 0.0 or V < 0.0 or W < 0.0) and (U > 0.0 or V > 0.0 or W > 0.0):
-        return miss
-    det = U + V + W
-    if det == 0.0:
-        return miss
-    T = U * A[2] + V * B[2] + W * C[2]
-    inv_det = 1.0 / det
-    t = T * inv_det
-    u = V * inv_det
-    v = W * inv_det
-    # Rounding (pbrt-v4's terms): sheared x, y are off by dx, dy, so each edge function by e_err.
-    max_x = wp.max(wp.max(wp.abs(A[0]), wp.abs(B[0])), wp.abs(C[0]))
-    max_y = wp.max(wp.max(wp.abs(A[1]), wp.abs(B[1])), wp.abs(C[1]))
-    max_qz = wp.max(wp.max(wp.abs(qa[2]), wp.abs(qb[2])), wp.abs(qc[2]))
-    dx = GAMMA5 * (max_x + max_qz)
-    dy = GAMMA5 * (max_y + max_qz)
-    e_err = 2.0 * (GAMMA2 * max_x * max_y + dy * max_x + dx * max_y)
-    # First order, t = sum(e z) / sum(e) moves by sum(de (z - t)) / det: the depth spread, not
-    # the depth, carries the edge functions' error (pbrt's deltaT, which uses the depth, would
-    # call t = 1 uncertain by more than 1 on a small triangle seen from 3000 units away).
-    spread = wp.max(wp.max(A[2], B[2]), C[2]) - wp.min(wp.min(A[2], B[2]), C[2])
-    tz = wp.abs(U * A[2]) + wp.abs(V * B[2]) + wp.abs(W * C[2])
-    room = wp.abs(det) - 3.0 * e_err
-    if room <= 0.0 or GAMMA3 * tz + 3.0 * e_err * spread > T_REFINE_REL * wp.abs(t) * room:
-        r = refined_hit(a, b, c, po, pd, k, t, u, v)
-        t = r[0]
-        u = r[1]
-        v = r[2]
-        if wp.abs(t) <= r[3]:
-            t = 0.0  # within rounding of 0: the ray starts on the face
-    return wp.vec4(t + 0.0, u, v, 1.0)  # + 0: a t of -0 is reported as 0
+#: ``watertight``'s last component: a miss, a hit, or a hit whose t ``refine`` must recompute.
+MISSED = wp.constant(0.0)
+HIT = wp.constant(1.0)
+REFINE = wp.constant(2.0)
 
 
 @wp.func
@@ -315,12 +253,103 @@ def in_interval(t: float, t_min: float, t_max: float) -> bool:
 
 
 @wp.func
+def watertight(qa: wp.vec3, qb: wp.vec3, qc: wp.vec3, sh: wp.vec3, t_min: float, t_max: float) -> wp.vec4:
+    """The one ray/triangle test of every kernel: (t, u, v, HIT) of a hit in the interval (:func:`in_interval`),
+    (T_FAR, 0, 0, MISSED) otherwise, or (t, u, v, REFINE): a hit whose t the caller passes through
+    :func:`refine` (rare), then checks against the interval.
+
+    ``qa``, ``qb``, ``qc``: the vertices relative to the origin on the ray's
+    axes (float32, as the kernels share them: ``permute(a - o)``); ``sh`` the
+    shear.  u, v weight vertices b and c.  A zero-area or edge-on triangle
+    has det = 0 and is never hit.
+
+    The hit/miss decision is the watertight float32 one (Woop, Benthin, Wald
+    2013; double-precision edge functions on an exact zero).  Nothing rejects
+    a hit on an intermediate that disagrees with the t finally reported: a
+    triangle whose depth range (which holds every t it can report, refined or
+    not, within rounding) lies beyond the interval by more than a margin is
+    missed; otherwise, where t's rounding error (to first order: the
+    vertices' rounding in the ray's frame times the depth's slope over the
+    triangle, plus the edge functions' and the depths' own) may exceed
+    ``T_REFINE_REL`` of t (a sliver whose det is rounding noise, a grazing
+    hit, t near 0) the hit is
+    flagged REFINE: :func:`refine` recomputes t in double precision and
+    reports a t within its error bound of 0 as exactly 0 (a ray starting on
+    the face hits it at t = 0 whatever the rounding: Embree's answer).  An
+    unflagged t is farther from 0 than its error, so it is never 0.  The two
+    steps are split so that what only the refinement needs (world vertices,
+    origin, direction) is gathered by the caller only when it is needed.
+    """
+    A = shear_vertex(qa, sh)
+    B = shear_vertex(qb, sh)
+    C = shear_vertex(qc, sh)
+    e = edge_functions(A, B, C)
+    U = e[0]
+    V = e[1]
+    W = e[2]
+    miss = wp.vec4(T_FAR, 0.0, 0.0, MISSED)
+    if (U < 0.0 or V < 0.0 or W < 0.0) and (U > 0.0 or V > 0.0 or W > 0.0):
+        return miss
+    det = U + V + W
+    if det == 0.0:
+        return miss
+    # Every t this triangle can report lies in its depth range (a convex combination of the depths).
+    z_hi = wp.max(wp.max(A[2], B[2]), C[2])
+    z_lo = wp.min(wp.min(A[2], B[2]), C[2])
+    z_mag = wp.max(z_hi, -z_lo)
+    margin = T_REFINE_REL * z_mag
+    if z_lo - margin > t_max or z_hi + margin < t_min:
+        return miss
+    T = U * A[2] + V * B[2] + W * C[2]
+    inv_det = 1.0 / det
+    t = T * inv_det + 0.0  # + 0: a t of -0 is reported as 0
+    # First-order rounding error of t.  Each sheared vertex is off in x and y by at most delta (the
+    # rounding of p - o, of the shear and of its product); moving a vertex by delta moves the depth
+    # interpolated at the ray by at most |grad z| delta, |grad z| = |n_xy| / |det| for the normal n
+    # of the sheared triangle (a sliver or a grazing hit: steep).  The edge functions' own rounding
+    # (2 gamma2 max_x max_y each) and the depths' (and T's) add theirs.  Measured on every final
+    # hit of the bundled scenes' cameras, this is at least 1.3x the float32 t's error.
+    max_x = wp.max(wp.max(wp.abs(A[0]), wp.abs(B[0])), wp.abs(C[0]))
+    max_y = wp.max(wp.max(wp.abs(A[1]), wp.abs(B[1])), wp.abs(C[1]))
+    max_qz = wp.max(wp.max(wp.abs(qa[2]), wp.abs(qb[2])), wp.abs(qc[2]))
+    E1 = B - A
+    E2 = C - A
+    n_xy = wp.abs(E1[1] * E2[2] - E1[2] * E2[1]) + wp.abs(E1[2] * E2[0] - E1[0] * E2[2])
+    delta = UNIT32 * (2.0 * wp.max(max_x, max_y) + 6.0 * max_qz)
+    abs_det = wp.abs(det)
+    err = n_xy * delta + 6.0 * GAMMA2 * max_x * max_y * (z_hi - z_lo) + 8.0 * UNIT32 * z_mag * abs_det
+    if err > T_REFINE_REL * wp.abs(t) * abs_det:
+        return wp.vec4(t, V * inv_det, W * inv_det, REFINE)
+    if not in_interval(t, t_min, t_max):
+        return miss
+    return wp.vec4(t, V * inv_det, W * inv_det, HIT)
+
+
+@wp.func
+def refine(r: wp.vec4, a: wp.vec3, b: wp.vec3, c: wp.vec3, po: wp.vec3, pd: wp.vec3, k: wp.vec3i) -> wp.vec4:
+    """A :func:`watertight` hit ``r`` flagged REFINE, its t recomputed: world vertices, the ray's origin and
+    direction on its axes ``k`` (``permute(o, k)``, ``permute(d, k)``).
+
+    Returns (t, u, v, HIT); a t within its double-precision error bound of 0 is 0.
+    """
+    p = refined_hit(a, b, c, po, pd, k, r[0], r[1], r[2])
+    t = p[0]
+    if wp.abs(t) <= p[3]:
+        t = 0.0  # within rounding of 0: the ray starts on the face
+    return wp.vec4(t + 0.0, p[1], p[2], HIT)
+
+
+@wp.func
 def triangle_hit(ray: Ray, a: wp.vec3, b: wp.vec3, c: wp.vec3, t_min: float, t_max: float) -> wp.vec3:
-    """:func:`watertight` on one ray, in the interval: (t, u, v) of a hit (:func:`in_interval`), else t = T_FAR."""
-    k = wp.vec3i(ray.kx, ray.ky, ray.kz)
+    """:func:`watertight` (and :func:`refine`) on one ray, in the interval: (t, u, v) of a hit
+    (:func:`in_interval`), else t = T_FAR."""
     r = watertight(permute(a - ray.org, ray.kx, ray.ky, ray.kz), permute(b - ray.org, ray.kx, ray.ky, ray.kz),
-                   permute(c - ray.org, ray.kx, ray.ky, ray.kz), ray.shear, a, b, c,
-                   permute(ray.org, ray.kx, ray.ky, ray.kz), permute(ray.dir, ray.kx, ray.ky, ray.kz), k)
-    if r[3] == 0.0 or not in_interval(r[0], t_min, t_max):
+                   permute(c - ray.org, ray.kx, ray.ky, ray.kz), ray.shear, t_min, t_max)
+    if r[3] == REFINE:
+        r = refine(r, a, b, c, permute(ray.org, ray.kx, ray.ky, ray.kz), permute(ray.dir, ray.kx, ray.ky, ray.kz),
+                   wp.vec3i(ray.kx, ray.ky, ray.kz))
+        if not in_interval(r[0], t_min, t_max):
+            return wp.vec3(T_FAR, 0.0, 0.0)
+    elif r[3] == MISSED:
         return wp.vec3(T_FAR, 0.0, 0.0)
     return wp.vec3(r[0], r[1], r[2])

@@ -30,7 +30,7 @@ import functools
 import warp as wp
 
 from .camera import PinholeCamera, camera_direction
-from .intersect import fmax, in_interval, make_ray, watertight
+from .intersect import MISSED, REFINE, fmax, in_interval, make_ray, refine, watertight
 from .tile import (RETIRED, PacketNode, TileRays, TileStack, add_ray, axes, box_search, close_hull,
                    compact_bits, descend, enters, in_ray_frame, misses_tile, no_rays, permuted, pop, read, stack_start,
                    tile_corner, tile_pixel, tile_types)
@@ -136,9 +136,12 @@ def camera_keep(tile: int):
                     rays: wp.ref[TileRays], unhit: wp.ref[int], stale: wp.ref[int]):
         t = r[0]
         bt = read(best[i])
-        if r[3] == 0.0 or not in_interval(t, 0.0, bt):
+        if r[3] == MISSED or not in_interval(t, 0.0, bt):
             return
-        if precedes(t, bvh.prim_id[s], bt, hit_triangle(bvh, read(slot[i]))):
+        keep = t < bt  # precedes' first case, so the ids are loaded only for a tie in t
+        if t == bt:
+            keep = precedes(t, bvh.prim_id[s], bt, hit_triangle(bvh, read(slot[i])))
+        if keep:
             if read(slot[i]) < 0:
                 unhit -= 1
             if read(bnd[i]) >= rays.bound:
@@ -201,9 +204,10 @@ def camera_leaf(tile: int, count: bool):
                 A = in_ray_frame(qa, pa, rays.uni, p)
                 B = in_ray_frame(qb, pb, rays.uni, p)
                 C = in_ray_frame(qc, pc, rays.uni, p)
-                k = axes(p)
-                r = watertight(A, B, C, wp.vec3(read(sx[i]), read(sy[i]), read(sz[i])), bvh.tri_a[s], bvh.tri_b[s],
-                               bvh.tri_c[s], permuted(eye, k),
+                r = watertight(A, B, C, wp.vec3(read(sx[i]), read(sy[i]), read(sz[i])), 0.0, read(best[i]))
+                if r[3] == REFINE:
+                    k = axes(p)
+                    r = refine(r, bvh.tri_a[s], bvh.tri_b[s], bvh.tri_c[s], permuted(eye, k),
                                permuted(wp.vec3(read(dxs[i]), read(dys[i]), read(dzs[i])), k), k)
                 keep_closer(bvh, i, s, r, eps, best, bnd, uu, vv, slot, rays, unhit, stale)
         # The hull's bound matters once every ray has a hit: re-take it when its ray moved closer.

@@ -28,7 +28,7 @@ import functools
 
 import warp as wp
 
-from .intersect import in_interval, make_ray, pick, safe_inverse, watertight
+from .intersect import MISSED, REFINE, in_interval, make_ray, pick, refine, safe_inverse, watertight
 from .render import HANDED_BACK, PrimaryHits, primary_shadow_ray
 from .tile import (RETIRED, PacketNode, TileRays, TileStack, add_ray, axes, box_search, close_hull, descend,
                    enters, hull_misses, in_ray_frame, max3, min3, no_rays, permuted, pop, read, stack_start,
@@ -50,12 +50,10 @@ OccCache = wp.types.vector(length=4, dtype=wp.int32)
 
 
 @wp.func
-def blocks(A: wp.vec3, B: wp.vec3, C: wp.vec3, va: wp.vec3, vb: wp.vec3, vc: wp.vec3, po: wp.vec3, pd: wp.vec3,
-           k: wp.vec3i, sh: wp.vec3, t_max: float) -> bool:
-    """Vertices ``va, vb, vc`` (``A, B, C`` on the ray's axes ``k``) block the ray (origin ``po``, direction ``pd``,
-    both on those axes) by ``t_max``."""
-    r = watertight(A - po, B - po, C - po, sh, va, vb, vc, po, pd, k)
-    return r[3] != 0.0 and in_interval(r[0], 0.0, t_max)
+def blocks(A: wp.vec3, B: wp.vec3, C: wp.vec3, po: wp.vec3, sh: wp.vec3, t_max: float) -> wp.vec4:
+    """Permuted vertices block the ray from permuted origin ``po`` by ``t_max``: :func:`watertight`'s answer
+    (a REFINE hit is left to the caller)."""
+    return watertight(A - po, B - po, C - po, sh, 0.0, t_max)
 
 
 @wp.func
@@ -163,8 +161,12 @@ def shadow_block(tile: int, count: bool):
         B = in_ray_frame(vb, pb, rays.uni, p)
         C = in_ray_frame(vc, pc, rays.uni, p)
         po = wp.vec3(read(pox[i]), read(poy[i]), read(poz[i]))
-        pd = wp.vec3(read(pdx[i]), read(pdy[i]), read(pdz[i]))
-        if not blocks(A, B, C, va, vb, vc, po, pd, axes(p), wp.vec3(read(sx[i]), read(sy[i]), read(sz[i])), read(tm[i])):
+        r = blocks(A, B, C, po, wp.vec3(read(sx[i]), read(sy[i]), read(sz[i])), read(tm[i]))
+        if r[3] == REFINE:
+            r = refine(r, va, vb, vc, po, wp.vec3(read(pdx[i]), read(pdy[i]), read(pdz[i])), axes(p))
+            if not in_interval(r[0], 0.0, read(tm[i])):
+                return 0
+        elif r[3] == MISSED:
             return 0
         slot[i] = s
         bnd[i] = RETIRED

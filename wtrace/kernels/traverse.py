@@ -93,7 +93,10 @@ def test_triangle(bvh: BvhArrays, ray: Ray, slot: int, t_min: float, h: Hit) -> 
     h.tests += 1
     r = triangle_hit(ray, bvh.tri_a[slot], bvh.tri_b[slot], bvh.tri_c[slot], t_min, h.t)
     if r[0] < T_FAR:
-        if precedes(r[0], bvh.prim_id[slot], h.t, hit_triangle(bvh, h.slot)):
+        keep = r[0] < h.t  # precedes' first case, so the ids are loaded only for a tie in t
+        if r[0] == h.t:
+            keep = precedes(r[0], bvh.prim_id[slot], h.t, hit_triangle(bvh, h.slot))
+        if keep:
             h.t = r[0]
             h.u = r[1]
             h.v = r[2]
