@@ -55,7 +55,7 @@ TINY_DIRECTION = 2.0**-40
 def _rescale_tiny(d: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
     """Scale tiny (but non-zero) directions by exact powers of two to unit size.
 
-    The kernels' slab test gives a zero component a huge finite inverse
+    The kernels' slab test gives a component below 1e-30 a capped inverse
     (1e30), which a direction of 1e-30 would compete with; scaling by 2**k
     keeps the very same line and rounding, and ``t`` scales back exactly.
     """
@@ -189,8 +189,11 @@ def trace(
         Directions need not be unit length; ``t`` is in their units.  A ray
         with a non-finite component or a zero direction misses.
     tmax, tmin : float or (N,) array, optional
-        Hits count for ``tmin < t <= tmax`` (defaults 0 and infinity); hits
-        beyond ``T_FAR`` (3e38, in units of the direction) miss.
+        Hits count for ``tmin < t <= tmax`` (defaults 0 and infinity), and
+        at ``t = 0`` when ``tmin`` is 0: a ray starting on a face hits it at
+        t = 0 exactly, whatever its direction (pass a small ``tmin > 0`` to
+        skip it); hits beyond ``T_FAR`` (3e38, in units of the direction)
+        miss.  Ties in t go to the lower triangle id.
     any_hit : bool
         Stop at the first triangle found in the interval (occlusion query);
         ``t``/``triangle`` are then that triangle's, not necessarily the closest.
