@@ -47,7 +47,7 @@ def test_trace_camera_equals_trace_on_every_scene(name: str, tile: int) -> None:
     sc = scene(name)
     bvh = scene_bvh(sc)
     for w, h in ((513, 257), (7, 13), (1, 1)):
-        ref = wtrace.trace(bvh, *sc.camera.rays(w, h))
+        ref = wtrace.trace(bvh, *sc.camera.rays(w, h), optimizations="pet")  # one ray at a time, binary tree
         got = trace_camera(bvh, sc.camera, w, h, tile=tile)
         assert_same_closest(got, ref, f"{name} {w}x{h} tile {tile}")
         assert_same_closest(trace_camera(bvh, sc.camera, w, h, tile=tile, counters=False), ref,

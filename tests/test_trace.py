@@ -9,6 +9,7 @@ import pytest
 
 import wtrace
 from wtrace import build_bvh, trace
+from wtrace.base import limits
 
 import oracles as O
 
@@ -632,7 +633,7 @@ def test_counters():
     bvh = build_bvh(v, f)
     assert bvh.node_count_total > 1
     o, d = rays_mixed(v, f, 3000, seed=8)
-    h = trace(bvh, o, d)
+    h = trace(bvh, o, d, optimizations="pet")  # the binary walk's counters
     assert np.all(h.nodes[h.hit] >= 1)
     assert np.all(h.leaves[h.hit] >= 1)
     assert np.all(h.tests[h.hit] >= 1)
@@ -640,9 +641,13 @@ def test_counters():
     assert np.all(h.tests <= 4 * h.leaves)  # leaf_size 4
     assert np.all(h.leaves <= h.nodes + 1)
     np.testing.assert_array_equal(h.steps, h.nodes + h.leaves + h.tests)
-    a = trace(bvh, o, d, any_hit=True)
+    a = trace(bvh, o, d, any_hit=True, optimizations="pet")
     assert a.tests.mean() <= h.tests.mean()
     assert np.all(a.tests[a.hit] >= 1)
+    w = trace(bvh, o, d)  # the default walks the 8-wide tree: the same hits, its own counters
+    assert_same_hits(w, h)
+    assert np.all(w.nodes[w.hit] >= 1) and np.all(w.tests >= w.leaves)
+    assert np.all(w.leaves <= limits.WIDE_WIDTH * w.nodes) and w.nodes.mean() < h.nodes.mean()
     for k in ("nodes", "leaves", "tests"):
         assert getattr(h, k).dtype == np.int32 and np.all(getattr(h, k) >= 0)
     # Rays missing the root box do no work at all.

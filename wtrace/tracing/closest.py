@@ -175,7 +175,7 @@ def trace(
     any_hit: bool = False,
     *,
     tmin: float | np.ndarray | None = None,
-    optimizations: OptimizationsLike = "pet",
+    optimizations: OptimizationsLike = "pet,wide",
     device: str = "cpu",
     threads: int | None = 1,
     counters: bool = True,
@@ -200,8 +200,9 @@ def trace(
     optimizations : str or Optimizations
         Of the switches, ``pet`` (cull boxes beyond the current closest hit)
         and ``wide`` (walk the 8-wide tree, the fast path for rays that are
-        not in a camera tile) apply; results are identical, only the counters
-        change (``nodes`` counts wide nodes there).
+        not in a camera tile) apply, both on by default; results are
+        identical, only the counters change (``nodes`` counts wide nodes
+        with ``wide``; pass ``"pet"`` to count the binary walk's).
     device : str
         Warp device; the kernels run unchanged on "cuda" where one exists.
     threads : int or None
