@@ -163,7 +163,7 @@ def test_the_process_grows_by_what_the_tree_holds(threads):
     grown, peak, kept, tris = json.loads(out.stdout.strip().splitlines()[-1])
     assert 0.9 * kept <= grown <= 1.15 * kept + 2**21, f"grew {grown / tris:.1f} B/tri, the tree keeps {kept / tris:.1f}"
     assert peak <= 1.3 * kept + 2**21, f"peak {peak / tris:.1f} B/tri"
-    assert kept / tris < 100
+    assert kept / tris < 120  # both trees: the binary one and the 8-wide one trace() walks (issue 31's bound)
 
 
 def test_release_unwritten_keeps_the_front_and_drops_the_rest():

@@ -29,10 +29,12 @@ REPO = Path(__file__).resolve().parent.parent
 ENV = dict(os.environ, PYTHONPATH=str(REPO))
 SWEEP = ["--scenes", "bunny", "--sizes", "8", "--orders", "hilbert", "--opts", "none", "--repeat", "1", "--no-progress"]
 VICTIM_TEXT = b"precious data, not wtrace's\n"
+COMPILE_NOTICE = "wtrace: compiling Warp kernels"
 
 
 def one_line(err: str, prefix: str = "wtrace") -> str:
-    lines = [line for line in err.splitlines() if line.startswith(prefix)]
+    """The one line of ``err`` that starts with ``prefix`` (the first-compile notice aside, which a cold cache prints)."""
+    lines = [line for line in err.splitlines() if line.startswith(prefix) and not line.startswith(COMPILE_NOTICE)]
     assert len(lines) == 1 and "Traceback" not in err, err
     return lines[0]
 

@@ -218,8 +218,8 @@ def test_cli_depth_writes_outputs(capsys, tmp_path) -> None:
 
 
 @pytest.mark.parametrize("argv, match", [
-    (["coherence", "conference", "--depth", "5", "--size", "8"], "beyond the render's max_depth 4"),
-    (["coherence", "conference", "--depth", "0"], "positive integer"),
+    (["coherence", "conference", "--depth", "9", "--size", "8"], "expected a bounce in 1..8, got 9"),
+    (["coherence", "conference", "--depth", "0"], "expected a bounce in 1..8, got 0"),
     (["coherence", "conference", "--depth", "1", "--sort", "hilbert"], "invalid choice"),
     (["coherence", "conference", "--sort", "morton"], "--sort and --kind need --depth N"),
     (["coherence", "conference", "--depth", "1", "--shadow", "0"], "--depth and --shadow"),
