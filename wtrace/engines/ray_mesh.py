@@ -34,6 +34,7 @@ import numpy as np
 
 from ..accel.bvh import build_bvh, referenced
 from ..tracing.multihit import AllHits, trace_all
+from ..base.cluster import is_dask_array
 from ..base.parallel import map_slices, resolve_threads
 from ..tracing.closest import trace
 
@@ -89,20 +90,7 @@ class RayMeshIntersector:
 
     def _rays(self, ray_origins, ray_directions):
         """float64 (n, 3) origins and unit directions (trimesh's checks and message)."""
-        o = np.array(ray_origins, dtype=np.float64)
-        d = np.array(ray_directions, dtype=np.float64)
-        if o.size == 0 and d.size == 0:
-            return np.zeros((0, 3)), np.zeros((0, 3))
-        if o.shape != d.shape:
-            raise ValueError("Ray origin and direction don't match!")
-        if o.ndim != 2 or o.shape[1] != 3:
-            raise ValueError(f"rays must have shape (n, 3), got {o.shape}")
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            big = np.abs(d).max(axis=1, keepdims=True)
-            d = np.where(big > 0, d / big, 0.0)  # first to [-1, 1]: 1e300 components must not overflow the norm
-            norm = np.linalg.norm(d, axis=1, keepdims=True)
-            d = np.where(norm > 0, d / norm, 0.0)  # zero (and non-finite) directions miss
-        return o, d
+        return unit_rays(ray_origins, ray_directions)
 
     # ------------------------------------------------------------ queries
     def intersects_id(
@@ -148,19 +136,40 @@ class RayMeshIntersector:
         return tri, ray
 
     def intersects_location(self, ray_origins, ray_directions, multiple_hits: bool = True):
-        """Where rays hit the surface: ``(locations, index_ray, index_tri)``; see :meth:`intersects_id`."""
+        """Where rays hit the surface: ``(locations, index_ray, index_tri)``; see :meth:`intersects_id`.
+
+        Given Dask arrays, three Dask arrays of unknown length (one chunk per chunk of rays, grouped by ray).
+        """
+        if is_dask_array(ray_origins) or is_dask_array(ray_directions):
+            from .mesh_on_dask import intersects_location
+
+            return intersects_location(self._local(), ray_origins, ray_directions, multiple_hits)
         tri, ray, loc = self.intersects_id(ray_origins, ray_directions, multiple_hits=multiple_hits,
                                            return_locations=True)
         return loc, ray, tri
 
     def intersects_first(self, ray_origins, ray_directions) -> np.ndarray:
-        """(n,) int64 index of the first triangle each ray hits, -1 where it hits nothing."""
+        """(n,) int64 index of the first triangle each ray hits, -1 where it hits nothing.
+
+        Given Dask arrays (rows chunked), the answer is an (n,) Dask array, traced chunk by chunk on Dask.
+        """
+        if is_dask_array(ray_origins) or is_dask_array(ray_directions):
+            from .mesh_on_dask import intersects_first
+
+            return intersects_first(self._local(), ray_origins, ray_directions)
         o, d = self._rays(ray_origins, ray_directions)
         frame = self._local()
         return np.concatenate(_in_slices(lambda a, b: frame.first(a, b)[0], o, d, self.threads))
 
     def intersects_any(self, ray_origins, ray_directions) -> np.ndarray:
-        """(n,) bool: does each ray hit the surface (an any-hit query, which stops at the first triangle found)."""
+        """(n,) bool: does each ray hit the surface (an any-hit query, which stops at the first triangle found).
+
+        Given Dask arrays, an (n,) Dask array, as :meth:`intersects_first`.
+        """
+        if is_dask_array(ray_origins) or is_dask_array(ray_directions):
+            from .mesh_on_dask import intersects_any
+
+            return intersects_any(self._local(), ray_origins, ray_directions)
         o, d = self._rays(ray_origins, ray_directions)
         return np.concatenate(_in_slices(self._local().any, o, d, self.threads))
 
@@ -219,6 +228,24 @@ class RayMeshIntersector:
 
     def __deepcopy__(self, memo):
         return self.__copy__()
+
+
+def unit_rays(ray_origins, ray_directions) -> tuple[np.ndarray, np.ndarray]:
+    """float64 (n, 3) origins and unit directions (trimesh's checks and message); zero and non-finite ones miss."""
+    o = np.array(ray_origins, dtype=np.float64)
+    d = np.array(ray_directions, dtype=np.float64)
+    if o.size == 0 and d.size == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    if o.shape != d.shape:
+        raise ValueError("Ray origin and direction don't match!")
+    if o.ndim != 2 or o.shape[1] != 3:
+        raise ValueError(f"rays must have shape (n, 3), got {o.shape}")
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        big = np.abs(d).max(axis=1, keepdims=True)
+        d = np.where(big > 0, d / big, 0.0)  # first to [-1, 1]: 1e300 components must not overflow the norm
+        norm = np.linalg.norm(d, axis=1, keepdims=True)
+        d = np.where(norm > 0, d / norm, 0.0)  # zero (and non-finite) directions miss
+    return o, d
 
 
 def _in_slices(fn, o: np.ndarray, d: np.ndarray, threads: int) -> list:
