@@ -19,7 +19,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["DASK_MISSING", "ROW_CHUNK", "HELD", "Shipped", "arrived", "check_worker_memory", "client_or_none", "is_dask_array", "per_ray",
+from .held import Shipped
+
+__all__ = ["DASK_MISSING", "ROW_CHUNK", "check_worker_memory", "client_or_none", "is_dask_array", "per_ray",
            "require_dask", "rows", "ship"]
 
 #: The one line a missing Dask gives.
@@ -104,7 +106,7 @@ def per_ray(value, name: str, like) -> Any:
 
 
 def ship(obj, client) -> Any:
-    """What a graph passes its chunks for ``obj``: ``obj`` in one key, or a :class:`Shipped` name on a cluster.
+    """What a graph passes its chunks for ``obj``: ``obj`` in one key, or a :class:`~.held.Shipped` name on a cluster.
 
     On a ``distributed`` client, ``obj`` goes to every worker once, as a
     worker plugin (:class:`~.cluster_plugin.Holder`): each worker unpickles it once and keeps
@@ -140,33 +142,8 @@ def _unship(key, client, name: str) -> None:
             pass
 
 
-class Shipped:
-    """The name of an object every worker holds (:class:`~.cluster_plugin.Holder`); :func:`arrived` turns it back into the object."""
-
-    def __init__(self, name: str) -> None:
-        self.name = name
-
-    def __repr__(self) -> str:
-        return f"Shipped({self.name!r})"
-
-    def __dask_tokenize__(self) -> str:
-        return self.name
-
-
-def arrived(obj):
-    """``obj`` itself, or for a :class:`Shipped` name the object this worker holds under it."""
-    if not isinstance(obj, Shipped):
-        return obj
-    try:
-        return HELD[obj.name]
-    except KeyError:
-        raise RuntimeError(f"this worker does not hold {obj.name} (was it shipped with this client?)") from None
-
-
 #: (id of the object, client id) -> (a weak reference to the object, the name its workers hold it under).
 _SHIPPED: dict[tuple[int, str], tuple[weakref.ref, Shipped]] = {}
-#: On a worker: the objects shipped to it, by name.
-HELD: dict[str, object] = {}
 
 
 def check_worker_memory(what: str, need: int, per_chunk: int, client) -> None:

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from distributed import WorkerPlugin
 
-from .cluster import HELD
+from .held import HELD
 
 __all__ = ["Holder"]
 
 
 class Holder(WorkerPlugin):
-    """Keeps one shipped object on each worker under its name (:func:`wtrace.base.cluster.arrived` finds it).
+    """Keeps one shipped object on each worker under its name (:func:`wtrace.base.held.arrived` finds it).
 
     The scheduler keeps the plugin and gives it to every worker that joins,
     so a worker restarted after a crash holds the object before its first task.

@@ -1,7 +1,7 @@
 """``RayMeshIntersector``'s queries on Dask arrays: each chunk of rays answered on a worker as in one process.
 
-A chunk runs the very code the numpy query runs (:func:`~.ray_mesh.unit_rays`,
-then the mesh's local frame and tree), so answers equal the numpy ones for any
+A chunk runs the very code the numpy query runs (the frame's ``unit_rays``,
+then the mesh's local frame and tree: ``ray_mesh._Frame``, passed in), so answers equal the numpy ones for any
 chunking.  The frame (vertices, faces and tree) travels once per worker
 (:func:`wtrace.base.cluster.ship`).
 """
@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..base import cluster
+from ..base.held import arrived
 from ..tracing.on_dask import BYTES_PER_RAY, tree_bytes
-from .ray_mesh import _Frame, unit_rays
 
 __all__ = ["intersects_any", "intersects_first", "intersects_location"]
 
@@ -21,7 +21,7 @@ LOCATION_RECORD = np.dtype([("x", np.float64), ("y", np.float64), ("z", np.float
                             ("tri", np.int64)])
 
 
-def _rays_and_frame(frame: _Frame, ray_origins, ray_directions):
+def _rays_and_frame(frame, ray_origins, ray_directions):
     """Row-chunked Dask rays, the frame as a graph argument, after the memory check."""
     o = cluster.rows(ray_origins, "ray_origins")
     d = cluster.rows(ray_directions, "ray_directions", like=o)
@@ -31,35 +31,37 @@ def _rays_and_frame(frame: _Frame, ray_origins, ray_directions):
     return o, d, cluster.ship(frame, client)
 
 
-def _first_chunk(o, d, frame: _Frame) -> np.ndarray:
-    return cluster.arrived(frame).first(*unit_rays(o, d))[0]
+def _first_chunk(o, d, frame) -> np.ndarray:
+    frame = arrived(frame)
+    return frame.first(*frame.unit_rays(o, d))[0]
 
 
-def _any_chunk(o, d, frame: _Frame) -> np.ndarray:
-    return cluster.arrived(frame).any(*unit_rays(o, d))
+def _any_chunk(o, d, frame) -> np.ndarray:
+    frame = arrived(frame)
+    return frame.any(*frame.unit_rays(o, d))
 
 
-def _per_ray(fn, frame: _Frame, ray_origins, ray_directions, dtype):
+def _per_ray(fn, frame, ray_origins, ray_directions, dtype):
     da = cluster.require_dask()
     o, d, shipped = _rays_and_frame(frame, ray_origins, ray_directions)
     return da.blockwise(fn, "i", o, "ij", d, "ij", shipped, None, dtype=dtype, meta=np.empty(0, dtype),
                         concatenate=True, token="wtrace-mesh")
 
 
-def intersects_first(frame: _Frame, ray_origins, ray_directions):
+def intersects_first(frame, ray_origins, ray_directions):
     """(n,) int64 Dask array: the first triangle each ray hits, -1 on a miss."""
     return _per_ray(_first_chunk, frame, ray_origins, ray_directions, np.int64)
 
 
-def intersects_any(frame: _Frame, ray_origins, ray_directions):
+def intersects_any(frame, ray_origins, ray_directions):
     """(n,) bool Dask array: does each ray hit the surface."""
     return _per_ray(_any_chunk, frame, ray_origins, ray_directions, bool)
 
 
-def _location_chunk(o, d, frame: _Frame, start: int, multiple_hits: bool) -> np.ndarray:
+def _location_chunk(o, d, frame, start: int, multiple_hits: bool) -> np.ndarray:
     """One chunk's hits as records, ray indices counted from the first ray of all (``start`` is this chunk's)."""
-    o, d = unit_rays(o, d)
-    frame = cluster.arrived(frame)
+    frame = arrived(frame)
+    o, d = frame.unit_rays(o, d)
     if multiple_hits:
         hits = frame.all_hits(o, d, 100, 1)  # intersects_id's default max_hits, as the numpy query
         tri, ray, t = hits.triangle, hits.ray, hits.t
@@ -74,7 +76,7 @@ def _location_chunk(o, d, frame: _Frame, start: int, multiple_hits: bool) -> np.
     return out
 
 
-def intersects_location(frame: _Frame, ray_origins, ray_directions, multiple_hits: bool = True):
+def intersects_location(frame, ray_origins, ray_directions, multiple_hits: bool = True):
     """``(locations, index_ray, index_tri)`` as Dask arrays of unknown length, grouped by ray as the numpy query."""
     da = cluster.require_dask()
     import dask

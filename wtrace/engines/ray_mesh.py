@@ -260,6 +260,8 @@ def _in_slices(fn, o: np.ndarray, d: np.ndarray, threads: int) -> list:
 class _Frame:
     """A mesh in its local frame: ``x_local = (x - center) * scale`` with ``scale`` a power of two."""
 
+    unit_rays = staticmethod(unit_rays)  # the queries' ray checks, for a chunk on a Dask worker
+
     def __init__(self, mesh):
         v = np.asarray(mesh.vertices, np.float64).reshape(-1, 3)
         f = np.asarray(mesh.faces, np.int64).reshape(-1, 3)

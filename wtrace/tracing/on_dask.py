@@ -17,6 +17,7 @@ import numpy as np
 
 from ..accel.bvh import Bvh
 from ..base import cluster
+from ..base.held import arrived
 from ..base.optimizations import Optimizations, OptimizationsLike
 from ..base.progress import check_progress
 from .closest import Hits, check_bvh, trace as trace_numpy
@@ -107,7 +108,7 @@ def tree_bytes(bvh: Bvh, wide: bool) -> int:
 
 def _trace_chunk(o, d, t0, t1, bvh, any_hit, optimizations) -> np.ndarray:
     """One chunk's ``trace`` as one record array (the task each chunk is)."""
-    h = trace_numpy(cluster.arrived(bvh), o, d, t1, any_hit, tmin=t0, optimizations=optimizations)
+    h = trace_numpy(arrived(bvh), o, d, t1, any_hit, tmin=t0, optimizations=optimizations)
     out = np.empty(len(o), HIT_RECORD)
     for name in HIT_NAMES:
         out[name] = getattr(h, name)
