@@ -240,6 +240,7 @@ def test_a_worker_killed_mid_run_loses_nothing(bunny, cluster):
         client.wait_for_workers(2, timeout=60)  # the nanny restarts it, for the tests after
 
 
+@pytest.mark.filterwarnings("ignore:Port 8787 is already in use")
 def test_a_tree_too_big_for_a_worker_is_refused_before_any_task(bunny):
     bvh, o, d = bunny
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None,
@@ -280,3 +281,37 @@ def test_an_external_scheduler_and_workers_on_loopback(bunny, tmp_path):
                 p.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+# ------------------------------------------------------------------ tiled coherence maps
+COHERENCE_FIELDS = ("same", "triangle", "nodes", "leaves", "tests", "t")
+
+
+def assert_same_map(got, ref) -> None:
+    for name in COHERENCE_FIELDS:
+        np.testing.assert_array_equal(getattr(got, name), getattr(ref, name), err_msg=name)
+    np.testing.assert_array_equal(got.order_xy, ref.order_xy)
+    assert (got.count, got.hit_count, got.switches, got.strand) == (ref.count, ref.hit_count, ref.switches, ref.strand)
+
+
+@pytest.mark.parametrize("order, strand, tile_rays, size", [
+    ("hilbert", None, 1000, (64, 48)),  # one strand cut by every tile edge
+    ("scanline", 64, 777, (64, 48)),  # tile edges inside strands and on them
+    ("morton", 5, 5000, (64, 48)),  # one tile
+    ("hilbert", 3, 1, (8, 6)),  # one pixel per tile
+])
+def test_tiled_coherence_map_equals_the_single_process_map(bundled_scene, order, strand, tile_rays, size):
+    scene = bundled_scene("office")  # big triangles: neighbouring pixels share them
+    ref = wtrace.coherence_map(scene, *size, order, strand)
+    got = wtrace.dask.coherence_map(scene, *size, order, strand, tile_rays=tile_rays, progress=False)
+    assert_same_map(got, ref)
+    assert ref.count > 0 and ref.same[ref.triangle >= 0].any()
+
+
+def test_tiled_coherence_map_on_worker_processes(bundled_scene, cluster):
+    scene = bundled_scene("office")
+    ref = wtrace.coherence_map(scene, 48, 40, "hilbert", optimizations="pet")
+    with distributed.Client(cluster):
+        got = wtrace.dask.coherence_map(scene, 48, 40, "hilbert", optimizations="pet", tile_rays=300,
+                                        progress=False)
+    assert_same_map(got, ref)
