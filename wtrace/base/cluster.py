@@ -112,14 +112,14 @@ def ship(obj, client) -> Any:
     worker plugin (:class:`~.cluster_plugin.Holder`): each worker unpickles it once and keeps
     it for every query; a worker that joins later (one restarted after a
     crash) gets it as it joins.  The graph names it only.  Done once per
-    object and client, and undone when the object is dropped (the objects
+    object and scheduler, and undone when the object is dropped (the objects
     shipped are immutable, so their identity is their content).
     """
     if client is None:
         import dask
 
         return dask.delayed(obj, pure=True)
-    key = (id(obj), client.id)
+    key = (id(obj), client.scheduler_info()["id"])  # plugins belong to the scheduler: any client of it reuses one
     held = _SHIPPED.get(key)
     if held is not None and held[0]() is obj:
         return held[1]
@@ -134,6 +134,7 @@ def ship(obj, client) -> Any:
 
 
 def _unship(key, client, name: str) -> None:
+    """Drop a shipped object from the workers (through the client that shipped it, while it is open)."""
     _SHIPPED.pop(key, None)
     if client.status == "running":
         try:
@@ -142,7 +143,7 @@ def _unship(key, client, name: str) -> None:
             pass
 
 
-#: (id of the object, client id) -> (a weak reference to the object, the name its workers hold it under).
+#: (id of the object, scheduler id) -> (a weak reference to the object, the name its workers hold it under).
 _SHIPPED: dict[tuple[int, str], tuple[weakref.ref, Shipped]] = {}
 
 
