@@ -271,8 +271,8 @@ def test_an_external_scheduler_and_workers_on_loopback(bunny, tmp_path):
         with distributed.Client(scheduler_file=str(info), timeout=60) as client:
             client.wait_for_workers(2, timeout=90)
             assert all(a.startswith("tcp://127.0.0.1:") for a in client.scheduler_info()["workers"])
-            hits = on_dask.trace(bvh, o, d, chunk=60, any_hit=True)
-            assert_same(hits.compute(progress=False), wtrace.trace(bvh, o, d, any_hit=True))
+            hits = on_dask.trace(bvh, o, d, chunk=60, any_hit=True, client=client)
+            assert_same(hits.compute(progress=False, client=client), wtrace.trace(bvh, o, d, any_hit=True))
     finally:
         for p in reversed(procs):
             p.terminate()

@@ -87,7 +87,8 @@ def coherence_map(scene, width: int = 256, height: int = 256, order: str = "hilb
     n = width * height
     strand = check_strand(n if strand is None else strand, n)
     bvh = scene_bvh(scene)
-    shipped = cluster.ship(bvh, cluster.client_or_none(client))
+    client = cluster.client_or_none(client)
+    shipped = cluster.ship(bvh, client)
     task = dask.delayed(trace_tile, pure=True)
     starts = range(0, n, tile_rays)
     parts = [da.from_delayed(task(shipped, cam, xy[max(a - 1, 0):a + tile_rays] if a else
@@ -95,7 +96,7 @@ def coherence_map(scene, width: int = 256, height: int = 256, order: str = "hilb
                                   opts.seed), shape=(min(tile_rays, n - a),), dtype=PIXEL_RECORD)
              for a in starts]
     begin = time.perf_counter()
-    [records] = compute_arrays([da.concatenate(parts)], progress, f"coherence {width}x{height}")
+    [records] = compute_arrays([da.concatenate(parts)], progress, f"coherence {width}x{height}", client)
     seconds = time.perf_counter() - begin
     pixel = xy[:, 1].astype(np.int64) * width + xy[:, 0]
     maps = {}

@@ -47,18 +47,22 @@ class DaskHits(Hits):
         chunks = getattr(self.t, "chunks", ((),))[0]
         return f"DaskHits(rays={self.t.shape[0]}, chunks={len(chunks)}, lazy)"
 
-    def compute(self, progress: bool | None = None) -> Hits:
-        """Every field, traced once, as a numpy :class:`Hits` (a progress bar on a terminal, as ``progress`` says)."""
+    def compute(self, progress: bool | None = None, client=None) -> Hits:
+        """Every field, traced once, as a numpy :class:`Hits` (a progress bar on a terminal, as ``progress`` says).
+
+        ``client``: the one given to :func:`trace`, if one was (default: the client in use, else threads).
+        """
         names = [f.name for f in fields(Hits)]
-        values = compute_arrays([getattr(self, n) for n in names], progress, "trace")
+        values = compute_arrays([getattr(self, n) for n in names], progress, "trace", client)
         return Hits(**dict(zip(names, values)))
 
 
-def compute_arrays(arrays: list, progress: bool | None, desc: str) -> list[np.ndarray]:
+def compute_arrays(arrays: list, progress: bool | None, desc: str, client=None) -> list[np.ndarray]:
     """Compute Dask arrays together (shared tasks run once) with a bar over their chunks; numpy arrays back.
 
     On a ``distributed`` client the chunks are futures counted as they finish;
-    on the local scheduler a callback counts the finished tasks.
+    on the local scheduler (Dask's default for arrays, threads, unless
+    configured otherwise) a callback counts the finished tasks.
     """
     from ..base.progress import bar
 
@@ -67,7 +71,7 @@ def compute_arrays(arrays: list, progress: bool | None, desc: str) -> list[np.nd
     from dask.core import flatten
 
     check_progress(progress)
-    client = cluster.client_or_none()
+    client = cluster.client_or_none(client)
     if client is None:
         from dask.callbacks import Callback
 
@@ -80,7 +84,7 @@ def compute_arrays(arrays: list, progress: bool | None, desc: str) -> list[np.nd
                     b.update(1)
 
             with _Count():
-                values = list(dask.compute(*arrays, scheduler="threads"))
+                values = list(dask.compute(*arrays))
             b.update(max(0, (b.total or 0) - b.n))  # literal keys are not tasks: end the bar full
             return values
     from distributed import as_completed, futures_of
