@@ -198,6 +198,9 @@ def test_a_local_cluster_gives_the_same_answers_and_ships_the_tree_once(bunny, c
         assert_same(hits.compute(progress=False), wtrace.trace(bvh, o, d))
         again = client.run(_unpickles)  # Dask's memory manager may drop spare copies between queries:
         assert all(again[a] - unpickled[a] <= 1 for a in again), again  # then at most one more per worker
+    with distributed.Client(cluster) as client:  # another client of the same scheduler: the workers' copies serve
+        assert_same(on_dask.trace(bvh, o, d, chunk=100).compute(progress=False), wtrace.trace(bvh, o, d))
+        assert client.run(_unpickles) == again
         engine, so, sd = sphere
         first = engine.intersects_first(da.from_array(so, chunks=(100, 3)), da.from_array(sd, chunks=(100, 3)))
         np.testing.assert_array_equal(first.compute(), engine.intersects_first(so, sd))
@@ -308,10 +311,12 @@ def test_tiled_coherence_map_equals_the_single_process_map(bundled_scene, order,
     assert ref.count > 0 and ref.same[ref.triangle >= 0].any()
 
 
-def test_tiled_coherence_map_on_worker_processes(bundled_scene, cluster):
+def test_tiled_coherence_map_on_worker_processes(bundled_scene, cluster, capsys):
     scene = bundled_scene("office")
     ref = wtrace.coherence_map(scene, 48, 40, "hilbert", optimizations="pet")
     with distributed.Client(cluster):
         got = wtrace.dask.coherence_map(scene, 48, 40, "hilbert", optimizations="pet", tile_rays=300,
-                                        progress=False)
+                                        progress=True)
     assert_same_map(got, ref)
+    err = capsys.readouterr().err  # the bar counts the 7 tiles as they finish on the cluster
+    assert "coherence 48x40" in err and "7/7" in err, err
