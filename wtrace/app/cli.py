@@ -19,6 +19,9 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import NoReturn
 
+from ..base.memory import is_allocation_failure
+from ..base.stderr import note
+
 DESCRIPTION = (
     "wtrace: a Warp ray tracer on the CPU that measures and exploits ray coherence. "
     "Scenes are bundled names (bunny, conference, office, sibenik, sponza), .toml descriptors or mesh files."
@@ -47,19 +50,19 @@ def _warnings_as_lines() -> Iterator[None]:
         try:
             yield
         finally:
-            for w in caught:
-                print(f"wtrace: warning: {_one_line(w.message)}", file=sys.stderr)
+            for w in caught:  # a note: a closed or full stderr never costs the work
+                note(f"wtrace: warning: {_one_line(w.message)}")
 
 
-def _int_at_least(minimum: int, what: str):
-    """An argparse type: an int >= ``minimum``, else one line naming ``what`` was expected."""
+def _int_at_least(minimum: int, what: str, maximum: int | None = None):
+    """An argparse type: an int >= ``minimum`` (and <= ``maximum``), else one line naming ``what`` was expected."""
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-        if value < minimum:
+        if value < minimum or (maximum is not None and value > maximum):
             raise argparse.ArgumentTypeError(f"expected {what}, got {value}")
         return value
 
@@ -154,20 +157,30 @@ def _coherence(args: argparse.Namespace, scene) -> int:
 
     _warm("build", "coherence")
     r = coherence_map(scene, args.size, args.size, args.order, strand=args.strand, threads=args.threads)
+    written = _write_maps(args.out, lambda: write_coherence(r, args.out, camera=scene.camera))
     print(f"{r.scene} {r.order} {r.width}x{r.height}: {r.count} / {r.pixels} coherent ({100 * r.fraction:.1f}%), "
           f"{r.hit_count} counting only hits ({100 * r.hit_fraction:.1f}%), "
           f"{r.steps.mean():.1f} steps/ray, {r.seconds:.3f} s")
-    if args.out is not None:
-        _write_listed(lambda: write_coherence(r, args.out, camera=scene.camera))
+    _print_written(written)
     return 0
 
 
-def _write_listed(write) -> None:
-    """Run a writer of map files (its warnings as one-line notes) and print each path it wrote."""
+def _write_maps(out: Path | None, write) -> list[Path]:
+    """Run a writer of map files (its warnings as one-line notes) unless there is no ``--out``; the paths written.
+
+    The files come before anything is printed: the run's work must not hang on its output (a closed pipe, a full
+    disk under a redirected stdout).
+    """
+    if out is None:
+        return []
     with _warnings_as_lines():
         written = write()
     _WROTE.append(True)
-    for p in written:
+    return written
+
+
+def _print_written(paths: list[Path]) -> None:
+    for p in paths:
         print(f"wrote {p}")
 
 
@@ -181,13 +194,13 @@ def _shadow_coherence(args: argparse.Namespace, scene) -> int:
     r = shadow_coherence_map(scene, args.size, args.size, args.order, args.shadow, strand=args.strand,
                              threads=args.threads, occ_cache=args.occ_cache or "triangle",
                              shadow_order=args.shadow_order or "pixel", occ_keep=args.occ_keep or "first")
+    written = _write_maps(args.out, lambda: write_shadow_coherence(r, args.out, camera=scene.camera))
     print(f"{r.scene} {r.order} {r.width}x{r.height} light {r.light}: {r.count} / {r.rays} shadow rays coherent "
           f"({100 * r.fraction:.1f}%), {100 * r.blocked_fraction:.1f}% blocked; OCC ({r.optimizations}, "
           f"{r.occ_cache} cache, {r.shadow_order} order, keeps {r.occ_keep}) answered {100 * r.occ_hit_rate:.1f}% of the rays, "
           f"missed {r.miss_after_unblocked} after an unblocked ray and {r.miss_changed} where the occluder changed; "
           f"{r.steps_per_ray:.1f} steps/ray, {r.seconds:.3f} s")
-    if args.out is not None:
-        _write_listed(lambda: write_shadow_coherence(r, args.out, camera=scene.camera))
+    _print_written(written)
     return 0
 
 
@@ -201,13 +214,14 @@ def _secondary_coherence(args: argparse.Namespace, scene) -> int:
     _warm("build")
     warp_init.load_kernels([secondary.spawn_kernel, secondary.sort_keys_kernel, coherence.coherence_kernel])
     r = secondary_coherence_map(scene, args.size, args.size, args.depth, kind=args.kind or "all", order=args.order,
-                                sort=args.sort, strand=args.strand, threads=args.threads)
+                                sort=args.sort, strand=args.strand, threads=args.threads,
+                                max_depth=max(args.depth, 4))  # a render of that many bounces spawns them
+    written = _write_maps(args.out, lambda: write_secondary_coherence(r, args.out, camera=scene.camera))
     how = "pixel order" if r.sort is None else f"sorted by {r.sort} ({1e3 * r.sort_seconds:.1f} ms)"
     print(f"{r.scene} {r.order} {r.width}x{r.height} depth {r.depth} ({r.kind}, {how}): {r.count} / {r.rays} rays "
           f"coherent ({100 * r.fraction:.1f}%), {r.hit_count} counting only hits, "
           f"{r.steps.mean() if r.rays else 0.0:.1f} steps/ray, {r.seconds:.3f} s")
-    if args.out is not None:
-        _write_listed(lambda: write_secondary_coherence(r, args.out, camera=scene.camera))
+    _print_written(written)
     return 0
 
 
@@ -235,11 +249,9 @@ def _table1(args: argparse.Namespace) -> int:
     else:
         rows = table1(size=args.size, poses=args.poses, seed=args.seed, threads=args.threads,
                       spheres=args.with_spheres)
+    written = _write_maps(args.out, lambda: write(rows, args.out))
     print(markdown(rows))
     if args.out is not None:
-        with _warnings_as_lines():
-            written = write(rows, args.out)
-        _WROTE.append(True)
         print(f"wrote {len(written)} files to {args.out}")
     print(f"({time.perf_counter() - t0:.1f} s)")
     return 0
@@ -257,6 +269,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     _warm("build", "render")
     r = render(scene, w, h, order=args.order, optimizations=args.opt, max_depth=args.max_depth,
                strand=args.strand, threads=args.threads, stats=True)
+    written = None if args.out is None else write_render(args.out, r, camera=scene.camera, strand=args.strand)
     s = r.stats
     print(f"{r.scene} {w}x{h} order={r.order} opt={r.optimizations} threads={r.threads}: "
           f"{s['seconds']:.3f} s, {s['mrays_per_s']:.2f} Mrays/s, OCC hit rate {100 * s['occ_hit_rate']:.1f}%")
@@ -266,8 +279,8 @@ def cmd_render(args: argparse.Namespace) -> int:
         n = s[f"{kind}_rays"]
         per = s[f"{kind}_steps"] / n if n else 0.0
         print(f"| {kind} | {n:,} | {s[f'{kind}_nodes']:,} | {s[f'{kind}_leaves']:,} | {s[f'{kind}_tests']:,} | {per:.1f} |")
-    if args.out is not None:
-        print(f"wrote {write_render(args.out, r, camera=scene.camera, strand=args.strand)}")
+    if written is not None:
+        print(f"wrote {written}")
     return 0
 
 
@@ -312,6 +325,7 @@ def _add_info(sub: argparse._SubParsersAction) -> None:
 
 def _add_coherence(sub: argparse._SubParsersAction) -> None:
     """``wtrace coherence``: primary, shadow (``--shadow``) or secondary (``--depth``) ray coherence."""
+    from ..base.limits import MAX_DEPTH
     from ..geometry.orders import ORDERS
 
     orders = ", ".join(ORDERS)
@@ -337,9 +351,9 @@ def _add_coherence(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--occ-keep", default=None, choices=("first", "closest", "light"),
                    help="with --shadow: the blocker OCC keeps after a traversal: the first found (default), the "
                         "closest to the ray's origin or the closest to the light")
-    p.add_argument("--depth", type=_positive_int, default=None, metavar="N",
-                   help="secondary-ray coherence instead: the mirror and glass rays spawned at bounce N (1..4, "
-                        "the render's default max depth), each against the ray traced before it")
+    p.add_argument("--depth", type=_int_at_least(1, f"a bounce in 1..{MAX_DEPTH}", MAX_DEPTH), default=None,
+                   metavar="N", help=f"secondary-ray coherence instead: the mirror and glass rays spawned at bounce N "
+                                     f"(1..{MAX_DEPTH}), each against the ray traced before it")
     p.add_argument("--sort", default=None, choices=("morton", "direction", "parent"),
                    help="with --depth: trace the batch sorted by origin Morton code, octahedral direction cell or "
                         "parent triangle (default: pixel order)")
@@ -375,6 +389,7 @@ def _add_table1(sub: argparse._SubParsersAction) -> None:
 
 def _add_render(sub: argparse._SubParsersAction) -> None:
     """``wtrace render``: an image with the optimization switches."""
+    from ..base.limits import MAX_DEPTH
     from ..base.optimizations import SWITCHES
     from ..geometry.orders import ORDERS
 
@@ -389,7 +404,8 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--order", default="hilbert", choices=ORDERS, metavar="ORDER",
                    help=f"pixel traversal order that strands follow: {orders} (default hilbert)")
     p.add_argument("--opt", default="all", help=opts_help)
-    p.add_argument("--max-depth", type=int, default=4, help="bounces of reflection and refraction, 0..8 (default 4)")
+    p.add_argument("--max-depth", type=int, default=4,
+                   help=f"bounces of reflection and refraction, 0..{MAX_DEPTH} (default 4)")
     p.add_argument("--strand", type=_positive_int, default=None,
                    help="pixels per Warp thread; seed and occluder state carry along a strand (default: 128 strands per thread)")
     p.add_argument("--threads", type=_positive_int, default=None, help="CPU threads (default: all cores)")
@@ -429,12 +445,24 @@ def main(argv: list[str] | None = None) -> int:
 
     Usage errors exit through ``SystemExit(2)`` with one line on stderr;
     every other error returns 2 after one ``wtrace: error: ...`` line.
+    SIGTERM and SIGHUP take Ctrl-C's path (the ``--out`` folder as it was, one
+    line, status 128 + N), and a closed stdout silences the output, not the run.
     """
+    from ..base import signals, stdout
+
+    with signals.as_interrupts(), stdout.guarded():
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> int:
+    """:func:`main` with SIGTERM and SIGHUP raising :class:`~wtrace.base.signals.Terminated` and stdout guarded."""
+    from ..base.signals import Terminated
+
     args = None
     try:
         args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
-    except KeyboardInterrupt as exc:
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGHUP as Terminated
         from ..output.outdir import AFTER_COMMIT
 
         if exc.args == (AFTER_COMMIT,):
@@ -442,18 +470,31 @@ def main(argv: list[str] | None = None) -> int:
         # Objects cut off mid-construction (a pyvista renderer, say) would print their
         # finalisers' tracebacks at exit; the one line below is the whole message.
         sys.unraisablehook = lambda unraisable: None
-        print(f"wtrace: interrupted{_interrupted_out(args)}", file=sys.stderr)
-        return 130
+        what = f"terminated by {exc.name}" if isinstance(exc, Terminated) else "interrupted"
+        print(f"wtrace: {what}{_interrupted_out(args)}", file=sys.stderr)
+        return 128 + exc.signum if isinstance(exc, Terminated) else 130
     except SystemExit:
         raise
     except MemoryError as e:
-        print(f"wtrace: error: {e or 'out of memory'} (try a smaller --size)", file=sys.stderr)
-        return 2
+        return _out_of_memory(e, args)
     except Exception as e:  # every error is one line; WTRACE_DEBUG=1 shows the traceback
         if os.environ.get("WTRACE_DEBUG"):
             raise
+        if is_allocation_failure(e):  # Warp's RuntimeError for an allocation it could not make
+            return _out_of_memory(e, args)
         print(f"wtrace: error: {_error_text(e)}", file=sys.stderr)
         return 2
+
+
+def _out_of_memory(e: BaseException, args) -> int:
+    """One line for a refused or failed allocation; the ``--size`` hint only for a command that has ``--size``."""
+    from ..base.memory import NotEnoughMemory, out_of_memory
+
+    # A refusal up front says what it needs and what is left; a failed allocation gets what is left.
+    text = _one_line(e) if isinstance(e, NotEnoughMemory) else out_of_memory(e)
+    hint = " (try a smaller --size)" if getattr(args, "size", None) is not None else ""
+    print(f"wtrace: error: {text}{hint}", file=sys.stderr)
+    return 2
 
 
 #: Set when a command has moved its files into its --out folder (what an interrupt then reports).

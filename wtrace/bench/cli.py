@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import argparse
 import errno
+import math
 import sys
 from pathlib import Path
 
-from ..output.io import WriteError
+from ..output.io import OutputError, WriteError
 from .rows import BenchError, count_rows, read_rows
 
 __all__ = ["add_arguments", "main", "run", "run_sweep_config"]
 
-SWEEP_NAMES = ("table1", "ablation", "peers", "scaling", "trace")
+SWEEP_NAMES = ("table1", "ablation", "peers", "scaling", "trace", "temporal")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -37,6 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tri-levels", nargs="+", type=int, default=None, metavar="L",
                         help="scaling sweep: subdivision levels of the triangle sweep's mesh (default 0 1 2 3 4: "
                              "the bunny from 72k to 18.4M triangles)")
+    parser.add_argument("--speeds", nargs="+", type=float, default=None, metavar="DEG",
+                        help="temporal sweep: orbit speeds in degrees per frame (default 0.1 1 5)")
+    parser.add_argument("--frames", type=int, default=None, help="temporal sweep: frames per path (default 8)")
     parser.add_argument("--workers", type=int, default=None, metavar="N",
                         help="run the sweep's runs on a local Dask cluster of N worker processes (needs dask[distributed])")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -64,6 +68,10 @@ def _validate(args) -> None:
             raise BenchError(f"--{name} must be positive")
     if args.tri_levels is not None and min(args.tri_levels) < 0:
         raise BenchError("--tri-levels must be >= 0")
+    if args.speeds is not None and not all(math.isfinite(v) for v in args.speeds):
+        raise BenchError("--speeds must be finite numbers of degrees")
+    if args.frames is not None and args.frames < 1:
+        raise BenchError("--frames must be >= 1")
     if args.repeat is not None and args.repeat < 1:
         raise BenchError("--repeat must be >= 1")
     if args.workers is not None and args.workers < 1:
@@ -120,7 +128,10 @@ def run_sweep_config(name: str | None, overrides: dict | None = None, *, workers
         measure = dict(sweep=sweep, cfg=cfg, workers=workers, scheduler=scheduler, resume=resume,
                        progress=progress, plots=plots, on_row=arrived)
         if overwrite:
-            with staged(out, "the new sweep's results.csv and report.md") as st:
+            from .report import CHART_NAMES
+
+            with staged(out, "the new sweep's results.csv and report.md", replaces=("results.csv", "report.md",
+                                                                                     *CHART_NAMES)) as st:
                 rows, sections, path = _measure(st.dir, **measure)
             return rows, sections, st.final(path)
         marked_before = (out / PARTIAL_MARKER).exists()
@@ -132,7 +143,7 @@ def run_sweep_config(name: str | None, overrides: dict | None = None, *, workers
                              f"started, nothing in {out} was changed", exc.filename) from None
         try:
             result = _measure(out, **measure)
-        except BenchError:
+        except (BenchError, OutputError):
             if not appended and not marked_before:  # refused before any row (a damaged file): as it was
                 clear_partial(out)
             raise
@@ -161,7 +172,8 @@ def _measure(out: Path, *, sweep, cfg, workers, scheduler, resume, progress, plo
     rows = run_plan(sweep.plan(cfg), out / "results.csv", workers=workers, scheduler=scheduler, resume=resume,
                     progress=progress, on_row=on_row)
     sections = sweep.sections(rows, cfg)
-    path = write_report(rows, out, title=sweep.title, sections=sections, plots=plots)
+    path = write_report(rows, out, title=sweep.title, sections=sections, plots=plots,
+                        figures=sweep.figures(rows) if plots else None)
     return rows, sections, path
 
 
@@ -177,6 +189,9 @@ def run(args) -> int:
         overrides["tri_levels"] = list(args.tri_levels)
     if args.no_big:
         overrides["big"] = False
+    for key in ("speeds", "frames"):
+        if getattr(args, key, None) is not None:
+            overrides[key] = getattr(args, key)
     out = Path(args.out or get_sweep(name).defaults["out"])
     new: list[dict] = []
     try:
@@ -188,12 +203,14 @@ def run(args) -> int:
     except (ValueError, OSError) as exc:  # BenchError, bad switch names, a locked folder, a full disk
         print(f"wtrace bench: {_error_line(exc)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt as exc:
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGHUP under wtrace.base.signals.as_interrupts
+        from ..base.signals import Terminated
         from ..output.outdir import AFTER_COMMIT
 
         committed = exc.args == (AFTER_COMMIT,)
-        print(f"wtrace bench: interrupted; {_interrupted(out, args.overwrite, committed)}", file=sys.stderr)
-        return 130
+        what = f"terminated by {exc.name}" if isinstance(exc, Terminated) else "interrupted"
+        print(f"wtrace bench: {what}; {_interrupted(out, args.overwrite, committed)}", file=sys.stderr)
+        return 128 + exc.signum if isinstance(exc, Terminated) else 130
     if get_sweep(name).print_report:
         print(path.read_text())
     else:
@@ -230,4 +247,7 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m wtrace.bench`` (the same options as ``wtrace bench``)."""
     parser = argparse.ArgumentParser(prog="wtrace bench", description="wtrace benchmark sweeps: results.csv and report.md")
     add_arguments(parser)
-    return run(parser.parse_args(argv))
+    from ..base import signals, stdout
+
+    with signals.as_interrupts(), stdout.guarded():
+        return run(parser.parse_args(argv))

@@ -9,12 +9,11 @@ Same names, arguments, defaults and return conventions as trimesh's
 * A ray through a shared edge or vertex reports **one hit per surface
   crossing** (the first of the triangles meeting there in (t, id) order); a ray
   that only touches a ridge reports both faces (it enters and leaves).
-* Hits at a computed ``t >= 0`` count.  A ray starting exactly on a face has
-  ``t = 0`` exactly, and reports that face, when the face is perpendicular to
-  the direction's largest component (every term of ``t`` is then zero);
-  otherwise float32 rounding puts ``t`` a hair either side of 0, and a ray
-  whose ``t`` rounded below 0 reports the next surface along it (or nothing).
-  Start a ray a little behind the surface to be sure of reporting it.
+* Hits at ``t >= 0`` count.  A ray starting exactly on a face reports that
+  face at ``t = 0``, whatever its direction (Embree's answer: the kernels'
+  triangle test reports a t within its rounding bound of 0 as 0); a ray
+  lying in the face's plane never hits it.  Start a ray a little in front
+  of the surface to skip the face it starts on.
 * Only vertices that faces use take part (frame, checks): unused NaN or
   far-away vertices change no answer.
 * The mesh is traced in a local frame (centred on its bounding box, scaled by a
@@ -38,8 +37,8 @@ from ..base.cluster import is_dask_array
 from ..base.parallel import map_slices, resolve_threads
 from ..tracing.closest import trace
 
-#: The negative float32 closest to zero (minus the smallest denormal): the kernels count hits with
-#: t > tmin, so with this tmin a hit at t = 0 counts too.
+#: The negative float32 closest to zero (minus the smallest denormal): hits at t >= 0 count
+#: (the kernels count t = 0 with tmin = 0 too; the multi-hit walk's merging is kept as it was).
 _TMIN_BELOW_ZERO = float(-np.float32(1.4e-45))
 
 #: Fixed probe directions of ``contains_points`` (trimesh's first one, then two others), for repeatable answers.
@@ -48,6 +47,25 @@ _PROBES = np.array([
     [-0.7745966692, 0.3872983346, 0.5],
     [0.2672612419, -0.5345224838, 0.8017837257],
 ])
+
+
+#: Rays below which the directions are normalised on one thread.
+_PARALLEL_ROWS = 65536
+
+
+def _unit(d: np.ndarray) -> np.ndarray:
+    """Unit directions; zero and non-finite ones become 0 (they miss).
+
+    Row maxima and norms come from the columns (the same numbers as numpy's reductions over the
+    length-3 axis, at half the cost).
+    """
+    a = np.abs(d)
+    big = np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])[:, None]
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        d = np.where(big > 0, d / big, 0.0)  # first to [-1, 1]: 1e300 components must not overflow the norm
+        sq = d * d
+        norm = np.sqrt(sq[:, 0] + sq[:, 1] + sq[:, 2])[:, None]
+        return np.where(norm > 0, d / norm, 0.0)
 
 
 class RayMeshIntersector:
@@ -90,7 +108,7 @@ class RayMeshIntersector:
 
     def _rays(self, ray_origins, ray_directions):
         """float64 (n, 3) origins and unit directions (trimesh's checks and message)."""
-        return unit_rays(ray_origins, ray_directions)
+        return unit_rays(ray_origins, ray_directions, self.threads)
 
     # ------------------------------------------------------------ queries
     def intersects_id(
@@ -109,8 +127,9 @@ class RayMeshIntersector:
         multiple_hits : bool
             Every surface crossing along the ray (up to ``max_hits``, nearest
             first) or only the first hit.
-        max_hits : int
-            Most hits reported per ray.
+        max_hits : int or None
+            Most hits reported per ray (None: every one); 0 or less reports
+            none, as trimesh's Embree engine does.
         return_locations : bool
             Also return the (m, 3) float64 hit points.
 
@@ -121,14 +140,15 @@ class RayMeshIntersector:
         locations : (m, 3) float64, only if ``return_locations``.
         """
         o, d = self._rays(ray_origins, ray_directions)
+        if _no_hits_asked(max_hits):  # with multiple_hits or not, as trimesh's Embree engine
+            none = np.empty(0, np.int64)
+            return (none, none.copy(), np.empty((0, 3), np.float64)) if return_locations else (none, none.copy())
         frame = self._local()
         if multiple_hits:
             hits = frame.all_hits(o, d, max_hits, self.threads)
             tri, ray, t = hits.triangle, hits.ray, hits.t
         else:
-            parts = _in_slices(frame.first, o, d, self.threads)
-            first = np.concatenate([p[0] for p in parts])
-            t_first = np.concatenate([p[1] for p in parts])
+            first, t_first = frame.first(o, d, self.threads)
             ray = np.flatnonzero(first >= 0)
             tri, t = first[ray], t_first[ray]
         if return_locations:
@@ -158,8 +178,7 @@ class RayMeshIntersector:
 
             return intersects_first(self._local(), ray_origins, ray_directions)
         o, d = self._rays(ray_origins, ray_directions)
-        frame = self._local()
-        return np.concatenate(_in_slices(lambda a, b: frame.first(a, b)[0], o, d, self.threads))
+        return self._local().first(o, d, self.threads)[0]
 
     def intersects_any(self, ray_origins, ray_directions) -> np.ndarray:
         """(n,) bool: does each ray hit the surface (an any-hit query, which stops at the first triangle found).
@@ -171,7 +190,7 @@ class RayMeshIntersector:
 
             return intersects_any(self._local(), ray_origins, ray_directions)
         o, d = self._rays(ray_origins, ray_directions)
-        return np.concatenate(_in_slices(self._local().any, o, d, self.threads))
+        return self._local().any(o, d, self.threads)
 
     def contains_points(self, points) -> np.ndarray:
         """(n,) bool: is each point inside the mesh, by the parity of surface crossings along a ray.
@@ -182,8 +201,11 @@ class RayMeshIntersector:
         that is the answer; if one way escapes with no hit the point is outside;
         otherwise two more fixed directions vote.  On a mesh that is not
         watertight the answer is this same vote (as trimesh's engines give it):
-        meaningful where the probes do not pass through a hole.  Points on the
-        surface are undefined, as in trimesh.
+        meaningful where the probes do not pass through a hole.  A point
+        exactly on the surface is outside (False): each probe meets the face
+        it lies on at t = 0 both ways, so the two ways always disagree and the
+        six rays tie 3 to 3, which is outside (trimesh leaves such points
+        undefined).
         """
         p = np.asanyarray(points, dtype=np.float64)
         if p.size == 0:
@@ -230,7 +252,7 @@ class RayMeshIntersector:
         return self.__copy__()
 
 
-def unit_rays(ray_origins, ray_directions) -> tuple[np.ndarray, np.ndarray]:
+def unit_rays(ray_origins, ray_directions, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """float64 (n, 3) origins and unit directions (trimesh's checks and message); zero and non-finite ones miss."""
     o = np.array(ray_origins, dtype=np.float64)
     d = np.array(ray_directions, dtype=np.float64)
@@ -240,21 +262,13 @@ def unit_rays(ray_origins, ray_directions) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError("Ray origin and direction don't match!")
     if o.ndim != 2 or o.shape[1] != 3:
         raise ValueError(f"rays must have shape (n, 3), got {o.shape}")
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        big = np.abs(d).max(axis=1, keepdims=True)
-        d = np.where(big > 0, d / big, 0.0)  # first to [-1, 1]: 1e300 components must not overflow the norm
-        norm = np.linalg.norm(d, axis=1, keepdims=True)
-        d = np.where(norm > 0, d / norm, 0.0)  # zero (and non-finite) directions miss
-    return o, d
+    out = np.empty_like(d)
 
+    def unit(a: int, b: int) -> None:
+        out[a:b] = _unit(d[a:b])
 
-def _in_slices(fn, o: np.ndarray, d: np.ndarray, threads: int) -> list:
-    """``fn`` on ``threads`` contiguous slices of the rays at once (Warp releases the GIL while it traces)."""
-    if threads > 1 and len(o) >= 1024 * threads:
-        fn(o[:1], d[:1])  # compile before the threads start
-    else:
-        threads = 1
-    return map_slices(lambda a, b: fn(o[a:b], d[a:b]), len(o), threads)
+    map_slices(unit, len(d), threads if len(d) >= _PARALLEL_ROWS else 1)  # numpy lets go of the GIL
+    return o, out
 
 
 class _Frame:
@@ -287,17 +301,19 @@ class _Frame:
     def _local(self, o: np.ndarray) -> np.ndarray:
         return (o - self.center) * self.scale
 
-    def first(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(id, t) of the closest hit per ray; id -1 and t inf on a miss."""
+    def first(self, o: np.ndarray, d: np.ndarray, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """(id, t) of the closest hit per ray; id -1 and t inf on a miss (one ``trace`` call on ``threads``)."""
         if self.bvh is None or not len(o):
             return np.full(len(o), -1, np.int64), np.full(len(o), np.inf)
-        h = trace(self.bvh, self._local(o), d, tmin=_TMIN_BELOW_ZERO, optimizations="pet,wide")
+        h = trace(self.bvh, self._local(o), d, tmin=_TMIN_BELOW_ZERO, optimizations="pet,wide", threads=threads,
+                  counters=False)
         return h.triangle.astype(np.int64), h.t.astype(np.float64) / self.scale
 
-    def any(self, o: np.ndarray, d: np.ndarray) -> np.ndarray:
+    def any(self, o: np.ndarray, d: np.ndarray, threads: int = 1) -> np.ndarray:
         if self.bvh is None or not len(o):
             return np.zeros(len(o), bool)
-        return trace(self.bvh, self._local(o), d, any_hit=True, tmin=_TMIN_BELOW_ZERO, optimizations="pet,wide").hit
+        return trace(self.bvh, self._local(o), d, any_hit=True, tmin=_TMIN_BELOW_ZERO, optimizations="pet,wide",
+                     threads=threads, counters=False).hit
 
     def all_hits(self, o: np.ndarray, d: np.ndarray, max_hits, threads: int) -> AllHits:
         if self.bvh is None or not len(o):
@@ -323,3 +339,8 @@ class _Frame:
         ok = np.isfinite(t_plane) & (np.abs(denom) > 1e-12 * np.linalg.norm(n, axis=1))
         t64 = np.where(ok, t_plane, t)
         return o + d * t64[:, None]
+
+
+def _no_hits_asked(max_hits) -> bool:
+    """``max_hits`` is an int <= 0: trimesh's Embree engine then reports no hit (its loop runs ``max_hits`` times)."""
+    return isinstance(max_hits, (int, np.integer)) and not isinstance(max_hits, bool) and bool(max_hits <= 0)

@@ -1,6 +1,6 @@
 """Multi-hit traversal (Gribble, Naveros, Kerzner, JCGT 3(1), 2014): every triangle a ray crosses, nearest first.
 
-One walk of the 4-wide tree per ray (``wide.wide_walk`` with the visitor
+One walk of the 8-wide tree per ray (``wide.wide_walk`` with the visitor
 ``MULTI_HIT``) fills a buffer of the ``capacity`` nearest hits
 kept sorted by (t, triangle id).  Once the buffer is full its last entry bounds
 the walk exactly as a closest hit bounds PET: a box that starts beyond it
@@ -23,7 +23,7 @@ vertices, or reversed, is two hits.
 import warp as wp
 
 from .intersect import edge_functions, make_ray, sheared, triangle_hit
-from .traverse import Visitor
+from .traverse import Visitor, precedes
 from .types import T_FAR, BvhArrays, Ray
 from .wide import WideArrays, wide_walk
 
@@ -68,12 +68,6 @@ def same_crossing(
     if shared == 3:
         return True  # the same triangle twice
     return shared > 0 and (f0 & ON_EDGE) != 0 and (f1 & ON_EDGE) != 0
-
-
-@wp.func
-def precedes(t0: float, p0: int, t1: float, p1: int) -> bool:
-    """(t, id) order: nearer first, ties to the lower triangle id."""
-    return t0 < t1 or (t0 == t1 and p0 < p1)
 
 
 @wp.struct
@@ -190,7 +184,7 @@ def multi_hit_kernel(
     flag_buf: wp.array2d(dtype=wp.int32),
     count_out: wp.array(dtype=wp.int32),
 ):
-    """Buffer row ``k`` receives the nearest hits of ray ``rows[k]``, walking the 4-wide tree."""
+    """Buffer row ``k`` receives the nearest hits of ray ``rows[k]``, walking the 8-wide tree."""
     k = wp.tid()
     i = rows[k]
     ray = make_ray(origins[i], directions[i])

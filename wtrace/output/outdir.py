@@ -8,8 +8,9 @@ module makes the *set* of a run's files behave the same way.
   A second run into the same folder is refused in one line that names the
   process holding it.
 * :class:`Staging` collects a run's files in a hidden ``OUT/.wtrace-staging-*``
-  folder and moves them in with :meth:`Staging.commit`, Ctrl-C held off during
-  the moves.  An interrupted or failed run leaves ``OUT`` as it was.
+  folder and moves them in with :meth:`Staging.commit`, Ctrl-C and the
+  termination signals held off during the moves.  An interrupted, terminated
+  or failed run leaves ``OUT`` as it was.
 * :data:`PARTIAL_MARKER` (``OUT/wtrace-partial.txt``) says that the folder
   mixes two runs: it stands while a commit moves files in (and stays only if
   the process died meanwhile), and while ``wtrace bench`` appends rows in place.
@@ -22,14 +23,13 @@ import datetime as _dt
 import errno
 import os
 import shutil
-import signal
 import sys
 import tempfile
-import threading
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-from .files import OutputError, WriteError, check_out_dir, write_text
+from ..base.signals import held
+from .files import OutputError, WriteError, check_out_dir, open_own_file, printable, write_text
 
 __all__ = ["AFTER_COMMIT", "LOCK_NAME", "PARTIAL_MARKER", "FolderBusy", "Staging", "clear_partial", "folder_lock", "mark_partial",
            "staged"]
@@ -46,8 +46,9 @@ class FolderBusy(OutputError):
 
 
 def _describe_this_process() -> str:
+    """``pid N (command line, started T)`` as text that encodes to UTF-8 (argv bytes that are not are shown as ``\\xNN``)."""
     started = _dt.datetime.now().astimezone().isoformat(timespec="seconds")
-    argv = " ".join(Path(sys.argv[0]).name if i == 0 else a for i, a in enumerate(sys.argv)) or "python"
+    argv = " ".join(printable(Path(a).name if i == 0 else a) for i, a in enumerate(sys.argv)) or "python"
     return f"pid {os.getpid()} ({argv}, started {started})"
 
 
@@ -56,14 +57,14 @@ def _try_flock(path: Path):
     import fcntl
 
     while True:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        fd = open_own_file(path, os.O_RDWR | os.O_CREAT)  # never through a link: the folder may be shared
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
             return None
         try:  # the holder before us may have unlinked the file between our open and our flock
-            if os.fstat(fd).st_ino == os.stat(path).st_ino:
+            if os.fstat(fd).st_ino == os.lstat(path).st_ino:
                 return fd
         except FileNotFoundError:
             pass
@@ -127,25 +128,10 @@ def clear_partial(out: Path) -> None:
         os.unlink(Path(out) / PARTIAL_MARKER)
 
 
-#: The argument of the ``KeyboardInterrupt`` raised for a Ctrl-C held off while a commit moved files in:
+#: The argument of the ``KeyboardInterrupt`` (or :class:`~wtrace.base.signals.Terminated`) raised for a
+#: Ctrl-C (or SIGTERM, SIGHUP) held off while a commit moved files in:
 #: the run's files are in place (an interrupt message must not say otherwise).
 AFTER_COMMIT = "interrupted after the files were moved in"
-
-
-@contextlib.contextmanager
-def _sigint_held() -> Iterator[None]:
-    """Hold off Ctrl-C (SIGINT) for the block, then raise ``KeyboardInterrupt(AFTER_COMMIT)`` if one came."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    if caught:
-        raise KeyboardInterrupt(AFTER_COMMIT)
 
 
 class Staging:
@@ -157,11 +143,16 @@ class Staging:
         The destination folder (created if missing).
     what : str
         What the run writes, for the messages ("Table 1", "the coherence map").
+    replaces : iterable of str
+        Names of files in ``out`` that belong to the kind of run being staged
+        (an earlier sweep's charts): :meth:`commit` removes those this run did
+        not write, so no earlier run's file is left beside the new ones.
     """
 
-    def __init__(self, out: str | os.PathLike, what: str):
+    def __init__(self, out: str | os.PathLike, what: str, replaces: Iterable[str] = ()):
         self.out = check_out_dir(out)
         self.what = what
+        self.replaces = tuple(replaces)
         self.dir = Path(tempfile.mkdtemp(prefix=_STAGING_PREFIX, dir=self.out))
         self.committed: list[Path] = []
 
@@ -177,7 +168,10 @@ class Staging:
         """
         names = sorted(p.name for p in self.dir.iterdir())
         moved: list[Path] = []
-        with _sigint_held():
+        # Into another run's staging folder (a map of Table 1), the signals stay live: only the
+        # outer commit puts files where the user sees them, so only it may report AFTER_COMMIT.
+        nested = self.out.name.startswith(_STAGING_PREFIX)
+        with contextlib.nullcontext() if nested else held(AFTER_COMMIT):
             try:
                 mark_partial(self.out, f"a run writing {self.what} was stopped while moving its files in; "
                                        "some files are from that run, others from an earlier one")
@@ -193,6 +187,15 @@ class Staging:
                                      f"of {self.what} were moved in, so {self.out} mixes two runs (see "
                                      f"{PARTIAL_MARKER})", str(self.out / name)) from None
                 moved.append(self.out / name)
+            for name in sorted(set(self.replaces) - set(names)):
+                try:
+                    os.unlink(self.out / name)
+                except FileNotFoundError:
+                    pass
+                except OSError as exc:
+                    raise WriteError(exc.errno or errno.EIO, f"{_reason(exc)}; the files of {self.what} were moved in, "
+                                     f"but this earlier one is left beside them (see {PARTIAL_MARKER})",
+                                     str(self.out / name)) from None
             clear_partial(self.out)
             self.discard()
         return moved
@@ -207,15 +210,15 @@ def _reason(exc: OSError) -> str:
 
 
 @contextlib.contextmanager
-def staged(out: str | os.PathLike, what: str) -> Iterator[Staging]:
+def staged(out: str | os.PathLike, what: str, replaces: Iterable[str] = ()) -> Iterator[Staging]:
     """A :class:`Staging` for the block, committed when the block ends, discarded if it raises.
 
     The caller writes into ``staging.dir``; :attr:`Staging.committed` lists the
-    final paths afterwards.  A write that fails (a full disk) is re-raised as a
+    final paths afterwards; ``replaces`` as in :class:`Staging`.  A write that fails (a full disk) is re-raised as a
     :class:`~wtrace.output.io.WriteError` naming the destination file and saying
     that nothing in ``out`` changed.
     """
-    staging = Staging(out, what)
+    staging = Staging(out, what, replaces)
     try:
         yield staging
     except OSError as exc:

@@ -15,7 +15,11 @@ map.  All five plots are laid out by one helper, ``_figure``: a grid of map
 cells, an optional scalar-bar column and an optional legend row.
 
 Picture sizes are bounded (:data:`MAX_WINDOW_SIDE`, :data:`MAX_WINDOW_PIXELS`):
-a larger request raises ``ValueError`` instead of aborting the process in VTK.
+a larger request raises ``ValueError`` instead of aborting the process in VTK,
+except at the default scale, where maps too large for a window (a 8192 x
+8192 coherence map, Table 1's grid at 2600) are drawn at 1/k of their size,
+each picture pixel the mean of a k x k block, with a :class:`PictureScaled`
+warning: the traced data is never lost to the picture.
 
 Importing this module changes no environment variable: headless set-up
 (:func:`wtrace.output.gl.configure_headless`) runs when a plotter is made.
@@ -27,6 +31,8 @@ needs matplotlib or colorcet).
 
 from __future__ import annotations
 
+import dataclasses
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,6 +43,7 @@ import numpy as np
 import pyvista as pv
 
 from wtrace.output import gl
+from wtrace.output.gl import PictureScaled
 from wtrace.output.colormaps import colormap_rgb
 from wtrace.geometry.orders import pixel_order
 from wtrace.output.png import to_rgb_uint8
@@ -48,6 +55,7 @@ __all__ = [
     "LEGEND_PX",
     "MAX_WINDOW_PIXELS",
     "MAX_WINDOW_SIDE",
+    "PictureScaled",
     "STEP_KINDS",
     "TITLE_FONT",
     "TITLE_PX",
@@ -75,6 +83,14 @@ __all__ = [
     "title_lines",
     "add_label",
     "to_rgb_uint8",
+    "GIF_WRITERS",
+    "SPATIAL_RGB",
+    "TEMPORAL_LEGEND",
+    "TEMPORAL_RGB",
+    "frame_coherence_frames",
+    "frame_coherence_gif",
+    "frame_coherence_plot",
+    "temporal_chart",
 ]
 
 COHERENT_RGB = (0, 0, 255)
@@ -225,9 +241,23 @@ def lookup_table(cmap: str, clim: tuple[float, float], n_colors: int = 256) -> p
 # Argument checks
 # --------------------------------------------------------------------------- #
 def _require(result: Any, name: str, attrs: tuple[str, ...], what: str) -> None:
-    """TypeError naming the argument unless ``result`` has one of ``attrs``."""
-    if result is None or not any(hasattr(result, a) for a in attrs):
+    """TypeError naming the argument unless ``result`` has one of ``attrs``.
+
+    Looked up statically: a property is not run here (an uncounted kind's
+    step map raises its own error only when that kind is drawn).
+    """
+    if result is None or not any(_has_static(result, a) for a in attrs):
         raise TypeError(f"{name} must be {what}, got {type(result).__name__}")
+
+
+def _has_static(obj: Any, name: str) -> bool:
+    from inspect import getattr_static
+
+    try:
+        getattr_static(obj, name)
+    except AttributeError:
+        return False
+    return True
 
 
 def _check_int(value: Any, name: str, lo: int = 1) -> int:
@@ -238,10 +268,15 @@ def _check_int(value: Any, name: str, lo: int = 1) -> int:
     return int(value)
 
 
+def _fits(size: tuple[float, float]) -> bool:
+    w, h = size
+    return max(w, h) <= MAX_WINDOW_SIDE and w * h <= MAX_WINDOW_PIXELS
+
+
 def _check_window(size: tuple[int, int], what: str) -> tuple[int, int]:
     """``size`` as ints, or ValueError when the picture would exceed the bounds."""
     w, h = size
-    if max(w, h) > MAX_WINDOW_SIDE or w * h > MAX_WINDOW_PIXELS:
+    if not _fits((w, h)):
         raise ValueError(
             f"picture of {w} x {h} pixels ({what}) is too large: at most {MAX_WINDOW_SIDE} pixels a side "
             f"and {MAX_WINDOW_PIXELS:,} in all; use a smaller scale or window_size"
@@ -454,7 +489,10 @@ def _figure(
     margin when no cell has a title); the bar column is :data:`BAR_PX` wide
     and spans the rows; the legend row is :data:`LEGEND_PX` tall and spans
     the columns.  With ``window_size`` the cells share what the bar and
-    legend leave, and each map is fitted (letterboxed) in its cell.
+    legend leave, and each map is fitted (letterboxed) in its cell.  At the
+    default ``scale`` a picture too large for a window takes the largest
+    up-scale that fits, or the maps are drawn at 1/k of their size
+    (:class:`PictureScaled` warning).
     """
     rows, cols = len(cells), len(cells[0])
     top = TITLE_PX if any(c.title for row in cells for c in row) else 0
@@ -465,7 +503,7 @@ def _figure(
     cell_w: float
     cell_h: float
     if window_size is None:
-        s = _auto_scale(w, h) if scale is None else _check_int(scale, "scale")
+        cells, w, h, s = _fitted_scale(cells, w, h, scale, (cols, rows), top, (bar_w, legend_h))
         cell_w, cell_h = w * s, h * s + top
         size = _check_window((cols * cell_w + bar_w, rows * cell_h + legend_h), f"{cols} x {rows} maps of {w} x {h} at scale {s}")
     else:
@@ -504,6 +542,62 @@ def _figure(
         p.subplot(rows, 0)
         _draw_legend(p, size[0], legend_h, entries)
     return _finish(p, screenshot)
+
+
+def _fitted_scale(cells: list[list[_Cell]], w: int, h: int, scale: int | None, grid: tuple[int, int], top: int,
+                  margins: tuple[int, int]) -> tuple[list[list[_Cell]], int, int, int]:
+    """The cells, map size and up-scale of a picture drawn at ``scale`` (None: the default, which never refuses).
+
+    The default takes the largest up-scale that fits a window, or else draws the maps at 1/k of their size
+    (:class:`PictureScaled` warning); an explicit ``scale`` is kept (and refused later if too large).
+    """
+    cols, rows = grid
+    bar_w, legend_h = margins
+
+    def picture(k: int, s: int) -> tuple[int, int]:  # the window of maps at 1/k of their size, at scale s
+        return cols * -(-w // k) * s + bar_w, rows * (-(-h // k) * s + top) + legend_h
+
+    s = _auto_scale(w, h) if scale is None else _check_int(scale, "scale")
+    k = 1
+    if scale is None:
+        while s > 1 and not _fits(picture(1, s)):
+            s -= 1
+        while k < max(w, h) and not _fits(picture(k, 1)):
+            k += 1
+    if k > 1:
+        cells = [[_shrunk(c, w, h, k) for c in row] for row in cells]
+        maps = f"{cols} x {rows} maps of {w} x {h} pixels do" if rows * cols > 1 else f"a map of {w} x {h} pixels does"
+        warnings.warn(PictureScaled(
+            f"{maps} not fit in a picture (at most {MAX_WINDOW_SIDE} pixels a side and {MAX_WINDOW_PIXELS:,} "
+            f"in all): drawn at 1/{k} of the size, each picture pixel the mean of {k} x {k} map pixels"),
+            stacklevel=4)
+        w, h = -(-w // k), -(-h // k)
+    return cells, w, h, s
+
+
+def _shrunk(cell: _Cell, w: int, h: int, k: int) -> _Cell:
+    """``cell``'s ``w x h`` map at 1/k of its size: each k x k block (partial at the right and bottom) is its mean."""
+    values = np.asarray(cell.mesh.cell_data[cell.scalars]).reshape(h, w, -1)[::-1]  # VTK's rows are bottom first
+    small = _block_mean(values, k)
+    small = np.round(small).astype(np.uint8) if cell.rgb else small
+    return dataclasses.replace(cell, mesh=image_data(small if small.shape[2] > 1 else small[:, :, 0], cell.scalars))
+
+
+def _block_mean(values: np.ndarray, k: int) -> np.ndarray:
+    """The mean of each ``k x k`` block of an (H, W, C) array: (ceil(H/k), ceil(W/k), C) float64.
+
+    Blocks at the right and bottom edges are partial (the mean of the pixels
+    they hold).  Computed a block row at a time, so a 16384^2 map needs no
+    second full-size array.
+    """
+    h, w, c = values.shape
+    starts = np.arange(0, w, k)
+    widths = np.diff(np.append(starts, w))
+    out = np.empty((-(-h // k), len(starts), c), np.float64)
+    for i in range(out.shape[0]):
+        band = values[i * k:(i + 1) * k].sum(axis=0, dtype=np.float64)
+        out[i] = np.add.reduceat(band, starts, axis=0) / (len(values[i * k:(i + 1) * k]) * widths)[:, None]
+    return out
 
 
 def _draw_legend(p: pv.Plotter, width: int, height: int,
@@ -1145,3 +1239,211 @@ def comparison_grid(
     ]]  # fmt: skip
     return _figure(cells, w, h, scale=scale, window_size=_window_arg(window_size), screenshot=screenshot,
                    bar=_Bar(lookup_table(cmap, clim), clim, "steps"))
+
+
+# --------------------------------------------------------------------------- #
+# Temporal coherence along a camera path (wtrace.frame_coherence_map)
+# --------------------------------------------------------------------------- #
+_TEMPORAL = "a TemporalCoherenceResult (with a 'same' (F, H, W) bool stack)"
+TEMPORAL_LEGEND: tuple[tuple[str, tuple[int, int, int]], ...] = (
+    ("same triangle as this pixel in the previous frame", COHERENT_RGB),
+    ("different (a miss is triangle -1)", (0, 0, 0)),
+)
+"""The legend of :func:`frame_coherence_plot`: (text, RGB) per colour."""
+TEMPORAL_RGB: tuple[int, int, int] = COHERENT_RGB
+"""Line colour of temporal coherence in :func:`temporal_chart`."""
+SPATIAL_RGB: tuple[int, int, int] = (230, 140, 0)
+"""Line colour of spatial coherence in :func:`temporal_chart`."""
+GIF_WRITERS: tuple[str, ...] = ("imageio", "PIL")
+"""Packages :func:`frame_coherence_gif` writes with, in order of preference (the first importable one)."""
+
+
+def _temporal_frames(result: Any) -> np.ndarray:
+    _require(result, "result", ("same",), _TEMPORAL)
+    same = np.asarray(result.same)
+    if same.ndim != 3 or same.dtype != bool:
+        raise TypeError(f"result must be {_TEMPORAL}, its 'same' is {same.dtype} of shape {same.shape}")
+    return same
+
+
+def _frame_index(frame: Any, frames: int) -> int:
+    if isinstance(frame, bool) or not isinstance(frame, (int, np.integer)):
+        raise TypeError(f"frame must be an int, got {type(frame).__name__}")
+    if not -frames <= frame < frames:
+        raise ValueError(f"frame must be in 0..{frames - 1} (or negative from the end), got {frame}")
+    return int(frame) % frames
+
+
+def frame_coherence_plot(
+    result: Any,
+    frame: int = -1,
+    *,
+    screenshot: PathLike | None = None,
+    title: str | bool | None = None,
+    legend: bool = True,
+    scale: int | None = None,
+    window_size: tuple[int, int] | None = None,
+) -> pv.Plotter:
+    """The temporal coherence map of one frame: blue where the pixel hit the triangle it hit in the frame before.
+
+    Parameters
+    ----------
+    result : TemporalCoherenceResult
+    frame : int
+        Which frame (default the last; negative counts from the end). Frame 0
+        has no frame before it: its map is all black.
+    screenshot, title, legend, scale, window_size
+        As in :func:`coherence_plot` (the default title is
+        ``scene · frame f/F · count/pixels (pct%) · spatial (order) pct%``).
+
+    Returns
+    -------
+    pyvista.Plotter
+    """
+    same = _temporal_frames(result)
+    f = _frame_index(frame, len(same))
+    rgb = coherence_rgb(same[f])
+    w, h = _result_size(result, rgb)
+    count = int(same[f].sum())
+    pct = 100.0 * count / same[f].size if same[f].size else 0.0
+    default = f"{getattr(result, 'scene', '?')} · frame {f}/{len(same)} · {count}/{same[f].size} ({pct:.1f}%)"
+    spatial = getattr(result, "spatial", None)
+    if spatial is not None:
+        default += f" · spatial ({getattr(result, 'order', '?')}) {100.0 * float(spatial[f]):.1f}%"
+    cell = _Cell(image_data(rgb, "rgb"), "rgb", _resolve_title(title, default), rgb=True)
+    return _figure([[cell]], w, h, scale=scale, window_size=_window_arg(window_size), screenshot=screenshot,
+                   legend=TEMPORAL_LEGEND if legend else False)
+
+
+def temporal_chart(
+    result: Any,
+    *,
+    screenshot: PathLike | None = None,
+    title: str | bool | None = None,
+    window_size: tuple[int, int] = (640, 360),
+) -> pv.Plotter:
+    """Temporal against spatial coherence over a camera path: one line each, fraction against frame.
+
+    The temporal line starts at frame 1 (frame 0 has no frame before it);
+    the spatial line (the frame's own coherence in the result's order) covers
+    every frame.  Blue (:data:`TEMPORAL_RGB`) temporal, orange
+    (:data:`SPATIAL_RGB`) spatial, on white.
+
+    Parameters
+    ----------
+    result : TemporalCoherenceResult
+        Needs ``same`` (F, H, W) and ``spatial`` (F,).
+    screenshot, title
+        As in :func:`coherence_plot`.
+    window_size : (int, int)
+        The picture's size in pixels.
+
+    Returns
+    -------
+    pyvista.Plotter
+    """
+    same = _temporal_frames(result)
+    _require(result, "result", ("spatial",), _TEMPORAL)
+    size = _check_window(window_size, "window_size")
+    frames = len(same)
+    temporal = same.reshape(frames, -1).mean(axis=1) if same[0].size else np.zeros(frames)
+    spatial = np.asarray(result.spatial, np.float64)
+    p = _new_plotter(size, screenshot)
+    p.set_background("white")  # type: ignore[arg-type]  # pyvista's decorator hides the signature
+    chart = pv.Chart2D()
+    x = np.arange(frames, dtype=np.float64)
+    if frames > 1:
+        chart.line(x[1:], temporal[1:], color=TEMPORAL_RGB, width=2.0, label="temporal (previous frame)")
+    else:
+        chart.scatter(x, temporal, color=TEMPORAL_RGB, size=6, label="temporal (previous frame)")
+    chart.line(x, spatial, color=SPATIAL_RGB, width=2.0, label=f"spatial ({getattr(result, 'order', '?')} order)")
+    chart.x_axis.label = "frame"
+    chart.y_axis.label = "coherent pixels (fraction)"
+    chart.x_range = [0.0, float(max(frames - 1, 1))]
+    chart.y_range = [0.0, 1.0]
+    chart.title = _resolve_title(title, f"{getattr(result, 'scene', '?')} · {frames} frames · "
+                                        f"{getattr(result, 'width', '?')}x{getattr(result, 'height', '?')}")
+    chart.background_color = "white"
+    p.add_chart(chart)
+    return _finish(p, screenshot)
+
+
+def frame_coherence_frames(result: Any, scale: int | None = None) -> np.ndarray:
+    """Each frame's temporal map (:func:`coherence_rgb`) as pixels, each map pixel a ``scale x scale`` square.
+
+    Parameters
+    ----------
+    result : TemporalCoherenceResult
+    scale : int, optional
+        Default as in :func:`coherence_plot` (1 for maps of 256 pixels or more).
+
+    Returns
+    -------
+    ndarray of uint8, shape (F, H * scale, W * scale, 3)
+    """
+    same = _temporal_frames(result)
+    h, w = same.shape[1:]
+    s = _auto_scale(w, h) if scale is None else _check_int(scale, "scale")
+    _check_window((w * s, h * s), f"frames of {w} x {h} at scale {s}")
+    rgb = np.zeros(same.shape + (3,), np.uint8)
+    rgb[same] = COHERENT_RGB
+    return np.repeat(np.repeat(rgb, s, axis=1), s, axis=2)
+
+
+def frame_coherence_gif(result: Any, path: PathLike, *, fps: float = 10.0, scale: int | None = None) -> Path:
+    """Write the temporal maps along the path as an animated GIF (one frame per path frame, looping); returns the path.
+
+    Written atomically (:mod:`wtrace.output.files`) by imageio where it is
+    installed, else by Pillow (:data:`GIF_WRITERS`); Pillow stores
+    consecutive equal maps as one GIF frame lasting as long as both.
+
+    Parameters
+    ----------
+    result : TemporalCoherenceResult
+    path : str or Path
+        Destination, ending in ``.gif``.
+    fps : float
+        Frames per second, > 0 (GIF stores whole hundredths of a second).
+    scale : int, optional
+        As :func:`frame_coherence_frames`.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    ImportError
+        Neither imageio nor Pillow is installed (the message says what to install).
+    """
+    from .files import atomic_write, check_out_file
+
+    frames = frame_coherence_frames(result, scale)
+    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) or not 0 < fps <= 100:
+        raise ValueError(f"fps must be a number in (0, 100], got {fps!r}")
+    out = check_out_file(path, (".gif",))
+    writer = _gif_writer()
+    ms = max(10, int(round(1000.0 / float(fps) / 10.0)) * 10)
+    with atomic_write(out) as fh:
+        writer(fh, frames, ms)
+    return out
+
+
+def _gif_writer() -> Any:
+    """The first importable writer of :data:`GIF_WRITERS`: ``write(file, frames, ms_per_frame)``."""
+    import importlib
+
+    for name in GIF_WRITERS:
+        try:
+            module = importlib.import_module("imageio.v3" if name == "imageio" else "PIL.Image")
+        except ImportError:
+            continue
+        if name == "imageio":
+            return lambda fh, frames, ms: fh.write(module.imwrite("<bytes>", frames, extension=".gif", duration=ms, loop=0))
+        return lambda fh, frames, ms: _pillow_gif(module, fh, frames, ms)
+    raise ImportError("writing an animated GIF needs imageio or Pillow; install one: pip install imageio")
+
+
+def _pillow_gif(image: Any, fh: Any, frames: np.ndarray, ms: int) -> None:
+    first, *rest = [image.fromarray(f, "RGB") for f in frames]
+    first.save(fh, format="GIF", save_all=True, append_images=rest, duration=ms, loop=0, optimize=False)

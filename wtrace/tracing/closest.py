@@ -10,10 +10,11 @@ import warp as wp
 
 from ..base.counters import TraversalSteps
 from ..accel.bvh import Bvh
-from ..accel.device import bvh_arrays, no_wide, wide_arrays
+from ..accel.device import bvh_arrays, no_wide, wide_arrays, wrap
 from ..kernels.batch import trace_kernel
 from ..base.checks import as_numbers
-from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO, STACK_SIZE, T_FAR, traceable
+from ..base.limits import MAX_COORDINATE, MIN_EXTENT_RATIO, STACK_SIZE, T_FAR, WIDE_STACK_SIZE, WIDE_STACK_SMALL, WIDE_WIDTH, traceable
+from ..base.parallel import map_slices, resolve_threads
 from ..base.optimizations import Optimizations, OptimizationsLike
 
 
@@ -54,11 +55,12 @@ TINY_DIRECTION = 2.0**-40
 def _rescale_tiny(d: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
     """Scale tiny (but non-zero) directions by exact powers of two to unit size.
 
-    The kernels' slab test gives a zero component a huge finite inverse
+    The kernels' slab test gives a component below 1e-30 a capped inverse
     (1e30), which a direction of 1e-30 would compete with; scaling by 2**k
     keeps the very same line and rounding, and ``t`` scales back exactly.
     """
-    m = np.abs(d).max(axis=1) if len(d) else np.zeros(0, np.float32)
+    # Per row max |component| from the columns (numpy's max over a length-3 axis costs ~30x more).
+    m = np.maximum(np.maximum(np.abs(d[:, 0]), np.abs(d[:, 1])), np.abs(d[:, 2]))
     tiny = (m > 0) & (m < TINY_DIRECTION)
     if not tiny.any():
         return d, None
@@ -129,8 +131,10 @@ def far_origins(o: np.ndarray, bvh: Bvh | None = None) -> str | None:
     """
     if not len(o):
         return None
-    a = np.abs(o)
-    biggest = float(np.where(np.isfinite(a), a, 0.0).max())
+    biggest = max(float(o.max()), -float(o.min()))  # two reductions, no temporaries
+    if not np.isfinite(biggest):  # some origin is not finite: the largest finite |coordinate|
+        a = np.abs(o)
+        biggest = float(np.where(np.isfinite(a), a, 0.0).max())
     extent = float((bvh.root_box[1] - bvh.root_box[0]).max()) if bvh is not None else 0.0
     if traceable(extent, biggest):
         return None
@@ -173,6 +177,8 @@ def trace(
     tmin: float | np.ndarray | None = None,
     optimizations: OptimizationsLike = "pet",
     device: str = "cpu",
+    threads: int | None = 1,
+    counters: bool = True,
 ) -> Hits:
     """Trace rays against ``bvh``.
 
@@ -183,17 +189,27 @@ def trace(
         Directions need not be unit length; ``t`` is in their units.  A ray
         with a non-finite component or a zero direction misses.
     tmax, tmin : float or (N,) array, optional
-        Hits count for ``tmin < t <= tmax`` (defaults 0 and infinity); hits
-        beyond ``T_FAR`` (3e38, in units of the direction) miss.
+        Hits count for ``tmin < t <= tmax`` (defaults 0 and infinity), and
+        at ``t = 0`` when ``tmin`` is 0: a ray starting on a face hits it at
+        t = 0 exactly, whatever its direction (pass a small ``tmin > 0`` to
+        skip it); hits beyond ``T_FAR`` (3e38, in units of the direction)
+        miss.  Ties in t go to the lower triangle id.
     any_hit : bool
         Stop at the first triangle found in the interval (occlusion query);
         ``t``/``triangle`` are then that triangle's, not necessarily the closest.
     optimizations : str or Optimizations
         Of the switches, ``pet`` (cull boxes beyond the current closest hit)
-        and ``wide`` (walk the 4-wide tree) apply; results are identical,
-        only the counters change.
+        and ``wide`` (walk the 8-wide tree, the fast path for rays that are
+        not in a camera tile) apply; results are identical, only the counters
+        change (``nodes`` counts wide nodes there).
     device : str
         Warp device; the kernels run unchanged on "cuda" where one exists.
+    threads : int or None
+        CPU threads (default 1; None: all cores), each launching a share of
+        the rays; the result does not depend on it.
+    counters : bool
+        Count the work per ray (``nodes``, ``leaves``, ``tests``); False
+        compiles the counting out (a few % faster) and leaves them 0.
 
     Returns
     -------
@@ -210,33 +226,48 @@ def trace(
     check_bvh(bvh)
     check_device(device)
     opts = Optimizations.parse(optimizations)
-    if not isinstance(any_hit, (bool, np.bool_)):
-        raise TypeError(f"any_hit must be a bool, got {any_hit!r}")
+    for name, flag in (("any_hit", any_hit), ("counters", counters)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise TypeError(f"{name} must be a bool, got {flag!r}")
+    workers = resolve_threads(threads)
     o, d, t0, t1, scale = ray_batch(origins, directions, tmin, tmax, bvh)
-    n = len(o)
-    arrays = bvh_arrays(bvh, device)
-    outs = [wp.empty(n, dtype=dt, device=device) for dt in (float, wp.int32, float, float, wp.int32, wp.int32, wp.int32)]
-    if n:
-        wide = wide_arrays(bvh, device) if opts.wide else no_wide(device)
-        wp.launch(
-            trace_kernel(opts.wide),
-            dim=n,
-            inputs=[
-                arrays,
-                wide,
-                wp.array(o, dtype=wp.vec3, device=device),
-                wp.array(d, dtype=wp.vec3, device=device),
-                wp.array(t0, dtype=float, device=device),
-                wp.array(t1, dtype=float, device=device),
-                int(opts.pet),
-                int(any_hit),
-            ],
-            outputs=outs,
-            device=device,
-        )
-    t, tri, u, v, nodes, leaves, tests = (a.numpy() for a in outs)
+    t, tri, u, v, nodes, leaves, tests = trace_batch(bvh, o, d, t0, t1, opts.pet, bool(any_hit), opts.wide,
+                                                     device=device, threads=workers, counters=bool(counters))
     if scale is not None:
         with np.errstate(over="ignore"):
             t = (t.astype(np.float64) * scale).astype(np.float32)
     t = np.where(tri >= 0, t, np.inf).astype(np.float32)
     return Hits(t=t, triangle=tri, u=u, v=v, nodes=nodes, leaves=leaves, tests=tests)
+
+
+#: Rays per thread slice below which more slices than threads do not pay.
+_SLICE_RAYS = 16384
+
+
+def trace_batch(bvh: Bvh, o: np.ndarray, d: np.ndarray, t0: np.ndarray, t1: np.ndarray, pet: bool, any_hit: bool,
+                wide: bool, width: int = WIDE_WIDTH, device: str = "cpu", threads: int = 1,
+                counters: bool = True) -> tuple[np.ndarray, ...]:
+    """The kernel of :func:`trace` on checked float32 rays: (t, triangle, u, v, nodes, leaves, tests) arrays.
+
+    ``wide`` walks the ``width``-wide tree (every width in ``WIDE_WIDTHS`` is
+    compiled; tests compare them); ``threads`` launch independent slices;
+    without ``counters`` the counter arrays are zeros.
+    """
+    n = len(o)
+    arrays = bvh_arrays(bvh, device)
+    outs = [wp.empty(n, dtype=dt, device=device) for dt in (float, wp.int32, float, float)]
+    outs += [(wp.empty if counters else wp.zeros)(n, dtype=wp.int32, device=device) for _ in range(3)]
+    if n:
+        tree = wide_arrays(bvh, device, width) if wide else no_wide(device, width)
+        kernel = trace_kernel(wide, width, WIDE_STACK_SMALL if tree.stack_need <= WIDE_STACK_SMALL else WIDE_STACK_SIZE,
+                              counters)
+        ins: list[wp.array] = [wrap(a, dt, device) for a, dt in ((o, wp.vec3), (d, wp.vec3), (t0, float), (t1, float))]
+
+        def run(a: int, b: int) -> None:
+            if b > a:
+                wp.launch(kernel, dim=b - a, inputs=[arrays, tree, *(x[a:b] for x in ins), int(pet), int(any_hit)],
+                          outputs=[x[a:b] for x in outs], device=device)
+
+        wp.load_module(kernel.module, device=device)  # compile before threads start
+        map_slices(run, n, threads, device, per_thread=max(1, min(8, n // (_SLICE_RAYS * max(threads, 1)))))
+    return tuple(a.numpy() for a in outs)
