@@ -33,6 +33,7 @@ import numpy as np
 
 from ..accel.bvh import build_bvh, referenced
 from ..tracing.multihit import AllHits, trace_all
+from ..base.cluster import is_dask_array
 from ..base.parallel import map_slices, resolve_threads
 from ..tracing.closest import trace
 
@@ -107,21 +108,7 @@ class RayMeshIntersector:
 
     def _rays(self, ray_origins, ray_directions):
         """float64 (n, 3) origins and unit directions (trimesh's checks and message)."""
-        o = np.array(ray_origins, dtype=np.float64)
-        d = np.array(ray_directions, dtype=np.float64)
-        if o.size == 0 and d.size == 0:
-            return np.zeros((0, 3)), np.zeros((0, 3))
-        if o.shape != d.shape:
-            raise ValueError("Ray origin and direction don't match!")
-        if o.ndim != 2 or o.shape[1] != 3:
-            raise ValueError(f"rays must have shape (n, 3), got {o.shape}")
-        out = np.empty_like(d)
-
-        def unit(a: int, b: int) -> None:
-            out[a:b] = _unit(d[a:b])
-
-        map_slices(unit, len(d), self.threads if len(d) >= _PARALLEL_ROWS else 1)  # numpy lets go of the GIL
-        return o, out
+        return unit_rays(ray_origins, ray_directions, self.threads)
 
     # ------------------------------------------------------------ queries
     def intersects_id(
@@ -169,18 +156,39 @@ class RayMeshIntersector:
         return tri, ray
 
     def intersects_location(self, ray_origins, ray_directions, multiple_hits: bool = True):
-        """Where rays hit the surface: ``(locations, index_ray, index_tri)``; see :meth:`intersects_id`."""
+        """Where rays hit the surface: ``(locations, index_ray, index_tri)``; see :meth:`intersects_id`.
+
+        Given Dask arrays, three Dask arrays of unknown length (one chunk per chunk of rays, grouped by ray).
+        """
+        if is_dask_array(ray_origins) or is_dask_array(ray_directions):
+            from .mesh_on_dask import intersects_location
+
+            return intersects_location(self._local(), ray_origins, ray_directions, multiple_hits)
         tri, ray, loc = self.intersects_id(ray_origins, ray_directions, multiple_hits=multiple_hits,
                                            return_locations=True)
         return loc, ray, tri
 
     def intersects_first(self, ray_origins, ray_directions) -> np.ndarray:
-        """(n,) int64 index of the first triangle each ray hits, -1 where it hits nothing."""
+        """(n,) int64 index of the first triangle each ray hits, -1 where it hits nothing.
+
+        Given Dask arrays (rows chunked), the answer is an (n,) Dask array, traced chunk by chunk on Dask.
+        """
+        if is_dask_array(ray_origins) or is_dask_array(ray_directions):
+            from .mesh_on_dask import intersects_first
+
+            return intersects_first(self._local(), ray_origins, ray_directions)
         o, d = self._rays(ray_origins, ray_directions)
         return self._local().first(o, d, self.threads)[0]
 
     def intersects_any(self, ray_origins, ray_directions) -> np.ndarray:
-        """(n,) bool: does each ray hit the surface (an any-hit query, which stops at the first triangle found)."""
+        """(n,) bool: does each ray hit the surface (an any-hit query, which stops at the first triangle found).
+
+        Given Dask arrays, an (n,) Dask array, as :meth:`intersects_first`.
+        """
+        if is_dask_array(ray_origins) or is_dask_array(ray_directions):
+            from .mesh_on_dask import intersects_any
+
+            return intersects_any(self._local(), ray_origins, ray_directions)
         o, d = self._rays(ray_origins, ray_directions)
         return self._local().any(o, d, self.threads)
 
@@ -244,8 +252,29 @@ class RayMeshIntersector:
         return self.__copy__()
 
 
+def unit_rays(ray_origins, ray_directions, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """float64 (n, 3) origins and unit directions (trimesh's checks and message); zero and non-finite ones miss."""
+    o = np.array(ray_origins, dtype=np.float64)
+    d = np.array(ray_directions, dtype=np.float64)
+    if o.size == 0 and d.size == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    if o.shape != d.shape:
+        raise ValueError("Ray origin and direction don't match!")
+    if o.ndim != 2 or o.shape[1] != 3:
+        raise ValueError(f"rays must have shape (n, 3), got {o.shape}")
+    out = np.empty_like(d)
+
+    def unit(a: int, b: int) -> None:
+        out[a:b] = _unit(d[a:b])
+
+    map_slices(unit, len(d), threads if len(d) >= _PARALLEL_ROWS else 1)  # numpy lets go of the GIL
+    return o, out
+
+
 class _Frame:
     """A mesh in its local frame: ``x_local = (x - center) * scale`` with ``scale`` a power of two."""
+
+    unit_rays = staticmethod(unit_rays)  # the queries' ray checks, for a chunk on a Dask worker
 
     def __init__(self, mesh):
         v = np.asarray(mesh.vertices, np.float64).reshape(-1, 3)
