@@ -132,7 +132,7 @@ def trace(
     any_hit: bool = False,
     *,
     tmin=None,
-    optimizations: OptimizationsLike = "pet",
+    optimizations: OptimizationsLike = "pet,wide",
     chunk: int | None = None,
     client=None,
 ) -> DaskHits:
