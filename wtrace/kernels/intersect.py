@@ -128,10 +128,16 @@ def edge_functions(A: wp.vec3, B: wp.vec3, C: wp.vec3) -> wp.vec3:
     V = A[0] * C[1] - A[1] * C[0]
     W = B[0] * A[1] - B[1] * A[0]
     if U == 0.0 or V == 0.0 or W == 0.0:
-        # Fall back to double precision on edges so shared edges are watertight.
-        U = float(wp.float64(C[0]) * wp.float64(B[1]) - wp.float64(C[1]) * wp.float64(B[0]))
-        V = float(wp.float64(A[0]) * wp.float64(C[1]) - wp.float64(A[1]) * wp.float64(C[0]))
-        W = float(wp.float64(B[0]) * wp.float64(A[1]) - wp.float64(B[1]) * wp.float64(A[0]))
+        return edge_functions64(A, B, C)  # on an edge: double precision, so shared edges are watertight
+    return wp.vec3(U, V, W)
+
+
+@wp.func(inline=False)
+def edge_functions64(A: wp.vec3, B: wp.vec3, C: wp.vec3) -> wp.vec3:
+    """:func:`edge_functions` in double precision (rare), out of line to keep the leaf loops' float32 path short."""
+    U = float(wp.float64(C[0]) * wp.float64(B[1]) - wp.float64(C[1]) * wp.float64(B[0]))
+    V = float(wp.float64(A[0]) * wp.float64(C[1]) - wp.float64(A[1]) * wp.float64(C[0]))
+    W = float(wp.float64(B[0]) * wp.float64(A[1]) - wp.float64(B[1]) * wp.float64(A[0]))
     return wp.vec3(U, V, W)
 
 
@@ -325,12 +331,14 @@ def watertight(qa: wp.vec3, qb: wp.vec3, qc: wp.vec3, sh: wp.vec3, t_min: float,
     return wp.vec4(t, V * inv_det, W * inv_det, HIT)
 
 
-@wp.func
+@wp.func(inline=False)
 def refine(r: wp.vec4, a: wp.vec3, b: wp.vec3, c: wp.vec3, po: wp.vec3, pd: wp.vec3, k: wp.vec3i) -> wp.vec4:
     """A :func:`watertight` hit ``r`` flagged REFINE, its t recomputed: world vertices, the ray's origin and
     direction on its axes ``k`` (``permute(o, k)``, ``permute(d, k)``).
 
-    Returns (t, u, v, HIT); a t within its double-precision error bound of 0 is 0.
+    Returns (t, u, v, HIT); a t within its double-precision error bound of 0 is 0.  Out of line
+    (``inline=False``, as :func:`edge_functions64`): the rare double-precision code is then one call
+    instead of some 300 instructions in every leaf loop.
     """
     p = refined_hit(a, b, c, po, pd, k, r[0], r[1], r[2])
     t = p[0]
@@ -350,6 +358,4 @@ def triangle_hit(ray: Ray, a: wp.vec3, b: wp.vec3, c: wp.vec3, t_min: float, t_m
                    wp.vec3i(ray.kx, ray.ky, ray.kz))
         if not in_interval(r[0], t_min, t_max):
             return wp.vec3(T_FAR, 0.0, 0.0)
-    elif r[3] == MISSED:
-        return wp.vec3(T_FAR, 0.0, 0.0)
-    return wp.vec3(r[0], r[1], r[2])
+    return wp.vec3(r[0], r[1], r[2])  # a miss is (T_FAR, 0, 0)
