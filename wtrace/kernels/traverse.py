@@ -91,11 +91,12 @@ def precedes(t: float, prim: int, best_t: float, best_prim: int) -> bool:
 def test_triangle(bvh: BvhArrays, ray: Ray, slot: int, t_min: float, h: Hit) -> Hit:
     """Test one leaf slot and keep it if it :func:`precedes` the hit so far."""
     h.tests += 1
-    r = triangle_hit(ray, bvh.tri_a[slot], bvh.tri_b[slot], bvh.tri_c[slot], t_min, h.t)
+    i = slot & 0x7FFFFFFF  # never negative: spares the arrays' negative-index wrap
+    r = triangle_hit(ray, bvh.tri_a[i], bvh.tri_b[i], bvh.tri_c[i], t_min, h.t)
     if r[0] < T_FAR:
         keep = r[0] < h.t  # precedes' first case, so the ids are loaded only for a tie in t
         if r[0] == h.t:
-            keep = precedes(r[0], bvh.prim_id[slot], h.t, hit_triangle(bvh, h.slot))
+            keep = precedes(r[0], bvh.prim_id[i], h.t, hit_triangle(bvh, h.slot))
         if keep:
             h.t = r[0]
             h.u = r[1]
