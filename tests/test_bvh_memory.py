@@ -150,6 +150,11 @@ def test_the_process_grows_by_what_the_tree_holds(threads):
         scene = wtrace.load_scene("conference")
         o, d = scene.camera.rays(64, 64)
         wtrace.trace(wtrace.build_bvh(scene.vertices, scene.faces[:500], threads={threads}), o, d)  # kernels loaded
+        import warp as wp
+        from wtrace.base.limits import WIDE_STACK_SIZE, WIDE_STACK_SMALL
+        from wtrace.kernels.batch import trace_kernel
+        for stack in (WIDE_STACK_SMALL, WIDE_STACK_SIZE):  # both stack variants (a cold cache compiles them)
+            wp.load_module(trace_kernel(True, stack=stack).module, device="cpu")
         gc.collect()
         reset_peak()
         base = process_memory()["rss"]
@@ -159,6 +164,9 @@ def test_the_process_grows_by_what_the_tree_holds(threads):
         kept = bvh.nbytes - scene.vertices.nbytes - scene.faces.nbytes  # the tree shares the scene's mesh
         print(json.dumps([now["rss"] - base, now["peak"] - base, kept, len(scene.faces)]))
     """)
+    # A first process fills the kernel cache: compiling in the measuring process would leave the compiler's
+    # freed memory for the tree to reuse (a cold cache measured 85 B/tri grown for a tree of 108.5).
+    subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
     grown, peak, kept, tris = json.loads(out.stdout.strip().splitlines()[-1])
     assert 0.9 * kept <= grown <= 1.15 * kept + 2**21, f"grew {grown / tris:.1f} B/tri, the tree keeps {kept / tris:.1f}"

@@ -32,6 +32,11 @@ VICTIM_TEXT = b"precious data, not wtrace's\n"
 COMPILE_NOTICE = "wtrace: compiling Warp kernels"
 
 
+def quiet(err: bytes) -> bytes:
+    """``err`` less the first-compile notice (a cold Warp cache prints it): what must be empty on a quiet exit."""
+    return b"".join(ln for ln in err.splitlines(keepends=True) if not ln.startswith(COMPILE_NOTICE.encode()))
+
+
 def one_line(err: str, prefix: str = "wtrace") -> str:
     """The one line of ``err`` that starts with ``prefix`` (the first-compile notice aside, which a cold cache prints)."""
     lines = [line for line in err.splitlines() if line.startswith(prefix) and not line.startswith(COMPILE_NOTICE)]
@@ -287,7 +292,7 @@ def test_a_closed_stdout_is_a_quiet_exit_after_the_files_are_written(tmp_path, n
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     proc.stdout.close()  # as `| true`: the reader is gone before the first line
     _, err = proc.communicate(timeout=300)
-    assert proc.returncode == 0 and err == b"", err.decode()
+    assert proc.returncode == 0 and quiet(err) == b"", err.decode()
     if written:
         assert sorted(p.name for p in out.iterdir()) == written
 
@@ -297,7 +302,7 @@ def test_no_stdout_at_all_is_quiet_too(tmp_path):
     out = tmp_path / "out"
     run = subprocess.run(["sh", "-c", 'exec >&-; exec "$0" -m wtrace render bunny --size 8 8 --out "$1"/x.npz',
                           sys.executable, str(out)], env=ENV, stderr=subprocess.PIPE, timeout=300)
-    assert run.returncode == 0 and run.stderr == b"", run.stderr.decode()
+    assert run.returncode == 0 and quiet(run.stderr) == b"", run.stderr.decode()
     assert sorted(p.name for p in out.iterdir()) == ["x.npz"]
 
 
@@ -308,7 +313,7 @@ def test_a_pipe_closed_after_the_first_line_is_quiet(tmp_path):
     first = proc.stdout.readline()
     proc.stdout.close()
     _, err = proc.communicate(timeout=300)
-    assert first.startswith(b"scene ") and proc.returncode == 0 and err == b"", err.decode()
+    assert first.startswith(b"scene ") and proc.returncode == 0 and quiet(err) == b"", err.decode()
 
 
 @pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")

@@ -8,17 +8,31 @@ trace and its files go on.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import sys
 from typing import TextIO
 
-__all__ = ["QuietStream", "note", "quiet_stderr"]
+__all__ = ["QuietStream", "note", "quiet_stderr", "to_devnull"]
 
 #: What a write to a closed, full or broken stream raises.
 _WRITE_ERRORS = (OSError, ValueError, AttributeError)
 
 
+def to_devnull(stream: TextIO | None) -> None:
+    """Point ``stream``'s descriptor at /dev/null, so that what is still in its buffer, and the interpreter's
+    final flush, go nowhere instead of failing again (a failed flush at exit makes the exit status 120)."""
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, stream.fileno())  # type: ignore[union-attr]
+        finally:
+            os.close(devnull)
+
+
 class QuietStream:
-    """A text stream that drops what it cannot write: after its first failed write it writes nothing more."""
+    """A text stream that drops what it cannot write: after its first failed write it writes nothing more
+    (and the stream's descriptor goes to /dev/null: see :func:`to_devnull`)."""
 
     def __init__(self, stream: TextIO | None) -> None:
         self._stream = stream
@@ -29,7 +43,7 @@ class QuietStream:
             try:
                 self._stream.write(text)  # type: ignore[union-attr]
             except _WRITE_ERRORS:
-                self.failed = True
+                self._fail()
         return len(text)
 
     def flush(self) -> None:
@@ -37,7 +51,11 @@ class QuietStream:
             try:
                 self._stream.flush()  # type: ignore[union-attr]
             except _WRITE_ERRORS:
-                self.failed = True
+                self._fail()
+
+    def _fail(self) -> None:
+        self.failed = True
+        to_devnull(self._stream)
 
     def isatty(self) -> bool:
         try:

@@ -12,10 +12,11 @@ bytes of a file name under a strict UTF-8 stream) is written escaped.
 from __future__ import annotations
 
 import contextlib
-import os
 import sys
 from collections.abc import Iterator
 from typing import Any, TextIO
+
+from .stderr import to_devnull
 
 __all__ = ["GuardedStdout", "guarded"]
 
@@ -49,12 +50,7 @@ class GuardedStdout:
     def _silence(self) -> None:
         """Drop further output; the descriptor goes to /dev/null so that the interpreter's final flush is quiet too."""
         self.closed_pipe = True
-        with contextlib.suppress(OSError, ValueError, AttributeError):
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            try:
-                os.dup2(devnull, self._stream.fileno())
-            finally:
-                os.close(devnull)
+        to_devnull(self._stream)
 
     def __getattr__(self, name: str) -> Any:  # encoding, isatty, fileno, ...
         return getattr(self._stream, name)
