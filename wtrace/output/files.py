@@ -26,6 +26,8 @@ from typing import IO, Any
 
 import numpy as np
 
+from ..base.signals import held
+
 __all__ = [
     "OutputError",
     "WriteError",
@@ -142,8 +144,12 @@ def write_text(path: PathLike, text: str, *, newline: str | None = None) -> Path
 
 
 def save_npz(path: PathLike, arrays: Mapping[str, Any]) -> Path:
-    """``numpy.savez_compressed`` of ``arrays`` to exactly ``path`` (no ``.npz`` appended), atomically."""
-    with atomic_write(path, "wb") as fh:
+    """``numpy.savez_compressed`` of ``arrays`` to exactly ``path`` (no ``.npz`` appended), atomically.
+
+    Ctrl-C, SIGTERM and SIGHUP are held until the file is written (:func:`~wtrace.base.signals.held`): numpy's
+    ``ZipFile`` is finalised inside, and an interrupt raised in a finaliser is ignored by Python, so it was lost.
+    """
+    with held("interrupted after a file was written"), atomic_write(path, "wb") as fh:
         named: dict[str, Any] = {k: np.asarray(v) for k, v in arrays.items()}
         np.savez_compressed(fh, **named)
     return Path(path)
